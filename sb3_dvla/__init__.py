@@ -1,0 +1,27 @@
+"""sb3_dvla: PPO over sampled denoising paths for masked discrete-diffusion action policies.
+
+Importing the package registers ``"DVLAPolicy"`` with SB3's PPO and A2C and the ``sb3_dvla/...`` env ids,
+so ``PPO("DVLAPolicy", env)`` and ``python -m rl_zoo3.train --gym-packages sb3_dvla`` work.
+"""
+
+from sb3_dvla.envs import TargetChunkEnv, register_envs
+from sb3_dvla.path import DenoisingPath, PathCodec
+from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
+from sb3_dvla.schedule import reveal_counts
+from sb3_dvla.tokenizer import ActionTokenizer
+from sb3_dvla.wrappers import ActionChunkWrapper
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ActionChunkWrapper",
+    "ActionTokenizer",
+    "DVLAPolicy",
+    "DenoisingPath",
+    "PathCodec",
+    "TargetChunkEnv",
+    "reveal_counts",
+]
+
+register_policy_aliases()
+register_envs()

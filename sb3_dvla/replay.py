@@ -1,0 +1,85 @@
+"""Exact replay of stored denoising paths (paper Alg. 1, PPO phase) in one batched network call.
+
+Shape legend: ``B`` batch, ``P`` replayed (row, step) pairs, ``L = H·D`` tokens, ``V`` bins, ``E`` width.
+
+For row ``b`` with path ``(x_0, s)`` and length ``K_b``, every intermediate state is rebuilt as
+``x_k^i = x_0^i if s_i < k else [MASK]`` and all needed pairs ``(b, k)`` go through the denoiser together.
+With ``log p_k = log_softmax(logits_θ(x_k, s) / T)`` and ``M_k = {i : s_i = k}``:
+
+- trajectory mode: ``log π(τ | s) = Σ_{k < K_b} Σ_{i ∈ M_k} log p_k^i(x_0^i)`` (pairs ``k = 0 .. K_b - 1``);
+- final-step mode: ``Σ_{i ∈ M_{K_b-1}} log p_{K_b-1}^i(x_0^i)`` (pairs ``k = 0`` for the value and
+  ``k = K_b - 1``, one pair when ``K_b = 1``).
+
+The entropy is that of the same factors, ``Σ_k Σ_{i ∈ M_k} H(p_k^i)`` over the replayed steps: the exact
+entropy of the token choices given the reveal sets, which is what ``ent_coef`` should act on.
+``h⁽⁰⁾`` for the value head is the conditioning hidden state of pair ``(b, 0)``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch as th
+
+from sb3_dvla.denoiser import Denoiser
+from sb3_dvla.path import DenoisingPath
+from sb3_dvla.sampler import LogProbMode
+
+
+class ReplayOutput(NamedTuple):
+    """Per-row replay results."""
+
+    log_prob: th.Tensor  #: ``(B,)``
+    entropy: th.Tensor  #: ``(B,)``
+    h0: th.Tensor  #: ``(B, E)``
+
+
+def replay_pairs(n_steps: th.Tensor, log_prob_mode: LogProbMode) -> tuple[th.Tensor, th.Tensor]:
+    """The ``(row, step)`` pairs to run: ``(P,)`` row indices and ``(P,)`` steps, row-major.
+
+    :param n_steps: ``(B,)`` path lengths ``K_b``.
+    """
+    if log_prob_mode == "trajectory":
+        rows = th.repeat_interleave(th.arange(n_steps.numel(), device=n_steps.device), n_steps)
+        # step index inside each row's block: position minus the block's start
+        starts = th.cumsum(n_steps, 0) - n_steps
+        steps = th.arange(rows.numel(), device=n_steps.device) - starts[rows]
+        return rows, steps
+    rows = th.arange(n_steps.numel(), device=n_steps.device)
+    multi = rows[n_steps > 1]
+    return th.cat([rows, multi]), th.cat([th.zeros_like(rows), n_steps[multi] - 1])
+
+
+def replay_path(
+    denoiser: Denoiser,
+    cond: th.Tensor,
+    path: DenoisingPath,
+    *,
+    temperature: float = 1.0,
+    log_prob_mode: LogProbMode = "trajectory",
+) -> ReplayOutput:
+    """Recompute log π(τ | s), the per-step entropy and ``h⁽⁰⁾`` for stored paths.
+
+    :param denoiser: the network.
+    :param cond: ``(B, C, E)`` conditioning tokens.
+    :param path: the stored paths, ``(B, L)`` tokens and steps.
+    :param temperature: the sampling temperature ``T`` used at rollout.
+    :param log_prob_mode: ``"trajectory"`` or ``"final_step"``.
+    """
+    n_steps = path.n_steps
+    rows, steps = replay_pairs(n_steps, log_prob_mode)
+    tokens, reveal_steps = path.tokens[rows], path.steps[rows]  # (P, L)
+    x = DenoisingPath(tokens, reveal_steps).state(steps, denoiser.mask_id)
+    logits, h = denoiser(cond[rows], x)  # (P, L, V), (P, E): the one batched call
+    logp = th.log_softmax(logits / temperature, dim=-1)
+    revealed = reveal_steps == steps.unsqueeze(-1)  # (P, L): M_k
+    token_logp = logp.gather(-1, tokens.unsqueeze(-1)).squeeze(-1)
+    token_entropy = -(logp.exp() * logp).sum(dim=-1)
+    if log_prob_mode == "final_step":
+        revealed = revealed & (steps == n_steps[rows] - 1).unsqueeze(-1)
+    b = n_steps.numel()
+    log_prob = th.zeros(b, device=cond.device).index_add(0, rows, (token_logp * revealed).sum(-1))
+    entropy = th.zeros(b, device=cond.device).index_add(0, rows, (token_entropy * revealed).sum(-1))
+    first = steps == 0
+    h0 = th.zeros(b, h.shape[-1], device=cond.device, dtype=h.dtype).index_copy(0, rows[first], h[first])
+    return ReplayOutput(log_prob, entropy, h0)

@@ -1,0 +1,116 @@
+"""K-step masked denoising with a confidence-based Gumbel-top-k unmasking scheduler.
+
+Shape legend: ``B`` batch, ``L = H·D`` tokens, ``V`` bins, ``K`` denoising steps (``K_b`` per row).
+
+Step ``k = 0, ..., K_b - 1`` (step 0 sees the fully masked ``x_K``):
+
+1. ``log p = log_softmax(logits_θ(x_k, s) / T)`` for every position (``T`` = ``temperature``; the same ``T``
+   is used by the replay in :mod:`sb3_dvla.replay`, so the stored log-prob is the replayed one);
+2. a token is drawn at every masked position: ``x̂^i = argmax_v (log p^i_v + g^i_v)`` with Gumbel noise
+   ``g`` (the Gumbel-max trick, i.e. ``x̂^i ~ p^i``);
+3. ``n_{b,k}`` masked positions are revealed (``U_k = M_k``): the top-``n`` of
+   ``log p^i(x̂^i) + τ_c·g'^i`` with fresh Gumbel noise ``g'``. With ``τ_c = 1`` this is Gumbel-top-k:
+   sampling ``n`` positions without replacement with probability proportional to the confidence
+   ``p^i(x̂^i)``. Revealed tokens stay fixed in every later step.
+
+``deterministic=True`` drops both noises: argmax tokens and the ``n`` most confident positions.
+
+The path log-prob accumulated on the way is (paper eq. 7, unmasking term dropped)
+
+    log π(τ | s) = Σ_k Σ_{i ∈ M_k} log p_θ(x_0^i | x_k, s)         ("trajectory")
+
+or, for the ablation, only the last transition ``Σ_{i ∈ M_{K_b-1}} log p_θ(x_0^i | x_{K_b-1}, s)``
+("final_step"). Both coincide when ``K_b = 1``. All randomness comes from torch's RNG.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple
+
+import torch as th
+
+from sb3_dvla.denoiser import Denoiser
+from sb3_dvla.path import DenoisingPath
+
+LogProbMode = Literal["trajectory", "final_step"]
+LOG_PROB_MODES: tuple[str, ...] = ("trajectory", "final_step")
+
+
+def gumbel_like(x: th.Tensor) -> th.Tensor:
+    """Standard Gumbel noise ``-log(-log u)``, ``u ~ U(0, 1)``, shaped like ``x`` (torch RNG)."""
+    u = th.rand_like(x, dtype=th.float32).clamp_(min=th.finfo(th.float32).tiny, max=1.0 - 1e-7)
+    return -th.log(-th.log(u))
+
+
+def top_n_mask(scores: th.Tensor, n: th.Tensor) -> th.Tensor:
+    """Boolean ``(B, L)`` mask of the ``n_b`` highest scores of each row (per-row counts).
+
+    :param scores: ``(B, L)``; ``-inf`` entries are never chosen as long as ``n_b`` does not exceed the
+        number of finite entries.
+    :param n: ``(B,)`` int64 counts.
+    """
+    order = th.argsort(scores, dim=-1, descending=True, stable=True)
+    rank = th.empty_like(order)
+    rank.scatter_(-1, order, th.arange(scores.shape[-1], device=scores.device).expand_as(order))
+    return rank < n.unsqueeze(-1)
+
+
+class SampleOutput(NamedTuple):
+    """What one rollout decision produces."""
+
+    path: DenoisingPath  #: tokens and reveal steps, ``(B, L)`` each
+    log_prob: th.Tensor  #: ``(B,)`` path log-prob in the requested mode
+    h0: th.Tensor  #: ``(B, E)`` hidden state of the fully masked first pass (value-head input)
+
+
+def sample_path(
+    denoiser: Denoiser,
+    cond: th.Tensor,
+    counts: th.Tensor,
+    *,
+    temperature: float = 1.0,
+    choice_temperature: float = 1.0,
+    deterministic: bool = False,
+    log_prob_mode: LogProbMode = "trajectory",
+) -> SampleOutput:
+    """Run the K-step loop for a batch whose rows may have different ``K_b``.
+
+    :param denoiser: the network.
+    :param cond: ``(B, C, E)`` conditioning tokens.
+    :param counts: ``(B, K_max)`` int64 positions to reveal per step (zeros after row ``b``'s ``K_b`` steps;
+        each row sums to ``L``).
+    :param temperature: ``T`` applied to token logits.
+    :param choice_temperature: ``τ_c`` scaling the Gumbel noise of the position choice.
+    :param deterministic: greedy decoding.
+    :param log_prob_mode: ``"trajectory"`` or ``"final_step"``.
+    """
+    b, n_tokens, k_max = cond.shape[0], denoiser.n_tokens, counts.shape[1]
+    device = cond.device
+    tokens = th.full((b, n_tokens), denoiser.mask_id, dtype=th.long, device=device)
+    steps = th.full((b, n_tokens), -1, dtype=th.long, device=device)
+    log_prob = th.zeros(b, device=device)
+    h0 = cond.new_zeros(b, denoiser.embed_dim)
+    last_step = (counts > 0).sum(dim=1) - 1  # (B,) K_b - 1
+    for k in range(k_max):
+        rows = th.nonzero(counts[:, k] > 0).squeeze(-1)  # rows still denoising at step k
+        all_rows = rows.numel() == b
+        x_k = tokens if all_rows else tokens[rows]
+        logits, h = denoiser(cond if all_rows else cond[rows], x_k)
+        if k == 0:
+            h0 = h  # step 0 runs every row: K_b >= 1
+        logp = th.log_softmax(logits / temperature, dim=-1)  # (B', L, V)
+        if deterministic:
+            conf, proposal = logp.max(dim=-1)  # (B', L) each
+        else:
+            proposal = (logp + gumbel_like(logp)).argmax(dim=-1)
+            conf = logp.gather(-1, proposal.unsqueeze(-1)).squeeze(-1)
+        scores = conf if deterministic else conf + choice_temperature * gumbel_like(conf)
+        scores = scores.masked_fill(x_k != denoiser.mask_id, float("-inf"))  # revealed tokens stay fixed
+        reveal = top_n_mask(scores, counts[rows, k])  # (B', L): M_k
+        step_logp = (conf * reveal).sum(dim=-1)
+        if log_prob_mode == "final_step":
+            step_logp = th.where(last_step[rows] == k, step_logp, th.zeros_like(step_logp))
+        log_prob.index_add_(0, rows, step_logp)
+        tokens[rows] = th.where(reveal, proposal, x_k)
+        steps[rows] = th.where(reveal, th.full_like(x_k, k), steps[rows])
+    return SampleOutput(DenoisingPath(tokens=tokens, steps=steps), log_prob, h0)
