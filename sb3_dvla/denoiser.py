@@ -1,15 +1,23 @@
 """The denoising network: a bidirectional transformer over ``[conditioning ; action tokens]``.
 
 Shape legend: ``B`` batch (or batch of path states), ``C`` conditioning tokens, ``L = H·D`` action tokens,
-``V`` bins, ``E`` embedding width, ``F`` features from SB3's features extractor.
+``G`` action tokens per transformer slot, ``S = L / G`` action slots, ``V`` bins, ``E`` embedding width,
+``F`` features from SB3's features extractor.
 
-Input sequence of length ``C + L``:
+Input sequence of length ``C + S``:
 
 - ``C`` conditioning tokens: a linear map of the observation features ``F -> C·E``;
-- ``L`` action tokens: ``embed(x_k^i) + pos_i``, where ``x_k^i ∈ [0, V]`` and id ``V`` is ``[MASK]``.
+- ``S`` action slots. Slot ``j`` holds tokens ``i = jG .. jG + G - 1`` and is embedded as
+  ``Σ_g embed_g(x_k^{jG+g}) + pos_j``, where ``x_k^i ∈ [0, V]`` and id ``V`` is ``[MASK]`` (each member ``g``
+  has its own table, so the slot knows which of its tokens are masked and what they hold).
 
-Output: per-position logits ``(B, L, V)`` and ``h`` ``(B, E)``, the final hidden state of the first
-conditioning token; on the fully masked first pass this is the ``h⁽⁰⁾`` the value head reads.
+With ``G = D`` (the default in :class:`sb3_dvla.DVLAPolicy`) a slot is one time step of the chunk, which
+cuts the sequence from ``L`` to ``H`` and the cost of every pass about ``D``-fold; ``G = 1`` gives every
+token its own slot. Masking, sampling and the log-prob stay per token either way.
+
+Output: per-token logits ``(B, L, V)`` (slot ``j`` emits ``G·V`` logits) and ``h`` ``(B, E)``, the final
+hidden state of the first conditioning token; on the fully masked first pass this is the ``h⁽⁰⁾`` the
+value head reads.
 
 There is no dropout anywhere: rollout (eval mode) and replay (train mode) must compute the same function,
 otherwise the first-epoch PPO ratio is not exactly 1.
@@ -22,20 +30,37 @@ import torch.nn.functional as F
 from torch import nn
 
 
+def attention_softmax(scores: th.Tensor) -> th.Tensor:
+    """``softmax`` over the last axis, padding rows shorter than 16 with ``-inf`` on CPU first.
+
+    The padding adds ``exp(-inf) = 0`` to every sum, so the maths is unchanged; torch's CPU softmax kernel is
+    several times slower on rows of 9-10 entries than on 16 (``benchmarks/README.md``), and ``C + S`` is
+    about that long here.
+    """
+    length = scores.shape[-1]
+    if length >= 16 or scores.device.type != "cpu":
+        return th.softmax(scores, dim=-1)
+    return th.softmax(F.pad(scores, (0, 16 - length), value=float("-inf")), dim=-1)[..., :length]
+
+
 class TransformerBlock(nn.Module):
-    """Pre-LayerNorm block: ``x + Attn(LN(x))`` then ``x + MLP(LN(x))``, bidirectional (no mask)."""
+    """Pre-LayerNorm block: ``x + Attn(LN(x))`` then ``x + MLP(LN(x))``, bidirectional (no mask).
+
+    The MLP uses ReLU: on CPU its backward is about 3× cheaper than GELU's at these sizes.
+    """
 
     def __init__(self, embed_dim: int, n_heads: int, mlp_ratio: int = 2) -> None:
         super().__init__()
         if embed_dim % n_heads != 0:
             raise ValueError(f"embed_dim={embed_dim} must be divisible by n_heads={n_heads}")
         self.n_heads = n_heads
+        self.scale = (embed_dim // n_heads) ** -0.5
         self.norm1 = nn.LayerNorm(embed_dim)
         self.qkv = nn.Linear(embed_dim, 3 * embed_dim)
         self.proj = nn.Linear(embed_dim, embed_dim)
         self.norm2 = nn.LayerNorm(embed_dim)
         self.mlp = nn.Sequential(
-            nn.Linear(embed_dim, mlp_ratio * embed_dim), nn.GELU(), nn.Linear(mlp_ratio * embed_dim, embed_dim)
+            nn.Linear(embed_dim, mlp_ratio * embed_dim), nn.ReLU(), nn.Linear(mlp_ratio * embed_dim, embed_dim)
         )
 
     def forward(self, x: th.Tensor) -> th.Tensor:
@@ -43,7 +68,9 @@ class TransformerBlock(nn.Module):
         b, s, e = x.shape
         # (B, S, 3E) -> 3 × (B, heads, S, E/heads)
         q, k, v = self.qkv(self.norm1(x)).view(b, s, 3, self.n_heads, e // self.n_heads).permute(2, 0, 3, 1, 4)
-        attn = F.scaled_dot_product_attention(q, k, v)
+        # Explicit softmax(q kᵀ / √d) v: for the short sequences here (C + S ≈ 10) it is several times faster on
+        # CPU than F.scaled_dot_product_attention's flash kernel, forward and backward.
+        attn = attention_softmax(q @ k.transpose(-2, -1) * self.scale) @ v
         x = x + self.proj(attn.transpose(1, 2).reshape(b, s, e))
         return x + self.mlp(self.norm2(x))
 
@@ -58,6 +85,7 @@ class Denoiser(nn.Module):
     :param n_layers: transformer blocks.
     :param n_heads: attention heads.
     :param n_cond_tokens: ``C``.
+    :param group_size: ``G``, action tokens per transformer slot (must divide ``L``).
     """
 
     def __init__(
@@ -69,19 +97,25 @@ class Denoiser(nn.Module):
         n_layers: int = 2,
         n_heads: int = 4,
         n_cond_tokens: int = 1,
+        group_size: int = 1,
     ) -> None:
         super().__init__()
+        if group_size < 1 or n_tokens % group_size != 0:
+            raise ValueError(f"group_size={group_size} must be >= 1 and divide the {n_tokens} action tokens")
         self.n_tokens = n_tokens
+        self.group_size = group_size
         self.n_bins = n_bins
         self.mask_id = n_bins
         self.embed_dim = embed_dim
         self.n_cond_tokens = n_cond_tokens
         self.cond_proj = nn.Linear(features_dim, n_cond_tokens * embed_dim)
-        self.token_embed = nn.Embedding(n_bins + 1, embed_dim)
-        self.pos_embed = nn.Parameter(th.zeros(1, n_tokens, embed_dim))
+        # one (V + 1)-row table per member of a slot, stored as a single embedding
+        self.token_embed = nn.Embedding(group_size * (n_bins + 1), embed_dim)
+        self.register_buffer("_member_offset", th.arange(group_size) * (n_bins + 1), persistent=False)
+        self.pos_embed = nn.Parameter(th.zeros(1, n_tokens // group_size, embed_dim))
         self.blocks = nn.ModuleList(TransformerBlock(embed_dim, n_heads) for _ in range(n_layers))
         self.norm = nn.LayerNorm(embed_dim)
-        self.logits = nn.Linear(embed_dim, n_bins)
+        self.logits = nn.Linear(embed_dim, group_size * n_bins)
         self._init_weights()
 
     def _init_weights(self) -> None:
@@ -104,8 +138,11 @@ class Denoiser(nn.Module):
         :param x: ``(B, L)`` int64 partially masked tokens (``V`` = ``[MASK]``).
         :return: ``logits`` ``(B, L, V)`` in float32 and ``h`` ``(B, E)``, the first conditioning token's output.
         """
-        h = th.cat([cond, self.token_embed(x) + self.pos_embed], dim=1)  # (B, C + L, E)
+        b = x.shape[0]
+        slots = self.token_embed(x.view(b, self.n_tokens // self.group_size, self.group_size) + self._member_offset).sum(dim=2)  # (B, S, E)
+        h = th.cat([cond, slots + self.pos_embed], dim=1)  # (B, C + S, E)
         for block in self.blocks:
             h = block(h)
         h = self.norm(h)
-        return self.logits(h[:, self.n_cond_tokens :]).float(), h[:, 0]
+        logits = self.logits(h[:, self.n_cond_tokens :]).view(b, self.n_tokens, self.n_bins)  # (B, S, G·V) -> (B, L, V)
+        return logits.float(), h[:, 0]

@@ -52,6 +52,9 @@ class DVLAPolicy(ActorCriticPolicy):
     :param n_layers: transformer blocks.
     :param n_heads: attention heads.
     :param n_cond_tokens: conditioning tokens made from the observation features.
+    :param token_grouping: ``"step"`` (default) puts the ``D`` tokens of each chunk step into one transformer
+        slot (sequence length ``H``); ``"token"`` gives each of the ``L`` tokens its own slot (see
+        :mod:`sb3_dvla.denoiser`). Masking and log-probs are per token either way.
     :param detach_value_input: stop the value loss's gradient at ``h⁽⁰⁾`` (keeps the critic from moving the
         denoiser; the value head still reads the same features).
     :param task_key: Dict-observation key of the task id (per-task ``denoising_steps``).
@@ -76,6 +79,7 @@ class DVLAPolicy(ActorCriticPolicy):
         n_layers: int = 2,
         n_heads: int = 4,
         n_cond_tokens: int = 1,
+        token_grouping: str = "step",
         detach_value_input: bool = False,
         task_key: str = "task_id",
         task_slice: tuple[int, int] | None = None,
@@ -109,10 +113,17 @@ class DVLAPolicy(ActorCriticPolicy):
         self.temperature = float(temperature)
         self.choice_temperature = float(choice_temperature)
         self.schedule = schedule
+        if token_grouping not in ("step", "token"):
+            raise ValueError(f"token_grouping must be 'step' or 'token', got {token_grouping!r}")
+        self.token_grouping = token_grouping
         self.denoiser_kwargs = dict(
             embed_dim=embed_dim, n_layers=n_layers, n_heads=n_heads, n_cond_tokens=n_cond_tokens
         )
         self.detach_value_input = detach_value_input
+        optimizer_class = kwargs.get("optimizer_class", th.optim.Adam)
+        if kwargs.get("optimizer_kwargs") is None and optimizer_class in (th.optim.Adam, th.optim.AdamW):
+            # SB3's default eps for Adam, and torch's fused kernel: one op per step instead of one per parameter
+            kwargs["optimizer_kwargs"] = dict(eps=1e-5, fused=True)
         if features_extractor_class is None:
             features_extractor_class = CombinedExtractor if isinstance(observation_space, spaces.Dict) else FlattenExtractor
         super().__init__(
@@ -127,7 +138,10 @@ class DVLAPolicy(ActorCriticPolicy):
     # ------------------------------------------------------------------ construction
     def _build(self, lr_schedule: Schedule) -> None:
         """Create the denoiser, the value head on ``h⁽⁰⁾`` and the optimizer."""
-        self.denoiser = Denoiser(self.features_dim, self.tokenizer.n_tokens, self.n_bins, **self.denoiser_kwargs)
+        group_size = self.tokenizer.action_dim if self.token_grouping == "step" else 1
+        self.denoiser = Denoiser(
+            self.features_dim, self.tokenizer.n_tokens, self.n_bins, group_size=group_size, **self.denoiser_kwargs
+        )
         self.value_net = nn.Linear(self.denoiser.embed_dim, 1)
         self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
 
@@ -142,6 +156,7 @@ class DVLAPolicy(ActorCriticPolicy):
             temperature=self.temperature,
             choice_temperature=self.choice_temperature,
             schedule=self.schedule,
+            token_grouping=self.token_grouping,
             detach_value_input=self.detach_value_input,
             task_key=self.steps.task_key,
             task_slice=self.steps.task_slice,

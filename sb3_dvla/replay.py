@@ -71,15 +71,17 @@ def replay_path(
     tokens, reveal_steps = path.tokens[rows], path.steps[rows]  # (P, L)
     x = DenoisingPath(tokens, reveal_steps).state(steps, denoiser.mask_id)
     logits, h = denoiser(cond[rows], x)  # (P, L, V), (P, E): the one batched call
-    logp = th.log_softmax(logits / temperature, dim=-1)
     revealed = reveal_steps == steps.unsqueeze(-1)  # (P, L): M_k
-    token_logp = logp.gather(-1, tokens.unsqueeze(-1)).squeeze(-1)
-    token_entropy = -(logp.exp() * logp).sum(dim=-1)
     if log_prob_mode == "final_step":
         revealed = revealed & (steps == n_steps[rows] - 1).unsqueeze(-1)
+    # Only the N revealed (pair, position) entries enter the sums: normalise just those.
+    pair, pos = revealed.nonzero(as_tuple=True)  # (N,) each
+    logp = th.log_softmax(logits[pair, pos] / temperature, dim=-1)  # (N, V)
+    token_logp = logp.gather(-1, tokens[pair, pos].unsqueeze(-1)).squeeze(-1)  # (N,)
+    token_entropy = -(logp.exp() * logp).sum(dim=-1)  # (N,)
     b = n_steps.numel()
-    log_prob = th.zeros(b, device=cond.device).index_add(0, rows, (token_logp * revealed).sum(-1))
-    entropy = th.zeros(b, device=cond.device).index_add(0, rows, (token_entropy * revealed).sum(-1))
+    log_prob = th.zeros(b, device=cond.device).index_add(0, rows[pair], token_logp)
+    entropy = th.zeros(b, device=cond.device).index_add(0, rows[pair], token_entropy)
     first = steps == 0
     h0 = th.zeros(b, h.shape[-1], device=cond.device, dtype=h.dtype).index_copy(0, rows[first], h[first])
     return ReplayOutput(log_prob, entropy, h0)

@@ -93,6 +93,8 @@ def sample_path(
     last_step = (counts > 0).sum(dim=1) - 1  # (B,) K_b - 1
     for k in range(k_max):
         rows = th.nonzero(counts[:, k] > 0).squeeze(-1)  # rows still denoising at step k
+        if rows.numel() == 0:
+            break  # counts are zero only after a row's last step: no row goes further
         all_rows = rows.numel() == b
         x_k = tokens if all_rows else tokens[rows]
         logits, h = denoiser(cond if all_rows else cond[rows], x_k)

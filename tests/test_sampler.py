@@ -1,0 +1,138 @@
+"""Sampler invariants: reveal-once, schedule counts, determinism, torch-only randomness."""
+
+import pytest
+import torch as th
+
+from sb3_dvla.denoiser import Denoiser
+from sb3_dvla.replay import replay_path
+from sb3_dvla.sampler import gumbel_like, sample_path, top_n_mask
+from sb3_dvla.schedule import reveal_counts
+
+L, V = 12, 16
+
+
+def make(seed: int = 0) -> tuple[Denoiser, th.Tensor]:
+    th.manual_seed(seed)
+    net = Denoiser(features_dim=5, n_tokens=L, n_bins=V, embed_dim=32, n_layers=2, n_heads=4)
+    # larger weights than the default init, so that the distributions are far from uniform
+    with th.no_grad():
+        for p in net.parameters():
+            p.mul_(4.0)
+    cond = net.condition(th.randn(6, 5))
+    return net, cond
+
+
+def counts_for(ks: list[int], schedule: str = "cosine") -> th.Tensor:
+    k_max = max(ks)
+    return th.tensor([reveal_counts(L, k, schedule) + [0] * (k_max - k) for k in ks])
+
+
+def test_top_n_mask_per_row_counts():
+    scores = th.tensor([[0.1, 0.9, 0.5, -float("inf")], [3.0, 2.0, 1.0, 0.0]])
+    mask = top_n_mask(scores, th.tensor([2, 1]))
+    assert mask.tolist() == [[False, True, True, False], [True, False, False, False]]
+
+
+def test_gumbel_statistics():
+    th.manual_seed(0)
+    g = gumbel_like(th.empty(200_000))
+    # Gumbel(0, 1): mean = Euler-Mascheroni constant, variance = pi^2 / 6
+    assert abs(g.mean().item() - 0.5772) < 0.01
+    assert abs(g.var().item() - 1.6449) < 0.03
+
+
+@pytest.mark.parametrize("ks", [[1] * 6, [2] * 6, [4] * 6, [12] * 6, [1, 2, 4, 8, 3, 12]])
+@pytest.mark.parametrize("deterministic", [False, True])
+def test_each_position_revealed_once_with_scheduled_counts(ks, deterministic):
+    net, cond = make()
+    counts = counts_for(ks)
+    with th.no_grad():
+        out = sample_path(net, cond, counts, deterministic=deterministic)
+    tokens, steps = out.path
+    assert ((tokens >= 0) & (tokens < V)).all()  # no [MASK] left
+    assert (steps >= 0).all()  # every position got exactly one reveal step
+    for b, k in enumerate(ks):
+        per_step = th.bincount(steps[b], minlength=k)
+        assert per_step.tolist() == counts[b, :k].tolist()
+    assert out.path.n_steps.tolist() == ks
+
+
+def test_deterministic_is_deterministic_and_greedy():
+    net, cond = make()
+    counts = counts_for([4] * 6)
+    with th.no_grad():
+        th.manual_seed(1)
+        a = sample_path(net, cond, counts, deterministic=True)
+        th.manual_seed(2)
+        b = sample_path(net, cond, counts, deterministic=True)
+        # the first step reveals the most confident masked positions, with their argmax tokens
+        logits, _ = net(cond, th.full((6, L), V))
+    assert th.equal(a.path.tokens, b.path.tokens) and th.equal(a.path.steps, b.path.steps)
+    logp = th.log_softmax(logits, -1)
+    conf, best = logp.max(-1)
+    first = a.path.steps == 0
+    n0 = counts[0, 0].item()
+    assert th.equal(first, top_n_mask(conf, th.full((6,), n0)))
+    assert th.equal(a.path.tokens[first], best[first])
+
+
+def test_stochastic_paths_vary_and_follow_torch_seed():
+    net, cond = make()
+    counts = counts_for([4] * 6)
+    with th.no_grad():
+        th.manual_seed(3)
+        a = sample_path(net, cond, counts)
+        th.manual_seed(3)
+        b = sample_path(net, cond, counts)
+        c = sample_path(net, cond, counts)
+    assert th.equal(a.path.tokens, b.path.tokens) and th.equal(a.path.steps, b.path.steps)
+    assert not (th.equal(a.path.tokens, c.path.tokens) and th.equal(a.path.steps, c.path.steps))
+
+
+def reference_replay(net: Denoiser, cond: th.Tensor, tokens: th.Tensor, steps: th.Tensor, temperature: float):
+    """Unbatched loop over rows and steps: the definition of the path log-prob and entropy."""
+    log_probs, entropies = [], []
+    for b in range(tokens.shape[0]):
+        lp, ent = th.zeros(()), th.zeros(())
+        for k in range(int(steps[b].max()) + 1):
+            x_k = th.where(steps[b] < k, tokens[b], th.full_like(tokens[b], V))
+            logits, _ = net(cond[b : b + 1], x_k[None])
+            logp = th.log_softmax(logits[0] / temperature, -1)
+            for i in range(L):
+                if steps[b, i] == k:
+                    lp = lp + logp[i, tokens[b, i]]
+                    ent = ent - (logp[i].exp() * logp[i]).sum()
+        log_probs.append(lp)
+        entropies.append(ent)
+    return th.stack(log_probs), th.stack(entropies)
+
+
+@pytest.mark.parametrize("temperature", [1.0, 0.7])
+def test_batched_replay_matches_rollout_and_reference_loop(temperature):
+    net, cond = make()
+    counts = counts_for([1, 2, 4, 8, 3, 12])
+    with th.no_grad():
+        out = sample_path(net, cond, counts, temperature=temperature)
+        rep = replay_path(net, cond, out.path, temperature=temperature)
+        ref_lp, ref_ent = reference_replay(net, cond, *out.path, temperature)
+    assert th.allclose(rep.log_prob, out.log_prob, atol=1e-5, rtol=0)
+    assert th.allclose(rep.log_prob, ref_lp, atol=1e-5, rtol=0)
+    assert th.allclose(rep.entropy, ref_ent, atol=1e-4, rtol=0)
+    assert th.allclose(rep.h0, out.h0, atol=1e-6)
+    assert (out.log_prob < -1.0).all()  # non-trivial distributions: the check could fail
+
+
+def test_final_step_mode_is_the_last_transition_only():
+    net, cond = make()
+    counts = counts_for([1, 2, 4, 8, 3, 12])
+    with th.no_grad():
+        th.manual_seed(5)
+        traj = sample_path(net, cond, counts)
+        th.manual_seed(5)
+        final = sample_path(net, cond, counts, log_prob_mode="final_step")
+        rep = replay_path(net, cond, final.path, log_prob_mode="final_step")
+    assert th.equal(traj.path.tokens, final.path.tokens)  # the mode changes the log-prob, never the sampling
+    assert th.allclose(rep.log_prob, final.log_prob, atol=1e-5, rtol=0)
+    k1 = counts[:, 1] == 0
+    assert th.allclose(final.log_prob[k1], traj.log_prob[k1], atol=1e-6)  # K = 1: identical
+    assert (final.log_prob[~k1] > traj.log_prob[~k1]).all()  # K > 1: strictly fewer (negative) terms

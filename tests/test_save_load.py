@@ -1,0 +1,65 @@
+"""save -> load keeps deterministic actions and every policy kwarg, and learning continues."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO
+
+from sb3_dvla import DVLAPolicy
+
+KWARGS = dict(
+    n_bins=16,
+    denoising_steps={0: 1, 1: 2, "default": 4},
+    log_prob_mode="final_step",
+    temperature=0.8,
+    choice_temperature=0.5,
+    schedule="linear",
+    embed_dim=32,
+    n_layers=1,
+    n_heads=2,
+    n_cond_tokens=2,
+    token_grouping="token",
+    detach_value_input=True,
+    task_key="task_id",
+    task_slice=(0, 4),
+)
+
+
+def test_save_load_round_trip(make_target_env, tmp_path):
+    env = make_target_env(n_envs=2, horizon=4, n_bins=16)
+    model = PPO("DVLAPolicy", env, n_steps=16, batch_size=32, seed=0, policy_kwargs=KWARGS)
+    model.learn(32)
+    obs = env.reset()
+    before, _ = model.predict(obs, deterministic=True)
+    assert before.shape == (2, 4, 2)
+    model.save(tmp_path / "model.zip")
+
+    loaded = PPO.load(tmp_path / "model.zip", env=env)
+    assert isinstance(loaded.policy, DVLAPolicy)
+    params = loaded.policy._get_constructor_parameters()
+    for key, value in KWARGS.items():
+        assert params[key] == value, key
+    after, _ = loaded.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(before, after)
+    for a, b in zip(model.policy.state_dict().values(), loaded.policy.state_dict().values(), strict=True):
+        assert th.equal(a, b)
+
+    loaded.learn(32, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 64
+    # policy-only save/load too
+    model.policy.save(tmp_path / "policy.pt")
+    policy = DVLAPolicy.load(tmp_path / "policy.pt")
+    np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], before)
+
+
+def test_predict_single_obs_and_bounds(make_target_env):
+    env = make_target_env(n_envs=1, horizon=4, n_bins=16)
+    model = PPO("DVLAPolicy", env, n_steps=16, seed=0, policy_kwargs=dict(n_bins=16, denoising_steps=2))
+    single = env.observation_space.sample()
+    action, _ = model.predict(single, deterministic=True)
+    assert action.shape == (4, 2) and env.action_space.contains(action)
+    # bin centres of 16 bins on [-1, 1]
+    assert np.allclose((action + 1) / (2 / 16) - 0.5, np.round((action + 1) / (2 / 16) - 0.5), atol=1e-5)
+    stochastic = {model.predict(single)[0].tobytes() for _ in range(10)}
+    assert len(stochastic) > 1
