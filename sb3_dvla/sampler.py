@@ -49,10 +49,10 @@ def top_n_mask(scores: th.Tensor, n: th.Tensor) -> th.Tensor:
         number of finite entries.
     :param n: ``(B,)`` int64 counts.
     """
-    order = th.argsort(scores, dim=-1, descending=True, stable=True)
-    rank = th.empty_like(order)
-    rank.scatter_(-1, order, th.arange(scores.shape[-1], device=scores.device).expand_as(order))
-    return rank < n.unsqueeze(-1)
+    n_max = int(n.max())
+    top = scores.topk(n_max, dim=-1).indices  # (B, n_max), best first
+    keep = th.arange(n_max, device=scores.device) < n.unsqueeze(-1)  # (B, n_max): the first n_b of each row
+    return th.zeros_like(scores, dtype=th.bool).scatter_(-1, top, keep)
 
 
 class SampleOutput(NamedTuple):
@@ -84,35 +84,37 @@ def sample_path(
     :param deterministic: greedy decoding.
     :param log_prob_mode: ``"trajectory"`` or ``"final_step"``.
     """
-    b, n_tokens, k_max = cond.shape[0], denoiser.n_tokens, counts.shape[1]
+    b, n_tokens = cond.shape[0], denoiser.n_tokens
     device = cond.device
     tokens = th.full((b, n_tokens), denoiser.mask_id, dtype=th.long, device=device)
     steps = th.full((b, n_tokens), -1, dtype=th.long, device=device)
     log_prob = th.zeros(b, device=device)
     h0 = cond.new_zeros(b, denoiser.embed_dim)
-    last_step = (counts > 0).sum(dim=1) - 1  # (B,) K_b - 1
-    for k in range(k_max):
-        rows = th.nonzero(counts[:, k] > 0).squeeze(-1)  # rows still denoising at step k
-        if rows.numel() == 0:
+    active = counts > 0  # (B, K_max): row b runs step k
+    last_step = active.sum(dim=1) - 1  # (B,) K_b - 1
+    for k, n_active in enumerate(active.sum(dim=0).tolist()):
+        if n_active == 0:
             break  # counts are zero only after a row's last step: no row goes further
-        all_rows = rows.numel() == b
-        x_k = tokens if all_rows else tokens[rows]
-        logits, h = denoiser(cond if all_rows else cond[rows], x_k)
+        # Rows still denoising at step k; the common uniform-K case skips the gathers.
+        rows = slice(None) if n_active == b else th.nonzero(active[:, k]).squeeze(-1)
+        x_k = tokens[rows]
+        logits, h = denoiser(cond[rows], x_k)
         if k == 0:
             h0 = h  # step 0 runs every row: K_b >= 1
         logp = th.log_softmax(logits / temperature, dim=-1)  # (B', L, V)
         if deterministic:
             conf, proposal = logp.max(dim=-1)  # (B', L) each
+            scores = conf
         else:
             proposal = (logp + gumbel_like(logp)).argmax(dim=-1)
             conf = logp.gather(-1, proposal.unsqueeze(-1)).squeeze(-1)
-        scores = conf if deterministic else conf + choice_temperature * gumbel_like(conf)
+            scores = conf + choice_temperature * gumbel_like(conf)
         scores = scores.masked_fill(x_k != denoiser.mask_id, float("-inf"))  # revealed tokens stay fixed
         reveal = top_n_mask(scores, counts[rows, k])  # (B', L): M_k
         step_logp = (conf * reveal).sum(dim=-1)
         if log_prob_mode == "final_step":
             step_logp = th.where(last_step[rows] == k, step_logp, th.zeros_like(step_logp))
-        log_prob.index_add_(0, rows, step_logp)
+        log_prob[rows] += step_logp
         tokens[rows] = th.where(reveal, proposal, x_k)
-        steps[rows] = th.where(reveal, th.full_like(x_k, k), steps[rows])
+        steps[rows] = th.where(reveal, k, steps[rows])
     return SampleOutput(DenoisingPath(tokens=tokens, steps=steps), log_prob, h0)
