@@ -61,8 +61,16 @@ def run(label: str, policy: str, chunk: int | None, kwargs: dict[str, Any], args
     start = time.perf_counter()
     model.learn(timesteps)
     wall = time.perf_counter() - start
-    row = dict(label=label, policy=policy, chunk=chunk, policy_kwargs=kwargs, decisions=model.num_timesteps,
-               sim_steps=counter[0], wall_s=round(wall, 2), sim_steps_per_s=round(counter[0] / wall, 1))
+    row = dict(
+        label=label,
+        policy=policy,
+        chunk=chunk,
+        policy_kwargs=kwargs,
+        decisions=model.num_timesteps,
+        sim_steps=counter[0],
+        wall_s=round(wall, 2),
+        sim_steps_per_s=round(counter[0] / wall, 1),
+    )
     print(row, flush=True)
     env.close()
     return row
@@ -84,8 +92,15 @@ def main() -> None:
     for row in rows:
         row["ratio_vs_mlp"] = round(row["sim_steps_per_s"] / base, 3)
     result = dict(
-        protocol=dict(task=args.task, n_envs=args.n_envs, rollouts=args.rollouts, chunk=args.chunk, seed=args.seed,
-                      ppo="SB3 defaults", counted="inner simulator steps"),
+        protocol=dict(
+            task=args.task,
+            n_envs=args.n_envs,
+            rollouts=args.rollouts,
+            chunk=args.chunk,
+            seed=args.seed,
+            ppo="SB3 defaults",
+            counted="inner simulator steps",
+        ),
         machine=dict(platform=platform.platform(), torch=th.__version__, threads=th.get_num_threads()),
         targets={"DVLAPolicy K=2": ">= 1.0", "DVLAPolicy K=4": ">= 0.7"},
         rows=rows,

@@ -34,8 +34,8 @@ def attention_softmax(scores: th.Tensor) -> th.Tensor:
     """``softmax`` over the last axis, padding rows shorter than 16 with ``-inf`` on CPU first.
 
     The padding adds ``exp(-inf) = 0`` to every sum, so the maths is unchanged; torch's CPU softmax kernel is
-    several times slower on rows of 9-10 entries than on 16 (``benchmarks/README.md``), and ``C + S`` is
-    about that long here.
+    slow on rows of 9-10 entries, and ``C + S`` is about that long here: padded, forward + backward take 0.39×
+    the time (``benchmarks/kernels.py``).
     """
     length = scores.shape[-1]
     if length >= 16 or scores.device.type != "cpu":
@@ -46,7 +46,8 @@ def attention_softmax(scores: th.Tensor) -> th.Tensor:
 class TransformerBlock(nn.Module):
     """Pre-LayerNorm block: ``x + Attn(LN(x))`` then ``x + MLP(LN(x))``, bidirectional (no mask).
 
-    The MLP uses ReLU: on CPU its backward is about 3× cheaper than GELU's at these sizes.
+    The MLP uses ReLU: on CPU its forward + backward takes 0.23× GELU's time at these sizes
+    (``benchmarks/kernels.py``).
     """
 
     def __init__(self, embed_dim: int, n_heads: int, mlp_ratio: int = 2) -> None:
@@ -139,10 +140,12 @@ class Denoiser(nn.Module):
         :return: ``logits`` ``(B, L, V)`` in float32 and ``h`` ``(B, E)``, the first conditioning token's output.
         """
         b = x.shape[0]
-        slots = self.token_embed(x.view(b, self.n_tokens // self.group_size, self.group_size) + self._member_offset).sum(dim=2)  # (B, S, E)
+        members = x.view(b, self.n_tokens // self.group_size, self.group_size) + self._member_offset  # (B, S, G)
+        slots = self.token_embed(members).sum(dim=2)  # (B, S, E)
         h = th.cat([cond, slots + self.pos_embed], dim=1)  # (B, C + S, E)
         for block in self.blocks:
             h = block(h)
         h = self.norm(h)
-        logits = self.logits(h[:, self.n_cond_tokens :]).view(b, self.n_tokens, self.n_bins)  # (B, S, G·V) -> (B, L, V)
+        # (B, S, G·V) -> (B, L, V)
+        logits = self.logits(h[:, self.n_cond_tokens :]).view(b, self.n_tokens, self.n_bins)
         return logits.float(), h[:, 0]

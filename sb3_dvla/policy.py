@@ -125,7 +125,8 @@ class DVLAPolicy(ActorCriticPolicy):
             # SB3's default eps for Adam, and torch's fused kernel: one op per step instead of one per parameter
             kwargs["optimizer_kwargs"] = dict(eps=1e-5, fused=True)
         if features_extractor_class is None:
-            features_extractor_class = CombinedExtractor if isinstance(observation_space, spaces.Dict) else FlattenExtractor
+            is_dict = isinstance(observation_space, spaces.Dict)
+            features_extractor_class = CombinedExtractor if is_dict else FlattenExtractor
         super().__init__(
             observation_space,
             action_space,

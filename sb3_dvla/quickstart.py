@@ -42,14 +42,26 @@ def run_quickstart(args: QuickstartArgs) -> dict:
 
     def make(n_envs: int, seed: int):  # type: ignore[no-untyped-def]
         return make_vec_env(
-            "sb3_dvla/TargetChunk-v0", n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
-            wrapper_class=ActionChunkWrapper, wrapper_kwargs=dict(chunk_size=args.horizon),
+            "sb3_dvla/TargetChunk-v0",
+            n_envs=n_envs,
+            seed=seed,
+            env_kwargs=env_kwargs,
+            wrapper_class=ActionChunkWrapper,
+            wrapper_kwargs=dict(chunk_size=args.horizon),
         )
 
     out = Path(args.out)
     env, eval_env = make(args.n_envs, args.seed), make(4, args.seed + 10_000)
     model = PPO(
-        "DVLAPolicy", env, n_steps=32, batch_size=64, n_epochs=4, learning_rate=3e-4, gamma=0.0, target_kl=0.03, seed=args.seed,
+        "DVLAPolicy",
+        env,
+        n_steps=32,
+        batch_size=64,
+        n_epochs=4,
+        learning_rate=3e-4,
+        gamma=0.0,
+        target_kl=0.03,
+        seed=args.seed,
         policy_kwargs=dict(n_bins=args.n_bins, denoising_steps=args.denoising_steps),
         tensorboard_log=str(out / "tb"),
     )

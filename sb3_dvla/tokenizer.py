@@ -20,7 +20,7 @@ from gymnasium import spaces
 
 
 def chunk_layout(action_space: spaces.Space) -> tuple[int, int]:
-    """Return ``(H, D)`` of a policy action space: ``Box(H, D)`` from ``ActionChunkWrapper``, or ``Box(D)`` as ``H = 1``.
+    """``(H, D)`` of a policy action space: ``Box(H, D)`` from ``ActionChunkWrapper``, or ``Box(D)`` as ``H = 1``.
 
     :raises ValueError: for a non-Box space, a Box of rank other than 1 or 2, or non-finite bounds.
     """

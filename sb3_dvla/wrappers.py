@@ -41,9 +41,7 @@ class ActionChunkWrapper(gym.Wrapper):
     def __init__(self, env: gym.Env, chunk_size: int) -> None:
         super().__init__(env)
         if not isinstance(env.action_space, spaces.Box) or len(env.action_space.shape) != 1:
-            raise ValueError(
-                f"ActionChunkWrapper needs a 1-D Box action space (D,), got {env.action_space!r}"
-            )
+            raise ValueError(f"ActionChunkWrapper needs a 1-D Box action space (D,), got {env.action_space!r}")
         if int(chunk_size) != chunk_size or chunk_size < 1:
             raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
         self.chunk_size = int(chunk_size)

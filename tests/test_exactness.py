@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO
@@ -37,8 +36,12 @@ CASES = {
     "K=8": dict(denoising_steps=8),
     "mixed K": dict(denoising_steps={0: 1, 1: 2, 2: 4, 3: 8}, task_slice=(0, 4)),
     "K=4 final_step": dict(denoising_steps=4, log_prob_mode="final_step"),
-    "mixed K final_step": dict(denoising_steps={0: 1, 1: 2, "default": 8}, task_slice=(0, 4), log_prob_mode="final_step"),
-    "K=4 T=0.6 linear token-grouped": dict(denoising_steps=4, temperature=0.6, schedule="linear", token_grouping="token"),
+    "mixed K final_step": dict(
+        denoising_steps={0: 1, 1: 2, "default": 8}, task_slice=(0, 4), log_prob_mode="final_step"
+    ),
+    "K=4 T=0.6 linear per-token slots": dict(
+        denoising_steps=4, temperature=0.6, schedule="linear", token_grouping="token"
+    ),
 }
 
 
@@ -76,7 +79,12 @@ def test_first_minibatch_has_ratio_one(make_target_env, mode):
     """n_epochs=1 and one minibatch: PPO's own logged approx_kl and clip fraction are exactly 0."""
     env = make_target_env(n_envs=2, horizon=4, n_bins=16)
     model = PPO(
-        "DVLAPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=0,
+        "DVLAPolicy",
+        env,
+        n_steps=32,
+        batch_size=64,
+        n_epochs=1,
+        seed=0,
         policy_kwargs=dict(n_bins=16, denoising_steps=4, log_prob_mode=mode),
     )
     model.learn(64)

@@ -14,7 +14,15 @@ def test_ppo_learns_target_chunks(make_target_env, k):
     env = make_target_env(n_envs=8, seed=0)
     eval_env = make_target_env(n_envs=4, seed=1000)
     model = PPO(
-        "DVLAPolicy", env, n_steps=32, batch_size=64, n_epochs=4, learning_rate=3e-4, gamma=0.0, target_kl=0.03, seed=0,
+        "DVLAPolicy",
+        env,
+        n_steps=32,
+        batch_size=64,
+        n_epochs=4,
+        learning_rate=3e-4,
+        gamma=0.0,
+        target_kl=0.03,
+        seed=0,
         policy_kwargs=dict(n_bins=8, denoising_steps=k),
     )
     untrained = success_rate(model, eval_env, n_episodes=64)

@@ -14,8 +14,9 @@ from sb3_dvla import ActionChunkWrapper
 class CountingEnv(gym.Env):
     """Reward = step index; raises if stepped past its own limit (like Meta-World); success from step `succeed_at`."""
 
-    def __init__(self, limit: int = 10, terminate_at: int | None = None, succeed_at: int | None = None,
-                 key: str = "success") -> None:
+    def __init__(
+        self, limit: int = 10, terminate_at: int | None = None, succeed_at: int | None = None, key: str = "success"
+    ) -> None:
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (1,), dtype=np.float32)
         self.limit, self.terminate_at, self.succeed_at, self.key = limit, terminate_at, succeed_at, key
@@ -45,7 +46,7 @@ def test_chunk_executes_H_steps_in_order_and_sums_reward():
     assert env.action_space.shape == (4, 3)
     env.reset()
     chunk = np.arange(12, dtype=np.float32).reshape(4, 3) / 12
-    obs, reward, terminated, truncated, info = env.step(chunk)
+    obs, reward, _, _, info = env.step(chunk)
     assert reward == 1 + 2 + 3 + 4 and info["chunk_steps"] == 4 and obs[0] == 4
     np.testing.assert_array_equal(np.stack(inner.actions), chunk)
     env.step(chunk.reshape(-1))  # flat actions are accepted

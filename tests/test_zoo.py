@@ -19,9 +19,27 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.parametrize("env_id", ["sb3_dvla/TargetChunk-v0", "sb3_dvla/TargetChunkDict-v0"])
 def test_zoo_train_writes_a_loadable_model(tmp_path, env_id):
     cmd = [
-        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", env_id,
-        "--conf-file", str(ROOT / "zoo_configs" / "ppo.yml"), "--gym-packages", "sb3_dvla",
-        "-f", str(tmp_path), "--eval-freq", "-1", "-n", "512", "--seed", "0", "--log-interval", "-1",
+        sys.executable,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "ppo",
+        "--env",
+        env_id,
+        "--conf-file",
+        str(ROOT / "zoo_configs" / "ppo.yml"),
+        "--gym-packages",
+        "sb3_dvla",
+        "-f",
+        str(tmp_path),
+        "--eval-freq",
+        "-1",
+        "-n",
+        "512",
+        "--seed",
+        "0",
+        "--log-interval",
+        "-1",
     ]
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]

@@ -16,7 +16,7 @@ Wrap with ``ActionChunkWrapper(env, chunk_size=H)`` to make the whole episode on
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -36,7 +36,7 @@ class TargetChunkEnv(gym.Env):
     :param dict_obs: Dict observations instead of a Box one-hot.
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(
         self,

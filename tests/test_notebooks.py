@@ -1,0 +1,29 @@
+"""Every notebook runs top to bottom (with a tiny budget) against the installed package."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+import pytest
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebook_runs(path, tmp_path, monkeypatch):
+    matplotlib.use("Agg")
+    monkeypatch.setenv("SB3_DVLA_NB_TIMESTEPS", "256")
+    monkeypatch.setenv("SB3_DVLA_NB_EVAL_EVERY", "128")
+    monkeypatch.setenv("SB3_DVLA_NB_SEEDS", "0")
+    monkeypatch.chdir(tmp_path)  # figures land here, not in the repository
+    cells = json.loads(path.read_text())["cells"]
+    namespace: dict = {}
+    for cell in cells:
+        if cell["cell_type"] == "code":
+            exec(compile("".join(cell["source"]), f"{path.name}", "exec"), namespace)
+    assert any(tmp_path.glob("*.png")), "the notebook should save its figure"
+    if "results" in namespace:  # target_chunk_steps: one curve per (K, mode) and seed, from 0 to the budget
+        for runs in namespace["results"].values():
+            assert runs[0][0, 0] == 0 and runs[0][-1, 0] >= 256
