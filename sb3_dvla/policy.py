@@ -28,7 +28,7 @@ from torch import nn
 from sb3_dvla.denoiser import Denoiser
 from sb3_dvla.path import DenoisingPath, PathCodec
 from sb3_dvla.replay import replay_path
-from sb3_dvla.sampler import LOG_PROB_MODES, LogProbMode, sample_path
+from sb3_dvla.sampler import LOG_PROB_MODES, LogProbMode, SampleOutput, sample_path
 from sb3_dvla.steps import DenoisingSteps, StepsSpec
 from sb3_dvla.tokenizer import ActionTokenizer
 
@@ -179,7 +179,7 @@ class DVLAPolicy(ActorCriticPolicy):
     def _value(self, h0: th.Tensor) -> th.Tensor:
         return self.value_net(h0.detach() if self.detach_value_input else h0)
 
-    def _sample(self, obs: PyTorchObs, deterministic: bool):
+    def _sample(self, obs: PyTorchObs, deterministic: bool) -> SampleOutput:
         cond = self._condition(obs)
         n_steps = self.steps.for_obs(obs, cond.shape[0], cond.device)  # type: ignore[arg-type]
         return sample_path(
@@ -234,7 +234,7 @@ class DVLAPolicy(ActorCriticPolicy):
     # ------------------------------------------------------------------ action codec
     def decode_path(self, codes: np.ndarray | th.Tensor) -> DenoisingPath:
         """Unpack ``(B, L)`` (or ``(B, H, D)``) codes into a :class:`DenoisingPath`."""
-        t = th.as_tensor(np.asarray(codes) if not isinstance(codes, th.Tensor) else codes, dtype=th.float32)
+        t = th.as_tensor(codes, dtype=th.float32)
         return self.codec.decode(t.reshape(t.shape[0], self.tokenizer.n_tokens))
 
     def unscale_action(self, scaled_action: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ from pathlib import Path
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
+from sb3_dvla.envs.target_chunk import PPO_KWARGS
 from sb3_dvla.evaluation import success_rate
 from sb3_dvla.wrappers import ActionChunkWrapper
 
@@ -55,12 +56,7 @@ def run_quickstart(args: QuickstartArgs) -> dict:
     model = PPO(
         "DVLAPolicy",
         env,
-        n_steps=32,
-        batch_size=64,
-        n_epochs=4,
-        learning_rate=3e-4,
-        gamma=0.0,
-        target_kl=0.03,
+        **PPO_KWARGS,
         seed=args.seed,
         policy_kwargs=dict(n_bins=args.n_bins, denoising_steps=args.denoising_steps),
         tensorboard_log=str(out / "tb"),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 from stable_baselines3 import PPO
 
+from sb3_dvla.envs.target_chunk import PPO_KWARGS
 from sb3_dvla.evaluation import success_rate
 
 
@@ -16,12 +17,7 @@ def test_ppo_learns_target_chunks(make_target_env, k):
     model = PPO(
         "DVLAPolicy",
         env,
-        n_steps=32,
-        batch_size=64,
-        n_epochs=4,
-        learning_rate=3e-4,
-        gamma=0.0,
-        target_kl=0.03,
+        **PPO_KWARGS,
         seed=0,
         policy_kwargs=dict(n_bins=8, denoising_steps=k),
     )
