@@ -112,6 +112,7 @@ class Denoiser(nn.Module):
         self.cond_proj = nn.Linear(features_dim, n_cond_tokens * embed_dim)
         # one (V + 1)-row table per member of a slot, stored as a single embedding
         self.token_embed = nn.Embedding(group_size * (n_bins + 1), embed_dim)
+        self._member_offset: th.Tensor
         self.register_buffer("_member_offset", th.arange(group_size) * (n_bins + 1), persistent=False)
         self.pos_embed = nn.Parameter(th.zeros(1, n_tokens // group_size, embed_dim))
         self.blocks = nn.ModuleList(TransformerBlock(embed_dim, n_heads) for _ in range(n_layers))

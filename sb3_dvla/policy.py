@@ -243,7 +243,7 @@ class DVLAPolicy(ActorCriticPolicy):
         SB3 calls this on the raw output of ``forward`` / ``_predict`` before stepping the env.
         """
         tokens = self.decode_path(scaled_action).tokens
-        return self.tokenizer.decode(tokens).reshape((-1, *self.action_space.shape))  # type: ignore[misc]
+        return self.tokenizer.decode(tokens)  # (B, H, D), the tokenizer's chunk layout
 
     def scale_action(self, action: np.ndarray) -> np.ndarray:
         raise NotImplementedError(

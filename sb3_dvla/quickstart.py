@@ -47,7 +47,7 @@ def run_quickstart(args: QuickstartArgs) -> dict:
             n_envs=n_envs,
             seed=seed,
             env_kwargs=env_kwargs,
-            wrapper_class=ActionChunkWrapper,
+            wrapper_class=ActionChunkWrapper,  # type: ignore[arg-type]
             wrapper_kwargs=dict(chunk_size=args.horizon),
         )
 

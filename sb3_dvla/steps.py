@@ -130,7 +130,7 @@ class DenoisingSteps:
         if not self.is_per_task:
             assert self.default is not None
             return self.default
-        spec: dict[int | str, int] = dict(self.per_task)
+        spec: dict[int | str, int] = {task: k for task, k in self.per_task.items()}
         if self.default is not None:
             spec["default"] = self.default
         return spec

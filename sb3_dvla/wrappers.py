@@ -45,6 +45,7 @@ class ActionChunkWrapper(gym.Wrapper):
         if int(chunk_size) != chunk_size or chunk_size < 1:
             raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
         self.chunk_size = int(chunk_size)
+        self.inner_dim = int(env.action_space.shape[0])
         inner = env.action_space
         self.action_space = spaces.Box(
             low=np.tile(inner.low, (self.chunk_size, 1)),
@@ -54,9 +55,10 @@ class ActionChunkWrapper(gym.Wrapper):
 
     def step(self, action: np.ndarray) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         chunk = np.asarray(action)
-        if chunk.size != self.action_space.shape[0] * self.action_space.shape[1]:
-            raise ValueError(f"expected an action chunk of shape {self.action_space.shape}, got {chunk.shape}")
-        chunk = chunk.reshape(self.action_space.shape)
+        shape = (self.chunk_size, self.inner_dim)
+        if chunk.size != self.chunk_size * self.inner_dim:
+            raise ValueError(f"expected an action chunk of shape {shape}, got {chunk.shape}")
+        chunk = chunk.reshape(shape)
         total = 0.0
         any_success: bool | None = None
         for h in range(self.chunk_size):

@@ -16,7 +16,7 @@ Wrap with ``ActionChunkWrapper(env, chunk_size=H)`` to make the whole episode on
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -40,7 +40,7 @@ class TargetChunkEnv(gym.Env):
     :param dict_obs: Dict observations instead of a Box one-hot.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    metadata = {"render_modes": []}  # noqa: RUF012  (gymnasium declares it as an instance attribute)
 
     def __init__(
         self,
