@@ -5,6 +5,7 @@ Shape legend: ``H`` chunk length, ``D`` inner action dims.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -45,6 +46,7 @@ class ActionChunkWrapper(gym.Wrapper):
         if int(chunk_size) != chunk_size or chunk_size < 1:
             raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
         self.chunk_size = int(chunk_size)
+        self._last_obs: Any = None
         self.inner_dim = int(env.action_space.shape[0])
         inner = env.action_space
         self.action_space = spaces.Box(
@@ -53,25 +55,60 @@ class ActionChunkWrapper(gym.Wrapper):
             dtype=inner.dtype,  # type: ignore[arg-type]
         )
 
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._last_obs = obs
+        return obs, info
+
     def step(self, action: np.ndarray) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         chunk = np.asarray(action)
         shape = (self.chunk_size, self.inner_dim)
         if chunk.size != self.chunk_size * self.inner_dim:
             raise ValueError(f"expected an action chunk of shape {shape}, got {chunk.shape}")
         chunk = chunk.reshape(shape)
+        _, *result = self.step_with(lambda h, _obs: chunk[h])
+        return tuple(result)  # type: ignore[return-value]
+
+    def step_with(
+        self, act: Callable[[int, Any], np.ndarray]
+    ) -> tuple[np.ndarray, Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """One chunk whose inner actions come from ``act(h, obs)``, closed loop (e.g. a scripted expert).
+
+        :return: the executed ``(h, D)`` actions (``h = info["chunk_steps"]``) followed by the usual
+            ``obs, reward, terminated, truncated, info`` of :meth:`step`.
+        """
+        obs = self._last_obs
+        executed = []
         total = 0.0
         any_success: bool | None = None
         for h in range(self.chunk_size):
-            obs, reward, terminated, truncated, info = self.env.step(chunk[h])
+            action = np.asarray(act(h, obs))
+            executed.append(action)
+            obs, reward, terminated, truncated, info = self.env.step(action)
             total += float(reward)
             flag = success_flag(info)
             if flag is not None:
                 any_success = bool(any_success) or flag
             if terminated or truncated:
                 break
+        self._last_obs = obs
         info = dict(info)
         info["chunk_steps"] = h + 1
         if any_success is not None:
             info["is_success"] = bool(success_flag(info))
             info["chunk_any_success"] = any_success
-        return obs, total, terminated, truncated, info
+        return np.stack(executed), obs, total, terminated, truncated, info
+
+
+def find_wrapper(env: gym.Env, cls: type[gym.Wrapper]) -> gym.Wrapper:
+    """The outermost wrapper of type ``cls`` in ``env``'s stack (``gym.make`` adds checkers around ours).
+
+    :raises ValueError: if there is none.
+    """
+    current: gym.Env = env
+    while True:
+        if isinstance(current, cls):
+            return current
+        if not isinstance(current, gym.Wrapper):
+            raise ValueError(f"{env} has no {cls.__name__}")
+        current = current.env

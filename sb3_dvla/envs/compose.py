@@ -1,0 +1,43 @@
+"""One wrapper stack for every suite: ``ActionChunk(SeedPool(SuccessReward(TimeLimit(base))))``.
+
+The time limit and the success reward sit *inside* the chunk wrapper, so ``episode_steps`` counts inner
+simulator steps and a chunk stops at the step that succeeds or truncates.
+
+Why ``episode_steps`` and not ``max_episode_steps``: ``gym.make(id, max_episode_steps=N)`` is consumed by
+gymnasium itself, which wraps a ``TimeLimit`` *outside* the chunk wrapper, counting chunks. Registered
+``sb3_dvla/...`` ids therefore take ``episode_steps=``, which reaches the factory.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+from gymnasium.wrappers import TimeLimit
+
+from sb3_dvla.envs.seeding import SeedPoolSpec, SeedPoolWrapper
+from sb3_dvla.envs.success import SuccessReward
+from sb3_dvla.wrappers import ActionChunkWrapper
+
+
+def compose(
+    base: gym.Env,
+    *,
+    chunk_size: int,
+    reward: str,
+    episode_steps: int,
+    seed_pool: SeedPoolSpec,
+) -> gym.Env:
+    """Wrap a base env whose ``reset(seed=v)`` selects variation ``v``.
+
+    :param base: the unwrapped suite env (no time limit of its own).
+    :param chunk_size: ``H >= 1`` inner steps per action.
+    :param reward: ``"sparse"`` or ``"dense"`` (see :mod:`sb3_dvla.envs.success`).
+    :param episode_steps: inner-step limit of an episode.
+    :param seed_pool: ``"train"``, ``"eval"`` or a list of variation seeds.
+    :raises ValueError: for a chunk size < 1, an episode limit < 1, an unknown reward or an empty pool.
+    """
+    if int(episode_steps) != episode_steps or episode_steps < 1:
+        raise ValueError(f"episode_steps must be an integer >= 1, got {episode_steps!r}")
+    env: gym.Env = TimeLimit(base, max_episode_steps=int(episode_steps))
+    env = SuccessReward(env, reward)
+    env = SeedPoolWrapper(env, seed_pool)
+    return ActionChunkWrapper(env, chunk_size=chunk_size)

@@ -1,0 +1,208 @@
+"""Meta-World v3 tasks as seeded, chunked, success-reward gymnasium envs (single task, MT10, MT50).
+
+Meta-World ignores ``reset(seed=...)``; its task variation (goal and object placement) is drawn from the env's
+``np_random`` at reset when the variation is not frozen. :class:`MetaWorldTask` therefore re-seeds the raw env
+with the variation seed ``v`` on ``reset(seed=v)`` and unfreezes the variation, with the goal observable (as in
+Meta-World's MT benchmarks). :class:`MetaWorldMultiTask` samples a task per episode and appends the task's
+one-hot id to the 39-float state, so ``DVLAPolicy(task_slice=(39, 39 + N))`` can pick a per-task ``K``.
+
+Observation: ``Box(39,)`` float32 (hand, gripper, two object poses, the previous step's 18, goal; values leave
+Meta-World's declared bounds, so the space is unbounded), or ``Box(39 + N,)`` for MT10/MT50. Action: ``Box(4,)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import metaworld
+import numpy as np
+from gymnasium import spaces
+from metaworld import env_dict
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+from sb3_dvla.envs.compose import compose
+from sb3_dvla.envs.seeding import SeedPoolSpec
+
+TASKS: tuple[str, ...] = tuple(metaworld.ALL_V3_ENVIRONMENTS)
+BENCHMARKS: dict[str, tuple[str, ...]] = {"MT10": tuple(env_dict.MT10_V3), "MT50": TASKS}
+STATE_DIM = 39
+EPISODE_STEPS = 500  # Meta-World's max_path_length; its step() raises past it
+
+
+def check_task(task: str) -> str:
+    """Return ``task`` if it is a Meta-World v3 task name.
+
+    :raises ValueError: listing the valid names.
+    """
+    if task not in metaworld.ALL_V3_ENVIRONMENTS:
+        raise ValueError(f"unknown Meta-World task {task!r}; valid tasks: {', '.join(TASKS)}")
+    return task
+
+
+def _raw_env(task: str, render_mode: str | None, camera_name: str | None, width: int, height: int) -> Any:
+    env = metaworld.ALL_V3_ENVIRONMENTS[check_task(task)](
+        render_mode=render_mode, camera_name=camera_name, width=width, height=height
+    )
+    # Variation drawn from np_random at every reset (what set_task would freeze), goal visible.
+    env._freeze_rand_vec = False
+    env.seeded_rand_vec = True
+    env._set_task_called = True
+    env._partially_observable = False
+    del env.sawyer_observation_space  # cached with the goal bounds of the partially observable setting
+    return env
+
+
+class MetaWorldTask(gym.Env):
+    """One Meta-World task; ``reset(seed=v)`` selects variation ``v`` reproducibly.
+
+    :param task: a name in :data:`TASKS`.
+    :param render_mode: ``None`` or ``"rgb_array"`` (``MUJOCO_GL=egl`` on a headless machine).
+    """
+
+    metadata = {"render_modes": ["rgb_array"]}  # noqa: RUF012  (gymnasium declares it as an instance attribute)
+
+    def __init__(
+        self,
+        task: str,
+        render_mode: str | None = None,
+        camera_name: str | None = None,
+        width: int = 128,
+        height: int = 128,
+    ) -> None:
+        self.task = task
+        self._env = _raw_env(task, render_mode, camera_name, width, height)
+        self.render_mode = render_mode
+        self.observation_space = spaces.Box(-np.inf, np.inf, (STATE_DIM,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self._env.seed(seed)
+        obs, info = self._env.reset()
+        return obs.astype(np.float32), {**info, "task_name": self.task}
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, _, truncated, info = self._env.step(np.asarray(action, dtype=np.float32))
+        # Meta-World's own truncation at max_path_length is left to the TimeLimit outside (same length).
+        return obs.astype(np.float32), float(reward), False, bool(truncated), info
+
+    def render(self) -> Any:
+        return self._env.render()
+
+    def close(self) -> None:
+        self._env.close()
+
+
+class MetaWorldMultiTask(gym.Env):
+    """MT10 / MT50 as one env: each ``reset(seed=v)`` picks a task (uniformly, from ``v``) and variation ``v``.
+
+    The observation is ``[state (39) ; one-hot task id (N)]``; ``info["task_id"]`` and ``info["task_name"]``
+    name the task. ``fixed_task`` pins the task (one env per task, see :func:`make_metaworld_vec_env`).
+    Per-task envs are built on first use (building all 50 takes tens of seconds).
+
+    :param benchmark: ``"MT10"`` or ``"MT50"``.
+    :param fixed_task: task index to always use, or ``None`` to sample.
+    """
+
+    metadata = {"render_modes": ["rgb_array"]}  # noqa: RUF012
+
+    def __init__(self, benchmark: str = "MT10", fixed_task: int | None = None, **task_kwargs: Any) -> None:
+        if benchmark not in BENCHMARKS:
+            raise ValueError(f"unknown benchmark {benchmark!r}; use one of {sorted(BENCHMARKS)}")
+        self.tasks = BENCHMARKS[benchmark]
+        if fixed_task is not None and not 0 <= fixed_task < len(self.tasks):
+            raise ValueError(f"fixed_task must be in [0, {len(self.tasks)}), got {fixed_task}")
+        self.fixed_task = fixed_task
+        self._task_kwargs = task_kwargs
+        self._envs: dict[int, MetaWorldTask] = {}
+        self._current = 0
+        n = len(self.tasks)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (STATE_DIM + n,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        self.render_mode = task_kwargs.get("render_mode")
+
+    @property
+    def task_slice(self) -> tuple[int, int]:
+        """Where the one-hot task id sits in the observation (for ``DVLAPolicy(task_slice=...)``)."""
+        return STATE_DIM, STATE_DIM + len(self.tasks)
+
+    def _env(self, task_id: int) -> MetaWorldTask:
+        if task_id not in self._envs:
+            self._envs[task_id] = MetaWorldTask(self.tasks[task_id], **self._task_kwargs)
+        return self._envs[task_id]
+
+    def _obs(self, state: np.ndarray) -> np.ndarray:
+        one_hot = np.zeros(len(self.tasks), dtype=np.float32)
+        one_hot[self._current] = 1.0
+        return np.concatenate([state, one_hot])
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        if self.fixed_task is not None:
+            self._current = self.fixed_task
+        else:
+            self._current = int(self.np_random.integers(len(self.tasks)))
+        state, info = self._env(self._current).reset(seed=seed)
+        return self._obs(state), {**info, "task_id": self._current}
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        state, reward, terminated, truncated, info = self._env(self._current).step(action)
+        return self._obs(state), reward, terminated, truncated, {**info, "task_id": self._current}
+
+    def render(self) -> Any:
+        return self._env(self._current).render()
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close()
+
+
+def make_metaworld(
+    task: str,
+    chunk_size: int = 8,
+    reward: str = "sparse",
+    episode_steps: int = EPISODE_STEPS,
+    seed_pool: SeedPoolSpec = "train",
+    **task_kwargs: Any,
+) -> gym.Env:
+    """Entry point of ``sb3_dvla/MetaWorld-<task>``, ``-MT10-v3`` and ``-MT50-v3``: seeded, chunked, success reward.
+
+    :param task: a Meta-World v3 task name, ``"MT10"`` or ``"MT50"``.
+    :param chunk_size: ``H`` inner steps per action.
+    :param reward: ``"sparse"`` (1 at the first success, then terminate) or ``"dense"`` (Meta-World's v2 reward).
+    :param episode_steps: inner-step limit (at most Meta-World's 500).
+    :param seed_pool: variation seeds to draw from: ``"train"``, ``"eval"`` or a list.
+    :param task_kwargs: ``render_mode``, ``camera_name``, ``width``, ``height``; ``fixed_task`` for MT10/MT50.
+    """
+    if episode_steps > EPISODE_STEPS:
+        raise ValueError(f"Meta-World episodes end after {EPISODE_STEPS} steps; got episode_steps={episode_steps}")
+    base: gym.Env = (
+        MetaWorldMultiTask(task, **task_kwargs) if task in BENCHMARKS else MetaWorldTask(task, **task_kwargs)
+    )
+    return compose(base, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps, seed_pool=seed_pool)
+
+
+def make_metaworld_vec_env(
+    benchmark: str = "MT10",
+    seed: int = 0,
+    vec_env_cls: type[DummyVecEnv] | type[SubprocVecEnv] = DummyVecEnv,
+    tasks: Sequence[int] | None = None,
+    **kwargs: Any,
+) -> VecEnv:
+    """An SB3 VecEnv with one env per task of ``benchmark`` (``tasks`` selects a subset by index).
+
+    Each env is seeded ``seed + index``; ``kwargs`` go to :func:`make_metaworld` (``chunk_size``, ``reward``, ...).
+    """
+    from stable_baselines3.common.monitor import Monitor
+
+    indices = list(range(len(BENCHMARKS[benchmark]))) if tasks is None else list(tasks)
+
+    def factory(index: int) -> Callable[[], gym.Env]:
+        return lambda: Monitor(make_metaworld(benchmark, fixed_task=index, **kwargs), info_keywords=("is_success",))
+
+    venv = vec_env_cls([factory(i) for i in indices])
+    venv.seed(seed)  # env i resets with seed + i
+    return venv

@@ -1,0 +1,67 @@
+"""Seed pools: reproducible task variations, with disjoint training and evaluation pools.
+
+A *variation seed* ``v`` fully determines an episode's task variation (goal and object placement). The
+:class:`SeedPoolWrapper` draws ``v`` from a pool with its own RNG, so
+
+- ``reset(seed=s)`` is reproducible: the same ``s`` gives the same sequence of variations;
+- parallel envs seeded ``s, s+1, ...`` (as SB3's ``make_vec_env`` does) draw different variations;
+- training and evaluation never share a variation: ``"train"`` is ``[0, 1000)`` and ``"eval"`` is
+  ``[1_000_000, 1_001_000)`` (the paper uses 1,000 training seeds per task and independent evaluation seeds).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+POOL_SIZE = 1000
+EVAL_OFFSET = 1_000_000
+NAMED_POOLS: dict[str, tuple[int, ...]] = {
+    "train": tuple(range(POOL_SIZE)),
+    "eval": tuple(range(EVAL_OFFSET, EVAL_OFFSET + POOL_SIZE)),
+}
+
+SeedPoolSpec = str | Sequence[int]
+
+
+def resolve_pool(spec: SeedPoolSpec) -> tuple[int, ...]:
+    """``"train"``, ``"eval"`` or an explicit sequence of non-negative ints -> the pool.
+
+    :raises ValueError: for an unknown name or an empty pool.
+    """
+    if isinstance(spec, str):
+        if spec not in NAMED_POOLS:
+            raise ValueError(f"unknown seed pool {spec!r}; use one of {sorted(NAMED_POOLS)} or a list of ints")
+        return NAMED_POOLS[spec]
+    pool = tuple(int(s) for s in spec)
+    if not pool:
+        raise ValueError("the seed pool is empty: give at least one variation seed, or 'train' / 'eval'")
+    if min(pool) < 0:
+        raise ValueError(f"variation seeds must be >= 0, got {min(pool)}")
+    return pool
+
+
+class SeedPoolWrapper(gym.Wrapper):
+    """Each reset draws a variation seed ``v`` from ``pool`` and resets the inner env with ``seed=v``.
+
+    The inner env must make ``reset(seed=v)`` select variation ``v`` (see :mod:`sb3_dvla.envs.metaworld`).
+    ``info["variation_seed"]`` reports ``v``.
+
+    :param env: the inner env.
+    :param pool: ``"train"``, ``"eval"`` or a sequence of variation seeds.
+    """
+
+    def __init__(self, env: gym.Env, pool: SeedPoolSpec = "train") -> None:
+        super().__init__(env)
+        self.pool = resolve_pool(pool)
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        variation = self.pool[int(self._rng.integers(len(self.pool)))]
+        obs, info = self.env.reset(seed=variation, options=options)
+        return obs, {**info, "variation_seed": variation}

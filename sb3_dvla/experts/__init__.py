@@ -1,0 +1,44 @@
+"""Scripted experts behind one interface: ``reset()`` at an episode start, ``act(obs)`` for one inner action.
+
+Chunks come from the same interface: ``ActionChunkWrapper.step_with(lambda h, obs: expert.act(obs))`` runs a
+whole chunk closed loop and returns the executed ``(H, D)`` actions (see :func:`expert_chunk`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from sb3_dvla.experts.base import Expert
+from sb3_dvla.experts.fetch import FetchPickAndPlaceExpert, FetchPushExpert, FetchReachExpert
+from sb3_dvla.experts.metaworld import MetaWorldExpert
+from sb3_dvla.wrappers import ActionChunkWrapper
+
+__all__ = ["Expert", "MetaWorldExpert", "expert_chunk", "make_expert"]
+
+_FETCH = {"FetchReach": FetchReachExpert, "FetchPush": FetchPushExpert, "FetchPickAndPlace": FetchPickAndPlaceExpert}
+
+
+def make_expert(env_id: str) -> Expert:
+    """The scripted expert of a registered ``sb3_dvla/...`` id.
+
+    :raises ValueError: for an id without an expert (FetchSlide, TargetChunk).
+    """
+    from sb3_dvla.envs import metaworld
+
+    name = env_id.removeprefix("sb3_dvla/")
+    if name.startswith("MetaWorld-"):
+        task = name.removeprefix("MetaWorld-")
+        tasks = metaworld.BENCHMARKS[task.removesuffix("-v3")] if task.startswith("MT") else (task,)
+        return MetaWorldExpert(tasks)
+    fetch = name.removesuffix("-v4")
+    if fetch in _FETCH:
+        return _FETCH[fetch]()
+    raise ValueError(f"no scripted expert for {env_id!r}; experts exist for Meta-World ids and {sorted(_FETCH)}")
+
+
+def expert_chunk(env: ActionChunkWrapper, expert: Expert) -> tuple[np.ndarray, Any, float, bool, bool, dict]:
+    """One closed-loop expert chunk on a chunked env: ``(executed (h, D), obs, reward, terminated, truncated, info)``."""
+    executed, obs, reward, terminated, truncated, info = env.step_with(lambda _h, o: expert.act(o))
+    return executed, obs, float(reward), terminated, truncated, info
