@@ -30,7 +30,7 @@ def test_every_id_makes_resets_and_steps(env_id):
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs) or isinstance(obs, dict)
     assert env.action_space.shape == (4, 4)
-    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    obs, reward, _, _, info = env.step(env.action_space.sample())
     assert info["chunk_steps"] == 4 and "is_success" in info and reward in (0.0, 1.0)
     env.close()
 

@@ -43,7 +43,10 @@ def check_task(task: str) -> str:
 
 def _raw_env(task: str, render_mode: str | None, camera_name: str | None, width: int, height: int) -> Any:
     env = metaworld.ALL_V3_ENVIRONMENTS[check_task(task)](
-        render_mode=render_mode, camera_name=camera_name, width=width, height=height
+        render_mode=render_mode,  # type: ignore[arg-type]
+        camera_name=camera_name,
+        width=width,
+        height=height,
     )
     # Variation drawn from np_random at every reset (what set_task would freeze), goal visible.
     env._freeze_rand_vec = False

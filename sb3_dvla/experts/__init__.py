@@ -17,7 +17,11 @@ from sb3_dvla.wrappers import ActionChunkWrapper
 
 __all__ = ["Expert", "MetaWorldExpert", "expert_chunk", "make_expert"]
 
-_FETCH = {"FetchReach": FetchReachExpert, "FetchPush": FetchPushExpert, "FetchPickAndPlace": FetchPickAndPlaceExpert}
+_FETCH: dict[str, type[Expert]] = {
+    "FetchReach": FetchReachExpert,
+    "FetchPush": FetchPushExpert,
+    "FetchPickAndPlace": FetchPickAndPlaceExpert,
+}
 
 
 def make_expert(env_id: str) -> Expert:
@@ -39,6 +43,6 @@ def make_expert(env_id: str) -> Expert:
 
 
 def expert_chunk(env: ActionChunkWrapper, expert: Expert) -> tuple[np.ndarray, Any, float, bool, bool, dict]:
-    """One closed-loop expert chunk on a chunked env: ``(executed (h, D), obs, reward, terminated, truncated, info)``."""
+    """One closed-loop expert chunk: ``(executed (h, D), obs, reward, terminated, truncated, info)``."""
     executed, obs, reward, terminated, truncated, info = env.step_with(lambda _h, o: expert.act(o))
     return executed, obs, float(reward), terminated, truncated, info

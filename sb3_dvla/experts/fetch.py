@@ -50,7 +50,7 @@ class FetchPickAndPlaceExpert:
         if self._closing >= 4:  # grasped: carry
             return _move(grip, obs["desired_goal"], CLOSE)
         if np.linalg.norm(offset[:2]) > 0.01 and self._closing == 0:
-            return _move(grip, block + [0.0, 0.0, self.HOVER], OPEN)
+            return _move(grip, block + np.array([0.0, 0.0, self.HOVER]), OPEN)
         if abs(offset[2]) > 0.01 and self._closing == 0:
             return _move(grip, block, OPEN)
         self._closing += 1  # fingers need a few steps to close
