@@ -35,6 +35,24 @@ def test_every_id_makes_resets_and_steps(env_id):
     env.close()
 
 
+@pytest.mark.parametrize(
+    "env_id", ["sb3_dvla/MetaWorld-reach-v3", "sb3_dvla/MetaWorld-MT10-v3", "sb3_dvla/FetchPush-v4"]
+)
+def test_spec_round_trips_without_double_wrapping(env_id):
+    env = gym.make(env_id, chunk_size=4, episode_steps=40, seed_pool="eval")
+    assert env.spec.additional_wrappers == () and env.spec.kwargs["episode_steps"] == 40
+    again = gym.make(env.spec)  # what Minari's recover_environment and zoo reloads do
+    assert str(again) == str(env)
+    again.reset(seed=0)
+    inner_steps = 0
+    while True:
+        *_, terminated, truncated, info = again.step(np.zeros((4, 4), np.float32))
+        inner_steps += info["chunk_steps"]
+        if terminated or truncated:
+            break
+    assert inner_steps == 40
+
+
 def goal(env_id: str, obs) -> np.ndarray:
     return obs["desired_goal"] if isinstance(obs, dict) else obs[36:39]
 

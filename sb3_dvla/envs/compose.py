@@ -18,10 +18,23 @@ from sb3_dvla.envs.success import SuccessReward
 from sb3_dvla.wrappers import ActionChunkWrapper
 
 
+class RegisteredSpec(gym.Wrapper):
+    """Top of a composed stack: reports the registered id's spec as it is.
+
+    gymnasium sets the registered spec (with the user's kwargs) on the unwrapped env; every wrapper in between
+    would otherwise add itself to ``spec.additional_wrappers``, and ``gym.make(env.spec)`` (Minari's
+    ``recover_environment``, SB3/zoo reloads) would wrap the factory's own stack a second time.
+    """
+
+    @property
+    def spec(self):  # type: ignore[no-untyped-def, override]
+        return self.unwrapped.spec
+
+
 def compose(
     base: gym.Env,
     *,
-    chunk_size: int,
+    chunk_size: int | None,
     reward: str,
     episode_steps: int,
     seed_pool: SeedPoolSpec,
@@ -29,7 +42,8 @@ def compose(
     """Wrap a base env whose ``reset(seed=v)`` selects variation ``v``.
 
     :param base: the unwrapped suite env (no time limit of its own).
-    :param chunk_size: ``H >= 1`` inner steps per action.
+    :param chunk_size: ``H >= 1`` inner steps per action, or ``None`` for the unchunked per-step env (data
+        collection, per-step baselines such as a Gaussian ``MlpPolicy``).
     :param reward: ``"sparse"`` or ``"dense"`` (see :mod:`sb3_dvla.envs.success`).
     :param episode_steps: inner-step limit of an episode.
     :param seed_pool: ``"train"``, ``"eval"`` or a list of variation seeds.
@@ -40,4 +54,6 @@ def compose(
     env: gym.Env = TimeLimit(base, max_episode_steps=int(episode_steps))
     env = SuccessReward(env, reward)
     env = SeedPoolWrapper(env, seed_pool)
-    return ActionChunkWrapper(env, chunk_size=chunk_size)
+    if chunk_size is not None:
+        env = ActionChunkWrapper(env, chunk_size=chunk_size)
+    return RegisteredSpec(env)

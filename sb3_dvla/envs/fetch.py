@@ -21,7 +21,7 @@ EPISODE_STEPS = 50  # gymnasium-robotics' limit for the Fetch tasks
 
 def make_fetch(
     task: str,
-    chunk_size: int = 8,
+    chunk_size: int | None = 8,
     reward: str = "sparse",
     episode_steps: int = EPISODE_STEPS,
     seed_pool: SeedPoolSpec = "train",
@@ -30,7 +30,7 @@ def make_fetch(
     """Entry point of ``sb3_dvla/Fetch<Task>-v4``.
 
     :param task: one of :data:`TASKS`.
-    :param chunk_size: ``H`` inner steps per action.
+    :param chunk_size: ``H`` inner steps per action, or ``None`` for the per-step env.
     :param reward: ``"sparse"`` (1 at the first success, then terminate) or ``"dense"`` (negative goal distance).
     :param episode_steps: inner-step limit.
     :param seed_pool: variation seeds: ``"train"``, ``"eval"`` or a list.

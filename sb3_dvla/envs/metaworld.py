@@ -165,7 +165,7 @@ class MetaWorldMultiTask(gym.Env):
 
 def make_metaworld(
     task: str,
-    chunk_size: int = 8,
+    chunk_size: int | None = 8,
     reward: str = "sparse",
     episode_steps: int = EPISODE_STEPS,
     seed_pool: SeedPoolSpec = "train",
@@ -174,7 +174,7 @@ def make_metaworld(
     """Entry point of ``sb3_dvla/MetaWorld-<task>``, ``-MT10-v3`` and ``-MT50-v3``: seeded, chunked, success reward.
 
     :param task: a Meta-World v3 task name, ``"MT10"`` or ``"MT50"``.
-    :param chunk_size: ``H`` inner steps per action.
+    :param chunk_size: ``H`` inner steps per action, or ``None`` for the per-step env.
     :param reward: ``"sparse"`` (1 at the first success, then terminate) or ``"dense"`` (Meta-World's v2 reward).
     :param episode_steps: inner-step limit (at most Meta-World's 500).
     :param seed_pool: variation seeds to draw from: ``"train"``, ``"eval"`` or a list.

@@ -1,0 +1,289 @@
+"""Collect scripted-expert demonstrations into a Minari dataset, crash-safe, resumable and appendable.
+
+Protocol: the expert drives the *per-step* env ``gym.make(env_id, chunk_size=None, **env_kwargs)`` (sparse
+reward by default, so an episode ends at its first success); episode ``i`` of a run resets with ``seed=s_i``
+(``reset(seed=s)`` picks the task variation from the env's seed pool, see :mod:`sb3_dvla.envs.seeding`). Only
+successful episodes are kept; the kept rate is reported and stored.
+
+Crash safety: episodes are checkpointed to ``<root>/.staging/<dataset_id>/progress.pkl`` (written with an atomic
+rename). The Minari dataset is built in the staging folder and moved into ``<root>/<dataset_id>`` with a rename
+only when complete, so an interrupted run never leaves a dataset that ``minari.load_dataset`` opens. Running the
+same command again resumes from the checkpoint; ``append=True`` extends an existing complete dataset.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import shutil
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+METADATA_KEY = "sb3_dvla"
+
+
+@dataclass
+class Progress:
+    """What a run has done so far: attempted reset seeds and the kept episodes (as arrays)."""
+
+    env_id: str
+    env_kwargs: dict[str, Any]
+    expert: str
+    attempted: list[int] = field(default_factory=list)
+    kept_seeds: list[int] = field(default_factory=list)
+    variation_seeds: list[int] = field(default_factory=list)
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass
+class CollectResult:
+    """Summary of a collection run."""
+
+    dataset_id: str
+    path: str
+    attempted: int
+    kept: int
+    kept_rate: float
+    total_steps: int
+
+
+def default_dataset_id(env_id: str) -> str:
+    """``sb3_dvla/MetaWorld-pick-place-v3`` -> ``sb3_dvla/metaworld-pick-place-v3/expert-v0`` (Minari's
+    ``namespace/env_name/dataset-vN``)."""
+    return f"sb3_dvla/{env_id.removeprefix('sb3_dvla/').lower()}/expert-v0"
+
+
+@contextmanager
+def minari_root(root: Path) -> Iterator[None]:
+    """Point Minari at ``root`` for the duration (it reads ``MINARI_DATASETS_PATH`` on every call)."""
+    before = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = before
+
+
+def _stack(steps: list[Any]) -> Any:
+    if isinstance(steps[0], dict):
+        return {key: np.stack([s[key] for s in steps]) for key in steps[0]}
+    return np.stack(steps)
+
+
+def run_episode(env: gym.Env, expert: Any, seed: int) -> tuple[dict[str, Any], bool, int]:
+    """One expert episode: ``(arrays, success, variation seed)``; observations hold ``T + 1`` entries."""
+    obs, info = env.reset(seed=seed)
+    variation = int(info["variation_seed"])
+    expert.reset()
+    observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
+    success = False
+    while True:
+        action = expert.act(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+        observations.append(obs)
+        actions.append(np.asarray(action, dtype=np.float32))
+        rewards.append(float(reward))
+        terminations.append(bool(terminated))
+        truncations.append(bool(truncated))
+        success |= bool(info.get("is_success", False))
+        if terminated or truncated:
+            break
+    episode = dict(
+        observations=_stack(observations),
+        actions=np.stack(actions),
+        rewards=np.asarray(rewards),
+        terminations=np.asarray(terminations),
+        truncations=np.asarray(truncations),
+    )
+    return episode, success, variation
+
+
+def _save_progress(progress: Progress, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(progress, f)
+    os.replace(tmp, path)  # atomic: a crash leaves the previous checkpoint intact
+
+
+def _load_complete(root: Path, dataset_id: str) -> Progress | None:
+    """An existing complete dataset as a Progress (for append), or None."""
+    import minari
+
+    if not (root / dataset_id).exists():
+        return None
+    with minari_root(root):
+        dataset = minari.load_dataset(dataset_id)
+    meta = json.loads(dataset.storage.metadata[METADATA_KEY])
+    progress = Progress(
+        meta["env_id"],
+        meta["env_kwargs"],
+        meta["expert"],
+        meta["attempted_seeds"],
+        meta["kept_seeds"],
+        meta["variation_seeds"],
+    )
+    for ep in dataset.iterate_episodes():
+        progress.episodes.append(
+            dict(
+                observations=ep.observations,
+                actions=ep.actions,
+                rewards=ep.rewards,
+                terminations=ep.terminations,
+                truncations=ep.truncations,
+            )
+        )
+    return progress
+
+
+def _write_dataset(progress: Progress, root: Path, dataset_id: str, staging: Path) -> None:
+    import minari
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+    from minari.namespace import create_namespace, list_local_namespaces
+
+    build_root = staging / "build"
+    shutil.rmtree(build_root, ignore_errors=True)
+    buffers = [
+        EpisodeBuffer(
+            id=i,
+            seed=seed,
+            infos={},
+            **{
+                **ep,
+                "rewards": list(ep["rewards"]),
+                "terminations": list(ep["terminations"]),
+                "truncations": list(ep["truncations"]),
+            },
+        )
+        for i, (seed, ep) in enumerate(zip(progress.kept_seeds, progress.episodes, strict=True))
+    ]
+    env = gym.make(progress.env_id, **progress.env_kwargs)
+    meta = dict(
+        env_id=progress.env_id,
+        env_kwargs=progress.env_kwargs,
+        expert=progress.expert,
+        attempted_seeds=progress.attempted,
+        kept_seeds=progress.kept_seeds,
+        variation_seeds=progress.variation_seeds,
+        kept_rate=len(progress.kept_seeds) / max(len(progress.attempted), 1),
+        protocol="scripted expert on the per-step env (chunk_size=None); reset(seed=s) for each attempted seed s; "
+        "only episodes with info['is_success'] at some step are kept",
+    )
+    with minari_root(build_root):
+        dataset = minari.create_dataset_from_buffers(
+            dataset_id,
+            buffers,
+            env=env,
+            algorithm_name=progress.expert,
+            author={"sb3_dvla"},
+            description=f"Scripted-expert demonstrations for {progress.env_id} (see metadata key '{METADATA_KEY}').",
+            data_format="hdf5",
+        )
+        dataset.storage.update_metadata({METADATA_KEY: json.dumps(meta)})
+    env.close()
+    final = root / dataset_id
+    final.parent.mkdir(parents=True, exist_ok=True)
+    with minari_root(root):
+        namespace = dataset_id.split("/")[0]
+        if namespace not in list_local_namespaces():
+            create_namespace(namespace)
+    old = staging / "old"
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        os.replace(final, old)
+    os.replace(build_root / dataset_id, final)  # the dataset appears complete, or not at all
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def collect_demos(
+    env_id: str,
+    episodes: int,
+    *,
+    seeds: Sequence[int] | None = None,
+    root: str | Path = "datasets",
+    dataset_id: str | None = None,
+    append: bool = False,
+    env_kwargs: dict[str, Any] | None = None,
+    checkpoint_every: int = 10,
+    progress_bar: bool = True,
+) -> CollectResult:
+    """Run the scripted expert of ``env_id`` on ``episodes`` reset seeds and write a Minari dataset.
+
+    :param env_id: a registered ``sb3_dvla/...`` id with an expert (:func:`sb3_dvla.experts.make_expert`).
+    :param episodes: episodes to attempt in this run.
+    :param seeds: reset seeds to attempt (default: the next ``episodes`` integers after those already attempted).
+    :param root: Minari datasets root (the dataset lands in ``root/dataset_id``).
+    :param dataset_id: default :func:`default_dataset_id`.
+    :param append: extend an existing complete dataset instead of refusing to overwrite it.
+    :param env_kwargs: extra ``gym.make`` kwargs (``reward``, ``seed_pool``, ``episode_steps``); ``chunk_size`` is
+        always ``None`` (per-step data; chunks are cut at load time, :mod:`sb3_dvla.data.samples`).
+    :param checkpoint_every: episodes between checkpoints.
+    :raises FileExistsError: if the dataset exists and ``append`` is false.
+    """
+    from tqdm.auto import tqdm
+
+    from sb3_dvla.experts import make_expert
+
+    root = Path(root)
+    dataset_id = dataset_id or default_dataset_id(env_id)
+    kwargs = {**(env_kwargs or {}), "chunk_size": None}
+    expert = make_expert(env_id)
+    staging = root / ".staging" / dataset_id
+    checkpoint = staging / "progress.pkl"
+    if checkpoint.exists():  # an interrupted run: resume it
+        with open(checkpoint, "rb") as f:
+            progress: Progress = pickle.load(f)
+        if (progress.env_id, progress.env_kwargs) != (env_id, kwargs):
+            raise ValueError(
+                f"{checkpoint} belongs to {progress.env_id} {progress.env_kwargs}; delete it or use another dataset_id"
+            )
+    else:
+        existing = _load_complete(root, dataset_id)
+        if existing is not None and not append:
+            raise FileExistsError(f"{root / dataset_id} exists: pass append=True (--append) to extend it")
+        progress = existing or Progress(env_id, kwargs, expert.name)
+    done = set(progress.attempted)
+    if seeds is None:
+        start = max(done, default=-1) + 1
+        todo = [s for s in range(start, start + episodes)]
+    else:
+        todo = [int(s) for s in seeds if int(s) not in done]
+    env = gym.make(env_id, **kwargs)
+    bar = tqdm(todo, desc=f"collect {env_id}", disable=not progress_bar)
+    for i, seed in enumerate(bar):
+        episode, success, variation = run_episode(env, expert, seed)
+        progress.attempted.append(seed)
+        if success:
+            progress.kept_seeds.append(seed)
+            progress.variation_seeds.append(variation)
+            progress.episodes.append(episode)
+        bar.set_postfix(kept=f"{len(progress.kept_seeds)}/{len(progress.attempted)}")
+        if (i + 1) % checkpoint_every == 0:
+            _save_progress(progress, checkpoint)
+    env.close()
+    if not progress.episodes:
+        raise RuntimeError(f"the expert succeeded in none of {len(progress.attempted)} episodes: no dataset written")
+    _save_progress(progress, checkpoint)
+    _write_dataset(progress, root, dataset_id, staging)
+    shutil.rmtree(staging, ignore_errors=True)
+    with suppress(OSError):
+        os.removedirs(staging.parent)  # drop the now-empty staging folders, up to the first non-empty one
+    kept = len(progress.kept_seeds)
+    return CollectResult(
+        dataset_id,
+        str(root / dataset_id),
+        len(progress.attempted),
+        kept,
+        kept / len(progress.attempted),
+        int(sum(len(e["actions"]) for e in progress.episodes)),
+    )
