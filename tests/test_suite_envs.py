@@ -176,3 +176,20 @@ def test_bad_env_kwargs_raise(kwargs, match):
 def test_unknown_task_lists_valid_ones():
     with pytest.raises(ValueError, match="valid tasks: assembly-v3, basketball-v3"):
         metaworld.make_metaworld("pick-and-place-v3")
+
+
+def test_per_task_denoising_steps_on_mt10():
+    venv = make_vec_env("sb3_dvla/MetaWorld-MT10-v3", n_envs=2, seed=0, env_kwargs=dict(chunk_size=8))
+    steps = {i: (1 if i < 5 else 4) for i in range(10)}
+    model = PPO(
+        "DVLAPolicy",
+        venv,
+        n_steps=4,
+        batch_size=8,
+        seed=0,
+        policy_kwargs=dict(n_bins=16, denoising_steps=steps, task_slice=(39, 49)),
+    )
+    model.learn(8)
+    stored = model.policy.decode_path(model.rollout_buffer.actions.reshape(-1, 32)).n_steps
+    tasks = model.rollout_buffer.observations.reshape(-1, 49)[:, 39:].argmax(1)
+    assert stored.tolist() == [steps[int(t)] for t in tasks]
