@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 
-def _add_dataclass_args(parser: argparse.ArgumentParser, cls: type) -> None:
+def _add_dataclass_args(parser: argparse.ArgumentParser, cls: type, skip: set[str] = frozenset()) -> None:  # type: ignore[assignment]
     for field in dataclasses.fields(cls):
+        if field.name in skip:
+            continue
         flag = "--" + field.name.replace("_", "-")
         if field.type in (bool, "bool"):
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=field.default)
@@ -61,8 +65,88 @@ def _quickstart(args: argparse.Namespace) -> None:
     )
 
 
+def _parse_ints(text: str) -> tuple[int, ...]:
+    return tuple(int(t) for t in text.split(","))
+
+
+def _parse_dict(text: str) -> dict:
+    value = eval(text, {"dict": dict})  # the same string form as rl-zoo's policy_kwargs
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected dict(...), got {text!r}")
+    return value
+
+
+def _sft(args: argparse.Namespace) -> None:
+    from sb3_dvla.sft import SFTConfig, train_sft
+
+    fields = {f.name for f in dataclasses.fields(SFTConfig)}
+    config = SFTConfig(**{k: v for k, v in vars(args).items() if k in fields})
+    result = train_sft(
+        args.data.split(","),
+        args.out,
+        root=args.root,
+        config=config,
+        init=args.init,
+        tensorboard_log=args.tensorboard_log,
+    )
+    last = result.history[-1]
+    print(
+        f"SFT {result.env_id} on {len(result.datasets)} dataset(s), {result.n_train} train / {result.n_val} val "
+        f"samples: loss {last['train_loss']:.3f}, val accuracy {last.get('val_accuracy', float('nan')):.3f}, "
+        f"{last['samples_per_second']:.0f} samples/s -> {result.model_path}"
+    )
+
+
+def _eval(args: argparse.Namespace) -> None:
+    from dataclasses import asdict
+
+    from stable_baselines3 import PPO
+
+    from sb3_dvla.evaluation import evaluate_model, write_results
+    from sb3_dvla.hybrid import DEFAULT_TOLERANCE, write_mapping
+
+    model = PPO.load(args.model)
+    rows = evaluate_model(
+        model,
+        args.env.split(","),
+        args.denoising_steps,
+        args.episodes,
+        modes=args.modes.split(","),
+        n_envs=args.n_envs,
+        seed=args.seed,
+    )
+    files = write_results(rows, args.out, title=Path(args.model).stem)
+    for r in rows:
+        print(
+            f"{r.task:<40} K={r.denoising_steps} {r.mode:<13} {r.success_rate:.2f} "
+            f"[{r.ci_low:.2f}, {r.ci_high:.2f}] ({r.successes}/{r.episodes})"
+        )
+    if len(args.denoising_steps) > 1 and "deterministic" in args.modes:
+        tolerance = DEFAULT_TOLERANCE if args.tolerance is None else args.tolerance
+        try:
+            mapping = write_mapping(
+                [asdict(r) for r in rows], Path(args.out) / "hybrid_steps.json", tolerance=tolerance
+            )
+            print(f"hybrid K (tolerance {tolerance}): {mapping['by_task']}\npolicy_kwargs: {mapping['policy_kwargs']}")
+        except ValueError as error:  # several single-task ids: no per-task id to key on
+            print(f"no hybrid mapping written: {error}")
+    print("wrote", ", ".join(files.values()))
+
+
+def _select(args: argparse.Namespace) -> None:
+    from sb3_dvla.hybrid import DEFAULT_TOLERANCE, write_mapping
+
+    rows = json.loads(Path(args.eval).read_text())["rows"]
+    out = Path(args.out) if args.out else Path(args.eval).with_name("hybrid_steps.json")
+    tolerance = DEFAULT_TOLERANCE if args.tolerance is None else args.tolerance
+    mapping = write_mapping(rows, out, tolerance=tolerance, mode=args.mode)
+    print(f"hybrid K (tolerance {tolerance}, {args.mode}): {mapping['by_task']}")
+    print(f"policy_kwargs: {mapping['policy_kwargs']}  -> {out}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from sb3_dvla.quickstart import QuickstartArgs
+    from sb3_dvla.sft import SFTConfig
 
     parser = argparse.ArgumentParser(prog="sb3-dvla", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -78,8 +162,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     collect.add_argument("--reward", choices=("sparse", "dense"), default="sparse")
     collect.add_argument("--seed-pool", default="train", help="'train' (default) or 'eval'")
     collect.add_argument("--no-progress-bar", action="store_true")
+    sft = sub.add_parser("sft", help="masked-diffusion SFT of DVLAPolicy on Minari datasets -> model zip")
+    sft.add_argument("--data", required=True, help="dataset id(s), comma separated (multi-task joint training)")
+    sft.add_argument("--out", required=True, help="model zip to write")
+    sft.add_argument("--root", default="datasets", help="Minari datasets root")
+    sft.add_argument("--init", default=None, help="continue from this model zip")
+    sft.add_argument("--tensorboard-log", default=None)
+    _add_dataclass_args(sft, SFTConfig, skip={"policy_kwargs", "betas", "train_steps"})
+    sft.add_argument("--train-steps", type=_parse_ints, default=(1, 2, 4), help="K values the masks cover: 1,2,4")
+    sft.add_argument("--policy-kwargs", type=_parse_dict, default={}, help='e.g. "dict(n_bins=64)"')
+    ev = sub.add_parser("eval", help="success per task, K and decoding mode on the evaluation seed pool")
+    ev.add_argument("--model", required=True)
+    ev.add_argument("--env", required=True, help="env id(s), comma separated; MT10/MT50 ids expand per task")
+    ev.add_argument("--denoising-steps", type=_parse_ints, default=(1, 2, 4))
+    ev.add_argument("--episodes", type=int, default=50)
+    ev.add_argument("--n-envs", type=int, default=8)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--modes", default="deterministic,stochastic")
+    ev.add_argument("--out", default="eval", help="folder for eval.json / eval.csv / eval.png / hybrid_steps.json")
+    ev.add_argument("--tolerance", type=float, default=None, help="hybrid K tolerance (default 0.05)")
+    select = sub.add_parser("select-k", help="hybrid K per task from an eval.json")
+    select.add_argument("--eval", required=True, help="eval.json written by `sb3-dvla eval`")
+    select.add_argument("--tolerance", type=float, default=None)
+    select.add_argument("--mode", default="deterministic", choices=("deterministic", "stochastic"))
+    select.add_argument("--out", default=None, help="where to write the mapping (default: beside eval.json)")
     args = parser.parse_args(argv)
-    {"collect": _collect, "quickstart": _quickstart}[args.command](args)
+    commands = {"collect": _collect, "quickstart": _quickstart, "sft": _sft, "eval": _eval, "select-k": _select}
+    commands[args.command](args)
     return 0
 
 

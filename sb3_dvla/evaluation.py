@@ -1,18 +1,44 @@
-"""Success-rate measurement on top of SB3's ``evaluate_policy``."""
+"""The success-rate harness every result uses (SFT and RL alike).
+
+Protocol: each *task unit* (a single-task id, or one task of an MT10/MT50 id pinned with ``fixed_task``) runs in
+``n_envs`` parallel envs made with ``seed_pool="eval"`` and seeded ``seed, seed+1, ...``; SB3's ``evaluate_policy``
+gives every env its share of the ``episodes`` (so short, successful episodes are not over-counted); success is
+the final ``info["is_success"]`` of an episode. With the default sparse reward an episode ends at its first
+success, so this is success at any step. The 95 % interval is Wilson's score interval.
+"""
 
 from __future__ import annotations
 
+import csv
+import json
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+MODES = ("deterministic", "stochastic")
 
 
-def success_rate(model: BaseAlgorithm, env: VecEnv, n_episodes: int = 100, deterministic: bool = True) -> float:
-    """Fraction of ``n_episodes`` whose final ``info["is_success"]`` is true (success at the end of the episode).
+def success_rate(model: Any, env: VecEnv, n_episodes: int = 100, deterministic: bool = True) -> float:
+    """Fraction of ``n_episodes`` whose final ``info["is_success"]`` is true.
 
+    :param model: anything with SB3's ``predict(obs, state, episode_start, deterministic)``.
     :raises ValueError: if the env never reports ``is_success``.
     """
+    return float(np.mean(episode_successes(model, env, n_episodes, deterministic)))
+
+
+def episode_successes(model: Any, env: VecEnv, n_episodes: int, deterministic: bool) -> list[bool]:
+    """Per-episode success flags, via ``evaluate_policy`` (balanced across the env's sub-envs)."""
     successes: list[bool] = []
 
     def record(local_vars: dict, _globals: dict) -> None:
@@ -22,5 +48,186 @@ def success_rate(model: BaseAlgorithm, env: VecEnv, n_episodes: int = 100, deter
                 raise ValueError("the env reports no info['is_success']; wrap it with sb3_dvla.ActionChunkWrapper")
             successes.append(bool(info["is_success"]))
 
-    evaluate_policy(model, env, n_eval_episodes=n_episodes, deterministic=deterministic, callback=record)
-    return float(np.mean(successes))
+    evaluate_policy(model, env, n_eval_episodes=n_episodes, deterministic=deterministic, callback=record, warn=False)
+    return successes
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % for ``z = 1.96``)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass(frozen=True)
+class TaskUnit:
+    """One task to evaluate: an env id, and the task index for MT10/MT50 ids (``None`` otherwise)."""
+
+    env_id: str
+    fixed_task: int | None = None
+
+    @property
+    def name(self) -> str:
+        if self.fixed_task is None:
+            return self.env_id.removeprefix("sb3_dvla/")
+        from sb3_dvla.envs.metaworld import BENCHMARKS
+
+        benchmark = self.env_id.removeprefix("sb3_dvla/MetaWorld-").removesuffix("-v3")
+        return f"{benchmark}/{BENCHMARKS[benchmark][self.fixed_task]}"
+
+
+def task_units(env_ids: Sequence[str]) -> list[TaskUnit]:
+    """Expand MT10/MT50 ids into one unit per task."""
+    from sb3_dvla.envs.metaworld import BENCHMARKS
+
+    units: list[TaskUnit] = []
+    for env_id in env_ids:
+        benchmark = env_id.removeprefix("sb3_dvla/MetaWorld-").removesuffix("-v3")
+        if env_id.startswith("sb3_dvla/MetaWorld-MT") and benchmark in BENCHMARKS:
+            units.extend(TaskUnit(env_id, i) for i in range(len(BENCHMARKS[benchmark])))
+        else:
+            units.append(TaskUnit(env_id))
+    return units
+
+
+def make_eval_env(unit: TaskUnit, n_envs: int, seed: int, chunk_size: int | None) -> VecEnv:
+    """``n_envs`` envs of a task unit on the evaluation seed pool, seeded ``seed + i``."""
+    kwargs: dict[str, Any] = dict(seed_pool="eval", chunk_size=chunk_size)
+    if unit.fixed_task is not None:
+        kwargs["fixed_task"] = unit.fixed_task
+    venv = DummyVecEnv([lambda: Monitor(gym.make(unit.env_id, **kwargs))] * n_envs)
+    venv.seed(seed)
+    return venv
+
+
+@dataclass
+class EvalRow:
+    """Success of one (task, K, decoding mode)."""
+
+    task: str
+    env_id: str
+    fixed_task: int | None
+    denoising_steps: int
+    mode: str
+    episodes: int
+    successes: int
+    success_rate: float
+    ci_low: float
+    ci_high: float
+
+
+def evaluate_units(
+    agent_for_k: Callable[[int], Any],
+    units: Sequence[TaskUnit],
+    steps: Sequence[int],
+    episodes: int,
+    *,
+    modes: Sequence[str] = MODES,
+    n_envs: int = 8,
+    seed: int = 0,
+    chunk_size: int | None = 8,
+) -> list[EvalRow]:
+    """Evaluate ``agent_for_k(K)`` on every unit, K and mode.
+
+    :param agent_for_k: returns an object with SB3's ``predict`` decoding with ``K`` steps.
+    """
+    rows = []
+    for unit in units:
+        venv = make_eval_env(unit, min(n_envs, episodes), seed, chunk_size)
+        for k in steps:
+            agent = agent_for_k(k)
+            for mode in modes:
+                venv.seed(seed)  # every (K, mode) sees the same episodes
+                flags = episode_successes(agent, venv, episodes, deterministic=mode == "deterministic")
+                low, high = wilson_interval(sum(flags), len(flags))
+                rows.append(
+                    EvalRow(
+                        unit.name,
+                        unit.env_id,
+                        unit.fixed_task,
+                        k,
+                        mode,
+                        len(flags),
+                        sum(flags),
+                        sum(flags) / len(flags),
+                        low,
+                        high,
+                    )
+                )
+        venv.close()
+    return rows
+
+
+def evaluate_model(
+    model: BaseAlgorithm,
+    env_ids: Sequence[str],
+    steps: Sequence[int],
+    episodes: int,
+    **kwargs: Any,
+) -> list[EvalRow]:
+    """Evaluate a ``DVLAPolicy`` model at every ``K`` in ``steps``; warns for tasks it was not SFT-trained on."""
+    from sb3_dvla.policy import DVLAPolicy
+
+    policy = model.policy
+    if not isinstance(policy, DVLAPolicy):
+        raise ValueError("evaluate_model needs a DVLAPolicy model; use evaluate_units for other agents")
+    units = task_units(env_ids)
+    trained = getattr(model, "sft_info", {}).get("tasks")
+    if trained is not None:
+        known = {tuple(t) for t in trained}
+        for unit in units:
+            if (unit.env_id, unit.fixed_task) not in known and (unit.env_id, None) not in known:
+                warnings.warn(
+                    f"the model was not trained on {unit.name} (SFT tasks: {sorted(known, key=str)})", stacklevel=2
+                )
+    original = policy.steps.to_spec()
+
+    def agent_for_k(k: int) -> BaseAlgorithm:
+        policy.set_denoising_steps(k)
+        return model
+
+    try:
+        return evaluate_units(agent_for_k, units, steps, episodes, chunk_size=policy.tokenizer.chunk_size, **kwargs)
+    finally:
+        policy.set_denoising_steps(original)
+
+
+def write_results(rows: Sequence[EvalRow], out_dir: str | Path, title: str = "") -> dict[str, str]:
+    """Write ``eval.json``, ``eval.csv`` and ``eval.png`` (success vs K per task, 95 % intervals)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    records = [asdict(r) for r in rows]
+    (out / "eval.json").write_text(json.dumps(dict(protocol=__doc__, rows=records), indent=2))
+    with open(out / "eval.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(records[0]))
+        writer.writeheader()
+        writer.writerows(records)
+    tasks = list(dict.fromkeys(r.task for r in rows))
+    fig, axes = plt.subplots(1, len(MODES), figsize=(6 * len(MODES), 4), sharey=True, squeeze=False)
+    for ax, mode in zip(axes[0], MODES, strict=True):
+        for task in tasks:
+            sel = sorted((r for r in rows if r.task == task and r.mode == mode), key=lambda r: r.denoising_steps)
+            if not sel:
+                continue
+            x = [r.denoising_steps for r in sel]
+            y = np.array([r.success_rate for r in sel])
+            err = np.array([[r.success_rate - r.ci_low for r in sel], [r.ci_high - r.success_rate for r in sel]])
+            ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=task)
+        ax.set_title(f"{title} {mode} decoding".strip())
+        ax.set_xlabel("denoising steps K")
+        ax.set_xscale("log", base=2)
+        ax.set_ylim(-0.02, 1.02)
+    axes[0][0].set_ylabel("success rate (95 % CI)")
+    axes[0][-1].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(out / "eval.png", dpi=100)
+    plt.close(fig)
+    return {kind: str(out / f"eval.{kind}") for kind in ("json", "csv", "png")}

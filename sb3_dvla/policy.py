@@ -165,6 +165,20 @@ class DVLAPolicy(ActorCriticPolicy):
         )
         return data
 
+    def set_denoising_steps(self, denoising_steps: StepsSpec) -> None:
+        """Decode with another ``K`` (an int or a per-task mapping) from now on, e.g. for evaluation or hybrid RL.
+
+        Paths already stored with a longer ``K`` than the new maximum no longer decode: switch between rollouts.
+        """
+        self.steps = DenoisingSteps(
+            denoising_steps,
+            self.tokenizer.n_tokens,
+            self.schedule,
+            task_key=self.steps.task_key,
+            task_slice=self.steps.task_slice,
+        )
+        self.codec = PathCodec(self.tokenizer.n_bins, self.steps.max_steps)
+
     @property
     def squash_output(self) -> bool:
         """Always ``True``: SB3 then maps the stored path codes to env actions via :meth:`unscale_action`."""

@@ -45,7 +45,7 @@ class DenoisingSteps:
         task_slice: tuple[int, int] | None = None,
     ) -> None:
         self.task_key = task_key
-        self.task_slice = tuple(task_slice) if task_slice is not None else None
+        self.task_slice: tuple[int, int] | None = (int(task_slice[0]), int(task_slice[1])) if task_slice else None
         self.default: int | None
         if isinstance(spec, Mapping):
             per_task: dict[int, int] = {}
