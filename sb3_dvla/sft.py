@@ -10,7 +10,9 @@ masked count ``m`` is drawn; ``m`` random positions are replaced by ``[MASK]`` g
 Mask counts follow the states the sampler visits: draw ``K`` uniformly from ``train_steps`` (e.g. 1, 2, 4), then a
 step ``k`` uniformly in ``[0, K)``, and mask ``m = L - Σ_{j<k} n_j`` positions, the count still masked when step
 ``k`` of a ``K``-step schedule runs. Every K-step decoding state count is thus covered, the fully masked first pass
-included. Only the denoiser and the features extractor train; the value head is left to RL.
+included. Chunks that run past an episode's end are padded by repeating its last action (``sb3_dvla.data.samples``);
+padded positions are masked and predicted like the others but carry no loss. Only the denoiser and the features
+extractor train; the value head is left to RL.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ class SFTConfig:
     val_fraction: float = 0.1  #: share of *episodes* held out for validation
     train_steps: tuple[int, ...] = (1, 2, 4)  #: the K values whose sampler states the masks cover
     chunk_size: int = 8  #: H
+    drop_partial_chunks: bool = False  #: train only on chunks that lie inside their episode
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
@@ -86,13 +89,14 @@ def mask_counts(n_tokens: int, train_steps: Sequence[int], size: int, rng: np.ra
 
 
 def masked_token_loss(
-    policy: DVLAPolicy, obs: Any, tokens: th.Tensor, n_masked: th.Tensor
+    policy: DVLAPolicy, obs: Any, tokens: th.Tensor, n_masked: th.Tensor, valid: th.Tensor
 ) -> tuple[th.Tensor, th.Tensor]:
     """Cross-entropy on ``n_masked`` random positions per row, and the argmax accuracy there.
 
     :param obs: observation batch (tensor or dict of tensors), as the policy takes it.
     :param tokens: ``(B, L)`` int64 demonstrated tokens ``x_0``.
     :param n_masked: ``(B,)`` masked counts.
+    :param valid: ``(B, L)`` bool, false on padding past the episode end (no loss there).
     """
     b, n_tokens = tokens.shape
     rank = th.rand(b, n_tokens, device=tokens.device).argsort(dim=1).argsort(dim=1)  # random position ranks
@@ -102,8 +106,9 @@ def masked_token_loss(
     assert isinstance(features, th.Tensor)
     logits, _ = policy.denoiser(policy.denoiser.condition(features), x)  # (B, L, V)
     nll = th.nn.functional.cross_entropy(logits.transpose(1, 2), tokens, reduction="none")  # (B, L)
-    loss = ((nll * masked).sum(1) / masked.sum(1)).mean()
-    accuracy = ((logits.argmax(-1) == tokens) & masked).sum() / masked.sum()
+    scored = masked & valid
+    loss = ((nll * scored).sum(1) / scored.sum(1).clamp(min=1)).mean()
+    accuracy = ((logits.argmax(-1) == tokens) & scored).sum() / scored.sum().clamp(min=1)
     return loss, accuracy
 
 
@@ -185,9 +190,13 @@ def train_sft(
             "come from different envs; SFT jointly only on datasets of one observation space"
         )
     tokens_all = policy.tokenizer.encode(samples.chunks)  # (N, L)
+    valid_all = np.repeat(samples.valid, policy.tokenizer.action_dim, axis=1)  # (N, H) -> (N, L)
     rng = np.random.default_rng(config.seed)
     th.manual_seed(config.seed)
     train_idx, val_idx = _split(samples, config.val_fraction, rng)
+    if config.drop_partial_chunks:
+        full = samples.valid.all(axis=1)
+        train_idx, val_idx = train_idx[full[train_idx]], val_idx[full[val_idx]]
     params = [p for name, p in policy.named_parameters() if not name.startswith("value_net")]
     optimizer = th.optim.AdamW(params, lr=config.learning_rate, betas=config.betas, weight_decay=config.weight_decay)
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None
@@ -204,7 +213,11 @@ def train_sft(
             n_masked = th.as_tensor(mask_counts(policy.tokenizer.n_tokens, config.train_steps, len(batch), rng))
             with th.set_grad_enabled(train):
                 loss, acc = masked_token_loss(
-                    policy, _batch_obs(samples.observations, batch, device), th.as_tensor(tokens_all[batch]), n_masked
+                    policy,
+                    _batch_obs(samples.observations, batch, device),
+                    th.as_tensor(tokens_all[batch]),
+                    n_masked,
+                    th.as_tensor(valid_all[batch]),
                 )
             if train:
                 optimizer.zero_grad()
@@ -243,7 +256,7 @@ def train_sft(
         env_id=env_id,
         env_kwargs=env_kwargs,
         config=asdict(config),
-        tasks=sorted({(eid, kw.get("fixed_task")) for eid, kw in envs}, key=str),  # (env id, task index | None)
+        tasks=[list(t) for t in sorted({(eid, kw.get("fixed_task")) for eid, kw in envs}, key=str)],  # [id, task]
     )
     if len({eid for eid, _ in envs}) > 1:
         warnings.warn(

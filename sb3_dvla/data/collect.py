@@ -83,7 +83,7 @@ def _stack(steps: list[Any]) -> Any:
 def run_episode(env: gym.Env, expert: Any, seed: int) -> tuple[dict[str, Any], bool, int]:
     """One expert episode: ``(arrays, success, variation seed)``; observations hold ``T + 1`` entries."""
     obs, info = env.reset(seed=seed)
-    variation = int(info["variation_seed"])
+    variation = int(info.get("variation_seed", seed))  # envs without a seed pool: the reset seed itself
     expert.reset()
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     success = False

@@ -23,7 +23,7 @@ __all__ = ["TargetChunkEnv", "register_envs", "registered_ids"]
 def _registrations() -> dict[str, dict]:
     from sb3_dvla.envs import fetch, metaworld
 
-    target = "sb3_dvla.envs.target_chunk:TargetChunkEnv"
+    target = "sb3_dvla.envs.target_chunk:make_target_chunk"
     regs: dict[str, dict] = {
         "sb3_dvla/TargetChunk-v0": dict(entry_point=target),
         "sb3_dvla/TargetChunkDict-v0": dict(entry_point=target, kwargs={"dict_obs": True}),

@@ -90,3 +90,20 @@ class TargetChunkEnv(gym.Env):
         if done:
             info["is_success"] = self._correct == self.horizon * self.action_dim
         return self._obs(), correct / (self.horizon * self.action_dim), done, False, info
+
+
+def make_target_chunk(
+    chunk_size: int | None = None, seed_pool: str | list[int] | None = None, **kwargs: Any
+) -> gym.Env:
+    """Entry point of ``sb3_dvla/TargetChunk*-v0``: the per-step env, chunked with ``chunk_size=H``, and drawing
+    its reset seeds from a pool with ``seed_pool`` (as the suite envs do; the evaluation harness asks for "eval")."""
+    from sb3_dvla.envs.compose import RegisteredSpec
+    from sb3_dvla.envs.seeding import SeedPoolWrapper
+    from sb3_dvla.wrappers import ActionChunkWrapper
+
+    env: gym.Env = TargetChunkEnv(**kwargs)
+    if seed_pool is not None:
+        env = SeedPoolWrapper(env, seed_pool)
+    if chunk_size is not None:
+        env = ActionChunkWrapper(env, chunk_size=chunk_size)
+    return env if env is env.unwrapped else RegisteredSpec(env)

@@ -13,9 +13,10 @@ import numpy as np
 from sb3_dvla.experts.base import Expert
 from sb3_dvla.experts.fetch import FetchPickAndPlaceExpert, FetchPushExpert, FetchReachExpert
 from sb3_dvla.experts.metaworld import MetaWorldExpert
+from sb3_dvla.experts.target_chunk import TargetChunkExpert
 from sb3_dvla.wrappers import ActionChunkWrapper
 
-__all__ = ["Expert", "MetaWorldExpert", "expert_chunk", "make_expert"]
+__all__ = ["Expert", "ExpertAgent", "MetaWorldExpert", "TargetChunkExpert", "expert_chunk", "make_expert"]
 
 _FETCH: dict[str, type[Expert]] = {
     "FetchReach": FetchReachExpert,
@@ -36,13 +37,36 @@ def make_expert(env_id: str) -> Expert:
         task = name.removeprefix("MetaWorld-")
         tasks = metaworld.BENCHMARKS[task.removesuffix("-v3")] if task.startswith("MT") else (task,)
         return MetaWorldExpert(tasks)
+    if name.startswith("TargetChunk"):
+        return TargetChunkExpert()
     fetch = name.removesuffix("-v4")
     if fetch in _FETCH:
         return _FETCH[fetch]()
-    raise ValueError(f"no scripted expert for {env_id!r}; experts exist for Meta-World ids and {sorted(_FETCH)}")
+    raise ValueError(
+        f"no scripted expert for {env_id!r}; experts exist for Meta-World ids, TargetChunk and {sorted(_FETCH)}"
+    )
 
 
 def expert_chunk(env: ActionChunkWrapper, expert: Expert) -> tuple[np.ndarray, Any, float, bool, bool, dict]:
     """One closed-loop expert chunk: ``(executed (h, D), obs, reward, terminated, truncated, info)``."""
     executed, obs, reward, terminated, truncated, info = env.step_with(lambda _h, o: expert.act(o))
     return executed, obs, float(reward), terminated, truncated, info
+
+
+class ExpertAgent:
+    """SB3-style ``predict`` for a *stateless* expert on a per-step env (``chunk_size=1``): lets the evaluation
+    harness measure an expert exactly as it measures a model.
+
+    :raises ValueError: for an expert that keeps episode state (it cannot be shared by parallel envs).
+    """
+
+    def __init__(self, expert: Expert) -> None:
+        if not getattr(expert, "stateless", False):
+            raise ValueError(f"{expert.name} keeps episode state; ExpertAgent needs a stateless expert")
+        self.expert = expert
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple:
+        """``(n, 1, D)`` one-step chunks for a batch of observations."""
+        n = len(next(iter(obs.values()))) if isinstance(obs, dict) else len(obs)
+        rows = [{k: v[i] for k, v in obs.items()} if isinstance(obs, dict) else obs[i] for i in range(n)]
+        return np.stack([self.expert.act(row) for row in rows])[:, None, :], None

@@ -31,8 +31,10 @@ class MetaWorldExpert:
         self.name = f"metaworld.policies ({self.tasks[0]}{', ...' if len(self.tasks) > 1 else ''})"
         self._policies = [getattr(policies, policy_class_name(task))() for task in self.tasks]
 
+    stateless = True  #: Meta-World's policies read everything from the observation
+
     def reset(self) -> None:
-        """Meta-World's policies are stateless."""
+        """Nothing to forget."""
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)

@@ -1,0 +1,211 @@
+"""SFT, the evaluation harness and hybrid K selection."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+
+from sb3_dvla.cli import main
+from sb3_dvla.data import collect_demos
+from sb3_dvla.evaluation import (
+    TaskUnit,
+    evaluate_model,
+    evaluate_units,
+    task_units,
+    wilson_interval,
+    write_results,
+)
+from sb3_dvla.experts import ExpertAgent, make_expert
+from sb3_dvla.hybrid import hybrid_mapping, select_steps
+from sb3_dvla.schedule import reveal_counts
+from sb3_dvla.sft import SFTConfig, mask_counts, train_sft
+
+
+@pytest.fixture(scope="module")
+def target_data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("datasets")
+    result = collect_demos("sb3_dvla/TargetChunk-v0", 48, root=root, progress_bar=False)
+    assert result.kept == 48  # the oracle always succeeds
+    return root, result.dataset_id
+
+
+def test_mask_counts_cover_the_sampler_states():
+    rng = np.random.default_rng(0)
+    counts = mask_counts(32, (1, 2, 4), 20_000, rng)
+    expected = {32}  # K = 1 and step 0 of every K: fully masked
+    for k in (2, 4):
+        cum = np.cumsum(reveal_counts(32, k))[:-1]
+        expected |= {32 - int(c) for c in cum}
+    assert set(counts.tolist()) == expected and counts.min() >= 1
+
+
+def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path):
+    root, dataset_id = target_data
+    # TargetChunk's observation does not show the time step, so the step-1 samples (same observation, other
+    # chunk) would contradict the step-0 ones: train on the full chunks only
+    config = SFTConfig(
+        epochs=30,
+        batch_size=32,
+        learning_rate=3e-3,
+        chunk_size=2,
+        train_steps=(1, 2),
+        drop_partial_chunks=True,
+        policy_kwargs=dict(n_bins=8),
+        progress_bar=False,
+    )
+    result = train_sft([dataset_id], tmp_path / "sft.zip", root=root, config=config, tensorboard_log=tmp_path / "tb")
+    first, last = result.history[0], result.history[-1]
+    assert last["train_loss"] < 0.3 * first["train_loss"]
+    assert last["val_accuracy"] > 0.95
+    assert list((tmp_path / "tb").glob("events.out.tfevents.*"))
+    assert (tmp_path / "sft.checkpoints" / "epoch_30.zip").exists()
+    # greedy decoding reproduces the demonstrated chunk of every task
+    model = PPO.load(tmp_path / "sft.zip")
+    assert model.sft_info["tasks"] == [["sb3_dvla/TargetChunk-v0", None]]
+    expert = make_expert("sb3_dvla/TargetChunk-v0")
+    for task in range(4):
+        obs = np.eye(4, dtype=np.float32)[task]
+        expert.reset()
+        demo = np.stack([expert.act(obs), expert.act(obs)])
+        for k in (1, 2):
+            model.policy.set_denoising_steps(k)
+            np.testing.assert_allclose(model.predict(obs, deterministic=True)[0], demo, atol=1e-6)
+    # the zip continues with RL
+    env = gym.make("sb3_dvla/TargetChunk-v0", chunk_size=2)
+    model.set_env(gym.wrappers.RecordEpisodeStatistics(env))
+    model.n_steps, model.batch_size = 16, 16
+    model._setup_model()  # a fresh buffer for the new n_steps; weights stay
+    model.learn(32)
+    assert model.num_timesteps == 32
+
+
+def test_sft_cli_and_bad_input(target_data, tmp_path, capsys):
+    root, dataset_id = target_data
+    argv = [
+        "sft",
+        "--data",
+        dataset_id,
+        "--root",
+        str(root),
+        "--out",
+        str(tmp_path / "m.zip"),
+        "--epochs",
+        "1",
+        "--chunk-size",
+        "2",
+        "--policy-kwargs",
+        "dict(n_bins=8)",
+        "--no-progress-bar",
+    ]
+    assert main(argv) == 0
+    assert "SFT sb3_dvla/TargetChunk-v0 on 1 dataset(s)" in capsys.readouterr().out
+    with pytest.raises(FileNotFoundError, match="sb3-dvla collect"):
+        train_sft(["sb3_dvla/nothing/expert-v0"], tmp_path / "x.zip", root=root)
+    with pytest.raises(ValueError, match="chunks"):  # init model has chunk 2, the data is cut into chunks of 4
+        train_sft(
+            [dataset_id],
+            tmp_path / "y.zip",
+            root=root,
+            init=tmp_path / "m.zip",
+            config=SFTConfig(epochs=1, chunk_size=4, progress_bar=False),
+        )
+
+
+def test_harness_matches_an_independent_loop():
+    """The harness's number for a scripted expert equals a plain loop over the same seeds."""
+    env_id, episodes, n_envs, seed = "sb3_dvla/MetaWorld-door-open-v3", 9, 3, 5
+    expert = make_expert(env_id)
+    agent = ExpertAgent(expert)
+
+    rows = evaluate_units(
+        lambda _k: agent,
+        [TaskUnit(env_id)],
+        [1],
+        episodes,
+        modes=["deterministic"],
+        n_envs=n_envs,
+        seed=seed,
+        chunk_size=1,
+    )
+    # independent loop: env i starts at seed + i and runs its share of episodes back to back
+    successes = []
+    for i in range(n_envs):
+        env = gym.make(env_id, chunk_size=1, seed_pool="eval")
+        obs, _ = env.reset(seed=seed + i)
+        for _ in range((episodes + i) // n_envs):
+            while True:
+                obs, _, terminated, truncated, info = env.step(expert.act(obs)[None])
+                if terminated or truncated:
+                    successes.append(bool(info["is_success"]))
+                    obs, _ = env.reset()
+                    break
+    assert rows[0].episodes == episodes == len(successes)
+    assert rows[0].successes == sum(successes)
+
+
+def test_harness_rows_files_and_untrained_task_warning(target_data, tmp_path):
+    root, dataset_id = target_data
+    config = SFTConfig(epochs=2, chunk_size=2, policy_kwargs=dict(n_bins=8), progress_bar=False)
+    train_sft([dataset_id], tmp_path / "m.zip", root=root, config=config)
+    model = PPO.load(tmp_path / "m.zip")
+    rows = evaluate_model(model, ["sb3_dvla/TargetChunk-v0"], [1, 2], 8, n_envs=4)
+    assert [(r.denoising_steps, r.mode) for r in rows] == [
+        (1, "deterministic"),
+        (1, "stochastic"),
+        (2, "deterministic"),
+        (2, "stochastic"),
+    ]
+    assert model.policy.steps.to_spec() == 2  # restored after the sweep
+    files = write_results(rows, tmp_path / "eval")
+    assert json.loads(Path(files["json"]).read_text())["rows"][0]["episodes"] == 8
+    assert Path(files["csv"]).read_text().startswith("task,env_id,fixed_task,denoising_steps")
+    assert Path(files["png"]).stat().st_size > 1000
+    dict_model = PPO("DVLAPolicy", gym.make("sb3_dvla/TargetChunkDict-v0", chunk_size=2), policy_kwargs=dict(n_bins=8))
+    dict_model.sft_info = model.sft_info  # trained on the Box task only
+    with pytest.warns(UserWarning, match="not trained on TargetChunkDict-v0"):
+        evaluate_model(dict_model, ["sb3_dvla/TargetChunkDict-v0"], [1], 2, modes=["deterministic"], n_envs=1)
+
+
+def test_wilson_interval():
+    low, high = wilson_interval(45, 50)
+    assert 0.78 < low < 0.79 and 0.95 < high < 0.96  # 0.9 at n = 50
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+
+
+def rows_of(table):
+    return [
+        dict(task=t, env_id="sb3_dvla/MetaWorld-MT10-v3", fixed_task=i, denoising_steps=k, mode=m, success_rate=s)
+        for i, (t, by_k) in enumerate(table.items())
+        for k, s in by_k.items()
+        for m in ("deterministic",)
+    ]
+
+
+def test_selection_rule_on_hand_made_inputs():
+    table = {
+        "easy": {1: 0.96, 2: 0.98, 4: 1.00},  # 1 is within 0.05 of the best
+        "hard": {1: 0.40, 2: 0.70, 4: 0.90},  # only 4
+        "tie": {1: 0.80, 2: 0.80, 4: 0.80},  # ties go to the smallest K
+        "middle": {1: 0.50, 2: 0.86, 4: 0.90},  # 2 is within 0.05
+        "non-monotone": {1: 0.30, 2: 0.90, 4: 0.85},  # the best is K = 2
+    }
+    rows = rows_of(table)
+    assert select_steps(rows) == {"easy": 1, "hard": 4, "tie": 1, "middle": 2, "non-monotone": 2}
+    assert select_steps(rows, tolerance=0.0) == {"easy": 4, "hard": 4, "tie": 1, "middle": 4, "non-monotone": 2}
+    mapping = hybrid_mapping(rows)
+    assert mapping["denoising_steps"] == {0: 1, 1: 4, 2: 1, 3: 2, 4: 2}
+    assert mapping["policy_kwargs"] == "dict(denoising_steps={0: 1, 1: 4, 2: 1, 3: 2, 4: 2}, task_slice=(39, 49))"
+    with pytest.raises(ValueError, match="tolerance"):
+        select_steps(rows, tolerance=-0.1)
+
+
+def test_mt10_expands_to_ten_task_units():
+    units = task_units(["sb3_dvla/MetaWorld-MT10-v3", "sb3_dvla/FetchPush-v4"])
+    assert len(units) == 11 and units[3].name == "MT10/door-open-v3" and units[-1].fixed_task is None
+    assert asdict(units[0]) == {"env_id": "sb3_dvla/MetaWorld-MT10-v3", "fixed_task": 0}
