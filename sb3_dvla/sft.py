@@ -195,7 +195,7 @@ def train_sft(
     th.manual_seed(config.seed)
     train_idx, val_idx = _split(samples, config.val_fraction, rng)
     if config.drop_partial_chunks:
-        full = samples.valid.all(axis=1)
+        full: np.ndarray = np.asarray(samples.valid.all(axis=1))
         train_idx, val_idx = train_idx[full[train_idx]], val_idx[full[val_idx]]
     params = [p for name, p in policy.named_parameters() if not name.startswith("value_net")]
     optimizer = th.optim.AdamW(params, lr=config.learning_rate, betas=config.betas, weight_decay=config.weight_decay)
