@@ -18,7 +18,7 @@ def _add_dataclass_args(parser: argparse.ArgumentParser, cls: type, skip: set[st
         if field.type in (bool, "bool"):
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=field.default)
         else:
-            kind = {"int": int, "str": str, "float": float}.get(str(field.type), str)
+            kind = {"int": int, "int | None": int, "str": str, "float": float}.get(str(field.type), str)
             parser.add_argument(flag, type=kind, default=field.default)
 
 

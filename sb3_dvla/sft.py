@@ -51,6 +51,7 @@ class SFTConfig:
     train_steps: tuple[int, ...] = (1, 2, 4)  #: the K values whose sampler states the masks cover
     chunk_size: int = 8  #: H
     drop_partial_chunks: bool = False  #: train only on chunks that lie inside their episode
+    max_episodes: int | None = None  #: demos used per dataset (the first ones); None = all
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
@@ -177,7 +178,7 @@ def train_sft(
     model = build_model(env_id, env_kwargs, config, init)
     policy = model.policy
     assert isinstance(policy, DVLAPolicy)
-    samples = load_chunk_samples(datasets, config.chunk_size, root=root)
+    samples = load_chunk_samples(datasets, config.chunk_size, root=root, max_episodes=config.max_episodes)
     if samples.chunks.shape[-1] != policy.tokenizer.action_dim:
         raise ValueError(
             f"the data has {samples.chunks.shape[-1]}-dim actions, the policy {policy.tokenizer.action_dim}"

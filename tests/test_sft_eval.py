@@ -209,3 +209,32 @@ def test_mt10_expands_to_ten_task_units():
     units = task_units(["sb3_dvla/MetaWorld-MT10-v3", "sb3_dvla/FetchPush-v4"])
     assert len(units) == 11 and units[3].name == "MT10/door-open-v3" and units[-1].fixed_task is None
     assert asdict(units[0]) == {"env_id": "sb3_dvla/MetaWorld-MT10-v3", "fixed_task": 0}
+
+
+def test_eval_and_select_k_cli(target_data, tmp_path, capsys):
+    root, dataset_id = target_data
+    model_path = tmp_path / "m.zip"
+    config = SFTConfig(epochs=1, chunk_size=2, policy_kwargs=dict(n_bins=8), progress_bar=False)
+    train_sft([dataset_id], model_path, root=root, config=config)
+    argv = [
+        "eval",
+        "--model",
+        str(model_path),
+        "--env",
+        "sb3_dvla/TargetChunk-v0",
+        "--denoising-steps",
+        "1,2",
+        "--episodes",
+        "4",
+        "--n-envs",
+        "2",
+        "--out",
+        str(tmp_path / "ev"),
+    ]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "TargetChunk-v0" in printed and "hybrid K (tolerance 0.05)" in printed
+    mapping = json.loads((tmp_path / "ev" / "hybrid_steps.json").read_text())
+    assert mapping["denoising_steps"] in (1, 2) and mapping["policy_kwargs"].startswith("dict(denoising_steps=")
+    assert main(["select-k", "--eval", str(tmp_path / "ev" / "eval.json"), "--tolerance", "1.0"]) == 0
+    assert json.loads((tmp_path / "ev" / "hybrid_steps.json").read_text())["denoising_steps"] == 1

@@ -38,8 +38,12 @@ def chunk_episode(actions: np.ndarray, chunk_size: int) -> tuple[np.ndarray, np.
     return actions[np.minimum(index, t - 1)], valid
 
 
-def load_chunk_samples(dataset_ids: Sequence[str], chunk_size: int, root: str | Path = "datasets") -> ChunkSamples:
+def load_chunk_samples(
+    dataset_ids: Sequence[str], chunk_size: int, root: str | Path = "datasets", max_episodes: int | None = None
+) -> ChunkSamples:
     """Cut every episode of the given datasets into chunks (multi-task: concatenate several datasets).
+
+    :param max_episodes: use only the first ``max_episodes`` episodes of each dataset (e.g. 10 demos per task).
 
     :raises FileNotFoundError: for a dataset that is not in ``root``.
     """
@@ -53,7 +57,7 @@ def load_chunk_samples(dataset_ids: Sequence[str], chunk_size: int, root: str | 
             raise FileNotFoundError(f"no dataset {dataset_id!r} under {root}; collect it with `sb3-dvla collect`")
         with minari_root(Path(root)):
             dataset = minari.load_dataset(dataset_id)
-        for ep in dataset.iterate_episodes():
+        for ep in dataset.iterate_episodes(dataset.episode_indices[:max_episodes]):
             chunks, valid = chunk_episode(np.asarray(ep.actions), chunk_size)
             obs = ep.observations
             obs_parts.append({k: v[:-1] for k, v in obs.items()} if isinstance(obs, dict) else obs[:-1])

@@ -1,0 +1,112 @@
+"""SFT results: MT10 (all ten tasks, joint multi-task SFT) and FetchPickAndPlace, from 10 and 50 demos per task,
+evaluated at K = 1, 2, 4 with greedy and sampled decoding, plus the hybrid-K mapping. Also SFT throughput.
+
+Protocol:
+- demos: ``collect_demos`` with the scripted expert, sparse reward, training seed pool, reset seeds 0..49 per task
+  (MT10: ``sb3_dvla/MetaWorld-MT10-v3`` pinned to each task with ``fixed_task``, so observations carry the
+  one-hot task id); "10 demos" uses the first 10 kept episodes of each task, "50" all 50;
+- SFT: ``SFTConfig`` below (chunk 8, V = 64, masks covering K in {1, 2, 4}, AdamW lr 1e-3), seed 0;
+- evaluation: the shared harness (``sb3_dvla.evaluation``), evaluation seed pool, ``--episodes`` per task and
+  (K, mode), 10 parallel envs, seed 0, success = first success within the episode (sparse reward).
+
+    python benchmarks/sft_results.py [--episodes 50] [--out benchmarks/results/sft]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from stable_baselines3 import PPO
+
+from sb3_dvla.data import collect_demos
+from sb3_dvla.evaluation import evaluate_model, write_results
+from sb3_dvla.hybrid import write_mapping
+from sb3_dvla.sft import SFTConfig, train_sft
+
+MT10 = "sb3_dvla/MetaWorld-MT10-v3"
+FETCH = "sb3_dvla/FetchPickAndPlace-v4"
+
+
+def collect(root: Path, demos: int) -> dict[str, list[str]]:
+    datasets: dict[str, list[str]] = {MT10: [], FETCH: []}
+    for task in range(10):
+        r = collect_demos(
+            MT10,
+            demos,
+            root=root,
+            dataset_id=f"sb3_dvla/metaworld-mt10-v3/task{task}-expert-v0",
+            env_kwargs=dict(fixed_task=task),
+            progress_bar=False,
+        )
+        print(f"MT10 task {task}: kept {r.kept}/{r.attempted}", flush=True)
+        datasets[MT10].append(r.dataset_id)
+    r = collect_demos(FETCH, demos, root=root, progress_bar=False)
+    print(f"FetchPickAndPlace: kept {r.kept}/{r.attempted}", flush=True)
+    datasets[FETCH].append(r.dataset_id)
+    return datasets
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--demos", type=int, nargs="*", default=[10, 50])
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "sft"))
+    parser.add_argument("--data-root", default="datasets")
+    args = parser.parse_args()
+    out, root = Path(args.out), Path(args.data_root)
+    out.mkdir(parents=True, exist_ok=True)
+    datasets = (
+        collect(root, max(args.demos))
+        if not (root / "sb3_dvla").exists()
+        else {
+            MT10: [f"sb3_dvla/metaworld-mt10-v3/task{t}-expert-v0" for t in range(10)],
+            FETCH: ["sb3_dvla/fetchpickandplace-v4/expert-v0"],
+        }
+    )
+    summary = []
+    for env_id, ids in datasets.items():
+        for demos in args.demos:
+            name = f"{env_id.split('/')[1]}-{demos}demos"
+            epochs = max(8, 400 // demos)  # about the same number of updates for 10 and 50 demos
+            config = SFTConfig(epochs=epochs, learning_rate=1e-3, max_episodes=demos, progress_bar=False)
+            start = time.perf_counter()
+            sft = train_sft(ids, out / f"{name}.zip", root=root, config=config, tensorboard_log=out / "tb" / name)
+            sft_s = time.perf_counter() - start
+            print(f"{name}: SFT {sft_s:.0f} s, last {sft.history[-1]}", flush=True)
+            model = PPO.load(out / f"{name}.zip")
+            start = time.perf_counter()
+            rows = evaluate_model(model, [env_id], [1, 2, 4], args.episodes, n_envs=10, seed=0)
+            eval_s = time.perf_counter() - start
+            write_results(rows, out / name, title=name)
+            records = [asdict(r) for r in rows]
+            mapping = write_mapping(records, out / name / "hybrid_steps.json") if env_id == MT10 else None
+            summary.append(
+                dict(
+                    name=name,
+                    env_id=env_id,
+                    demos_per_task=demos,
+                    sft_config=asdict(config),
+                    n_train=sft.n_train,
+                    n_val=sft.n_val,
+                    sft_seconds=round(sft_s, 1),
+                    sft_samples_per_second=round(
+                        sum(h["samples_per_second"] for h in sft.history) / len(sft.history), 1
+                    ),
+                    sft_seconds_per_epoch=round(sft_s / epochs, 2),
+                    last_epoch=sft.history[-1],
+                    eval_seconds=round(eval_s, 1),
+                    rows=records,
+                    hybrid=mapping,
+                )
+            )
+            (out / "summary.json").write_text(json.dumps(summary, indent=2))
+            for r in rows:
+                print(f"  {r.task:<32} K={r.denoising_steps} {r.mode:<13} {r.success_rate:.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
