@@ -9,6 +9,7 @@ from sb3_dvla.path import DenoisingPath, PathCodec
 from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
 from sb3_dvla.schedule import reveal_counts
 from sb3_dvla.tokenizer import ActionTokenizer
+from sb3_dvla.training import CriticWarmup, ScaledLRAdamW
 from sb3_dvla.wrappers import ActionChunkWrapper
 
 __version__ = "0.1.0"
@@ -16,9 +17,11 @@ __version__ = "0.1.0"
 __all__ = [
     "ActionChunkWrapper",
     "ActionTokenizer",
+    "CriticWarmup",
     "DVLAPolicy",
     "DenoisingPath",
     "PathCodec",
+    "ScaledLRAdamW",
     "TargetChunkEnv",
     "reveal_counts",
 ]

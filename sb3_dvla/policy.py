@@ -57,6 +57,9 @@ class DVLAPolicy(ActorCriticPolicy):
         :mod:`sb3_dvla.denoiser`). Masking and log-probs are per token either way.
     :param detach_value_input: stop the value loss's gradient at ``h⁽⁰⁾`` (keeps the critic from moving the
         denoiser; the value head still reads the same features).
+    :param value_learning_rate: a separate (initial) learning rate for the value head; the actor uses the
+        algorithm's ``learning_rate``. Needs ``optimizer_class=sb3_dvla.ScaledLRAdamW``, which keeps the ratio
+        through PPO's per-update schedule (see :mod:`sb3_dvla.training`).
     :param task_key: Dict-observation key of the task id (per-task ``denoising_steps``).
     :param task_slice: ``(start, stop)`` of the one-hot task block in a Box observation.
     :param features_extractor_class: defaults to ``CombinedExtractor`` for Dict and ``FlattenExtractor`` else.
@@ -81,6 +84,7 @@ class DVLAPolicy(ActorCriticPolicy):
         n_cond_tokens: int = 1,
         token_grouping: str = "step",
         detach_value_input: bool = False,
+        value_learning_rate: float | None = None,
         task_key: str = "task_id",
         task_slice: tuple[int, int] | None = None,
         features_extractor_class: type[BaseFeaturesExtractor] | None = None,
@@ -120,8 +124,17 @@ class DVLAPolicy(ActorCriticPolicy):
             embed_dim=embed_dim, n_layers=n_layers, n_heads=n_heads, n_cond_tokens=n_cond_tokens
         )
         self.detach_value_input = detach_value_input
+        self.value_learning_rate = value_learning_rate
+        if value_learning_rate is not None:
+            from sb3_dvla.training import ScaledLRAdamW
+
+            if not issubclass(kwargs.get("optimizer_class", th.optim.Adam), ScaledLRAdamW):
+                raise ValueError(
+                    "value_learning_rate needs an optimizer that keeps per-group learning-rate ratios through "
+                    "PPO's schedule: pass optimizer_class=sb3_dvla.ScaledLRAdamW"
+                )
         optimizer_class = kwargs.get("optimizer_class", th.optim.Adam)
-        if kwargs.get("optimizer_kwargs") is None and optimizer_class in (th.optim.Adam, th.optim.AdamW):
+        if kwargs.get("optimizer_kwargs") is None and issubclass(optimizer_class, (th.optim.Adam, th.optim.AdamW)):
             # SB3's default eps for Adam, and torch's fused kernel: one op per step instead of one per parameter
             kwargs["optimizer_kwargs"] = dict(eps=1e-5, fused=True)
         if features_extractor_class is None:
@@ -144,7 +157,17 @@ class DVLAPolicy(ActorCriticPolicy):
             self.features_dim, self.tokenizer.n_tokens, self.n_bins, group_size=group_size, **self.denoiser_kwargs
         )
         self.value_net = nn.Linear(self.denoiser.embed_dim, 1)
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        base_lr = lr_schedule(1)
+        params: Any = self.parameters()
+        if self.value_learning_rate is not None:
+            value = set(self.value_net.parameters())
+            # a policy loaded on its own has a dummy zero schedule: its optimizer is never used
+            scale = self.value_learning_rate / base_lr if base_lr > 0 else 1.0
+            params = [
+                {"params": [p for p in self.parameters() if p not in value], "lr_scale": 1.0},
+                {"params": list(self.value_net.parameters()), "lr_scale": scale},
+            ]
+        self.optimizer = self.optimizer_class(params, lr=base_lr, **self.optimizer_kwargs)  # type: ignore[call-arg]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -159,6 +182,7 @@ class DVLAPolicy(ActorCriticPolicy):
             schedule=self.schedule,
             token_grouping=self.token_grouping,
             detach_value_input=self.detach_value_input,
+            value_learning_rate=self.value_learning_rate,
             task_key=self.steps.task_key,
             task_slice=self.steps.task_slice,
             **self.denoiser_kwargs,

@@ -6,7 +6,7 @@ import numpy as np
 import torch as th
 from stable_baselines3 import PPO
 
-from sb3_dvla import DVLAPolicy
+from sb3_dvla import DVLAPolicy, ScaledLRAdamW
 
 KWARGS = dict(
     n_bins=16,
@@ -21,6 +21,8 @@ KWARGS = dict(
     n_cond_tokens=2,
     token_grouping="token",
     detach_value_input=True,
+    value_learning_rate=1e-2,
+    optimizer_class=ScaledLRAdamW,
     task_key="task_id",
     task_slice=(0, 4),
 )

@@ -1,0 +1,77 @@
+"""Recipe pieces: separate actor / value-head learning rates through PPO's schedule, and critic warm-up."""
+
+from __future__ import annotations
+
+import pytest
+import torch as th
+from stable_baselines3 import PPO
+
+from sb3_dvla import CriticWarmup, ScaledLRAdamW
+
+
+def applied_step(model: PPO) -> tuple[float, float]:
+    """Size of one optimizer step on unit gradients: Adam's first step moves every weight by its lr."""
+    optimizer = model.policy.optimizer
+    optimizer.state.clear()
+    before = {n: p.detach().clone() for n, p in model.policy.named_parameters()}
+    for p in model.policy.parameters():
+        p.grad = th.ones_like(p)
+    optimizer.step()
+    moved = {n: (p.detach() - before[n]).abs().mean().item() for n, p in model.policy.named_parameters()}
+    actor = [v for n, v in moved.items() if not n.startswith("value_net")]
+    value = [v for n, v in moved.items() if n.startswith("value_net")]
+    return sum(actor) / len(actor), sum(value) / len(value)
+
+
+def test_actor_and_value_learning_rates_stay_separate(make_target_env):
+    env = make_target_env(n_envs=2)
+    model = PPO(
+        "DVLAPolicy",
+        env,
+        n_steps=16,
+        batch_size=32,
+        seed=0,
+        learning_rate=lambda progress: 1e-3 * progress,  # linear decay, as rl-zoo's lin_1e-3
+        policy_kwargs=dict(
+            n_bins=8,
+            value_learning_rate=2e-2,
+            optimizer_class=ScaledLRAdamW,
+            optimizer_kwargs=dict(betas=(0.9, 0.95), eps=1e-8, weight_decay=0.0),
+        ),
+    )
+    model.learn(64)  # 2 updates: PPO rewrote every group's lr each time
+    groups = model.policy.optimizer.param_groups
+    assert groups[0]["lr"] == groups[1]["lr"] < 1e-3  # what PPO sets, decayed
+    assert groups[1]["lr_scale"] == pytest.approx(20.0)
+    actor_step, value_step = applied_step(model)
+    assert actor_step == pytest.approx(groups[0]["lr"], rel=1e-3)
+    assert value_step == pytest.approx(20.0 * groups[0]["lr"], rel=1e-3)
+    assert model.logger.name_to_value["train/learning_rate"] == groups[0]["lr"]
+
+
+def test_value_learning_rate_requires_the_scaled_optimizer():
+    from gymnasium import spaces
+    from stable_baselines3.common.utils import FloatSchedule
+
+    from sb3_dvla import DVLAPolicy
+
+    with pytest.raises(ValueError, match="ScaledLRAdamW"):
+        DVLAPolicy(spaces.Box(-1, 1, (3,)), spaces.Box(-1, 1, (2, 2)), FloatSchedule(1e-3), value_learning_rate=1e-2)
+
+
+def test_critic_warmup_leaves_the_actor_unchanged(make_target_env):
+    env = make_target_env(n_envs=2)
+    model = PPO("DVLAPolicy", env, n_steps=16, batch_size=16, n_epochs=2, seed=0, policy_kwargs=dict(n_bins=8))
+    actor = {n: p.detach().clone() for n, p in model.policy.named_parameters() if not n.startswith("value_net")}
+    value = {n: p.detach().clone() for n, p in model.policy.named_parameters() if n.startswith("value_net")}
+    warmup = CriticWarmup(n_updates=2)
+    model.learn(64, callback=warmup)  # 2 updates, both warm-up
+    params = dict(model.policy.named_parameters())
+    assert all(th.equal(params[n], p) for n, p in actor.items())
+    assert any(not th.equal(params[n], p) for n, p in value.items())
+    assert all(p.requires_grad for p in model.policy.parameters())  # released at the end of learn()
+    model.learn(32, callback=warmup, reset_num_timesteps=False)  # third update: the actor learns
+    params = dict(model.policy.named_parameters())
+    assert any(not th.equal(params[n], p) for n, p in actor.items())
+    with pytest.raises(ValueError, match="n_updates"):
+        CriticWarmup(-1)
