@@ -195,6 +195,11 @@ def evaluate_model(
         policy.set_denoising_steps(original)
 
 
+def load_rows(path: str | Path) -> list[EvalRow]:
+    """The rows of an ``eval.json`` written by :func:`write_results`."""
+    return [EvalRow(**r) for r in json.loads(Path(path).read_text())["rows"]]
+
+
 def write_results(rows: Sequence[EvalRow], out_dir: str | Path, title: str = "") -> dict[str, str]:
     """Write ``eval.json``, ``eval.csv`` and ``eval.png`` (success vs K per task, 95 % intervals)."""
     import matplotlib
@@ -211,7 +216,7 @@ def write_results(rows: Sequence[EvalRow], out_dir: str | Path, title: str = "")
         writer.writeheader()
         writer.writerows(records)
     tasks = list(dict.fromkeys(r.task for r in rows))
-    fig, axes = plt.subplots(1, len(MODES), figsize=(6 * len(MODES), 4), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(MODES), figsize=(5 * len(MODES) + 2.5, 4), sharey=True, squeeze=False)
     for ax, mode in zip(axes[0], MODES, strict=True):
         for task in tasks:
             sel = sorted((r for r in rows if r.task == task and r.mode == mode), key=lambda r: r.denoising_steps)
@@ -224,9 +229,11 @@ def write_results(rows: Sequence[EvalRow], out_dir: str | Path, title: str = "")
         ax.set_title(f"{title} {mode} decoding".strip())
         ax.set_xlabel("denoising steps K")
         ax.set_xscale("log", base=2)
+        ks = sorted({r.denoising_steps for r in rows})
+        ax.set_xticks(ks, [str(k) for k in ks])
         ax.set_ylim(-0.02, 1.02)
     axes[0][0].set_ylabel("success rate (95 % CI)")
-    axes[0][-1].legend(fontsize=7, loc="best")
+    axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.tight_layout()
     fig.savefig(out / "eval.png", dpi=100)
     plt.close(fig)
