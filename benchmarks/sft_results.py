@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from dataclasses import asdict
 from pathlib import Path
 
 from stable_baselines3 import PPO
 
-from sb3_dvla.data import collect_demos
+from sb3_dvla.data import collect_demos, load_chunk_samples
 from sb3_dvla.evaluation import evaluate_model, write_results
 from sb3_dvla.hybrid import write_mapping
 from sb3_dvla.sft import SFTConfig, train_sft
@@ -56,6 +57,13 @@ def main() -> None:
     parser.add_argument("--demos", type=int, nargs="*", default=[10, 50])
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "sft"))
     parser.add_argument("--data-root", default="datasets")
+    parser.add_argument("--only", choices=("mt10", "fetch"), default=None, help="run one suite only")
+    parser.add_argument(
+        "--min-updates",
+        type=int,
+        default=0,
+        help="raise the epoch count so SFT makes at least this many gradient updates",
+    )
     args = parser.parse_args()
     out, root = Path(args.out), Path(args.data_root)
     out.mkdir(parents=True, exist_ok=True)
@@ -67,12 +75,24 @@ def main() -> None:
             FETCH: ["sb3_dvla/fetchpickandplace-v4/expert-v0"],
         }
     )
-    summary = []
+    summary_path = out / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
     for env_id, ids in datasets.items():
+        if args.only and args.only not in env_id.lower():
+            continue
         for demos in args.demos:
             name = f"{env_id.split('/')[1]}-{demos}demos"
-            epochs = max(8, 400 // demos)  # about the same number of updates for 10 and 50 demos
-            config = SFTConfig(epochs=epochs, learning_rate=1e-3, max_episodes=demos, progress_bar=False)
+            epochs = max(8, 400 // demos)  # about the same number of updates for 10 and 50 demos (MT10)
+            if args.min_updates:
+                n_samples = len(load_chunk_samples(ids, 8, root=root, max_episodes=demos).chunks)
+                epochs = max(epochs, math.ceil(args.min_updates * 256 / n_samples))
+            config = SFTConfig(
+                epochs=epochs,
+                learning_rate=1e-3,
+                max_episodes=demos,
+                progress_bar=False,
+                checkpoint_every=max(1, epochs // 10),
+            )
             start = time.perf_counter()
             sft = train_sft(ids, out / f"{name}.zip", root=root, config=config, tensorboard_log=out / "tb" / name)
             sft_s = time.perf_counter() - start
@@ -84,12 +104,14 @@ def main() -> None:
             write_results(rows, out / name, title=name)
             records = [asdict(r) for r in rows]
             mapping = write_mapping(records, out / name / "hybrid_steps.json") if env_id == MT10 else None
+            summary = [e for e in summary if e["name"] != name]
             summary.append(
                 dict(
                     name=name,
                     env_id=env_id,
                     demos_per_task=demos,
                     sft_config=asdict(config),
+                    min_updates=args.min_updates,
                     n_train=sft.n_train,
                     n_val=sft.n_val,
                     sft_seconds=round(sft_s, 1),

@@ -52,6 +52,7 @@ class SFTConfig:
     chunk_size: int = 8  #: H
     drop_partial_chunks: bool = False  #: train only on chunks that lie inside their episode
     max_episodes: int | None = None  #: demos used per dataset (the first ones); None = all
+    checkpoint_every: int = 1  #: epochs between checkpoints
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
@@ -249,7 +250,8 @@ def train_sft(
                 if key != "epoch":
                     logger.record(f"sft/{key}", value)
             logger.dump(step=epoch)
-        model.save(checkpoints / f"epoch_{epoch}.zip")
+        if epoch % config.checkpoint_every == 0:
+            model.save(checkpoints / f"epoch_{epoch}.zip")
     policy.set_training_mode(False)
     # SB3 saves every model attribute: sft_info travels in the zip
     model.sft_info = dict(  # type: ignore[attr-defined]
