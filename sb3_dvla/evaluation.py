@@ -71,23 +71,23 @@ class TaskUnit:
 
     @property
     def name(self) -> str:
-        if self.fixed_task is None:
-            return self.env_id.removeprefix("sb3_dvla/")
-        from sb3_dvla.envs.metaworld import BENCHMARKS
+        from sb3_dvla.envs.metaworld import benchmark_tasks
 
-        benchmark = self.env_id.removeprefix("sb3_dvla/MetaWorld-").removesuffix("-v3")
-        return f"{benchmark}/{BENCHMARKS[benchmark][self.fixed_task]}"
+        tasks = benchmark_tasks(self.env_id)
+        if self.fixed_task is None or tasks is None:
+            return self.env_id.removeprefix("sb3_dvla/")
+        return f"{self.env_id.removeprefix('sb3_dvla/MetaWorld-').removesuffix('-v3')}/{tasks[self.fixed_task]}"
 
 
 def task_units(env_ids: Sequence[str]) -> list[TaskUnit]:
     """Expand MT10/MT50 ids into one unit per task."""
-    from sb3_dvla.envs.metaworld import BENCHMARKS
+    from sb3_dvla.envs.metaworld import benchmark_tasks
 
     units: list[TaskUnit] = []
     for env_id in env_ids:
-        benchmark = env_id.removeprefix("sb3_dvla/MetaWorld-").removesuffix("-v3")
-        if env_id.startswith("sb3_dvla/MetaWorld-MT") and benchmark in BENCHMARKS:
-            units.extend(TaskUnit(env_id, i) for i in range(len(BENCHMARKS[benchmark])))
+        tasks = benchmark_tasks(env_id)
+        if tasks is not None:
+            units.extend(TaskUnit(env_id, i) for i in range(len(tasks)))
         else:
             units.append(TaskUnit(env_id))
     return units

@@ -54,10 +54,10 @@ def hybrid_mapping(
     else:
         if any(index[t] is None for t in chosen):
             raise ValueError("a per-task mapping needs MT10/MT50 task units (their index is the task id)")
-        from sb3_dvla.envs.metaworld import BENCHMARKS, STATE_DIM
+        from sb3_dvla.envs.metaworld import STATE_DIM, benchmark_tasks
 
         (env_id,) = {r["env_id"] for r in rows}  # one MT benchmark
-        n_tasks = len(BENCHMARKS[env_id.removeprefix("sb3_dvla/MetaWorld-").removesuffix("-v3")])
+        n_tasks = len(benchmark_tasks(env_id) or ())
         steps = {int(index[t] or 0): k for t, k in chosen.items()}  # all not None: checked above
         kwargs = f"dict(denoising_steps={steps}, task_slice=({STATE_DIM}, {STATE_DIM + n_tasks}))"
     return dict(tolerance=tolerance, mode=mode, by_task=chosen, denoising_steps=steps, policy_kwargs=kwargs)

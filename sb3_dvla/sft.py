@@ -32,7 +32,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_dvla.data.collect import METADATA_KEY, minari_root
+from sb3_dvla.data.collect import METADATA_KEY, minari_root, require_dataset
 from sb3_dvla.data.samples import ChunkSamples, load_chunk_samples
 from sb3_dvla.policy import DVLAPolicy
 from sb3_dvla.schedule import reveal_counts
@@ -74,8 +74,7 @@ def dataset_env(dataset_id: str, root: str | Path) -> tuple[str, dict[str, Any]]
     """``(env_id, env_kwargs)`` recorded by ``sb3-dvla collect`` in a dataset's metadata."""
     import minari
 
-    if not (Path(root) / dataset_id).exists():
-        raise FileNotFoundError(f"no dataset {dataset_id!r} under {root}; collect it with `sb3-dvla collect`")
+    require_dataset(root, dataset_id)
     with minari_root(Path(root)):
         meta = json.loads(minari.load_dataset(dataset_id).storage.metadata[METADATA_KEY])
     return meta["env_id"], meta["env_kwargs"]

@@ -74,6 +74,17 @@ def minari_root(root: Path) -> Iterator[None]:
             os.environ["MINARI_DATASETS_PATH"] = before
 
 
+def require_dataset(root: str | Path, dataset_id: str) -> Path:
+    """``root / dataset_id`` if it holds a complete dataset.
+
+    :raises FileNotFoundError: saying how to make it.
+    """
+    path = Path(root) / dataset_id
+    if not path.exists():
+        raise FileNotFoundError(f"no dataset {dataset_id!r} under {root}; collect it with `sb3-dvla collect`")
+    return path
+
+
 def _stack(steps: list[Any]) -> Any:
     if isinstance(steps[0], dict):
         return {key: np.stack([s[key] for s in steps]) for key in steps[0]}

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from sb3_dvla.data.collect import minari_root
+from sb3_dvla.data.collect import minari_root, require_dataset
 
 
 class ChunkSamples(NamedTuple):
@@ -53,8 +53,7 @@ def load_chunk_samples(
     chunk_parts, valid_parts, episode_parts = [], [], []
     episode_index = 0
     for dataset_id in dataset_ids:
-        if not (Path(root) / dataset_id).exists():
-            raise FileNotFoundError(f"no dataset {dataset_id!r} under {root}; collect it with `sb3-dvla collect`")
+        require_dataset(root, dataset_id)
         with minari_root(Path(root)):
             dataset = minari.load_dataset(dataset_id)
         for ep in dataset.iterate_episodes(dataset.episode_indices[:max_episodes]):

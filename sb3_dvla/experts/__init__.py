@@ -32,11 +32,12 @@ def make_expert(env_id: str) -> Expert:
     """
     from sb3_dvla.envs import metaworld
 
+    if not env_id.startswith("sb3_dvla/"):
+        env_id = f"sb3_dvla/{env_id}"
     name = env_id.removeprefix("sb3_dvla/")
     if name.startswith("MetaWorld-"):
         task = name.removeprefix("MetaWorld-")
-        tasks = metaworld.BENCHMARKS[task.removesuffix("-v3")] if task.startswith("MT") else (task,)
-        return MetaWorldExpert(tasks)
+        return MetaWorldExpert(metaworld.benchmark_tasks(env_id) or (task,))
     if name.startswith("TargetChunk"):
         return TargetChunkExpert()
     fetch = name.removesuffix("-v4")

@@ -7,8 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from metaworld import policies
 
-STATE_DIM = 39
-
+from sb3_dvla.envs.metaworld import STATE_DIM
 
 _IRREGULAR = {"peg-insert-side-v3": "SawyerPegInsertionSideV3Policy"}
 
