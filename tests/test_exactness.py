@@ -91,6 +91,7 @@ def test_first_minibatch_has_ratio_one(make_target_env, mode):
     logged = model.logger.name_to_value
     assert logged["train/clip_fraction"] == 0.0
     assert abs(logged["train/approx_kl"]) < 1e-9
+    assert max_replay_error(model) > 1e-4  # the update moved the policy: the old buffer is now off-policy
     # after an update, the next rollout's first minibatch is again exactly on-policy
     collect(model)
     model.train()
