@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch as th
 from stable_baselines3 import PPO
 
 import sb3_dvla
@@ -51,3 +52,55 @@ def test_zoo_train_writes_a_loadable_model(tmp_path, env_id):
     env = sb3_dvla.TargetChunkEnv(dict_obs=env_id.endswith("Dict-v0"))
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert action.shape == (2, 2) and np.all(np.abs(action) <= 1)
+
+
+def zoo_train(tmp_path, env_id, *extra):
+    cmd = [
+        sys.executable,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "ppo",
+        "--env",
+        env_id,
+        "--conf-file",
+        str(ROOT / "zoo_configs" / "ppo.yml"),
+        "--gym-packages",
+        "sb3_dvla",
+        "-f",
+        str(tmp_path),
+        "--eval-freq",
+        "-1",
+        "--seed",
+        "0",
+        "--log-interval",
+        "-1",
+        "--hyperparams",
+        "n_envs:2",
+        "n_steps:16",
+        "batch_size:32",
+        *extra,
+    ]
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    name = env_id.replace("/", "-")
+    (model_path,) = tmp_path.glob(f"ppo/{name}_*/{name}.zip")
+    return PPO.load(model_path)
+
+
+def test_zoo_recipe_on_a_meta_world_id_and_from_an_sft_zip(tmp_path):
+    env_id = "sb3_dvla/MetaWorld-reach-v3"
+    model = zoo_train(tmp_path / "fresh", env_id, "-n", "64")  # 2 updates of 2 envs x 16 chunks
+    assert isinstance(model.policy, DVLAPolicy) and model.num_timesteps >= 64
+    assert model.policy.value_learning_rate == 2e-3
+    groups = model.policy.optimizer.param_groups
+    assert groups[1]["lr_scale"] == pytest.approx(2e-3 / 3e-5)
+    # `-i`: continue from a checkpoint; with the YAML's critic warm-up the actor must still hold its weights
+    start = tmp_path / "sft.zip"
+    model.save(start)
+    resumed = zoo_train(tmp_path / "resumed", env_id, "-n", "64", "-i", str(start))
+    before, after = model.policy.state_dict(), resumed.policy.state_dict()
+    actor = [k for k in before if not k.startswith("value_net")]
+    assert all(th.equal(before[k], after[k]) for k in actor)
+    assert any(not th.equal(before[k], after[k]) for k in before if k.startswith("value_net"))  # it did train

@@ -28,3 +28,54 @@ sb3_dvla/TargetChunk-v0: &target-chunk
 sb3_dvla/TargetChunkDict-v0:
   <<: *target-chunk
   policy_kwargs: "dict(n_bins=8, denoising_steps={0: 1, 1: 2, 'default': 4})"
+
+# ---------------------------------------------------------------------------------------------------------------
+# Robot tasks: the paper's recipe (App. C/D) on stock PPO. NOT tuned yet (issue "Trajectory-level PPO from SFT").
+# The ids chunk by themselves (chunk_size 8, sparse success reward, training seed pool); `-i SFT.zip` starts from an
+# SFT checkpoint. policy_kwargs is evaluated by rl-zoo, where `importlib` and `th` are in scope.
+metaworld: &metaworld
+  <<: *defaults
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  n_steps: 64  # chunk decisions per env per update: 512 decisions, ~4k simulator steps
+  batch_size: 512
+  n_epochs: 1
+  learning_rate: !!float 3e-5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  clip_range_vf: 0.2
+  max_grad_norm: 1.0
+  ent_coef: 0.0
+  policy_kwargs: "dict(denoising_steps=2, value_learning_rate=2e-3,
+    optimizer_class=importlib.import_module('sb3_dvla').ScaledLRAdamW,
+    optimizer_kwargs=dict(betas=(0.9, 0.95), eps=1e-8, weight_decay=0.01))"
+  callback:
+    - sb3_dvla.CriticWarmup:
+        n_updates: 5
+
+sb3_dvla/MetaWorld-reach-v3: *metaworld
+sb3_dvla/MetaWorld-push-v3: *metaworld
+sb3_dvla/MetaWorld-pick-place-v3: *metaworld
+sb3_dvla/MetaWorld-door-open-v3: *metaworld
+sb3_dvla/MetaWorld-drawer-open-v3: *metaworld
+sb3_dvla/MetaWorld-drawer-close-v3: *metaworld
+sb3_dvla/MetaWorld-button-press-topdown-v3: *metaworld
+sb3_dvla/MetaWorld-peg-insert-side-v3: *metaworld
+sb3_dvla/MetaWorld-window-open-v3: *metaworld
+sb3_dvla/MetaWorld-window-close-v3: *metaworld
+
+# MT10 as one env (task id in the observation): a per-task K from `sb3-dvla select-k` goes into policy_kwargs,
+# e.g. the 50-demo SFT mapping of benchmarks/results/sft/MetaWorld-MT10-v3-50demos/hybrid_steps.json.
+sb3_dvla/MetaWorld-MT10-v3:
+  <<: *metaworld
+  policy_kwargs: "dict(denoising_steps={0: 1, 1: 1, 2: 2, 3: 2, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1},
+    task_slice=(39, 49), value_learning_rate=2e-3,
+    optimizer_class=importlib.import_module('sb3_dvla').ScaledLRAdamW,
+    optimizer_kwargs=dict(betas=(0.9, 0.95), eps=1e-8, weight_decay=0.01))"
+
+sb3_dvla/FetchReach-v4: &fetch
+  <<: *metaworld
+  n_steps: 32  # Fetch episodes are 50 steps = 7 chunks
+sb3_dvla/FetchPush-v4: *fetch
+sb3_dvla/FetchPickAndPlace-v4: *fetch
