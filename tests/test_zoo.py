@@ -17,36 +17,24 @@ from sb3_dvla import DVLAPolicy
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("env_id", ["sb3_dvla/TargetChunk-v0", "sb3_dvla/TargetChunkDict-v0"])
-def test_zoo_train_writes_a_loadable_model(tmp_path, env_id):
+def zoo_train(tmp_path: Path, env_id: str, *extra: str) -> PPO:
+    """Run ``python -m rl_zoo3.train`` with ``zoo_configs/ppo.yml`` in a subprocess and load the model it wrote."""
     cmd = [
-        sys.executable,
-        "-m",
-        "rl_zoo3.train",
-        "--algo",
-        "ppo",
-        "--env",
-        env_id,
-        "--conf-file",
-        str(ROOT / "zoo_configs" / "ppo.yml"),
-        "--gym-packages",
-        "sb3_dvla",
-        "-f",
-        str(tmp_path),
-        "--eval-freq",
-        "-1",
-        "-n",
-        "512",
-        "--seed",
-        "0",
-        "--log-interval",
-        "-1",
-    ]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", env_id,
+        "--conf-file", str(ROOT / "zoo_configs" / "ppo.yml"), "--gym-packages", "sb3_dvla",
+        "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0", "--log-interval", "-1", *extra,
+    ]  # fmt: skip
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     name = env_id.replace("/", "-")  # rl_zoo3's folder name for a namespaced id
     (model_path,) = tmp_path.glob(f"ppo/{name}_1/{name}.zip")
-    model = PPO.load(model_path)
+    return PPO.load(model_path)
+
+
+@pytest.mark.parametrize("env_id", ["sb3_dvla/TargetChunk-v0", "sb3_dvla/TargetChunkDict-v0"])
+def test_zoo_train_writes_a_loadable_model(tmp_path, env_id):
+    model = zoo_train(tmp_path, env_id, "-n", "512")
     assert isinstance(model.policy, DVLAPolicy)
     assert model.num_timesteps >= 512
     env = sb3_dvla.TargetChunkEnv(dict_obs=env_id.endswith("Dict-v0"))
@@ -54,44 +42,10 @@ def test_zoo_train_writes_a_loadable_model(tmp_path, env_id):
     assert action.shape == (2, 2) and np.all(np.abs(action) <= 1)
 
 
-def zoo_train(tmp_path, env_id, *extra):
-    cmd = [
-        sys.executable,
-        "-m",
-        "rl_zoo3.train",
-        "--algo",
-        "ppo",
-        "--env",
-        env_id,
-        "--conf-file",
-        str(ROOT / "zoo_configs" / "ppo.yml"),
-        "--gym-packages",
-        "sb3_dvla",
-        "-f",
-        str(tmp_path),
-        "--eval-freq",
-        "-1",
-        "--seed",
-        "0",
-        "--log-interval",
-        "-1",
-        "--hyperparams",
-        "n_envs:2",
-        "n_steps:16",
-        "batch_size:32",
-        *extra,
-    ]
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
-    name = env_id.replace("/", "-")
-    (model_path,) = tmp_path.glob(f"ppo/{name}_*/{name}.zip")
-    return PPO.load(model_path)
-
-
 def test_zoo_recipe_on_a_meta_world_id_and_from_an_sft_zip(tmp_path):
     env_id = "sb3_dvla/MetaWorld-reach-v3"
-    model = zoo_train(tmp_path / "fresh", env_id, "-n", "64")  # 2 updates of 2 envs x 16 chunks
+    small = ("--hyperparams", "n_envs:2", "n_steps:16", "batch_size:32")
+    model = zoo_train(tmp_path / "fresh", env_id, "-n", "64", *small)  # 2 updates of 2 envs x 16 chunks
     assert isinstance(model.policy, DVLAPolicy) and model.num_timesteps >= 64
     assert model.policy.value_learning_rate == 2e-3
     groups = model.policy.optimizer.param_groups
@@ -99,7 +53,7 @@ def test_zoo_recipe_on_a_meta_world_id_and_from_an_sft_zip(tmp_path):
     # `-i`: continue from a checkpoint; with the YAML's critic warm-up the actor must still hold its weights
     start = tmp_path / "sft.zip"
     model.save(start)
-    resumed = zoo_train(tmp_path / "resumed", env_id, "-n", "64", "-i", str(start))
+    resumed = zoo_train(tmp_path / "resumed", env_id, "-n", "64", *small, "-i", str(start))
     before, after = model.policy.state_dict(), resumed.policy.state_dict()
     actor = [k for k in before if not k.startswith("value_net")]
     assert all(th.equal(before[k], after[k]) for k in actor)
