@@ -5,11 +5,12 @@ so ``PPO("DVLAPolicy", env)`` and ``python -m rl_zoo3.train --gym-packages sb3_d
 """
 
 from sb3_dvla.envs import TargetChunkEnv, register_envs
+from sb3_dvla.monitoring import DVLAMetrics
 from sb3_dvla.path import DenoisingPath, PathCodec
 from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
 from sb3_dvla.schedule import reveal_counts
 from sb3_dvla.tokenizer import ActionTokenizer
-from sb3_dvla.training import CriticWarmup, ScaledLRAdamW
+from sb3_dvla.training import CriticWarmup, InitFromModel, ScaledLRAdamW, load_policy_weights
 from sb3_dvla.wrappers import ActionChunkWrapper
 
 __version__ = "0.1.0"
@@ -18,11 +19,14 @@ __all__ = [
     "ActionChunkWrapper",
     "ActionTokenizer",
     "CriticWarmup",
+    "DVLAMetrics",
     "DVLAPolicy",
     "DenoisingPath",
+    "InitFromModel",
     "PathCodec",
     "ScaledLRAdamW",
     "TargetChunkEnv",
+    "load_policy_weights",
     "reveal_counts",
 ]
 

@@ -144,6 +144,19 @@ def _select(args: argparse.Namespace) -> None:
     print(f"policy_kwargs: {mapping['policy_kwargs']}  -> {out}")
 
 
+def _train(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
+    from sb3_dvla.zoo import run_zoo_train, zoo_train_argv
+
+    run_zoo_train(zoo_train_argv(args.config, args.env, zoo_args, sft=args.sft, policy_kwargs=args.policy_kwargs))
+
+
+def _plot(args: argparse.Namespace) -> None:
+    from sb3_dvla.curves import plot_learning_curves
+
+    figure = plot_learning_curves(args.runs, args.out, window=args.window, title=args.title)
+    print("wrote", figure)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from sb3_dvla.quickstart import QuickstartArgs
     from sb3_dvla.sft import SFTConfig
@@ -186,8 +199,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     select.add_argument("--tolerance", type=float, default=None)
     select.add_argument("--mode", default="deterministic", choices=("deterministic", "stochastic"))
     select.add_argument("--out", default=None, help="where to write the mapping (default: beside eval.json)")
-    args = parser.parse_args(argv)
-    commands = {"collect": _collect, "quickstart": _quickstart, "sft": _sft, "eval": _eval, "select-k": _select}
+    train = sub.add_parser(
+        "train",
+        help="PPO through rl-zoo3 (python -m rl_zoo3.train) with an SFT start; other arguments go to rl-zoo",
+        allow_abbrev=False,
+    )
+    train.add_argument("--config", default="zoo_configs/ppo.yml", help="rl-zoo YAML (default zoo_configs/ppo.yml)")
+    train.add_argument("--env", required=True, help="env id with an entry in the YAML")
+    train.add_argument("--sft", default=None, help="model zip whose policy weights start the run (sb3-dvla sft)")
+    train.add_argument("--policy-kwargs", default=None, help='merged over the YAML\'s, e.g. "dict(denoising_steps=1)"')
+    plot = sub.add_parser("plot", help="success vs simulator steps, mean +- std over seeds, from monitor files")
+    plot.add_argument(
+        "runs", nargs="+", help="run folders with *.monitor.csv, or LABEL=GLOB[,GLOB] to average seeds in one curve"
+    )
+    plot.add_argument("--out", required=True, help="image to write (.png/.svg/.pdf); the points go beside as .json")
+    plot.add_argument("--window", type=int, default=50, help="episodes in the rolling success average")
+    plot.add_argument("--title", default=None)
+    args, extra = parser.parse_known_args(argv)
+    if args.command == "train":
+        _train(args, extra)
+        return 0
+    if extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    commands = {
+        "collect": _collect,
+        "quickstart": _quickstart,
+        "sft": _sft,
+        "eval": _eval,
+        "select-k": _select,
+        "plot": _plot,
+    }
     commands[args.command](args)
     return 0
 

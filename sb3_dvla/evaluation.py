@@ -164,11 +164,12 @@ def evaluate_units(
 def evaluate_model(
     model: BaseAlgorithm,
     env_ids: Sequence[str],
-    steps: Sequence[int],
+    steps: Sequence[int] | None,
     episodes: int,
     **kwargs: Any,
 ) -> list[EvalRow]:
-    """Evaluate a ``DVLAPolicy`` model at every ``K`` in ``steps``; warns for tasks it was not SFT-trained on."""
+    """Evaluate a ``DVLAPolicy`` model at every ``K`` in ``steps`` (``None``: with the policy's own, per-task
+    ``K``); warns for tasks it was not SFT-trained on."""
     from sb3_dvla.policy import DVLAPolicy
 
     policy = model.policy
@@ -183,6 +184,20 @@ def evaluate_model(
                 warnings.warn(
                     f"the model was not trained on {unit.name} (SFT tasks: {sorted(known, key=str)})", stacklevel=2
                 )
+    chunk_size = policy.tokenizer.chunk_size
+    if steps is None:  # the policy's own K: per task for a hybrid mapping; rows record the K each task used
+        return [
+            row
+            for unit in units
+            for row in evaluate_units(
+                lambda _k: model,
+                [unit],
+                [policy.steps.for_task(unit.fixed_task)],
+                episodes,
+                chunk_size=chunk_size,
+                **kwargs,
+            )
+        ]
     original = policy.steps.to_spec()
 
     def agent_for_k(k: int) -> BaseAlgorithm:
@@ -190,7 +205,7 @@ def evaluate_model(
         return model
 
     try:
-        return evaluate_units(agent_for_k, units, steps, episodes, chunk_size=policy.tokenizer.chunk_size, **kwargs)
+        return evaluate_units(agent_for_k, units, steps, episodes, chunk_size=chunk_size, **kwargs)
     finally:
         policy.set_denoising_steps(original)
 

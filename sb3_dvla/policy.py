@@ -27,7 +27,7 @@ from torch import nn
 
 from sb3_dvla.denoiser import Denoiser
 from sb3_dvla.path import DenoisingPath, PathCodec
-from sb3_dvla.replay import replay_path
+from sb3_dvla.replay import ReplayOutput, replay_path
 from sb3_dvla.sampler import LOG_PROB_MODES, LogProbMode, SampleOutput, sample_path
 from sb3_dvla.steps import DenoisingSteps, StepsSpec
 from sb3_dvla.tokenizer import ActionTokenizer
@@ -247,15 +247,23 @@ class DVLAPolicy(ActorCriticPolicy):
         :param obs: the stored observations.
         :param actions: ``(B, L)`` packed path codes from the rollout buffer.
         """
-        path = self.codec.decode(actions.reshape(actions.shape[0], -1))
-        out = replay_path(
+        out = self.replay(obs, actions)
+        return self._value(out.h0), out.log_prob, out.entropy
+
+    def replay(self, obs: PyTorchObs, actions: th.Tensor) -> ReplayOutput:
+        """The full replay of stored paths (log-probs, entropy, per-step entropy, ``h⁽⁰⁾``) for packed codes."""
+        path = self.codec.decode(actions.reshape(actions.shape[0], -1).to(self.device))
+        return replay_path(
             self.denoiser,
             self._condition(obs),
             path,
             temperature=self.temperature,
             log_prob_mode=self.log_prob_mode,
         )
-        return self._value(out.h0), out.log_prob, out.entropy
+
+    def value_of(self, h0: th.Tensor) -> th.Tensor:
+        """``V`` from a first-pass hidden state ``(B, E)`` -> ``(B, 1)``."""
+        return self._value(h0)
 
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:
         """``V(s)`` from the fully masked first pass only."""

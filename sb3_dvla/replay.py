@@ -12,6 +12,7 @@ With ``log p_k = log_softmax(logits_θ(x_k, s) / T)`` and ``M_k = {i : s_i = k}`
 
 The entropy is that of the same factors, ``Σ_k Σ_{i ∈ M_k} H(p_k^i)`` over the replayed steps: the exact
 entropy of the token choices given the reveal sets, which is what ``ent_coef`` should act on.
+``step_entropy[b, k] = Σ_{i ∈ M_k} H(p_k^i)`` splits it by denoising step (for logging).
 ``h⁽⁰⁾`` for the value head is the conditioning hidden state of pair ``(b, 0)``.
 """
 
@@ -32,6 +33,7 @@ class ReplayOutput(NamedTuple):
     log_prob: th.Tensor  #: ``(B,)``
     entropy: th.Tensor  #: ``(B,)``
     h0: th.Tensor  #: ``(B, E)``
+    step_entropy: th.Tensor  #: ``(B, K_max)``: the entropy term of each replayed step (0 where not replayed)
 
 
 def replay_pairs(n_steps: th.Tensor, log_prob_mode: LogProbMode) -> tuple[th.Tensor, th.Tensor]:
@@ -82,6 +84,12 @@ def replay_path(
     b = n_steps.numel()
     log_prob = th.zeros(b, device=cond.device).index_add(0, rows[pair], token_logp)
     entropy = th.zeros(b, device=cond.device).index_add(0, rows[pair], token_entropy)
+    k_max = int(n_steps.max()) if b else 1
+    step_entropy = (
+        th.zeros(b * k_max, device=cond.device)
+        .index_add(0, rows[pair] * k_max + steps[pair], token_entropy)
+        .view(b, k_max)
+    )
     first = steps == 0
     h0 = th.zeros(b, h.shape[-1], device=cond.device, dtype=h.dtype).index_copy(0, rows[first], h[first])
-    return ReplayOutput(log_prob, entropy, h0)
+    return ReplayOutput(log_prob, entropy, h0, step_entropy)

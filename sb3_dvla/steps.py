@@ -121,6 +121,16 @@ class DenoisingSteps:
             )
         return ks
 
+    def for_task(self, task_id: int | None) -> int:
+        """``K`` of one task id (``None``: a single-task env, which uses the default).
+
+        :raises ValueError: if the task has no ``K`` and there is no default.
+        """
+        k = self.per_task.get(task_id, self.default) if task_id is not None else self.default
+        if k is None:
+            raise ValueError(f"task {task_id} has no entry in denoising_steps {self.per_task} and there is no default")
+        return k
+
     def counts(self, n_steps: th.Tensor) -> th.Tensor:
         """``(B, K_max)`` reveal counts for per-row ``K``."""
         return self.count_table.to(n_steps.device)[n_steps]

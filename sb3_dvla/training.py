@@ -4,6 +4,9 @@
   ``lr`` on every group before each update (``_update_learning_rate``); here group ``g`` steps with
   ``lr · lr_scale_g``, so an actor lr of 3e-5 and a value-head lr of 2e-3 stay 3e-5 / 2e-3 (and decay together
   under a schedule). ``DVLAPolicy(value_learning_rate=...)`` builds the groups.
+- :class:`InitFromModel`: a callback that copies the policy weights of a saved model (an SFT checkpoint) into
+  the model being trained before its first rollout, so the YAML's hyperparameters, optimizer, ``K`` and
+  log-prob mode apply to SFT weights (rl-zoo's ``-i`` would keep the checkpoint's own policy kwargs).
 - :class:`CriticWarmup`: a callback that freezes the actor (denoiser and features extractor) for the first
   ``n_updates`` PPO updates, so only the value head learns while the advantages are still meaningless.
 """
@@ -11,10 +14,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_zip_file
 
 
 class ScaledLRAdamW(th.optim.AdamW):
@@ -29,6 +35,18 @@ class ScaledLRAdamW(th.optim.AdamW):
         finally:
             for group, lr in zip(self.param_groups, base, strict=True):
                 group["lr"] = lr  # what PPO set, so its logged learning_rate and next schedule step are unchanged
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        """Load moments and hyperparameters, but keep this optimizer's ``lr_scale`` per group.
+
+        The scale is a property of the policy that built the optimizer (``value_learning_rate / learning_rate``),
+        not training state: a zip saved under another learning rate (e.g. an SFT checkpoint continued with
+        rl-zoo's ``-i``) must not bring its own ratio back.
+        """
+        scales = [group.get("lr_scale", 1.0) for group in self.param_groups]
+        super().load_state_dict(state_dict)  # raises if the group structure differs
+        for group, scale in zip(self.param_groups, scales, strict=True):
+            group["lr_scale"] = scale
 
 
 class CriticWarmup(BaseCallback):
@@ -64,3 +82,56 @@ class CriticWarmup(BaseCallback):
 
     def _on_training_end(self) -> None:
         self._set_actor_trainable(True)
+
+
+def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
+    """Copy the policy parameters stored in the SB3 zip ``path`` into ``policy`` (in place, optimizer untouched).
+
+    :return: the zip's saved attributes (``policy_kwargs``, ``sft_info``, ...).
+    :raises FileNotFoundError: if there is no such zip.
+    :raises ValueError: if the architectures or action spaces differ, naming the zip's ``policy_kwargs``.
+    """
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"no model zip at {path}: train one with `sb3-dvla sft --data ... --out {path}`")
+    data, params, _ = load_from_zip_file(path, device=policy.device)
+    assert data is not None
+    saved = params["policy"]
+    own = policy.state_dict()
+    mismatched = sorted(set(saved) ^ set(own) | {k for k in set(saved) & set(own) if saved[k].shape != own[k].shape})
+    action_space = data.get("action_space")
+    if mismatched or (action_space is not None and action_space != policy.action_space):
+        raise ValueError(
+            f"{path} does not fit this policy (different tensors: {mismatched[:6]}; action space "
+            f"{action_space} vs {policy.action_space}). Its policy_kwargs were {data.get('policy_kwargs')}: "
+            "use the same architecture (n_bins, embed_dim, n_layers, n_heads, n_cond_tokens, token_grouping) and "
+            "the same env/chunk size"
+        )
+    policy.load_state_dict(saved)  # type: ignore[arg-type]
+    return data
+
+
+class InitFromModel(BaseCallback):
+    """Start training from the policy weights of a saved model (e.g. ``sb3-dvla sft`` output).
+
+    The weights are copied at the start of ``learn()``; everything else (optimizer, learning rates, ``K``,
+    log-prob mode) comes from the model being trained. The path and the checkpoint's ``sft_info`` are kept on the
+    model as ``init_from`` / ``init_sft_info`` and so saved with it.
+
+    :param path: the model zip.
+    """
+
+    def __init__(self, path: str, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.path = str(path)
+
+    def _on_training_start(self) -> None:
+        if getattr(self.model, "init_from", None) == self.path:
+            return  # a second learn() call continues from where the first stopped
+        data = load_policy_weights(self.model.policy, self.path)
+        self.model.init_from = self.path  # type: ignore[attr-defined]
+        self.model.init_sft_info = data.get("sft_info")  # type: ignore[attr-defined]
+        if self.verbose:
+            print(f"policy initialised from {self.path}")
+
+    def _on_step(self) -> bool:
+        return True

@@ -28,7 +28,8 @@ class ActionChunkWrapper(gym.Wrapper):
     - action space: ``Box(H, D)`` with the inner bounds tiled over time; flat ``(H·D,)`` actions are accepted;
     - reward: ``Σ_h r_h`` over the inner steps actually executed;
     - the chunk stops early on termination or truncation: no inner step is taken past the end of an episode
-      (Meta-World raises if stepped past its limit), and ``info["chunk_steps"]`` says how many ran;
+      (Meta-World raises if stepped past its limit), ``info["chunk_steps"]`` says how many ran and
+      ``info["inner_steps"]`` how many the episode has run so far (Monitor it for env-step learning curves);
     - ``info`` is the last inner step's info, plus ``is_success`` (the last executed inner step's
       ``is_success``/``success``) and ``chunk_any_success`` (whether any inner step of the chunk succeeded),
       when the inner env reports success.
@@ -47,6 +48,7 @@ class ActionChunkWrapper(gym.Wrapper):
             raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
         self.chunk_size = int(chunk_size)
         self._last_obs: Any = None
+        self._inner_steps = 0
         self.inner_dim = int(env.action_space.shape[0])
         inner = env.action_space
         self.action_space = spaces.Box(
@@ -58,6 +60,7 @@ class ActionChunkWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._last_obs = obs
+        self._inner_steps = 0
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -92,8 +95,10 @@ class ActionChunkWrapper(gym.Wrapper):
             if terminated or truncated:
                 break
         self._last_obs = obs
+        self._inner_steps += h + 1
         info = dict(info)
         info["chunk_steps"] = h + 1
+        info["inner_steps"] = self._inner_steps
         if any_success is not None:
             info["is_success"] = bool(success_flag(info))
             info["chunk_any_success"] = any_success

@@ -30,14 +30,17 @@ sb3_dvla/TargetChunkDict-v0:
   policy_kwargs: "dict(n_bins=8, denoising_steps={0: 1, 1: 2, 'default': 4})"
 
 # ---------------------------------------------------------------------------------------------------------------
-# Robot tasks: the paper's recipe (App. C/D) on stock PPO. NOT tuned yet (issue "Trajectory-level PPO from SFT").
-# The ids chunk by themselves (chunk_size 8, sparse success reward, training seed pool); `-i SFT.zip` starts from an
-# SFT checkpoint. policy_kwargs is evaluated by rl-zoo, where `importlib` and `th` are in scope.
+# Robot tasks: the paper's recipe (App. C/D) on stock PPO. The ids chunk by themselves (chunk_size 8, sparse success
+# reward, training seed pool). Start from SFT weights with `sb3-dvla train --sft SFT.zip` (adds the InitFromModel
+# callback, see README); `-i SFT.zip` would keep the zip's own policy kwargs. policy_kwargs is evaluated by rl-zoo,
+# where `importlib` and `th` are in scope. With 1 epoch of 1 minibatch PPO's own train/approx_kl is always 0 (it is
+# measured before the step): DVLAMetrics logs the ratio and KL after each update instead.
 metaworld: &metaworld
   <<: *defaults
+  monitor_kwargs: "dict(info_keywords=('is_success', 'inner_steps'))"  # inner_steps: x axis of `sb3-dvla plot`
   n_envs: 8
-  n_timesteps: !!float 1e6
-  n_steps: 64  # chunk decisions per env per update: 512 decisions, ~4k simulator steps
+  n_timesteps: !!float 1e5  # chunk decisions (~0.5-0.8M simulator steps)
+  n_steps: 64  # chunk decisions per env per update: 512 decisions, up to 4k simulator steps
   batch_size: 512
   n_epochs: 1
   learning_rate: !!float 3e-5
@@ -45,6 +48,7 @@ metaworld: &metaworld
   gae_lambda: 0.95
   clip_range: 0.2
   clip_range_vf: 0.2
+  normalize_advantage: true
   max_grad_norm: 1.0
   ent_coef: 0.0
   policy_kwargs: "dict(denoising_steps=2, value_learning_rate=2e-3,
@@ -53,6 +57,8 @@ metaworld: &metaworld
   callback:
     - sb3_dvla.CriticWarmup:
         n_updates: 5
+    - sb3_dvla.DVLAMetrics:
+        window: 100
 
 sb3_dvla/MetaWorld-reach-v3: *metaworld
 sb3_dvla/MetaWorld-push-v3: *metaworld
@@ -65,10 +71,13 @@ sb3_dvla/MetaWorld-peg-insert-side-v3: *metaworld
 sb3_dvla/MetaWorld-window-open-v3: *metaworld
 sb3_dvla/MetaWorld-window-close-v3: *metaworld
 
-# MT10 as one env (task id in the observation): a per-task K from `sb3-dvla select-k` goes into policy_kwargs,
-# e.g. the 50-demo SFT mapping of benchmarks/results/sft/MetaWorld-MT10-v3-50demos/hybrid_steps.json.
+# MT10 as one env (task id in the observation; `--env-kwargs fixed_task:3` pins one task). The per-task K is the
+# hybrid mapping `sb3-dvla select-k` wrote for the 50-demo SFT model
+# (benchmarks/results/sft/MetaWorld-MT10-v3-50demos/hybrid_steps.json); `--policy-kwargs "dict(denoising_steps=1)"`
+# overrides it.
 sb3_dvla/MetaWorld-MT10-v3:
   <<: *metaworld
+  monitor_kwargs: "dict(info_keywords=('is_success', 'inner_steps', 'task_id'))"
   policy_kwargs: "dict(denoising_steps={0: 1, 1: 1, 2: 2, 3: 2, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1},
     task_slice=(39, 49), value_learning_rate=2e-3,
     optimizer_class=importlib.import_module('sb3_dvla').ScaledLRAdamW,
@@ -76,6 +85,8 @@ sb3_dvla/MetaWorld-MT10-v3:
 
 sb3_dvla/FetchReach-v4: &fetch
   <<: *metaworld
+  n_timesteps: !!float 3e4
   n_steps: 32  # Fetch episodes are 50 steps = 7 chunks
+  batch_size: 256
 sb3_dvla/FetchPush-v4: *fetch
 sb3_dvla/FetchPickAndPlace-v4: *fetch

@@ -1,0 +1,198 @@
+"""Tables (results.md, summary.json) and learning curves (curves/*.png) for benchmarks/rl_results.py.
+
+A group's cell is the mean ± std over its seeds of the greedy success on the evaluation seed pool. SFT rows come
+from benchmarks/results/sft/<model>/eval.json (the same harness and protocol), at the K the RL run decodes with.
+
+    python benchmarks/report_rl.py [--out benchmarks/results/rl]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SFT = ROOT / "benchmarks" / "results" / "sft"
+MT10_TASKS = (
+    "reach-v3",
+    "push-v3",
+    "pick-place-v3",
+    "door-open-v3",
+    "drawer-open-v3",
+    "drawer-close-v3",
+    "button-press-topdown-v3",
+    "peg-insert-side-v3",
+    "window-open-v3",
+    "window-close-v3",
+)
+CURVES = {  # figure -> its groups (label = group)
+    "mt10": ("mt10-hybrid", "mt10-k1", "mt10-k2", "gauss-mt10-dense", "gauss-mt10-sparse"),
+    "mt1-reach": ("mt1-reach-k1",),
+    "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
+    "fetchpickandplace": ("fetchpickandplace-k2", "gauss-fetchpickandplace-dense", "gauss-fetchpickandplace-sparse"),
+    "ablation-push": tuple(f"abl-push-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
+    "ablation-pick-place": tuple(f"abl-pick-place-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
+}
+
+
+def sft_success(model: str, task: str, k: int) -> float | None:
+    """Greedy success of an SFT model's eval.json row for ``task`` at ``K = k``."""
+    path = SFT / model / "eval.json"
+    if not path.exists():
+        return None
+    for row in json.loads(path.read_text())["rows"]:
+        if row["task"] == task and row["denoising_steps"] == k and row["mode"] == "deterministic":
+            return float(row["success_rate"])
+    return None
+
+
+def load_groups(out: Path) -> dict[str, list[dict]]:
+    groups: dict[str, list[dict]] = defaultdict(list)
+    for path in sorted((out / "runs").glob("*.json")):
+        record = json.loads(path.read_text())
+        groups[record["run"]["group"]].append(record)
+    return groups
+
+
+def per_task(records: list[dict]) -> dict[str, tuple[float, float, int]]:
+    """task -> (mean, std, seeds) of greedy success."""
+    by_task: dict[str, list[float]] = defaultdict(list)
+    for record in records:
+        for row in record["rows"]:
+            by_task[row["task"]].append(row["success_rate"])
+    return {t: (float(np.mean(v)), float(np.std(v)), len(v)) for t, v in by_task.items()}
+
+
+def _cell(mean: float, std: float, n: int) -> str:
+    return f"{mean:.2f} ± {std:.2f}" if n > 1 else f"{mean:.2f}"
+
+
+def _budget(records: list[dict]) -> str:
+    steps = np.mean([r["sim_steps"] for r in records])
+    return f"{steps / 1e3:.0f}k"
+
+
+def mt10_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
+    hybrid = json.loads((SFT / "MetaWorld-MT10-v3-50demos" / "hybrid_steps.json").read_text())["by_task"]
+    names = [f"MT10/{t}" for t in MT10_TASKS]
+    lines = [
+        "| method | seeds | sim steps | " + " | ".join(t.removesuffix("-v3") for t in MT10_TASKS) + " | **avg** |",
+        "|---" * (len(MT10_TASKS) + 4) + "|",
+    ]
+    summary: dict = {}
+    sft_ks = {"SFT K=1": lambda t: 1, "SFT K=2": lambda t: 2, "SFT hybrid": lambda t: hybrid[t]}
+    for label, k_of in sft_ks.items():
+        values = [sft_success("MetaWorld-MT10-v3-50demos", t, k_of(t)) for t in names]
+        if None in values:
+            continue
+        avg = float(np.mean(values))  # type: ignore[arg-type]
+        summary[label] = dict(per_task=dict(zip(names, values, strict=True)), avg=avg)
+        lines.append(f"| {label} | - | 0 | " + " | ".join(f"{v:.2f}" for v in values) + f" | **{avg:.2f}** |")  # type: ignore[str-format]
+    for group, label in (
+        ("mt10-hybrid", "SFT → RL hybrid"),
+        ("mt10-k1", "SFT → RL K=1"),
+        ("mt10-k2", "SFT → RL K=2"),
+        ("gauss-mt10-dense", "Gaussian PPO, dense"),
+        ("gauss-mt10-sparse", "Gaussian PPO, sparse"),
+    ):
+        records = groups.get(group)
+        if not records:
+            continue
+        cells = per_task(records)
+        seed_avgs = [np.mean([r["success_rate"] for r in rec["rows"]]) for rec in records]
+        avg, std = float(np.mean(seed_avgs)), float(np.std(seed_avgs))
+        summary[label] = dict(
+            per_task={t: cells[t][0] for t in names},
+            avg=avg,
+            avg_std=std,
+            seeds=len(records),
+            sim_steps=float(np.mean([r["sim_steps"] for r in records])),
+        )
+        lines.append(
+            f"| {label} | {len(records)} | {_budget(records)} | "
+            + " | ".join(_cell(*cells[t]) for t in names)
+            + f" | **{_cell(avg, std, len(records))}** |"
+        )
+    return lines, summary
+
+
+def single_table(
+    groups: dict[str, list[dict]], rows: list[tuple[str, str, str | None, str, int]]
+) -> tuple[list[str], dict]:
+    """rows: (label, group or '', sft model or None, task name, K) -> a task-per-row table."""
+    lines = ["| task | method | seeds | sim steps | greedy success |", "|---|---|---|---|---|"]
+    summary: dict = {}
+    for label, group, sft_model, task, k in rows:
+        if sft_model is not None:
+            value = sft_success(sft_model, task, k)
+            if value is not None:
+                lines.append(f"| {task} | {label} | - | 0 | {value:.2f} |")
+                summary[f"{task} | {label}"] = dict(mean=value)
+            continue
+        records = groups.get(group)
+        if not records:
+            continue
+        mean, std, n = per_task(records)[task]
+        lines.append(f"| {task} | {label} | {len(records)} | {_budget(records)} | {_cell(mean, std, n)} |")
+        summary[f"{task} | {label}"] = dict(mean=mean, std=std, seeds=len(records))
+    return lines, summary
+
+
+def write_report(out: Path) -> None:
+    from sb3_dvla.curves import plot_learning_curves
+
+    groups = load_groups(out)
+    sections: list[str] = []
+    summary: dict = {}
+    lines, summary["MT10"] = mt10_table(groups)
+    sections += ["## MT10 (greedy success, 50 evaluation episodes per task)", "", *lines, ""]
+    fetch_rows = []
+    for env, model in (
+        ("FetchPush-v4", "FetchPush-v4-50demos"),
+        ("FetchPickAndPlace-v4", "FetchPickAndPlace-v4-50demos"),
+    ):
+        short = env.removesuffix("-v4").lower()
+        fetch_rows += [
+            ("SFT K=2", "", model, env, 2),
+            ("SFT → RL K=2", f"{short}-k2", None, env, 2),
+            ("Gaussian PPO, dense", f"gauss-{short}-dense", None, env, 0),
+            ("Gaussian PPO, sparse", f"gauss-{short}-sparse", None, env, 0),
+        ]
+    lines, summary["Fetch"] = single_table(groups, fetch_rows)
+    sections += ["## Fetch", "", *lines, ""]
+    abl_rows = []
+    for task in ("push-v3", "pick-place-v3"):
+        name = task.removesuffix("-v3")
+        for k in (2, 4):
+            abl_rows.append((f"SFT K={k}", "", "MetaWorld-MT10-v3-50demos", f"MT10/{task}", k))
+            for mode in ("trajectory", "final_step"):
+                abl_rows.append((f"RL K={k} {mode}", f"abl-{name}-k{k}-{mode}", None, f"MT10/{task}", k))
+    lines, summary["ablation"] = single_table(groups, abl_rows)
+    sections += ["## Trajectory vs final-step log-prob (one seed)", "", *lines, ""]
+    lines, summary["MT1 reach"] = single_table(
+        groups,
+        [
+            ("SFT K=1", "", "MetaWorld-MT10-v3-50demos", "MT10/reach-v3", 1),
+            ("SFT → RL K=1", "mt1-reach-k1", None, "MT10/reach-v3", 1),
+        ],
+    )
+    sections += ["## One task (reach-v3, MT10 pinned with fixed_task=0)", "", *lines, ""]
+    curves = out / "curves"
+    for figure, names in CURVES.items():
+        specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in names if g in groups]
+        if specs:
+            plot_learning_curves(specs, curves / f"{figure}.png", title=figure)
+            sections.append(f"![{figure}](curves/{figure}.png)")
+    (out / "results.md").write_text("\n".join(["# RL results (benchmarks/rl_results.py)", "", *sections, ""]))
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    print((out / "results.md").read_text())
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rl"))
+    write_report(Path(parser.parse_args().out))

@@ -1,0 +1,265 @@
+"""RL results: SFT -> trajectory-level PPO through `sb3-dvla train` (rl-zoo3), against a Gaussian PPO baseline.
+
+Every run is one `sb3-dvla train` call (the rl-zoo3 trainer with zoo_configs/ppo.yml or ppo_gaussian.yml), then the
+shared harness on the final model. Runs execute as separate processes, ``--workers`` at a time, one torch thread
+each; a run whose result JSON exists is skipped (re-running resumes).
+
+Protocol:
+- DVLA runs: ``zoo_configs/ppo.yml`` recipe (sparse 0/1 success reward, chunk 8, V = 64, 8 envs, 512 decisions per
+  update, 1 epoch, AdamW β (0.9, 0.95) ε 1e-8 wd 0.01, actor lr 3e-5, value lr 2e-3, clip 0.2, value clip 0.2,
+  grad clip 1.0, 5 critic warm-up updates), started from the committed SFT zips with ``--sft``; ``-n`` decisions.
+- Gaussian baseline: ``zoo_configs/ppo_gaussian.yml`` (``MlpPolicy`` / ``MultiInputPolicy``, unchunked env, from
+  scratch) with ``reward`` dense or sparse, for about the simulator steps the DVLA runs used.
+- Evaluation: ``sb3_dvla.evaluation`` on the evaluation seed pool (held out from training's pool), ``--episodes``
+  per task, 10 parallel envs, seed 0, greedy (deterministic) decoding with each model's own K per task; success =
+  first success within the 500 (Meta-World) / 50 (Fetch) step episode. SFT rows of MT10 and FetchPickAndPlace come
+  from benchmarks/results/sft (same harness and protocol); FetchPush's SFT model is evaluated here.
+
+    python benchmarks/rl_results.py [--workers 2] [--only mt10,fetch,ablation,gaussian,mt1] [--seeds 0,1,2]
+    python benchmarks/rl_results.py --report          # tables + curves from what has run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "results" / "rl"
+SFT = ROOT / "benchmarks" / "results" / "sft"
+MT10 = "sb3_dvla/MetaWorld-MT10-v3"
+PUSH, PICK = "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchPickAndPlace-v4"
+MT10_SFT = SFT / "MetaWorld-MT10-v3-50demos.zip"
+FETCH_SFT = {PUSH: SFT / "FetchPush-v4-50demos.zip", PICK: SFT / "FetchPickAndPlace-v4-50demos.zip"}
+MT10_DECISIONS, FETCH_DECISIONS, ABLATION_DECISIONS = 40_000, 20_000, 20_000
+MT10_SIM_STEPS, FETCH_SIM_STEPS = 300_000, 140_000  # Gaussian budgets: about what the DVLA runs simulated
+
+
+@dataclass
+class Run:
+    """One training run and its evaluation."""
+
+    name: str
+    group: str  # runs of one group differ only by seed (one curve, one table row)
+    env_id: str
+    seed: int
+    timesteps: int
+    config: str = "zoo_configs/ppo.yml"
+    sft: str | None = None
+    policy_kwargs: str | None = None
+    env_kwargs: dict[str, str] = field(default_factory=dict)
+
+    def train_args(self, log_dir: Path) -> list[str]:
+        args = ["--config", self.config, "--env", self.env_id]
+        if self.sft:
+            args += ["--sft", self.sft]
+        if self.policy_kwargs:
+            args += ["--policy-kwargs", self.policy_kwargs]
+        args += ["-n", str(self.timesteps), "--seed", str(self.seed), "-f", str(log_dir), "--eval-freq", "-1"]
+        args += ["--num-threads", "1", "--log-interval", "10", "--tensorboard-log", str(log_dir / "tb")]
+        if self.env_kwargs:
+            args += ["--env-kwargs", *(f"{k}:{v}" for k, v in self.env_kwargs.items())]
+        return args
+
+
+def runs(seeds: list[int], only: set[str]) -> list[Run]:
+    """All runs, most important first (seed 0 of every group before the other seeds)."""
+    table: list[Run] = []
+    for seed in seeds:
+        if "mt10" in only:
+            for label, kwargs in (
+                ("hybrid", None),
+                ("k1", "dict(denoising_steps=1)"),
+                ("k2", "dict(denoising_steps=2)"),
+            ):
+                table.append(
+                    Run(
+                        f"mt10-{label}-s{seed}",
+                        f"mt10-{label}",
+                        MT10,
+                        seed,
+                        MT10_DECISIONS,
+                        sft=str(MT10_SFT.relative_to(ROOT)),
+                        policy_kwargs=kwargs,
+                    )
+                )
+        if "mt1" in only and seed == 0:  # one Meta-World task: MT10 pinned to reach-v3
+            table.append(
+                Run(
+                    f"mt1-reach-k1-s{seed}",
+                    "mt1-reach-k1",
+                    MT10,
+                    seed,
+                    MT10_DECISIONS,
+                    sft=str(MT10_SFT.relative_to(ROOT)),
+                    policy_kwargs="dict(denoising_steps=1)",
+                    env_kwargs={"fixed_task": "0"},
+                )
+            )
+        if "fetch" in only:
+            for env_id, sft in FETCH_SFT.items():
+                short = env_id.split("/")[1].removesuffix("-v4").lower()
+                table.append(
+                    Run(
+                        f"{short}-k2-s{seed}",
+                        f"{short}-k2",
+                        env_id,
+                        seed,
+                        FETCH_DECISIONS,
+                        sft=str(sft.relative_to(ROOT)),
+                    )
+                )
+        if "ablation" in only and seed == 0:
+            for task, task_name in ((1, "push"), (2, "pick-place")):
+                for k in (2, 4):
+                    for mode in ("trajectory", "final_step"):
+                        table.append(
+                            Run(
+                                f"abl-{task_name}-k{k}-{mode}-s{seed}",
+                                f"abl-{task_name}-k{k}-{mode}",
+                                MT10,
+                                seed,
+                                ABLATION_DECISIONS,
+                                sft=str(MT10_SFT.relative_to(ROOT)),
+                                policy_kwargs=f"dict(denoising_steps={k}, log_prob_mode='{mode}')",
+                                env_kwargs={"fixed_task": str(task)},
+                            )
+                        )
+        if "gaussian" in only and seed == 0:
+            for reward in ("dense", "sparse"):
+                for env_id, budget in ((MT10, MT10_SIM_STEPS), (PUSH, FETCH_SIM_STEPS), (PICK, FETCH_SIM_STEPS)):
+                    short = "mt10" if env_id == MT10 else env_id.split("/")[1].removesuffix("-v4").lower()
+                    table.append(
+                        Run(
+                            f"gauss-{short}-{reward}-s{seed}",
+                            f"gauss-{short}-{reward}",
+                            env_id,
+                            seed,
+                            budget,
+                            config="zoo_configs/ppo_gaussian.yml",
+                            env_kwargs={"chunk_size": "None", "reward": f"'{reward}'"},
+                        )
+                    )
+    return table
+
+
+def run_dir(run: Run) -> Path:
+    return OUT / "logs" / run.name
+
+
+def execute(run: Run, episodes: int) -> dict:
+    """Train (through `sb3-dvla train`), then evaluate the final model; returns the result record."""
+    import torch as th
+    from stable_baselines3 import PPO
+
+    from sb3_dvla import DVLAPolicy
+    from sb3_dvla.cli import main as cli
+    from sb3_dvla.curves import load_episodes
+    from sb3_dvla.evaluation import TaskUnit, evaluate_units, task_units
+
+    th.set_num_threads(1)
+    log_dir = run_dir(run)
+    start = time.perf_counter()
+    cli(["train", *run.train_args(log_dir)])
+    train_s = time.perf_counter() - start
+    folder = next((log_dir / "ppo").glob("*_1"))
+    model = PPO.load(next(folder.glob("*.zip")), device="cpu")
+    start = time.perf_counter()
+    eval_kwargs = dict(modes=("deterministic",), n_envs=10, seed=0)
+    fixed = run.env_kwargs.get("fixed_task")
+    units = [TaskUnit(run.env_id, int(fixed))] if fixed is not None else task_units([run.env_id])
+    if isinstance(model.policy, DVLAPolicy):  # each task decodes with the model's own K
+        rows = [
+            row
+            for unit in units
+            for row in evaluate_units(
+                lambda _k: model,
+                [unit],
+                [model.policy.steps.for_task(unit.fixed_task)],
+                episodes,
+                chunk_size=model.policy.tokenizer.chunk_size,
+                **eval_kwargs,
+            )
+        ]
+    else:  # Gaussian baseline on the unchunked env; K does not apply (recorded as 0)
+        rows = evaluate_units(lambda _k: model, units, [0], episodes, chunk_size=None, **eval_kwargs)
+    eval_s = time.perf_counter() - start
+    episodes_frame = load_episodes(folder)
+    return dict(
+        run=asdict(run),
+        train_seconds=round(train_s, 1),
+        eval_seconds=round(eval_s, 1),
+        decisions=run.timesteps,
+        sim_steps=int(episodes_frame["env_steps"].iloc[-1]),
+        train_episodes=len(episodes_frame),
+        train_success_last100=float(episodes_frame["is_success"].tail(100).mean()),
+        rows=[asdict(r) for r in rows],
+        log_folder=str(folder.relative_to(OUT)),
+    )
+
+
+def main() -> None:
+    global OUT
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--seeds", default="0,1,2")
+    parser.add_argument("--only", default="mt10,mt1,fetch,ablation,gaussian")
+    parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
+    parser.add_argument("--report", action="store_true", help="only write the tables and curves")
+    parser.add_argument("--scale", type=float, default=1.0, help="multiply every budget (a smoke run: 0.02)")
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rl"))
+    args = parser.parse_args()
+    OUT = Path(args.out).resolve()
+    table = runs([int(s) for s in args.seeds.split(",")], set(args.only.split(",")))
+    for run in table:
+        run.timesteps = max(512, int(run.timesteps * args.scale))
+    (OUT / "runs").mkdir(parents=True, exist_ok=True)
+    if args.job:
+        run = next(r for r in table if r.name == args.job)
+        record = execute(run, args.episodes)
+        (OUT / "runs" / f"{run.name}.json").write_text(json.dumps(record, indent=1))
+        return
+    if not args.report:
+        todo = [r for r in table if not (OUT / "runs" / f"{r.name}.json").exists()]
+        print(f"{len(todo)} runs to do: {[r.name for r in todo]}", flush=True)
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+        def launch(run: Run) -> None:
+            run_dir(run).mkdir(parents=True, exist_ok=True)
+            cmd = [
+                sys.executable,
+                __file__,
+                "--job",
+                run.name,
+                "--episodes",
+                str(args.episodes),
+                "--seeds",
+                args.seeds,
+                "--only",
+                args.only,
+                "--scale",
+                str(args.scale),
+                "--out",
+                str(OUT),
+            ]
+            with open(run_dir(run) / "job.log", "w") as log:
+                rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+            print(f"{run.name}: rc {rc}", flush=True)
+
+        with ThreadPoolExecutor(args.workers) as pool:
+            list(pool.map(launch, todo))
+    from report_rl import write_report  # benchmarks/report_rl.py
+
+    write_report(OUT)
+
+
+if __name__ == "__main__":
+    main()

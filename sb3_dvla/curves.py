@@ -1,0 +1,104 @@
+"""Learning curves from SB3 ``Monitor`` files: success vs simulator steps, mean ± std over seeds.
+
+One run is a folder of ``*.monitor.csv`` files (rl-zoo writes one per env in its run folder). Its episodes are
+ordered by finishing time ``t``; the x value of an episode is the cumulative number of simulator steps of the
+finished episodes, ``Σ inner_steps`` (chunked envs; monitor ``info_keywords`` must include ``inner_steps``) or
+``Σ l`` (unchunked envs, one simulator step per decision). The y value is the rolling mean of ``is_success`` over
+the last ``window`` episodes. Seeds of one group are interpolated onto a common grid, up to the shortest run.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+
+def load_episodes(run: str | Path) -> pd.DataFrame:
+    """All episodes of a run folder, by finishing time, with columns ``t``, ``is_success`` and ``env_steps``.
+
+    :raises FileNotFoundError: if the folder has no monitor file.
+    :raises ValueError: if the monitor files carry no ``is_success`` column.
+    """
+    files = sorted(Path(run).glob("*.monitor.csv"))
+    if not files:
+        raise FileNotFoundError(f"no *.monitor.csv in {run}: train with rl-zoo (-f LOGS) or wrap envs in Monitor")
+    frame = pd.concat([pd.read_csv(f, skiprows=1) for f in files], ignore_index=True).sort_values("t")
+    if "is_success" not in frame:
+        raise ValueError(f"{run}: monitor files have no is_success; set monitor_kwargs info_keywords=('is_success',)")
+    steps = frame["inner_steps"] if "inner_steps" in frame else frame["l"]
+    return pd.DataFrame(
+        {"t": frame["t"], "is_success": frame["is_success"].astype(float), "env_steps": steps.cumsum()}
+    ).reset_index(drop=True)
+
+
+def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.ndarray:
+    """Rolling success (``window`` episodes, fewer at the start) interpolated at ``grid`` simulator steps."""
+    rolling = episodes["is_success"].rolling(window, min_periods=1).mean().to_numpy()
+    return np.interp(grid, episodes["env_steps"].to_numpy(), rolling)
+
+
+def parse_group(spec: str) -> tuple[str, list[Path]]:
+    """``"LABEL=GLOB[,GLOB]"`` or ``"DIR"`` -> label and run folders.
+
+    :raises FileNotFoundError: if a pattern matches nothing.
+    """
+    label, sep, patterns = spec.partition("=")
+    if not sep:
+        label, patterns = Path(spec).name, spec
+    runs: list[Path] = []
+    for pattern in patterns.split(","):
+        matched = sorted(Path(p) for p in glob.glob(pattern) if Path(p).is_dir())
+        if not matched:
+            raise FileNotFoundError(f"no run folder matches {pattern!r}")
+        runs.extend(matched)
+    return label, runs
+
+
+def plot_learning_curves(
+    groups: Sequence[str | Path],
+    out: str | Path,
+    *,
+    window: int = 50,
+    n_points: int = 200,
+    title: str | None = None,
+) -> Path:
+    """Plot one mean ± std band per group and write ``out`` (an image) and ``out`` with ``.json`` (the points).
+
+    :param groups: ``"LABEL=GLOB[,GLOB]"`` or run folders (see :func:`parse_group`); seeds of a group are averaged.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    points: dict[str, dict[str, list[float] | int]] = {}
+    for spec in groups:
+        label, runs = parse_group(str(spec))
+        episodes = [load_episodes(r) for r in runs]
+        last = min(float(e["env_steps"].iloc[-1]) for e in episodes)
+        grid = np.linspace(0.0, last, n_points)
+        curves = np.stack([success_curve(e, grid, window) for e in episodes])  # (seeds, n_points)
+        mean, std = curves.mean(0), curves.std(0)
+        ax.plot(grid, mean, label=f"{label} (n={len(runs)})")
+        ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
+        points[label] = {"env_steps": grid.tolist(), "mean": mean.tolist(), "std": std.tolist(), "n_runs": len(runs)}
+    ax.set_xlabel("simulator steps")
+    ax.set_ylabel(f"training success (rolling {window} episodes)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    if title:
+        ax.set_title(title)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    out.with_suffix(".json").write_text(json.dumps({"window": window, "groups": points}, indent=1))
+    return out

@@ -1,0 +1,123 @@
+"""``DVLAMetrics``: the TensorBoard / CSV scalars of a DVLA PPO run, as one SB3 callback.
+
+Shape legend: ``N`` snapshot rows (decisions), ``K`` denoising steps.
+
+Logged (through the model's SB3 logger, so rl-zoo's ``--tensorboard-log`` and ``progress.csv`` get them):
+
+- ``rollout/success_rate/<task>``: success over the last ``window`` finished episodes of each task
+  (``info["task_name"]`` or ``info["task_id"]``; SB3 itself logs the overall ``rollout/success_rate``);
+- ``rollout/env_steps``: simulator steps so far (``Σ info["chunk_steps"]``; one per decision for unchunked envs);
+- ``dvla/denoising_steps/<task>``: ``K`` each task decodes with, and ``dvla/denoising_steps_mean`` over the
+  rollout's decisions (mixed in hybrid runs);
+- after each PPO update, on (up to ``n_snapshot``) decisions of the rollout it trained on, with
+  ``r = exp(log π_new(τ|s) − log π_old(τ|s))``: ``train/ratio_mean``, ``_std``, ``_min``, ``_max``,
+  ``train/ratio_clip_fraction`` (``|r − 1| > ε``) and ``train/approx_kl_after_update`` (``E[(r − 1) − log r]``).
+  PPO's own ``train/approx_kl`` is measured *before* each minibatch step and is exactly 0 with one epoch of
+  one minibatch (the recipe), so it cannot show how far an update moved the policy; these can;
+- ``train/entropy_step_<k>``: mean per-decision entropy of the tokens revealed at denoising step ``k``
+  (replay's ``step_entropy``), and ``train/value_mean`` on the snapshot. SB3 logs ``train/value_loss``.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict, deque
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import obs_as_tensor
+
+from sb3_dvla.policy import DVLAPolicy
+
+
+def _task_name(info: dict[str, Any]) -> str | None:
+    if "task_name" in info:
+        return str(info["task_name"])
+    if "task_id" in info:
+        return f"task_{int(np.asarray(info['task_id']).reshape(-1)[0])}"
+    return None
+
+
+class DVLAMetrics(BaseCallback):
+    """Per-task success, ``K`` per task, post-update ratio / KL statistics and per-step entropy.
+
+    :param window: finished episodes per task in the success average (SB3 uses 100 overall).
+    :param n_snapshot: decisions of each rollout replayed after the update for the ratio statistics.
+    """
+
+    def __init__(self, window: int = 100, n_snapshot: int = 1024, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.window = window
+        self.n_snapshot = n_snapshot
+        self.successes: dict[str, deque[float]] = defaultdict(lambda: deque(maxlen=self.window))
+        self.env_steps = 0
+        self._snapshot: tuple[Any, th.Tensor, th.Tensor] | None = None
+
+    # ------------------------------------------------------------------ rollout side
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", []):
+            self.env_steps += int(info.get("chunk_steps", 1))
+            if "episode" in info and "is_success" in info:
+                task = _task_name(info)
+                if task is not None:
+                    self.successes[task].append(float(info["is_success"]))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.logger.record("rollout/env_steps", self.env_steps)
+        for task, values in sorted(self.successes.items()):
+            self.logger.record(f"rollout/success_rate/{task}", float(np.mean(values)))
+        policy = self.model.policy
+        if not isinstance(policy, DVLAPolicy):
+            return
+        buffer = self.model.rollout_buffer  # type: ignore[attr-defined]
+        n = buffer.buffer_size * buffer.n_envs
+        rows = np.random.default_rng(self.num_timesteps).permutation(n)[: self.n_snapshot]
+        flat = buffer.swap_and_flatten if not buffer.generator_ready else (lambda a: a)
+        obs = buffer.observations
+        obs_rows = (
+            {k: flat(v)[rows].copy() for k, v in obs.items()} if isinstance(obs, dict) else flat(obs)[rows].copy()
+        )
+        actions = th.as_tensor(flat(buffer.actions)[rows].copy())
+        old_log_prob = th.as_tensor(flat(buffer.log_probs)[rows].copy()).reshape(-1)
+        self._snapshot = (obs_rows, actions, old_log_prob)
+        path = policy.decode_path(actions)
+        self.logger.record("dvla/denoising_steps_mean", float(path.n_steps.float().mean()))
+        spec = policy.steps.to_spec()
+        if isinstance(spec, dict):
+            for task, k in spec.items():
+                self.logger.record(f"dvla/denoising_steps/{task}", int(k))
+        else:
+            self.logger.record("dvla/denoising_steps/all", int(spec))  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ update side
+    def _on_rollout_start(self) -> None:
+        if self._snapshot is not None:  # the update on the previous rollout has run
+            self._record_update_stats()
+
+    def _record_update_stats(self) -> None:
+        policy = self.model.policy
+        assert isinstance(policy, DVLAPolicy) and self._snapshot is not None
+        obs_rows, actions, old_log_prob = self._snapshot
+        self._snapshot = None
+        with th.no_grad():
+            out = policy.replay(obs_as_tensor(obs_rows, policy.device), actions)
+            log_ratio = out.log_prob.cpu() - old_log_prob
+            ratio = log_ratio.exp()
+            values = policy.value_of(out.h0)
+            n_steps = policy.decode_path(actions).n_steps.to(out.step_entropy.device)
+        clip = float(self.model.clip_range(self.model._current_progress_remaining))  # type: ignore[attr-defined]
+        self.logger.record("train/ratio_mean", float(ratio.mean()))
+        self.logger.record("train/ratio_std", float(ratio.std()) if ratio.numel() > 1 else 0.0)
+        self.logger.record("train/ratio_min", float(ratio.min()))
+        self.logger.record("train/ratio_max", float(ratio.max()))
+        self.logger.record("train/ratio_clip_fraction", float(((ratio - 1).abs() > clip).float().mean()))
+        self.logger.record("train/approx_kl_after_update", float(((ratio - 1) - log_ratio).mean()))
+        self.logger.record("train/value_mean", float(values.mean()))
+        for k in range(out.step_entropy.shape[1]):
+            has_step = n_steps > k
+            if policy.log_prob_mode == "final_step":
+                has_step = n_steps == k + 1
+            if has_step.any():
+                self.logger.record(f"train/entropy_step_{k}", float(out.step_entropy[has_step, k].mean()))
