@@ -150,6 +150,12 @@ def _train(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
     run_zoo_train(zoo_train_argv(args.config, args.env, zoo_args, sft=args.sft, policy_kwargs=args.policy_kwargs))
 
 
+def _record_video(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
+    from sb3_dvla.zoo import run_zoo_module
+
+    run_zoo_module("rl_zoo3.record_video", zoo_args)
+
+
 def _plot(args: argparse.Namespace) -> None:
     from sb3_dvla.curves import plot_learning_curves
 
@@ -208,6 +214,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     train.add_argument("--env", required=True, help="env id with an entry in the YAML")
     train.add_argument("--sft", default=None, help="model zip whose policy weights start the run (sb3-dvla sft)")
     train.add_argument("--policy-kwargs", default=None, help='merged over the YAML\'s, e.g. "dict(denoising_steps=1)"')
+    sub.add_parser(
+        "record-video",
+        help="rl_zoo3.record_video with the sb3_dvla ids registered (it has no --gym-packages); args go to rl-zoo",
+        add_help=False,
+    )
     plot = sub.add_parser("plot", help="success vs simulator steps, mean +- std over seeds, from monitor files")
     plot.add_argument(
         "runs", nargs="+", help="run folders with *.monitor.csv, or LABEL=GLOB[,GLOB] to average seeds in one curve"
@@ -218,6 +229,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args, extra = parser.parse_known_args(argv)
     if args.command == "train":
         _train(args, extra)
+        return 0
+    if args.command == "record-video":
+        _record_video(args, extra)
         return 0
     if extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")

@@ -43,11 +43,12 @@ def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.n
 
 
 def parse_group(spec: str) -> tuple[str, list[Path]]:
-    """``"LABEL=GLOB[,GLOB]"`` or ``"DIR"`` -> label and run folders.
+    """``"LABEL=GLOB[,GLOB]"`` (split at the last ``=``, so ``"K=1=logs/k1_*"`` works) or ``"DIR"`` -> label and
+    run folders.
 
     :raises FileNotFoundError: if a pattern matches nothing.
     """
-    label, sep, patterns = spec.partition("=")
+    label, sep, patterns = spec.rpartition("=")
     if not sep:
         label, patterns = Path(spec).name, spec
     runs: list[Path] = []

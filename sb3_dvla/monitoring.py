@@ -5,7 +5,8 @@ Shape legend: ``N`` snapshot rows (decisions), ``K`` denoising steps.
 Logged (through the model's SB3 logger, so rl-zoo's ``--tensorboard-log`` and ``progress.csv`` get them):
 
 - ``rollout/success_rate/<task>``: success over the last ``window`` finished episodes of each task
-  (``info["task_name"]`` or ``info["task_id"]``; SB3 itself logs the overall ``rollout/success_rate``);
+  (``info["task_name"]``, ``info["task_id"]`` or ``info["task"]``; SB3 itself logs the overall
+  ``rollout/success_rate``);
 - ``rollout/env_steps``: simulator steps so far (``Σ info["chunk_steps"]``; one per decision for unchunked envs);
 - ``dvla/denoising_steps/<task>``: ``K`` each task decodes with, and ``dvla/denoising_steps_mean`` over the
   rollout's decisions (mixed in hybrid runs);
@@ -32,10 +33,12 @@ from sb3_dvla.policy import DVLAPolicy
 
 
 def _task_name(info: dict[str, Any]) -> str | None:
+    """``info["task_name"]``, else ``task_<id>`` from ``info["task_id"]`` / ``info["task"]``, else ``None``."""
     if "task_name" in info:
         return str(info["task_name"])
-    if "task_id" in info:
-        return f"task_{int(np.asarray(info['task_id']).reshape(-1)[0])}"
+    for key in ("task_id", "task"):
+        if key in info:
+            return f"task_{int(np.asarray(info[key]).reshape(-1)[0])}"
     return None
 
 

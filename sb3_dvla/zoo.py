@@ -112,3 +112,18 @@ def run_zoo_train(argv: Sequence[str]) -> None:
         train()
     finally:
         sys.argv = saved
+
+
+def run_zoo_module(module: str, argv: Sequence[str]) -> None:
+    """Run ``python -m <module> *argv`` with sb3_dvla imported, for rl-zoo scripts without ``--gym-packages``
+    (``rl_zoo3.record_video``: its env ids must be registered before it looks them up)."""
+    import runpy
+
+    import sb3_dvla  # noqa: F401  (registers the sb3_dvla/... ids and "DVLAPolicy")
+
+    saved = sys.argv
+    sys.argv = [module, *argv]
+    try:
+        runpy.run_module(module, run_name="__main__", alter_sys=True)
+    finally:
+        sys.argv = saved

@@ -75,3 +75,19 @@ def test_critic_warmup_leaves_the_actor_unchanged(make_target_env):
     assert any(not th.equal(params[n], p) for n, p in actor.items())
     with pytest.raises(ValueError, match="n_updates"):
         CriticWarmup(-1)
+
+
+def test_loading_optimizer_state_keeps_this_models_learning_rate_ratio(make_target_env, tmp_path):
+    kwargs = dict(n_bins=8, value_learning_rate=2e-3, optimizer_class=ScaledLRAdamW)
+    saved = PPO("DVLAPolicy", make_target_env(), learning_rate=3e-4, n_steps=16, batch_size=16, policy_kwargs=kwargs)
+    saved.learn(16)  # the optimizer has moments now
+    saved.save(tmp_path / "m.zip")
+    # continued under another actor learning rate (rl-zoo's -i passes the YAML's): the ratio is this run's
+    loaded = PPO.load(tmp_path / "m.zip", env=make_target_env(), learning_rate=3e-5)
+    groups = loaded.policy.optimizer.param_groups
+    assert groups[1]["lr_scale"] == pytest.approx(2e-3 / 3e-5)
+    assert saved.policy.optimizer.param_groups[1]["lr_scale"] == pytest.approx(2e-3 / 3e-4)
+    state = loaded.policy.optimizer.state_dict()["state"]
+    assert state and all(
+        th.equal(state[i]["exp_avg"], v["exp_avg"]) for i, v in saved.policy.optimizer.state_dict()["state"].items()
+    )

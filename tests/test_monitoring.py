@@ -1,0 +1,86 @@
+"""DVLAMetrics logs per-task success, K per task, post-update ratio/KL and per-step entropy; curves from monitors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+
+import sb3_dvla  # noqa: F401
+from sb3_dvla import DVLAMetrics
+from sb3_dvla.cli import main as cli
+from sb3_dvla.curves import load_episodes, success_curve
+
+
+def train_logged(tmp_path, learning_rate: float, denoising_steps, updates: int = 3) -> pd.DataFrame:
+    venv = make_vec_env(
+        "sb3_dvla/TargetChunkDict-v0",
+        n_envs=4,
+        seed=0,
+        env_kwargs=dict(chunk_size=2),
+        monitor_dir=str(tmp_path / "monitor"),
+        monitor_kwargs=dict(info_keywords=("is_success", "inner_steps")),
+    )
+    model = PPO(
+        "DVLAPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, learning_rate=learning_rate, seed=0,
+        policy_kwargs=dict(n_bins=8, denoising_steps=denoising_steps),
+    )  # fmt: skip
+    model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
+    model.learn(16 * 4 * updates, callback=DVLAMetrics(window=20))
+    return pd.read_csv(tmp_path / "log" / "progress.csv")
+
+
+def test_metrics_after_an_update_are_exact_and_move_with_the_policy(tmp_path):
+    frozen = train_logged(tmp_path / "frozen", 0.0, 2)
+    # learning rate 0: the update changes nothing, so the replayed ratio is exactly 1 and the KL exactly 0
+    rows = frozen.dropna(subset=["train/ratio_mean"])
+    assert len(rows) >= 2
+    assert np.allclose(rows["train/ratio_mean"], 1.0, atol=1e-5) and np.allclose(
+        rows["train/ratio_max"], 1.0, atol=1e-5
+    )
+    assert np.allclose(rows["train/approx_kl_after_update"], 0.0, atol=1e-6)
+    moving = train_logged(tmp_path / "moving", 3e-3, 2).dropna(subset=["train/ratio_mean"])
+    assert (moving["train/approx_kl_after_update"] > 1e-4).all()
+    assert (moving["train/ratio_std"] > 1e-3).all()
+    assert (moving["train/approx_kl"] == 0).all()  # PPO's own: one epoch of one minibatch measures before the step
+    for k in (0, 1):
+        assert (moving[f"train/entropy_step_{k}"] > 0).all()
+
+
+def test_per_task_success_k_per_task_and_env_steps(tmp_path):
+    log = train_logged(tmp_path, 3e-4, {0: 1, 1: 2, "default": 4})
+    last = log.iloc[-1]
+    assert last["dvla/denoising_steps/0"] == 1 and last["dvla/denoising_steps/1"] == 2
+    assert last["dvla/denoising_steps/default"] == 4
+    assert 1 <= last["dvla/denoising_steps_mean"] <= 4
+    task_cols = [c for c in log if c.startswith("rollout/success_rate/task_")]
+    assert task_cols and all(0 <= last[c] <= 1 for c in task_cols)
+    # TargetChunk episodes are one chunk of 2 inner steps: simulator steps = 2 x decisions
+    assert last["rollout/env_steps"] == 2 * last["time/total_timesteps"]
+
+
+def test_success_curve_is_the_rolling_mean_at_simulator_steps():
+    episodes = pd.DataFrame({"is_success": [0.0, 1.0, 1.0, 0.0], "env_steps": [10, 20, 30, 40]})
+    curve = success_curve(episodes, np.array([10.0, 20.0, 25.0, 40.0]), window=2)
+    assert curve == pytest.approx([0.0, 0.5, 0.75, 0.5])
+
+
+def test_plot_command_averages_seeds(tmp_path):
+    for seed in (0, 1):
+        train_logged(tmp_path / f"run_{seed}", 3e-4, 1, updates=2)
+    episodes = load_episodes(tmp_path / "run_0" / "monitor")
+    assert episodes["env_steps"].is_monotonic_increasing and episodes["env_steps"].iloc[0] == 2
+    out = tmp_path / "curve.png"
+    cli(["plot", f"K=1={tmp_path}/run_*/monitor", str(tmp_path / "run_0" / "monitor"), "--out", str(out)])
+    assert out.stat().st_size > 5000
+    points = json.loads(out.with_suffix(".json").read_text())["groups"]
+    assert points["K=1"]["n_runs"] == 2 and points["monitor"]["n_runs"] == 1
+    mean = np.array(points["K=1"]["mean"])
+    assert ((mean >= 0) & (mean <= 1)).all()
+    with pytest.raises(FileNotFoundError, match="no run folder"):
+        cli(["plot", f"{tmp_path}/nothing_*", "--out", str(out)])
