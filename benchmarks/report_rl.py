@@ -39,13 +39,13 @@ CURVES = {  # figure -> its groups (label = group)
 }
 
 
-def sft_success(model: str, task: str, k: int) -> float | None:
-    """Greedy success of an SFT model's eval.json row for ``task`` at ``K = k``."""
+def sft_success(model: str, task: str, k: int, mode: str = "deterministic") -> float | None:
+    """Success of an SFT model's eval.json row for ``task`` at ``K = k`` in decoding ``mode``."""
     path = SFT / model / "eval.json"
     if not path.exists():
         return None
     for row in json.loads(path.read_text())["rows"]:
-        if row["task"] == task and row["denoising_steps"] == k and row["mode"] == "deterministic":
+        if row["task"] == task and row["denoising_steps"] == k and row["mode"] == mode:
             return float(row["success_rate"])
     return None
 
@@ -58,12 +58,13 @@ def load_groups(out: Path) -> dict[str, list[dict]]:
     return groups
 
 
-def per_task(records: list[dict]) -> dict[str, tuple[float, float, int]]:
-    """task -> (mean, std, seeds) of greedy success."""
+def per_task(records: list[dict], mode: str = "deterministic") -> dict[str, tuple[float, float, int]]:
+    """task -> (mean, std, seeds) of the success in decoding ``mode``."""
     by_task: dict[str, list[float]] = defaultdict(list)
     for record in records:
         for row in record["rows"]:
-            by_task[row["task"]].append(row["success_rate"])
+            if row["mode"] == mode:
+                by_task[row["task"]].append(row["success_rate"])
     return {t: (float(np.mean(v)), float(np.std(v)), len(v)) for t, v in by_task.items()}
 
 
@@ -76,7 +77,7 @@ def _budget(records: list[dict]) -> str:
     return f"{steps / 1e3:.0f}k"
 
 
-def mt10_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
+def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dict]:
     hybrid = json.loads((SFT / "MetaWorld-MT10-v3-50demos" / "hybrid_steps.json").read_text())["by_task"]
     names = [f"MT10/{t}" for t in MT10_TASKS]
     lines = [
@@ -86,7 +87,7 @@ def mt10_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
     summary: dict = {}
     sft_ks = {"SFT K=1": lambda t: 1, "SFT K=2": lambda t: 2, "SFT hybrid": lambda t: hybrid[t]}
     for label, k_of in sft_ks.items():
-        values = [sft_success("MetaWorld-MT10-v3-50demos", t, k_of(t)) for t in names]
+        values = [sft_success("MetaWorld-MT10-v3-50demos", t, k_of(t), mode) for t in names]
         if None in values:
             continue
         avg = float(np.mean(values))  # type: ignore[arg-type]
@@ -102,8 +103,10 @@ def mt10_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
         records = groups.get(group)
         if not records:
             continue
-        cells = per_task(records)
-        seed_avgs = [np.mean([r["success_rate"] for r in rec["rows"]]) for rec in records]
+        cells = per_task(records, mode)
+        if set(cells) != set(names):
+            continue  # not evaluated in this mode
+        seed_avgs = [np.mean([r["success_rate"] for r in rec["rows"] if r["mode"] == mode]) for rec in records]
         avg, std = float(np.mean(seed_avgs)), float(np.std(seed_avgs))
         summary[label] = dict(
             per_task={t: cells[t][0] for t in names},
@@ -123,22 +126,26 @@ def mt10_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
 def single_table(
     groups: dict[str, list[dict]], rows: list[tuple[str, str, str | None, str, int]]
 ) -> tuple[list[str], dict]:
-    """rows: (label, group or '', sft model or None, task name, K) -> a task-per-row table."""
-    lines = ["| task | method | seeds | sim steps | greedy success |", "|---|---|---|---|---|"]
+    """rows: (label, group or '', sft model or None, task name, K) -> a task-per-row table, greedy and sampled."""
+    lines = ["| task | method | seeds | sim steps | greedy | sampled |", "|---|---|---|---|---|---|"]
     summary: dict = {}
     for label, group, sft_model, task, k in rows:
         if sft_model is not None:
-            value = sft_success(sft_model, task, k)
-            if value is not None:
-                lines.append(f"| {task} | {label} | - | 0 | {value:.2f} |")
-                summary[f"{task} | {label}"] = dict(mean=value)
+            values = [sft_success(sft_model, task, k, mode) for mode in ("deterministic", "stochastic")]
+            if values[0] is not None:
+                shown = " | ".join("-" if v is None else f"{v:.2f}" for v in values)
+                lines.append(f"| {task} | {label} | - | 0 | {shown} |")
+                summary[f"{task} | {label}"] = dict(greedy=values[0], sampled=values[1])
             continue
         records = groups.get(group)
         if not records:
             continue
-        mean, std, n = per_task(records)[task]
-        lines.append(f"| {task} | {label} | {len(records)} | {_budget(records)} | {_cell(mean, std, n)} |")
-        summary[f"{task} | {label}"] = dict(mean=mean, std=std, seeds=len(records))
+        cells = [per_task(records, mode).get(task) for mode in ("deterministic", "stochastic")]
+        shown = " | ".join("-" if c is None else _cell(*c) for c in cells)
+        lines.append(f"| {task} | {label} | {len(records)} | {_budget(records)} | {shown} |")
+        summary[f"{task} | {label}"] = dict(
+            greedy=cells[0] and cells[0][:2], sampled=cells[1] and cells[1][:2], seeds=len(records)
+        )
     return lines, summary
 
 
@@ -148,8 +155,9 @@ def write_report(out: Path) -> None:
     groups = load_groups(out)
     sections: list[str] = []
     summary: dict = {}
-    lines, summary["MT10"] = mt10_table(groups)
-    sections += ["## MT10 (greedy success, 50 evaluation episodes per task)", "", *lines, ""]
+    for mode, name in (("deterministic", "greedy"), ("stochastic", "sampled")):
+        lines, summary[f"MT10 {name}"] = mt10_table(groups, mode)
+        sections += [f"## MT10, {name} decoding (success, 50 evaluation episodes per task)", "", *lines, ""]
     fetch_rows = []
     for env, model in (
         ("FetchPush-v4", "FetchPush-v4-50demos"),

@@ -11,8 +11,9 @@ Protocol:
 - Gaussian baseline: ``zoo_configs/ppo_gaussian.yml`` (``MlpPolicy`` / ``MultiInputPolicy``, unchunked env, from
   scratch) with ``reward`` dense or sparse, for about the simulator steps the DVLA runs used.
 - Evaluation: ``sb3_dvla.evaluation`` on the evaluation seed pool (held out from training's pool), ``--episodes``
-  per task, 10 parallel envs, seed 0, greedy (deterministic) decoding with each model's own K per task; success =
-  first success within the 500 (Meta-World) / 50 (Fetch) step episode. SFT rows of MT10 and FetchPickAndPlace come
+  per task, 10 parallel envs, seed 0, each model's own K per task; success =
+  first success within the 500 (Meta-World) / 50 (Fetch) step episode. Both greedy (deterministic) and sampled
+  decoding are evaluated, on the same episodes. SFT rows of MT10 and FetchPickAndPlace come
   from benchmarks/results/sft (same harness and protocol); FetchPush's SFT model is evaluated here.
 
     python benchmarks/rl_results.py [--workers 2] [--only mt10,fetch,ablation,gaussian,mt1] [--seeds 0,1,2]
@@ -40,6 +41,7 @@ MT10_SFT = SFT / "MetaWorld-MT10-v3-50demos.zip"
 FETCH_SFT = {PUSH: SFT / "FetchPush-v4-50demos.zip", PICK: SFT / "FetchPickAndPlace-v4-50demos.zip"}
 MT10_DECISIONS, FETCH_DECISIONS, ABLATION_DECISIONS = 40_000, 20_000, 20_000
 MT10_SIM_STEPS, FETCH_SIM_STEPS = 300_000, 140_000  # Gaussian budgets: about what the DVLA runs simulated
+MODES = ("deterministic", "stochastic")  # greedy decoding; sampling, which is what PPO optimises
 
 
 @dataclass
@@ -55,6 +57,7 @@ class Run:
     sft: str | None = None
     policy_kwargs: str | None = None
     env_kwargs: dict[str, str] = field(default_factory=dict)
+    hyperparams: dict[str, str] = field(default_factory=dict)  # rl-zoo -params overrides of the YAML entry
 
     def train_args(self, log_dir: Path) -> list[str]:
         args = ["--config", self.config, "--env", self.env_id]
@@ -66,6 +69,8 @@ class Run:
         args += ["--num-threads", "1", "--log-interval", "10", "--tensorboard-log", str(log_dir / "tb")]
         if self.env_kwargs:
             args += ["--env-kwargs", *(f"{k}:{v}" for k, v in self.env_kwargs.items())]
+        if self.hyperparams:
+            args += ["-params", *(f"{k}:{v}" for k, v in self.hyperparams.items())]
         return args
 
 
@@ -90,6 +95,26 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                         policy_kwargs=kwargs,
                     )
                 )
+        if "variant" in only and seed == 0:  # larger, multi-epoch updates: 2048 decisions, full batch, 4 epochs
+            table.append(
+                Run(
+                    f"mt10-hybrid-b2048-s{seed}",
+                    "mt10-hybrid-b2048",
+                    MT10,
+                    seed,
+                    MT10_DECISIONS,
+                    sft=str(MT10_SFT.relative_to(ROOT)),
+                    hyperparams=dict(
+                        n_steps="256",
+                        batch_size="2048",
+                        n_epochs="4",
+                        target_kl="0.05",
+                        callback=repr(
+                            [{"sb3_dvla.CriticWarmup": {"n_updates": 2}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}]
+                        ),
+                    ),
+                )
+            )
         if "mt1" in only and seed == 0:  # one Meta-World task: MT10 pinned to reach-v3
             table.append(
                 Run(
@@ -150,6 +175,11 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
     return table
 
 
+def evaluated(path: Path) -> bool:
+    """Whether a result file exists with rows for every evaluation mode."""
+    return path.exists() and set(MODES) <= {r["mode"] for r in json.loads(path.read_text())["rows"]}
+
+
 def run_dir(run: Run) -> Path:
     return OUT / "logs" / run.name
 
@@ -166,13 +196,17 @@ def execute(run: Run, episodes: int) -> dict:
 
     th.set_num_threads(1)
     log_dir = run_dir(run)
-    start = time.perf_counter()
-    cli(["train", *run.train_args(log_dir)])
-    train_s = time.perf_counter() - start
+    previous = OUT / "runs" / f"{run.name}.json"
+    if previous.exists():  # trained already: evaluate again only (e.g. with more modes)
+        train_s = json.loads(previous.read_text())["train_seconds"]
+    else:
+        start = time.perf_counter()
+        cli(["train", *run.train_args(log_dir)])
+        train_s = time.perf_counter() - start
     folder = next((log_dir / "ppo").glob("*_1"))
     model = PPO.load(next(folder.glob("*.zip")), device="cpu")
     start = time.perf_counter()
-    eval_kwargs = dict(modes=("deterministic",), n_envs=10, seed=0)
+    eval_kwargs = dict(modes=MODES, n_envs=10, seed=0)
     fixed = run.env_kwargs.get("fixed_task")
     units = [TaskUnit(run.env_id, int(fixed))] if fixed is not None else task_units([run.env_id])
     if isinstance(model.policy, DVLAPolicy):  # each task decodes with the model's own K
@@ -228,7 +262,7 @@ def main() -> None:
         (OUT / "runs" / f"{run.name}.json").write_text(json.dumps(record, indent=1))
         return
     if not args.report:
-        todo = [r for r in table if not (OUT / "runs" / f"{r.name}.json").exists()]
+        todo = [r for r in table if not evaluated(OUT / "runs" / f"{r.name}.json")]
         print(f"{len(todo)} runs to do: {[r.name for r in todo]}", flush=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 

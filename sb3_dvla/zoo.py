@@ -86,7 +86,8 @@ def zoo_train_argv(
     if sft is not None:
         if not Path(sft).is_file():
             raise FileNotFoundError(f"no SFT model at {sft}: make one with `sb3-dvla sft --data ... --out {sft}`")
-        callbacks = entry.get("callback") or []
+        # the callbacks this run would have: a -params override (evaluated as rl-zoo's StoreDict does), else the YAML's
+        callbacks = eval(params["callback"]) if "callback" in params else (entry.get("callback") or [])
         callbacks = [callbacks] if isinstance(callbacks, str | dict) else list(callbacks)
         params["callback"] = repr([*callbacks, {"sb3_dvla.InitFromModel": {"path": str(sft)}}])
     argv = []

@@ -52,6 +52,15 @@ def test_argv_adds_the_defaults_and_merges_overrides(tmp_path):
     assert callbacks[-1] == {"sb3_dvla.InitFromModel": {"path": str(sft)}}
 
 
+def test_sft_start_is_added_to_callbacks_given_in_params(tmp_path):
+    sft = tmp_path / "sft.zip"
+    sft.write_bytes(b"")
+    given = "callback:[{'sb3_dvla.CriticWarmup': {'n_updates': 2}}]"
+    argv = zoo_train_argv(CONFIG, REACH, ["-params", given], sft=str(sft))
+    callbacks = eval(next(a for a in argv if a.startswith("callback:")).partition(":")[2])
+    assert callbacks == [{"sb3_dvla.CriticWarmup": {"n_updates": 2}}, {"sb3_dvla.InitFromModel": {"path": str(sft)}}]
+
+
 def test_errors_name_what_to_change(tmp_path):
     with pytest.raises(KeyError, match="has no entry"):
         zoo_train_argv(CONFIG, "sb3_dvla/NoSuchEnv-v0")
