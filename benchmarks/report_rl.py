@@ -149,6 +149,20 @@ def single_table(
     return lines, summary
 
 
+def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
+    """Mean of the post-update statistics DVLAMetrics printed in the runs' logs (empty for Gaussian runs)."""
+    values: dict[str, list[float]] = defaultdict(list)
+    for record in records:
+        log = out / "logs" / record["run"]["name"] / "job.log"
+        if not log.exists():
+            continue
+        for line in log.read_text().splitlines():
+            parts = [p.strip() for p in line.strip().strip("|").split("|")]
+            if len(parts) == 2 and parts[0] in ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std"):
+                values[parts[0]].append(float(parts[1]))
+    return {k: round(float(np.mean(v)), 4) for k, v in values.items()}
+
+
 def write_report(out: Path) -> None:
     from sb3_dvla.curves import plot_learning_curves
 
@@ -189,6 +203,20 @@ def write_report(out: Path) -> None:
         ],
     )
     sections += ["## One task (reach-v3, MT10 pinned with fixed_task=0)", "", *lines, ""]
+    lines = [
+        "| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
+        "|---|---|---|---|---|",
+    ]
+    summary["update_stats"] = {}
+    for group, records in sorted(groups.items()):
+        stats = update_stats(out, records)
+        if stats:
+            summary["update_stats"][group] = stats
+            lines.append(
+                f"| {group} | {len(records)} | {stats.get('approx_kl_after_update', float('nan')):.4f} | "
+                f"{stats.get('ratio_clip_fraction', float('nan')):.3f} | {stats.get('ratio_std', float('nan')):.3f} |"
+            )
+    sections += ["## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
     curves = out / "curves"
     for figure, names in CURVES.items():
         specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in names if g in groups]
