@@ -115,7 +115,7 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     ),
                 )
             )
-        if "mt1" in only and seed == 0:  # one Meta-World task: MT10 pinned to reach-v3
+        if "mt1" in only:  # one Meta-World task: MT10 pinned to reach-v3
             table.append(
                 Run(
                     f"mt1-reach-k1-s{seed}",

@@ -4,7 +4,8 @@ One run is a folder of ``*.monitor.csv`` files (rl-zoo writes one per env in its
 ordered by finishing time ``t``; the x value of an episode is the cumulative number of simulator steps of the
 finished episodes, ``Σ inner_steps`` (chunked envs; monitor ``info_keywords`` must include ``inner_steps``) or
 ``Σ l`` (unchunked envs, one simulator step per decision). The y value is the rolling mean of ``is_success`` over
-the last ``window`` episodes. Seeds of one group are interpolated onto a common grid, up to the shortest run.
+the last ``window`` episodes, from the ``window``-th finished episode on. Seeds of one group are interpolated onto a
+common grid, up to the shortest run.
 """
 
 from __future__ import annotations
@@ -37,9 +38,21 @@ def load_episodes(run: str | Path) -> pd.DataFrame:
 
 
 def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.ndarray:
-    """Rolling success (``window`` episodes, fewer at the start) interpolated at ``grid`` simulator steps."""
-    rolling = episodes["is_success"].rolling(window, min_periods=1).mean().to_numpy()
-    return np.interp(grid, episodes["env_steps"].to_numpy(), rolling)
+    """Rolling success over ``window`` finished episodes, interpolated at ``grid`` simulator steps.
+
+    The curve starts at the ``window``-th finished episode: earlier averages would over-weight the successes,
+    which finish first when success ends an episode.
+    """
+    rolling = episodes["is_success"].rolling(window, min_periods=window).mean().to_numpy()
+    valid = ~np.isnan(rolling)
+    if not valid.any():
+        raise ValueError(f"fewer than window={window} finished episodes; pass a smaller --window")
+    return np.interp(grid, episodes["env_steps"].to_numpy()[valid], rolling[valid])
+
+
+def first_full_window(episodes: pd.DataFrame, window: int) -> float:
+    """Simulator steps at which the ``window``-th episode finished (where :func:`success_curve` starts)."""
+    return float(episodes["env_steps"].iloc[min(window, len(episodes)) - 1])
 
 
 def parse_group(spec: str) -> tuple[str, list[Path]]:
@@ -82,8 +95,9 @@ def plot_learning_curves(
     for spec in groups:
         label, runs = parse_group(str(spec))
         episodes = [load_episodes(r) for r in runs]
+        first = max(first_full_window(e, window) for e in episodes)
         last = min(float(e["env_steps"].iloc[-1]) for e in episodes)
-        grid = np.linspace(0.0, last, n_points)
+        grid = np.linspace(first, last, n_points)
         curves = np.stack([success_curve(e, grid, window) for e in episodes])  # (seeds, n_points)
         mean, std = curves.mean(0), curves.std(0)
         ax.plot(grid, mean, label=f"{label} (n={len(runs)})")

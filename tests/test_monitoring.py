@@ -66,8 +66,10 @@ def test_per_task_success_k_per_task_and_env_steps(tmp_path):
 
 def test_success_curve_is_the_rolling_mean_at_simulator_steps():
     episodes = pd.DataFrame({"is_success": [0.0, 1.0, 1.0, 0.0], "env_steps": [10, 20, 30, 40]})
-    curve = success_curve(episodes, np.array([10.0, 20.0, 25.0, 40.0]), window=2)
-    assert curve == pytest.approx([0.0, 0.5, 0.75, 0.5])
+    curve = success_curve(episodes, np.array([20.0, 25.0, 40.0]), window=2)
+    assert curve == pytest.approx([0.5, 0.75, 0.5])  # from the 2nd episode: (0 + 1) / 2, halfway to 1, (1 + 0) / 2
+    with pytest.raises(ValueError, match="smaller --window"):
+        success_curve(episodes, np.array([20.0]), window=5)
 
 
 def test_plot_command_averages_seeds(tmp_path):
