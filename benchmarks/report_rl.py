@@ -30,7 +30,15 @@ MT10_TASKS = (
     "window-close-v3",
 )
 CURVES = {  # figure -> its groups (label = group)
-    "mt10": ("mt10-hybrid", "mt10-k1", "mt10-k2", "mt10-hybrid-b2048", "gauss-mt10-dense", "gauss-mt10-sparse"),
+    "mt10": (
+        "mt10-hybrid",
+        "mt10-k1",
+        "mt10-k2",
+        "mt10-hybrid-b2048",
+        "mt10-hybrid-detach",
+        "gauss-mt10-dense",
+        "gauss-mt10-sparse",
+    ),
     "mt1-reach": ("mt1-reach-k1",),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
     "fetchpickandplace": ("fetchpickandplace-k2", "gauss-fetchpickandplace-dense", "gauss-fetchpickandplace-sparse"),
@@ -98,6 +106,7 @@ def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dic
         ("mt10-k1", "SFT → RL K=1"),
         ("mt10-k2", "SFT → RL K=2"),
         ("mt10-hybrid-b2048", "SFT → RL hybrid, 2048 decisions x 4 epochs per update"),
+        ("mt10-hybrid-detach", "SFT → RL hybrid, value input detached"),
         ("gauss-mt10-dense", "Gaussian PPO, dense"),
         ("gauss-mt10-sparse", "Gaussian PPO, sparse"),
     ):

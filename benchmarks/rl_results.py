@@ -115,6 +115,18 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     ),
                 )
             )
+        if "variant" in only and seed == 0:  # the value loss kept out of the denoiser (value head on h0.detach())
+            table.append(
+                Run(
+                    f"mt10-hybrid-detach-s{seed}",
+                    "mt10-hybrid-detach",
+                    MT10,
+                    seed,
+                    MT10_DECISIONS,
+                    sft=str(MT10_SFT.relative_to(ROOT)),
+                    policy_kwargs="dict(detach_value_input=True)",
+                )
+            )
         if "mt1" in only:  # one Meta-World task: MT10 pinned to reach-v3
             table.append(
                 Run(
