@@ -42,7 +42,10 @@ CURVES = {  # figure -> its groups (label = group)
     "mt1-reach": ("mt1-reach-k1",),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
     "fetchpickandplace": ("fetchpickandplace-k2", "gauss-fetchpickandplace-dense", "gauss-fetchpickandplace-sparse"),
-    "ablation-push": tuple(f"abl-push-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
+    "ablation-push": (
+        *(f"abl-push-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
+        "abl-push-k4-trajectory-lr1e-5",
+    ),
     "ablation-pick-place": tuple(f"abl-pick-place-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
 }
 
@@ -203,6 +206,8 @@ def write_report(out: Path) -> None:
             abl_rows.append((f"SFT K={k}", "", "MetaWorld-MT10-v3-50demos", f"MT10/{task}", k))
             for mode in ("trajectory", "final_step"):
                 abl_rows.append((f"RL K={k} {mode}", f"abl-{name}-k{k}-{mode}", None, f"MT10/{task}", k))
+            variant = f"abl-{name}-k{k}-trajectory-lr1e-5"
+            abl_rows.append((f"RL K={k} trajectory, actor lr 1e-5", variant, None, f"MT10/{task}", k))
     lines, summary["ablation"] = single_table(groups, abl_rows)
     sections += ["## Trajectory vs final-step log-prob (one seed)", "", *lines, ""]
     lines, summary["MT1 reach"] = single_table(

@@ -127,6 +127,20 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     policy_kwargs="dict(detach_value_input=True)",
                 )
             )
+        if "variant" in only and seed == 0:  # the ablation's collapsing case with a 3x smaller actor step
+            table.append(
+                Run(
+                    f"abl-push-k4-trajectory-lr1e-5-s{seed}",
+                    "abl-push-k4-trajectory-lr1e-5",
+                    MT10,
+                    seed,
+                    ABLATION_DECISIONS,
+                    sft=str(MT10_SFT.relative_to(ROOT)),
+                    policy_kwargs="dict(denoising_steps=4, log_prob_mode='trajectory', value_learning_rate=2e-3)",
+                    env_kwargs={"fixed_task": "1"},
+                    hyperparams=dict(learning_rate="1e-5"),
+                )
+            )
         if "mt1" in only:  # one Meta-World task: MT10 pinned to reach-v3
             table.append(
                 Run(
