@@ -274,11 +274,15 @@ def main() -> None:
     parser.add_argument("--only", default="mt10,mt1,fetch,ablation,gaussian")
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
+    parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every budget (a smoke run: 0.02)")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rl"))
     args = parser.parse_args()
     OUT = Path(args.out).resolve()
     table = runs([int(s) for s in args.seeds.split(",")], set(args.only.split(",")))
+    if args.names:
+        by_name = {r.name: r for r in table}
+        table = [by_name[n] for n in args.names.split(",")]
     for run in table:
         run.timesteps = max(512, int(run.timesteps * args.scale))
     (OUT / "runs").mkdir(parents=True, exist_ok=True)
