@@ -31,6 +31,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "rl"
@@ -74,9 +75,15 @@ class Run:
         return args
 
 
+def mt10_run(group: str, seed: int, decisions: int, **kwargs: Any) -> Run:
+    """A run of the MT10 env (all tasks, or one with ``env_kwargs={"fixed_task": ...}``) from the MT10 SFT zip."""
+    return Run(f"{group}-s{seed}", group, MT10, seed, decisions, sft=str(MT10_SFT.relative_to(ROOT)), **kwargs)
+
+
 def runs(seeds: list[int], only: set[str]) -> list[Run]:
     """All runs, most important first (seed 0 of every group before the other seeds)."""
     table: list[Run] = []
+    warmup_2 = repr([{"sb3_dvla.CriticWarmup": {"n_updates": 2}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
     for seed in seeds:
         if "mt10" in only:
             for label, kwargs in (
@@ -84,101 +91,51 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                 ("k1", "dict(denoising_steps=1)"),
                 ("k2", "dict(denoising_steps=2)"),
             ):
-                table.append(
-                    Run(
-                        f"mt10-{label}-s{seed}",
-                        f"mt10-{label}",
-                        MT10,
-                        seed,
-                        MT10_DECISIONS,
-                        sft=str(MT10_SFT.relative_to(ROOT)),
-                        policy_kwargs=kwargs,
-                    )
-                )
-        if "variant" in only and seed == 0:  # larger, multi-epoch updates: 2048 decisions, full batch, 4 epochs
+                table.append(mt10_run(f"mt10-{label}", seed, MT10_DECISIONS, policy_kwargs=kwargs))
+        if "variant" in only and seed == 0:
+            # larger, multi-epoch updates: 2048 decisions, full batch, 4 epochs
+            big = dict(n_steps="256", batch_size="2048", n_epochs="4", target_kl="0.05", callback=warmup_2)
+            table.append(mt10_run("mt10-hybrid-b2048", seed, MT10_DECISIONS, hyperparams=big))
+            # the value loss kept out of the denoiser (value head on h0.detach())
+            detach = "dict(detach_value_input=True)"
+            table.append(mt10_run("mt10-hybrid-detach", seed, MT10_DECISIONS, policy_kwargs=detach))
+            # the ablation's collapsing case with a 3x smaller actor step
+            k4 = "dict(denoising_steps=4, log_prob_mode='trajectory', value_learning_rate=2e-3)"
             table.append(
-                Run(
-                    f"mt10-hybrid-b2048-s{seed}",
-                    "mt10-hybrid-b2048",
-                    MT10,
-                    seed,
-                    MT10_DECISIONS,
-                    sft=str(MT10_SFT.relative_to(ROOT)),
-                    hyperparams=dict(
-                        n_steps="256",
-                        batch_size="2048",
-                        n_epochs="4",
-                        target_kl="0.05",
-                        callback=repr(
-                            [{"sb3_dvla.CriticWarmup": {"n_updates": 2}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}]
-                        ),
-                    ),
-                )
-            )
-        if "variant" in only and seed == 0:  # the value loss kept out of the denoiser (value head on h0.detach())
-            table.append(
-                Run(
-                    f"mt10-hybrid-detach-s{seed}",
-                    "mt10-hybrid-detach",
-                    MT10,
-                    seed,
-                    MT10_DECISIONS,
-                    sft=str(MT10_SFT.relative_to(ROOT)),
-                    policy_kwargs="dict(detach_value_input=True)",
-                )
-            )
-        if "variant" in only and seed == 0:  # the ablation's collapsing case with a 3x smaller actor step
-            table.append(
-                Run(
-                    f"abl-push-k4-trajectory-lr1e-5-s{seed}",
+                mt10_run(
                     "abl-push-k4-trajectory-lr1e-5",
-                    MT10,
                     seed,
                     ABLATION_DECISIONS,
-                    sft=str(MT10_SFT.relative_to(ROOT)),
-                    policy_kwargs="dict(denoising_steps=4, log_prob_mode='trajectory', value_learning_rate=2e-3)",
+                    policy_kwargs=k4,
                     env_kwargs={"fixed_task": "1"},
                     hyperparams=dict(learning_rate="1e-5"),
                 )
             )
         if "mt1" in only:  # one Meta-World task: MT10 pinned to reach-v3
             table.append(
-                Run(
-                    f"mt1-reach-k1-s{seed}",
+                mt10_run(
                     "mt1-reach-k1",
-                    MT10,
                     seed,
                     MT10_DECISIONS,
-                    sft=str(MT10_SFT.relative_to(ROOT)),
                     policy_kwargs="dict(denoising_steps=1)",
                     env_kwargs={"fixed_task": "0"},
                 )
             )
         if "fetch" in only:
             for env_id, sft in FETCH_SFT.items():
-                short = env_id.split("/")[1].removesuffix("-v4").lower()
+                group = env_id.split("/")[1].removesuffix("-v4").lower() + "-k2"
                 table.append(
-                    Run(
-                        f"{short}-k2-s{seed}",
-                        f"{short}-k2",
-                        env_id,
-                        seed,
-                        FETCH_DECISIONS,
-                        sft=str(sft.relative_to(ROOT)),
-                    )
+                    Run(f"{group}-s{seed}", group, env_id, seed, FETCH_DECISIONS, sft=str(sft.relative_to(ROOT)))
                 )
         if "ablation" in only and seed == 0:
             for task, task_name in ((1, "push"), (2, "pick-place")):
                 for k in (2, 4):
                     for mode in ("trajectory", "final_step"):
                         table.append(
-                            Run(
-                                f"abl-{task_name}-k{k}-{mode}-s{seed}",
+                            mt10_run(
                                 f"abl-{task_name}-k{k}-{mode}",
-                                MT10,
                                 seed,
                                 ABLATION_DECISIONS,
-                                sft=str(MT10_SFT.relative_to(ROOT)),
                                 policy_kwargs=f"dict(denoising_steps={k}, log_prob_mode='{mode}')",
                                 env_kwargs={"fixed_task": str(task)},
                             )
@@ -187,10 +144,11 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
             for reward in ("dense", "sparse"):
                 for env_id, budget in ((MT10, MT10_SIM_STEPS), (PUSH, FETCH_SIM_STEPS), (PICK, FETCH_SIM_STEPS)):
                     short = "mt10" if env_id == MT10 else env_id.split("/")[1].removesuffix("-v4").lower()
+                    group = f"gauss-{short}-{reward}"
                     table.append(
                         Run(
-                            f"gauss-{short}-{reward}-s{seed}",
-                            f"gauss-{short}-{reward}",
+                            f"{group}-s{seed}",
+                            group,
                             env_id,
                             seed,
                             budget,
