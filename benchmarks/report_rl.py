@@ -110,6 +110,7 @@ def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dic
         ("mt10-k2", "SFT → RL K=2"),
         ("mt10-hybrid-b2048", "SFT → RL hybrid, 2048 decisions x 4 epochs per update"),
         ("mt10-hybrid-detach", "SFT → RL hybrid, value input detached"),
+        ("mt10-hybrid-lr1e-5", "SFT → RL hybrid, actor lr 1e-5"),
         ("gauss-mt10-dense", "Gaussian PPO, dense"),
         ("gauss-mt10-sparse", "Gaussian PPO, sparse"),
     ):

@@ -16,7 +16,7 @@ Protocol:
   decoding are evaluated, on the same episodes. SFT rows of MT10 and FetchPickAndPlace come
   from benchmarks/results/sft (same harness and protocol); FetchPush's SFT model is evaluated here.
 
-    python benchmarks/rl_results.py [--workers 2] [--only mt10,fetch,ablation,gaussian,mt1] [--seeds 0,1,2]
+    python benchmarks/rl_results.py [--workers 2] [--only mt10,mt1,fetch,ablation,gaussian,variant] [--seeds 0,1,2]
     python benchmarks/rl_results.py --report          # tables + curves from what has run
 """
 
@@ -111,6 +111,8 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     hyperparams=dict(learning_rate="1e-5"),
                 )
             )
+        if "variant" in only and seed < 2:  # the recipe with a 3x smaller actor step
+            table.append(mt10_run("mt10-hybrid-lr1e-5", seed, MT10_DECISIONS, hyperparams=dict(learning_rate="1e-5")))
         if "mt1" in only:  # one Meta-World task: MT10 pinned to reach-v3
             table.append(
                 mt10_run(
@@ -229,7 +231,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--only", default="mt10,mt1,fetch,ablation,gaussian")
+    parser.add_argument("--only", default="mt10,mt1,fetch,ablation,gaussian,variant")
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
     parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
