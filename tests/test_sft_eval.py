@@ -238,3 +238,17 @@ def test_eval_and_select_k_cli(target_data, tmp_path, capsys):
     assert mapping["denoising_steps"] in (1, 2) and mapping["policy_kwargs"].startswith("dict(denoising_steps=")
     assert main(["select-k", "--eval", str(tmp_path / "ev" / "eval.json"), "--tolerance", "1.0"]) == 0
     assert json.loads((tmp_path / "ev" / "hybrid_steps.json").read_text())["denoising_steps"] == 1
+
+
+def test_evaluate_model_with_its_own_per_task_steps():
+    from sb3_dvla.steps import DenoisingSteps
+
+    steps = DenoisingSteps({0: 1, 3: 2, "default": 4}, n_tokens=8, schedule="cosine")
+    assert [steps.for_task(t) for t in (0, 3, 7, None)] == [1, 2, 4, 4]
+    with pytest.raises(ValueError, match="no entry"):
+        DenoisingSteps({0: 1}, n_tokens=8, schedule="cosine").for_task(5)
+    env = gym.make("sb3_dvla/TargetChunkDict-v0", chunk_size=2)
+    model = PPO("DVLAPolicy", env, seed=0, policy_kwargs=dict(n_bins=8, denoising_steps={0: 1, "default": 4}))
+    rows = evaluate_model(model, ["sb3_dvla/TargetChunkDict-v0"], None, 4, modes=("deterministic",), n_envs=2)
+    assert [(r.denoising_steps, r.episodes) for r in rows] == [(4, 4)]  # a single-task id decodes with the default
+    assert model.policy.steps.to_spec() == {0: 1, "default": 4}  # untouched
