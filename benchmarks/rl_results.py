@@ -111,8 +111,10 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     hyperparams=dict(learning_rate="1e-5"),
                 )
             )
-        if "variant" in only and seed < 2:  # the recipe with a 3x smaller actor step
+        if "variant" in only and seed < 2:  # the recipe with a 3x smaller actor step; with a 4x longer warm-up
             table.append(mt10_run("mt10-hybrid-lr1e-5", seed, MT10_DECISIONS, hyperparams=dict(learning_rate="1e-5")))
+            warmup_20 = repr([{"sb3_dvla.CriticWarmup": {"n_updates": 20}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
+            table.append(mt10_run("mt10-hybrid-warmup20", seed, MT10_DECISIONS, hyperparams=dict(callback=warmup_20)))
         if "mt1" in only:  # one Meta-World task: MT10 pinned to reach-v3
             table.append(
                 mt10_run(
