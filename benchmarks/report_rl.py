@@ -36,6 +36,8 @@ CURVES = {  # figure -> its groups (label = group)
         "mt10-k2",
         "mt10-hybrid-b2048",
         "mt10-hybrid-detach",
+        "mt10-hybrid-lr1e-5",
+        "mt10-hybrid-warmup20",
         "gauss-mt10-dense",
         "gauss-mt10-sparse",
     ),
@@ -111,6 +113,7 @@ def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dic
         ("mt10-hybrid-b2048", "SFT → RL hybrid, 2048 decisions x 4 epochs per update"),
         ("mt10-hybrid-detach", "SFT → RL hybrid, value input detached"),
         ("mt10-hybrid-lr1e-5", "SFT → RL hybrid, actor lr 1e-5"),
+        ("mt10-hybrid-warmup20", "SFT → RL hybrid, 20 warm-up updates"),
         ("gauss-mt10-dense", "Gaussian PPO, dense"),
         ("gauss-mt10-sparse", "Gaussian PPO, sparse"),
     ):
