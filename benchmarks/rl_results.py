@@ -180,7 +180,7 @@ def execute(run: Run, episodes: int) -> dict:
     from sb3_dvla import DVLAPolicy
     from sb3_dvla.cli import main as cli
     from sb3_dvla.curves import load_episodes
-    from sb3_dvla.evaluation import TaskUnit, evaluate_units, task_units
+    from sb3_dvla.evaluation import TaskUnit, evaluate_model, evaluate_units, task_units
 
     th.set_num_threads(1)
     log_dir = run_dir(run)
@@ -198,18 +198,7 @@ def execute(run: Run, episodes: int) -> dict:
     fixed = run.env_kwargs.get("fixed_task")
     units = [TaskUnit(run.env_id, int(fixed))] if fixed is not None else task_units([run.env_id])
     if isinstance(model.policy, DVLAPolicy):  # each task decodes with the model's own K
-        rows = [
-            row
-            for unit in units
-            for row in evaluate_units(
-                lambda _k: model,
-                [unit],
-                [model.policy.steps.for_task(unit.fixed_task)],
-                episodes,
-                chunk_size=model.policy.tokenizer.chunk_size,
-                **eval_kwargs,
-            )
-        ]
+        rows = evaluate_model(model, units, None, episodes, **eval_kwargs)
     else:  # Gaussian baseline on the unchunked env; K does not apply (recorded as 0)
         rows = evaluate_units(lambda _k: model, units, [0], episodes, chunk_size=None, **eval_kwargs)
     eval_s = time.perf_counter() - start

@@ -79,12 +79,15 @@ class TaskUnit:
         return f"{self.env_id.removeprefix('sb3_dvla/MetaWorld-').removesuffix('-v3')}/{tasks[self.fixed_task]}"
 
 
-def task_units(env_ids: Sequence[str]) -> list[TaskUnit]:
-    """Expand MT10/MT50 ids into one unit per task."""
+def task_units(env_ids: Sequence[str | TaskUnit]) -> list[TaskUnit]:
+    """Expand MT10/MT50 ids into one unit per task; a :class:`TaskUnit` (one pinned task) is kept as it is."""
     from sb3_dvla.envs.metaworld import benchmark_tasks
 
     units: list[TaskUnit] = []
     for env_id in env_ids:
+        if isinstance(env_id, TaskUnit):
+            units.append(env_id)
+            continue
         tasks = benchmark_tasks(env_id)
         if tasks is not None:
             units.extend(TaskUnit(env_id, i) for i in range(len(tasks)))
@@ -163,7 +166,7 @@ def evaluate_units(
 
 def evaluate_model(
     model: BaseAlgorithm,
-    env_ids: Sequence[str],
+    env_ids: Sequence[str | TaskUnit],
     steps: Sequence[int] | None,
     episodes: int,
     **kwargs: Any,

@@ -252,3 +252,7 @@ def test_evaluate_model_with_its_own_per_task_steps():
     rows = evaluate_model(model, ["sb3_dvla/TargetChunkDict-v0"], None, 4, modes=("deterministic",), n_envs=2)
     assert [(r.denoising_steps, r.episodes) for r in rows] == [(4, 4)]  # a single-task id decodes with the default
     assert model.policy.steps.to_spec() == {0: 1, "default": 4}  # untouched
+    from sb3_dvla.evaluation import TaskUnit, task_units
+
+    unit = TaskUnit("sb3_dvla/MetaWorld-MT10-v3", 3)
+    assert task_units([unit, "sb3_dvla/TargetChunk-v0"]) == [unit, TaskUnit("sb3_dvla/TargetChunk-v0")]
