@@ -55,7 +55,7 @@ class DVLAMetrics(BaseCallback):
         self.n_snapshot = n_snapshot
         self.successes: dict[str, deque[float]] = defaultdict(lambda: deque(maxlen=self.window))
         self.env_steps = 0
-        self._snapshot: tuple[Any, th.Tensor, th.Tensor] | None = None
+        self._snapshot: tuple[Any, th.Tensor, th.Tensor, th.Tensor] | None = None  # obs, codes, log π_old, K
 
     # ------------------------------------------------------------------ rollout side
     def _on_step(self) -> bool:
@@ -77,16 +77,16 @@ class DVLAMetrics(BaseCallback):
         buffer = self.model.rollout_buffer  # type: ignore[attr-defined]
         n = buffer.buffer_size * buffer.n_envs
         rows = np.random.default_rng(self.num_timesteps).permutation(n)[: self.n_snapshot]
-        flat = buffer.swap_and_flatten if not buffer.generator_ready else (lambda a: a)
+        flat = buffer.swap_and_flatten  # at rollout end the arrays are still (n_steps, n_envs, ...)
         obs = buffer.observations
         obs_rows = (
             {k: flat(v)[rows].copy() for k, v in obs.items()} if isinstance(obs, dict) else flat(obs)[rows].copy()
         )
         actions = th.as_tensor(flat(buffer.actions)[rows].copy())
         old_log_prob = th.as_tensor(flat(buffer.log_probs)[rows].copy()).reshape(-1)
-        self._snapshot = (obs_rows, actions, old_log_prob)
-        path = policy.decode_path(actions)
-        self.logger.record("dvla/denoising_steps_mean", float(path.n_steps.float().mean()))
+        n_steps = policy.decode_path(actions).n_steps
+        self._snapshot = (obs_rows, actions, old_log_prob, n_steps)
+        self.logger.record("dvla/denoising_steps_mean", float(n_steps.float().mean()))
         spec = policy.steps.to_spec()
         if isinstance(spec, dict):
             for task, k in spec.items():
@@ -102,14 +102,14 @@ class DVLAMetrics(BaseCallback):
     def _record_update_stats(self) -> None:
         policy = self.model.policy
         assert isinstance(policy, DVLAPolicy) and self._snapshot is not None
-        obs_rows, actions, old_log_prob = self._snapshot
+        obs_rows, actions, old_log_prob, n_steps = self._snapshot
         self._snapshot = None
         with th.no_grad():
             out = policy.replay(obs_as_tensor(obs_rows, policy.device), actions)
             log_ratio = out.log_prob.cpu() - old_log_prob
             ratio = log_ratio.exp()
             values = policy.value_of(out.h0)
-            n_steps = policy.decode_path(actions).n_steps.to(out.step_entropy.device)
+        n_steps = n_steps.to(out.step_entropy.device)
         clip = float(self.model.clip_range(self.model._current_progress_remaining))  # type: ignore[attr-defined]
         self.logger.record("train/ratio_mean", float(ratio.mean()))
         self.logger.record("train/ratio_std", float(ratio.std()) if ratio.numel() > 1 else 0.0)
