@@ -227,11 +227,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot.add_argument("--window", type=int, default=50, help="episodes in the rolling success average")
     plot.add_argument("--title", default=None)
     args, extra = parser.parse_known_args(argv)
-    if args.command == "train":
-        _train(args, extra)
-        return 0
-    if args.command == "record-video":
-        _record_video(args, extra)
+    zoo_commands = {"train": _train, "record-video": _record_video}  # the unknown arguments go to rl-zoo
+    if args.command in zoo_commands:
+        zoo_commands[args.command](args, extra)
         return 0
     if extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")

@@ -104,20 +104,13 @@ def zoo_train_argv(
 
 def run_zoo_train(argv: Sequence[str]) -> None:
     """Run ``python -m rl_zoo3.train *argv`` in this process (prints the command first)."""
-    from rl_zoo3.train import train
-
     print("rl-zoo command:", shlex.join(["python", "-m", "rl_zoo3.train", *argv]), flush=True)
-    saved = sys.argv
-    sys.argv = ["rl_zoo3.train", *argv]
-    try:
-        train()
-    finally:
-        sys.argv = saved
+    run_zoo_module("rl_zoo3.train", argv)
 
 
 def run_zoo_module(module: str, argv: Sequence[str]) -> None:
-    """Run ``python -m <module> *argv`` with sb3_dvla imported, for rl-zoo scripts without ``--gym-packages``
-    (``rl_zoo3.record_video``: its env ids must be registered before it looks them up)."""
+    """Run ``python -m <module> *argv`` in this process, with sb3_dvla imported first (rl-zoo scripts without
+    ``--gym-packages``, such as ``rl_zoo3.record_video``, look the sb3_dvla/... ids up before importing anything)."""
     import runpy
 
     import sb3_dvla  # noqa: F401  (registers the sb3_dvla/... ids and "DVLAPolicy")
