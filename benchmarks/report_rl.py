@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from collections import defaultdict
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -52,12 +53,16 @@ CURVES = {  # figure -> its groups (label = group)
 }
 
 
+@lru_cache
+def sft_rows(model: str) -> tuple[dict, ...]:
+    """The rows of an SFT model's eval.json (read once), or none if it was not evaluated."""
+    path = SFT / model / "eval.json"
+    return tuple(json.loads(path.read_text())["rows"]) if path.exists() else ()
+
+
 def sft_success(model: str, task: str, k: int, mode: str = "deterministic") -> float | None:
     """Success of an SFT model's eval.json row for ``task`` at ``K = k`` in decoding ``mode``."""
-    path = SFT / model / "eval.json"
-    if not path.exists():
-        return None
-    for row in json.loads(path.read_text())["rows"]:
+    for row in sft_rows(model):
         if row["task"] == task and row["denoising_steps"] == k and row["mode"] == mode:
             return float(row["success_rate"])
     return None
