@@ -45,6 +45,25 @@ MT10_SIM_STEPS, FETCH_SIM_STEPS = 300_000, 140_000  # Gaussian budgets: about wh
 MODES = ("deterministic", "stochastic")  # greedy decoding; sampling, which is what PPO optimises
 
 
+def warmup(n: int) -> str:
+    """The YAML's callback list with ``n`` critic warm-up updates (an rl-zoo ``-params callback:...`` value)."""
+    return repr([{"sb3_dvla.CriticWarmup": {"n_updates": n}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
+
+
+K1_DETACH = "dict(denoising_steps=1, detach_value_input=True)"
+BIG = dict(n_steps="256", batch_size="512", n_epochs="4", target_kl="0.02", callback=warmup(2))  # 2048 decisions
+MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
+    ("big", BIG, None),
+    ("big-detach", BIG, K1_DETACH),
+    (
+        "huge-lr1e-4",
+        {**BIG, "n_steps": "512", "batch_size": "1024", "learning_rate": "1e-4", "callback": warmup(1)},
+        None,
+    ),
+    ("detach", {}, K1_DETACH),
+)
+
+
 @dataclass
 class Run:
     """One training run and its evaluation."""
@@ -83,7 +102,6 @@ def mt10_run(group: str, seed: int, decisions: int, **kwargs: Any) -> Run:
 def runs(seeds: list[int], only: set[str]) -> list[Run]:
     """All runs, most important first (seed 0 of every group before the other seeds)."""
     table: list[Run] = []
-    warmup_2 = repr([{"sb3_dvla.CriticWarmup": {"n_updates": 2}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
     for seed in seeds:
         if "mt10" in only:
             for label, kwargs in (
@@ -94,7 +112,7 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                 table.append(mt10_run(f"mt10-{label}", seed, MT10_DECISIONS, policy_kwargs=kwargs))
         if "variant" in only and seed == 0:
             # larger, multi-epoch updates: 2048 decisions, full batch, 4 epochs
-            big = dict(n_steps="256", batch_size="2048", n_epochs="4", target_kl="0.05", callback=warmup_2)
+            big = dict(n_steps="256", batch_size="2048", n_epochs="4", target_kl="0.05", callback=warmup(2))
             table.append(mt10_run("mt10-hybrid-b2048", seed, MT10_DECISIONS, hyperparams=big))
             # the value loss kept out of the denoiser (value head on h0.detach())
             detach = "dict(detach_value_input=True)"
@@ -113,8 +131,7 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
             )
         if "variant" in only and seed < 2:  # the recipe with a 3x smaller actor step; with a 4x longer warm-up
             table.append(mt10_run("mt10-hybrid-lr1e-5", seed, MT10_DECISIONS, hyperparams=dict(learning_rate="1e-5")))
-            warmup_20 = repr([{"sb3_dvla.CriticWarmup": {"n_updates": 20}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
-            table.append(mt10_run("mt10-hybrid-warmup20", seed, MT10_DECISIONS, hyperparams=dict(callback=warmup_20)))
+            table.append(mt10_run("mt10-hybrid-warmup20", seed, MT10_DECISIONS, hyperparams=dict(callback=warmup(20))))
         if "mt1" in only:  # one Meta-World task: MT10 pinned to reach-v3
             table.append(
                 mt10_run(
@@ -125,6 +142,18 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     env_kwargs={"fixed_task": "0"},
                 )
             )
+        if "mt1sweep" in only and seed < 2:  # one-task recipe search on reach-v3 (K=1: the path log-prob is exact)
+            for label, hp, pk in MT1_SWEEP:
+                table.append(
+                    mt10_run(
+                        f"mt1-reach-k1-{label}",
+                        seed,
+                        MT10_DECISIONS,
+                        policy_kwargs=pk or "dict(denoising_steps=1)",
+                        env_kwargs={"fixed_task": "0"},
+                        hyperparams=hp,
+                    )
+                )
         if "fetch" in only:
             for env_id, sft in FETCH_SFT.items():
                 group = env_id.split("/")[1].removesuffix("-v4").lower() + "-k2"

@@ -28,7 +28,7 @@ from torch import nn
 from sb3_dvla.denoiser import Denoiser
 from sb3_dvla.path import DenoisingPath, PathCodec
 from sb3_dvla.replay import ReplayOutput, replay_path
-from sb3_dvla.sampler import LOG_PROB_MODES, LogProbMode, SampleOutput, sample_path
+from sb3_dvla.sampler import CONFIDENCES, LOG_PROB_MODES, Confidence, LogProbMode, SampleOutput, sample_path
 from sb3_dvla.steps import DenoisingSteps, StepsSpec
 from sb3_dvla.tokenizer import ActionTokenizer
 
@@ -47,6 +47,10 @@ class DVLAPolicy(ActorCriticPolicy):
     :param temperature: ``T`` dividing the token logits at sampling *and* in the log-prob.
     :param choice_temperature: scale of the Gumbel noise in the position choice (1.0 = Gumbel-top-k sampling
         proportional to confidence, 0.0 = most confident first).
+    :param confidence: what the position choice ranks: ``"max"`` (``max_v p^i_v``, chosen before the tokens are
+        drawn as in the paper's Alg. 1, so the path log-prob without the unmasking term is unbiased) or
+        ``"sampled"`` (the drawn token's probability, MaskGIT style; biased, kept for comparison). See
+        :mod:`sb3_dvla.sampler`. Greedy decoding is the same for both.
     :param schedule: ``"cosine"`` or ``"linear"`` reveal schedule.
     :param embed_dim: transformer width ``E``.
     :param n_layers: transformer blocks.
@@ -77,6 +81,7 @@ class DVLAPolicy(ActorCriticPolicy):
         log_prob_mode: LogProbMode = "trajectory",
         temperature: float = 1.0,
         choice_temperature: float = 1.0,
+        confidence: Confidence = "max",
         schedule: str = "cosine",
         embed_dim: int = 64,
         n_layers: int = 2,
@@ -98,6 +103,8 @@ class DVLAPolicy(ActorCriticPolicy):
             raise ValueError(f"temperature must be > 0, got {temperature}")
         if choice_temperature < 0:
             raise ValueError(f"choice_temperature must be >= 0, got {choice_temperature}")
+        if confidence not in CONFIDENCES:
+            raise ValueError(f"confidence must be one of {CONFIDENCES}, got {confidence!r}")
         for name in ("use_sde", "squash_output"):
             if kwargs.pop(name, False):
                 raise ValueError(f"{name}=True is a Gaussian-policy option; DVLAPolicy does not support it")
@@ -116,6 +123,7 @@ class DVLAPolicy(ActorCriticPolicy):
         self.log_prob_mode: LogProbMode = log_prob_mode
         self.temperature = float(temperature)
         self.choice_temperature = float(choice_temperature)
+        self.confidence: Confidence = confidence
         self.schedule = schedule
         if token_grouping not in ("step", "token"):
             raise ValueError(f"token_grouping must be 'step' or 'token', got {token_grouping!r}")
@@ -179,6 +187,7 @@ class DVLAPolicy(ActorCriticPolicy):
             log_prob_mode=self.log_prob_mode,
             temperature=self.temperature,
             choice_temperature=self.choice_temperature,
+            confidence=self.confidence,
             schedule=self.schedule,
             token_grouping=self.token_grouping,
             detach_value_input=self.detach_value_input,
@@ -228,6 +237,7 @@ class DVLAPolicy(ActorCriticPolicy):
             choice_temperature=self.choice_temperature,
             deterministic=deterministic,
             log_prob_mode=self.log_prob_mode,
+            confidence=self.confidence,
         )
 
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:

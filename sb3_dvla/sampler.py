@@ -8,12 +8,24 @@ Step ``k = 0, ..., K_b - 1`` (step 0 sees the fully masked ``x_K``):
    is used by the replay in :mod:`sb3_dvla.replay`, so the stored log-prob is the replayed one);
 2. a token is drawn at every masked position: ``x̂^i = argmax_v (log p^i_v + g^i_v)`` with Gumbel noise
    ``g`` (the Gumbel-max trick, i.e. ``x̂^i ~ p^i``);
-3. ``n_{b,k}`` masked positions are revealed (``U_k = M_k``): the top-``n`` of
-   ``log p^i(x̂^i) + τ_c·g'^i`` with fresh Gumbel noise ``g'``. With ``τ_c = 1`` this is Gumbel-top-k:
-   sampling ``n`` positions without replacement with probability proportional to the confidence
-   ``p^i(x̂^i)``. Revealed tokens stay fixed in every later step.
+3. ``n_{b,k}`` masked positions are revealed (``U_k = M_k``): the top-``n`` of ``c^i + τ_c·g'^i`` with fresh
+   Gumbel noise ``g'``. With ``τ_c = 1`` this is Gumbel-top-k: sampling ``n`` positions without replacement
+   with probability proportional to the confidence ``exp(c^i)``. Revealed tokens stay fixed in every later step.
 
-``deterministic=True`` drops both noises: argmax tokens and the ``n`` most confident positions.
+The confidence ``c^i`` is, by ``confidence``:
+
+- ``"max"`` (default; paper Alg. 1: ``U_k ~ P_sched(U_k | p_θ, k)``, *then* tokens are drawn on ``U_k``):
+  ``c^i = log max_v p^i_v``, a function of ``p_θ`` only. The choice of ``U_k`` is independent of the drawn
+  tokens, so given ``U_k`` each revealed token is an exact draw from ``p^i`` and the token term's score has
+  mean zero, ``E[∇ Σ_{i∈M_k} log p^i(x̂^i)] = 0``: dropping ``P_unmask`` removes a factor, it does not bias
+  the rest.
+- ``"sampled"`` (MaskGIT style, kept for comparison): ``c^i = log p^i(x̂^i)``, the drawn token's own
+  probability. Positions whose draw happened to be likely are revealed first, so revealed tokens are *not*
+  draws from ``p^i`` (they are sharpened towards the mode) and the dropped term is correlated with the tokens:
+  the score has non-zero mean and PPO drifts (measured: ``tests/test_sampler.py``, benchmarks/rl_results.py).
+
+``deterministic=True`` drops both noises: argmax tokens and the ``n`` most confident positions (the two
+confidences coincide for the argmax token).
 
 The path log-prob accumulated on the way is (paper eq. 7, unmasking term dropped)
 
@@ -34,6 +46,8 @@ from sb3_dvla.path import DenoisingPath
 
 LogProbMode = Literal["trajectory", "final_step"]
 LOG_PROB_MODES: tuple[str, ...] = ("trajectory", "final_step")
+Confidence = Literal["max", "sampled"]
+CONFIDENCES: tuple[str, ...] = ("max", "sampled")
 
 
 def gumbel_like(x: th.Tensor) -> th.Tensor:
@@ -72,6 +86,7 @@ def sample_path(
     choice_temperature: float = 1.0,
     deterministic: bool = False,
     log_prob_mode: LogProbMode = "trajectory",
+    confidence: Confidence = "max",
 ) -> SampleOutput:
     """Run the K-step loop for a batch whose rows may have different ``K_b``.
 
@@ -83,6 +98,8 @@ def sample_path(
     :param choice_temperature: ``τ_c`` scaling the Gumbel noise of the position choice.
     :param deterministic: greedy decoding.
     :param log_prob_mode: ``"trajectory"`` or ``"final_step"``.
+    :param confidence: what the position choice ranks, ``"max"`` (``log max_v p^i_v``) or ``"sampled"``
+        (``log p^i(x̂^i)``); see the module docstring.
     """
     b, n_tokens = cond.shape[0], denoiser.n_tokens
     device = cond.device
@@ -108,7 +125,8 @@ def sample_path(
         else:
             proposal = (logp + gumbel_like(logp)).argmax(dim=-1)
             conf = logp.gather(-1, proposal.unsqueeze(-1)).squeeze(-1)
-            scores = conf + choice_temperature * gumbel_like(conf)
+            rank_by = logp.amax(dim=-1) if confidence == "max" else conf  # (B', L)
+            scores = rank_by + choice_temperature * gumbel_like(conf)
         scores = scores.masked_fill(x_k != denoiser.mask_id, float("-inf"))  # revealed tokens stay fixed
         reveal = top_n_mask(scores, counts[rows, k])  # (B', L): M_k
         step_logp = (conf * reveal).sum(dim=-1)

@@ -136,3 +136,46 @@ def test_final_step_mode_is_the_last_transition_only():
     k1 = counts[:, 1] == 0
     assert th.allclose(final.log_prob[k1], traj.log_prob[k1], atol=1e-6)  # K = 1: identical
     assert (final.log_prob[~k1] > traj.log_prob[~k1]).all()  # K > 1: strictly fewer (negative) terms
+
+
+def score_mean_t(confidence: str, k: int, n: int = 2000, seed: int = 0) -> float:
+    """t-statistic of the mean score ``E[∂_T log π(τ)]`` over sampled paths (``T`` the temperature, at 1).
+
+    For a log-prob that is exact given the reveal sets the score has mean zero, so ``|t|`` stays small; a
+    biased surrogate shows up as a large ``|t|``. The per-path derivative comes from forward-mode AD.
+    """
+    import torch.autograd.forward_ad as fwAD
+
+    net, cond = make()
+    th.manual_seed(seed)
+    c = cond.repeat_interleave(n, 0)  # (6n, E): n paths per conditioning row
+    with th.no_grad():
+        out = sample_path(net, c, counts_for([k] * c.shape[0]), confidence=confidence)  # type: ignore[arg-type]
+        with fwAD.dual_level():
+            temperature = fwAD.make_dual(th.tensor(1.0), th.tensor(1.0))
+            log_prob = replay_path(net, c, out.path, temperature=temperature).log_prob  # type: ignore[arg-type]
+            score = fwAD.unpack_dual(log_prob).tangent  # (6n,): ∂_T log π(τ_n)
+    return float(score.mean() / (score.std() / score.numel() ** 0.5))
+
+
+@pytest.mark.parametrize("k", [1, 2, 4])
+def test_max_confidence_choice_keeps_the_path_log_prob_unbiased(k):
+    # choosing U_k from p_θ before the tokens (paper Alg. 1): the token term's score has mean zero
+    assert abs(score_mean_t("max", k)) < 4.5
+
+
+def test_sampled_token_confidence_biases_the_path_log_prob():
+    # ranking positions by the drawn token's probability sharpens the revealed tokens: a score mean far from 0
+    assert score_mean_t("sampled", 1) == score_mean_t("max", 1)  # K = 1 reveals everything: no choice
+    assert score_mean_t("sampled", 2) < -20
+    assert score_mean_t("sampled", 4) < -20
+
+
+def test_greedy_decoding_is_the_same_for_both_confidences():
+    net, cond = make()
+    counts = counts_for([1, 2, 4, 8, 3, 12])
+    with th.no_grad():
+        a = sample_path(net, cond, counts, deterministic=True, confidence="max")
+        b = sample_path(net, cond, counts, deterministic=True, confidence="sampled")
+    assert th.equal(a.path.tokens, b.path.tokens) and th.equal(a.path.steps, b.path.steps)
+    assert th.equal(a.log_prob, b.log_prob)
