@@ -29,7 +29,7 @@ import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +40,7 @@ MT10 = "sb3_dvla/MetaWorld-MT10-v3"
 PUSH, PICK = "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchPickAndPlace-v4"
 MT10_SFT = SFT / "MetaWorld-MT10-v3-50demos.zip"
 FETCH_SFT = {PUSH: SFT / "FetchPush-v4-50demos.zip", PICK: SFT / "FetchPickAndPlace-v4-50demos.zip"}
-MT10_DECISIONS, FETCH_DECISIONS, ABLATION_DECISIONS = 40_000, 20_000, 20_000
+MT10_DECISIONS, FETCH_DECISIONS, ABLATION_DECISIONS, MT1_DECISIONS = 40_000, 20_000, 20_000, 80_000
 MT10_SIM_STEPS, FETCH_SIM_STEPS = 300_000, 140_000  # Gaussian budgets: about what the DVLA runs simulated
 MODES = ("deterministic", "stochastic")  # greedy decoding; sampling, which is what PPO optimises
 
@@ -99,9 +99,35 @@ def mt10_run(group: str, seed: int, decisions: int, **kwargs: Any) -> Run:
     return Run(f"{group}-s{seed}", group, MT10, seed, decisions, sft=str(MT10_SFT.relative_to(ROOT)), **kwargs)
 
 
+SAMPLED = "-sampledconf"  # group suffix of the runs made with the old, biased position choice
+
+
+def with_sampled_confidence(run: Run) -> Run:
+    """The same run with ``confidence='sampled'`` (positions ranked by the drawn token's probability).
+
+    That was the sampler's only behaviour before 2026-12-13; these runs reproduce the results made with it.
+    """
+    group = run.group + SAMPLED
+    kwargs = run.policy_kwargs or "dict()"
+    policy_kwargs = kwargs.replace("dict(", "dict(confidence='sampled', ", 1).replace(", )", ")")
+    return replace(run, name=f"{group}-s{run.seed}", group=group, policy_kwargs=policy_kwargs)
+
+
+def multi_step(run: Run) -> bool:
+    """Whether some task of the run decodes with K > 1 (only then does the position choice matter)."""
+    return run.config.endswith("ppo.yml") and "denoising_steps=1)" not in (run.policy_kwargs or "")
+
+
 def runs(seeds: list[int], only: set[str]) -> list[Run]:
-    """All runs, most important first (seed 0 of every group before the other seeds)."""
+    """All runs, most important first (seed 0 of every group before the other seeds).
+
+    ``only`` picks the sets: mt10, mt1, mt1sweep, fetch, ablation, gaussian, variant, and sampledconf (every
+    multi-step run of mt10, variant, fetch and ablation again with ``confidence='sampled'``).
+    """
     table: list[Run] = []
+    if "sampledconf" in only:
+        base = runs(seeds, {"mt10", "variant", "fetch", "ablation"})
+        table += [with_sampled_confidence(r) for r in base if multi_step(r)]
     for seed in seeds:
         if "mt10" in only:
             for label, kwargs in (
@@ -142,6 +168,18 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     env_kwargs={"fixed_task": "0"},
                 )
             )
+        if "mt1" in only:  # push-v3 (MT10 pinned), K=2, a longer budget; the YAML recipe and larger KL-capped updates
+            for label, hp in (("", {}), ("-big", BIG)):
+                table.append(
+                    mt10_run(
+                        f"mt1-push-k2{label}",
+                        seed,
+                        MT1_DECISIONS,
+                        policy_kwargs="dict(denoising_steps=2)",
+                        env_kwargs={"fixed_task": "1"},
+                        hyperparams=hp,
+                    )
+                )
         if "mt1sweep" in only and seed < 2:  # one-task recipe search on reach-v3 (K=1: the path log-prob is exact)
             for label, hp, pk in MT1_SWEEP:
                 table.append(
@@ -251,7 +289,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--only", default="mt10,mt1,fetch,ablation,gaussian,variant")
+    parser.add_argument("--only", default="mt10,mt1,fetch,ablation,gaussian,variant,sampledconf")
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
     parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
