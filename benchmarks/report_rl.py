@@ -30,6 +30,7 @@ MT10_TASKS = (
     "window-open-v3",
     "window-close-v3",
 )
+REACH_SWEEP = ("big", "big-detach", "huge-lr1e-4", "detach")  # rl_results.MT1_SWEEP labels
 CURVES = {  # figure -> its groups (label = group)
     "mt10": (
         "mt10-hybrid",
@@ -42,7 +43,8 @@ CURVES = {  # figure -> its groups (label = group)
         "gauss-mt10-dense",
         "gauss-mt10-sparse",
     ),
-    "mt1-reach": ("mt1-reach-k1",),
+    "mt1-push": ("mt1-push-k2", "mt1-push-k2-big"),
+    "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
     "fetchpickandplace": ("fetchpickandplace-k2", "gauss-fetchpickandplace-dense", "gauss-fetchpickandplace-sparse"),
     "ablation-push": (
@@ -51,6 +53,20 @@ CURVES = {  # figure -> its groups (label = group)
     ),
     "ablation-pick-place": tuple(f"abl-pick-place-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
 }
+
+
+SAMPLED = "-sampledconf"  # groups run before the position-choice fix (rl_results.with_sampled_confidence)
+SAMPLED_LABEL = " [old choice: confidence='sampled']"
+
+
+def with_sampled_rows(rows: list[tuple[str, str, str | None, str, int]]) -> list[tuple[str, str, str | None, str, int]]:
+    """single_table rows, each RL row followed by its ``-sampledconf`` twin (SFT rows are not repeated)."""
+    out = []
+    for label, group, sft, task, k in rows:
+        out.append((label, group, sft, task, k))
+        if sft is None:
+            out.append((label + SAMPLED_LABEL, group + SAMPLED, None, task, k))
+    return out
 
 
 @lru_cache
@@ -111,7 +127,7 @@ def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dic
         avg = float(np.mean(values))  # type: ignore[arg-type]
         summary[label] = dict(per_task=dict(zip(names, values, strict=True)), avg=avg)
         lines.append(f"| {label} | - | 0 | " + " | ".join(f"{v:.2f}" for v in values) + f" | **{avg:.2f}** |")  # type: ignore[str-format]
-    for group, label in (
+    rl_rows = (
         ("mt10-hybrid", "SFT → RL hybrid"),
         ("mt10-k1", "SFT → RL K=1"),
         ("mt10-k2", "SFT → RL K=2"),
@@ -119,6 +135,10 @@ def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dic
         ("mt10-hybrid-detach", "SFT → RL hybrid, value input detached"),
         ("mt10-hybrid-lr1e-5", "SFT → RL hybrid, actor lr 1e-5"),
         ("mt10-hybrid-warmup20", "SFT → RL hybrid, 20 warm-up updates"),
+    )
+    for group, label in (
+        *rl_rows,
+        *((group + SAMPLED, label + SAMPLED_LABEL) for group, label in rl_rows),
         ("gauss-mt10-dense", "Gaussian PPO, dense"),
         ("gauss-mt10-sparse", "Gaussian PPO, sparse"),
     ):
@@ -206,7 +226,7 @@ def write_report(out: Path) -> None:
             ("Gaussian PPO, dense", f"gauss-{short}-dense", None, env, 0),
             ("Gaussian PPO, sparse", f"gauss-{short}-sparse", None, env, 0),
         ]
-    lines, summary["Fetch"] = single_table(groups, fetch_rows)
+    lines, summary["Fetch"] = single_table(groups, with_sampled_rows(fetch_rows))
     sections += ["## Fetch", "", *lines, ""]
     abl_rows = []
     for task in ("push-v3", "pick-place-v3"):
@@ -217,16 +237,24 @@ def write_report(out: Path) -> None:
                 abl_rows.append((f"RL K={k} {mode}", f"abl-{name}-k{k}-{mode}", None, f"MT10/{task}", k))
             variant = f"abl-{name}-k{k}-trajectory-lr1e-5"
             abl_rows.append((f"RL K={k} trajectory, actor lr 1e-5", variant, None, f"MT10/{task}", k))
-    lines, summary["ablation"] = single_table(groups, abl_rows)
+    lines, summary["ablation"] = single_table(groups, with_sampled_rows(abl_rows))
     sections += ["## Trajectory vs final-step log-prob (one seed)", "", *lines, ""]
-    lines, summary["MT1 reach"] = single_table(
-        groups,
-        [
-            ("SFT K=1", "", "MetaWorld-MT10-v3-50demos", "MT10/reach-v3", 1),
-            ("SFT → RL K=1", "mt1-reach-k1", None, "MT10/reach-v3", 1),
-        ],
-    )
-    sections += ["## One task (reach-v3, MT10 pinned with fixed_task=0)", "", *lines, ""]
+    mt1_rows: list[tuple[str, str, str | None, str, int]] = [
+        ("SFT K=2", "", "MetaWorld-MT10-v3-50demos", "MT10/push-v3", 2),
+        ("SFT → RL K=2", "mt1-push-k2", None, "MT10/push-v3", 2),
+        (
+            "SFT → RL K=2, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.02",
+            "mt1-push-k2-big",
+            None,
+            "MT10/push-v3",
+            2,
+        ),
+        ("SFT K=1", "", "MetaWorld-MT10-v3-50demos", "MT10/reach-v3", 1),
+        ("SFT → RL K=1", "mt1-reach-k1", None, "MT10/reach-v3", 1),
+    ]
+    mt1_rows += [(f"SFT → RL K=1, {label}", f"mt1-reach-k1-{label}", None, "MT10/reach-v3", 1) for label in REACH_SWEEP]
+    lines, summary["MT1"] = single_table(groups, mt1_rows)
+    sections += ["## One task (MT10 pinned with fixed_task: push-v3 = 1, reach-v3 = 0)", "", *lines, ""]
     lines = [
         "| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
         "|---|---|---|---|---|",
@@ -242,7 +270,8 @@ def write_report(out: Path) -> None:
             )
     sections += ["## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
     curves = out / "curves"
-    for figure, names in CURVES.items():
+    figures = [*CURVES.items(), *((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())]
+    for figure, names in figures:
         specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in names if g in groups]
         if specs:
             plot_learning_curves(specs, curves / f"{figure}.png", title=figure)

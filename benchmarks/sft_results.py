@@ -10,6 +10,11 @@ Protocol:
   (K, mode), 10 parallel envs, seed 0, success = first success within the episode (sparse reward).
 
     python benchmarks/sft_results.py [--episodes 50] [--out benchmarks/results/sft]
+    python benchmarks/sft_results.py --eval-only --denoising-steps 2,4 --modes stochastic   # re-evaluate the zips
+
+``--eval-only`` re-evaluates the committed zips (no demos, no SFT) at the given K and modes and replaces just those
+rows in each ``eval.json`` / ``summary.json``; the hybrid mapping is recomputed from the merged rows. It was used
+when the sampler's position choice changed (2026-12-13): sampled rows at K > 1 changed, greedy rows cannot.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from pathlib import Path
 from stable_baselines3 import PPO
 
 from sb3_dvla.data import collect_demos, load_chunk_samples
-from sb3_dvla.evaluation import evaluate_model, write_results
+from sb3_dvla.evaluation import EvalRow, evaluate_model, write_results
 from sb3_dvla.hybrid import write_mapping
 from sb3_dvla.sft import SFTConfig, train_sft
 
@@ -51,6 +56,33 @@ def collect(root: Path, demos: int) -> dict[str, list[str]]:
     return datasets
 
 
+def reevaluate(out: Path, steps: list[int], modes: tuple[str, ...], episodes: int, names: list[str] | None) -> None:
+    """Re-run the harness on each ``<out>/<name>.zip`` that has an ``eval.json`` and merge the new rows in."""
+    summary_path = out / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
+    for zip_path in sorted(out.glob("*.zip")):
+        name = zip_path.stem
+        eval_path = out / name / "eval.json"
+        if not eval_path.exists() or (names and name not in names):
+            continue
+        old = [EvalRow(**r) for r in json.loads(eval_path.read_text())["rows"]]
+        env_id = old[0].env_id
+        start = time.perf_counter()
+        new = evaluate_model(PPO.load(zip_path), [env_id], steps, episodes, n_envs=10, seed=0, modes=modes)
+        eval_s = time.perf_counter() - start
+        fresh = {(r.task, r.denoising_steps, r.mode): r for r in new}
+        rows = [fresh.pop((r.task, r.denoising_steps, r.mode), r) for r in old] + list(fresh.values())
+        write_results(rows, out / name, title=name)
+        records = [asdict(r) for r in rows]
+        mapping = write_mapping(records, out / name / "hybrid_steps.json") if env_id == MT10 else None
+        for entry in summary:
+            if entry["name"] == name:
+                entry.update(rows=records, hybrid=mapping, reeval_seconds=round(eval_s, 1))
+        summary_path.write_text(json.dumps(summary, indent=2))
+        for r in new:
+            print(f"{name}  {r.task:<32} K={r.denoising_steps} {r.mode:<13} {r.success_rate:.2f}", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=50)
@@ -64,8 +96,17 @@ def main() -> None:
         default=0,
         help="raise the epoch count so SFT makes at least this many gradient updates",
     )
+    parser.add_argument("--eval-only", action="store_true", help="re-evaluate the existing zips, replacing rows")
+    parser.add_argument("--denoising-steps", default="1,2,4", help="with --eval-only: the K values to redo")
+    parser.add_argument("--modes", default="deterministic,stochastic", help="with --eval-only: the modes to redo")
+    parser.add_argument("--names", default=None, help="with --eval-only: these models only (comma separated)")
     args = parser.parse_args()
     out, root = Path(args.out), Path(args.data_root)
+    if args.eval_only:
+        steps = [int(k) for k in args.denoising_steps.split(",")]
+        names = args.names.split(",") if args.names else None
+        reevaluate(out, steps, tuple(args.modes.split(",")), args.episodes, names)
+        return
     out.mkdir(parents=True, exist_ok=True)
     datasets = (
         collect(root, max(args.demos))
