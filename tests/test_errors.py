@@ -33,6 +33,7 @@ def make(action_space=CHUNK, obs_space=OBS, **kwargs) -> DVLAPolicy:
         (dict(n_bins=1), "n_bins"),
         (dict(log_prob_mode="marginal"), "log_prob_mode"),
         (dict(temperature=0.0), "temperature"),
+        (dict(confidence="token"), "confidence must be one of"),
         (dict(schedule="exp"), "unknown schedule"),
         (dict(denoising_steps={"pick": 2}), "integer task ids"),
         (dict(denoising_steps={}), "empty"),

@@ -14,6 +14,7 @@ KWARGS = dict(
     log_prob_mode="final_step",
     temperature=0.8,
     choice_temperature=0.5,
+    confidence="sampled",
     schedule="linear",
     embed_dim=32,
     n_layers=1,
