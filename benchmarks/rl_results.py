@@ -39,6 +39,7 @@ SFT = ROOT / "benchmarks" / "results" / "sft"
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
 PUSH, PICK = "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchPickAndPlace-v4"
 MT10_SFT = SFT / "MetaWorld-MT10-v3-50demos.zip"
+PUSH_MT1, PUSH_MT1_SFT = "sb3_dvla/MetaWorld-push-v3", SFT / "MetaWorld-push-v3-10demos.zip"
 FETCH_SFT = {PUSH: SFT / "FetchPush-v4-50demos.zip", PICK: SFT / "FetchPickAndPlace-v4-50demos.zip"}
 MT10_DECISIONS, FETCH_DECISIONS, ABLATION_DECISIONS, MT1_DECISIONS = 40_000, 20_000, 20_000, 80_000
 MT10_SIM_STEPS, FETCH_SIM_STEPS = 300_000, 140_000  # Gaussian budgets: about what the DVLA runs simulated
@@ -177,6 +178,20 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                         MT1_DECISIONS,
                         policy_kwargs="dict(denoising_steps=2)",
                         env_kwargs={"fixed_task": "1"},
+                        hyperparams=hp,
+                    )
+                )
+        if "mt1" in only:  # a real MT1 env (39-d obs) from its own 10-demo SFT zip, K=2
+            for label, hp in (("", {}), ("-big", BIG)):
+                table.append(
+                    Run(
+                        f"mt1-push-sft10-k2{label}-s{seed}",
+                        f"mt1-push-sft10-k2{label}",
+                        PUSH_MT1,
+                        seed,
+                        MT1_DECISIONS,
+                        sft=str(PUSH_MT1_SFT.relative_to(ROOT)),
+                        policy_kwargs="dict(denoising_steps=2)",
                         hyperparams=hp,
                     )
                 )
