@@ -196,7 +196,7 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     )
                 )
         if "mt1long" in only and seed < 2:  # the same start, 4x the budget, 16 envs x 256 = 4096 decisions per update
-            long = dict(n_envs="16", n_steps="256", batch_size="1024", n_epochs="5", target_kl="0.02", callback=warmup(3))
+            long = dict(BIG, n_envs="16", batch_size="1024", n_epochs="5", callback=warmup(3))
             table.append(
                 Run(
                     f"mt1-push-sft10-k2-long-s{seed}",
