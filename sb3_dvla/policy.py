@@ -14,7 +14,7 @@ How it plugs into stock SB3 PPO (no PPO subclass, no buffer subclass):
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -61,6 +61,9 @@ class DVLAPolicy(ActorCriticPolicy):
         :mod:`sb3_dvla.denoiser`). Masking and log-probs are per token either way.
     :param detach_value_input: stop the value loss's gradient at ``h⁽⁰⁾`` (keeps the critic from moving the
         denoiser; the value head still reads the same features).
+    :param value_net_arch: hidden widths of the value head, an MLP (ReLU) on ``h⁽⁰⁾``; ``()`` (default) is one
+        linear layer. SFT leaves the value head untrained, so :func:`sb3_dvla.load_policy_weights` accepts an SFT
+        zip whose value head differs.
     :param value_learning_rate: a separate (initial) learning rate for the value head; the actor uses the
         algorithm's ``learning_rate``. Needs ``optimizer_class=sb3_dvla.ScaledLRAdamW``, which keeps the ratio
         through PPO's per-update schedule (see :mod:`sb3_dvla.training`).
@@ -89,6 +92,7 @@ class DVLAPolicy(ActorCriticPolicy):
         n_cond_tokens: int = 1,
         token_grouping: str = "step",
         detach_value_input: bool = False,
+        value_net_arch: Sequence[int] = (),
         value_learning_rate: float | None = None,
         task_key: str = "task_id",
         task_slice: tuple[int, int] | None = None,
@@ -132,6 +136,9 @@ class DVLAPolicy(ActorCriticPolicy):
             embed_dim=embed_dim, n_layers=n_layers, n_heads=n_heads, n_cond_tokens=n_cond_tokens
         )
         self.detach_value_input = detach_value_input
+        self.value_net_arch = tuple(int(w) for w in value_net_arch)
+        if any(w < 1 for w in self.value_net_arch):
+            raise ValueError(f"value_net_arch must hold positive layer widths, got {value_net_arch!r}")
         self.value_learning_rate = value_learning_rate
         if value_learning_rate is not None:
             from sb3_dvla.training import ScaledLRAdamW
@@ -164,7 +171,7 @@ class DVLAPolicy(ActorCriticPolicy):
         self.denoiser = Denoiser(
             self.features_dim, self.tokenizer.n_tokens, self.n_bins, group_size=group_size, **self.denoiser_kwargs
         )
-        self.value_net = nn.Linear(self.denoiser.embed_dim, 1)
+        self.value_net = value_mlp(self.denoiser.embed_dim, self.value_net_arch)  # type: ignore[assignment]
         base_lr = lr_schedule(1)
         params: Any = self.parameters()
         if self.value_learning_rate is not None:
@@ -191,6 +198,7 @@ class DVLAPolicy(ActorCriticPolicy):
             schedule=self.schedule,
             token_grouping=self.token_grouping,
             detach_value_input=self.detach_value_input,
+            value_net_arch=self.value_net_arch,
             value_learning_rate=self.value_learning_rate,
             task_key=self.steps.task_key,
             task_slice=self.steps.task_slice,
@@ -306,6 +314,17 @@ class DVLAPolicy(ActorCriticPolicy):
             "DVLAPolicy actions are denoising paths: a continuous action has no reveal order to encode. "
             "Use policy.tokenizer.encode(action) for its tokens."
         )
+
+
+def value_mlp(in_dim: int, hidden: tuple[int, ...]) -> nn.Module:
+    """``V(h⁽⁰⁾)``: ``Linear(in, 1)`` for ``hidden = ()``, else ``Linear -> ReLU`` per width, then ``Linear(., 1)``."""
+    if not hidden:
+        return nn.Linear(in_dim, 1)  # state_dict keys "weight"/"bias", as every zip saved before value_net_arch
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(in_dim, width), nn.ReLU()]
+        in_dim = width
+    return nn.Sequential(*layers, nn.Linear(in_dim, 1))
 
 
 def register_policy_aliases() -> None:

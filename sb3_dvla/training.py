@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -87,17 +88,29 @@ class CriticWarmup(BaseCallback):
 def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
     """Copy the policy parameters stored in the SB3 zip ``path`` into ``policy`` (in place, optimizer untouched).
 
+    Every actor tensor (all but ``value_net.*``) must match. The value head is copied when its tensors match too;
+    otherwise (e.g. an MLP ``value_net_arch`` over an SFT zip's linear head, which SFT never trains) ``policy``
+    keeps its own freshly initialised head and a warning says so.
+
     :return: the zip's saved attributes (``policy_kwargs``, ``sft_info``, ...).
     :raises FileNotFoundError: if there is no such zip.
-    :raises ValueError: if the architectures or action spaces differ, naming the zip's ``policy_kwargs``.
+    :raises ValueError: if the actor architectures or action spaces differ, naming the zip's ``policy_kwargs``.
     """
     if not Path(path).is_file():
         raise FileNotFoundError(f"no model zip at {path}: train one with `sb3-dvla sft --data ... --out {path}`")
     data, params, _ = load_from_zip_file(path, device=policy.device)
     assert data is not None
-    saved = params["policy"]
+    saved: dict[str, th.Tensor] = dict(params["policy"])
     own = policy.state_dict()
-    mismatched = sorted(set(saved) ^ set(own) | {k for k in set(saved) & set(own) if saved[k].shape != own[k].shape})
+
+    def differing(keep: Callable[[str], bool]) -> list[str]:
+        a, b = {k for k in saved if keep(k)}, {k for k in own if keep(k)}
+        return sorted(a ^ b | {k for k in a & b if saved[k].shape != own[k].shape})
+
+    def is_value(key: str) -> bool:
+        return key.startswith("value_net.")
+
+    mismatched = differing(lambda k: not is_value(k))
     action_space = data.get("action_space")
     if mismatched or (action_space is not None and action_space != policy.action_space):
         raise ValueError(
@@ -106,7 +119,14 @@ def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
             "use the same architecture (n_bins, embed_dim, n_layers, n_heads, n_cond_tokens, token_grouping) and "
             "the same env/chunk size"
         )
-    policy.load_state_dict(saved)  # type: ignore[arg-type]
+    if differing(is_value):
+        warnings.warn(
+            f"{path} has another value head ({data.get('policy_kwargs', {}).get('value_net_arch', ())!r}): copied "
+            "the actor only, the value head keeps its fresh initialisation",
+            stacklevel=2,
+        )
+        saved = {**{k: v for k, v in saved.items() if not is_value(k)}, **{k: v for k, v in own.items() if is_value(k)}}
+    policy.load_state_dict(saved)
     return data
 
 

@@ -22,6 +22,7 @@ KWARGS = dict(
     n_cond_tokens=2,
     token_grouping="token",
     detach_value_input=True,
+    value_net_arch=(16, 8),
     value_learning_rate=1e-2,
     optimizer_class=ScaledLRAdamW,
     task_key="task_id",

@@ -91,3 +91,24 @@ def test_loading_optimizer_state_keeps_this_models_learning_rate_ratio(make_targ
     assert state and all(
         th.equal(state[i]["exp_avg"], v["exp_avg"]) for i, v in saved.policy.optimizer.state_dict()["state"].items()
     )
+
+
+def test_sft_zip_with_another_value_head_loads_the_actor_only(make_target_env, tmp_path):
+    from sb3_dvla import load_policy_weights
+
+    env = make_target_env(n_envs=2)
+    sft = PPO("DVLAPolicy", env, n_steps=16, seed=0, policy_kwargs=dict(n_bins=8))  # linear value head
+    sft.save(tmp_path / "sft.zip")
+    kwargs = dict(n_bins=8, value_net_arch=(32, 16), value_learning_rate=1e-2, optimizer_class=ScaledLRAdamW)
+    model = PPO("DVLAPolicy", env, n_steps=16, batch_size=16, seed=1, policy_kwargs=kwargs)
+    head = {n: p.detach().clone() for n, p in model.policy.value_net.named_parameters()}
+    assert [p.shape for p in head.values()] == [(32, 64), (32,), (16, 32), (16,), (1, 16), (1,)]
+    with pytest.warns(UserWarning, match="another value head"):
+        load_policy_weights(model.policy, tmp_path / "sft.zip")
+    ours, theirs = model.policy.state_dict(), sft.policy.state_dict()
+    assert all(th.equal(ours[k], theirs[k]) for k in theirs if not k.startswith("value_net."))
+    assert all(th.equal(p, head[n]) for n, p in model.policy.value_net.named_parameters())  # fresh head kept
+    # the MLP head is in the value group of the optimizer: it learns at value_learning_rate
+    assert applied_step(model)[1] == pytest.approx(1e-2, rel=1e-3)
+    with pytest.raises(ValueError, match="value_net_arch"):
+        PPO("DVLAPolicy", env, policy_kwargs=dict(n_bins=8, value_net_arch=(0,)))
