@@ -43,7 +43,8 @@ CURVES = {  # figure -> its groups (label = group)
         "gauss-mt10-dense",
         "gauss-mt10-sparse",
     ),
-    "mt1-push": ("mt1-push-k2", "mt1-push-k2-big"),
+    "mt1-push": tuple(f"mt1-push-sft10-k2{v}" for v in ("", "-big", "-critic", "-long", "-dense")),
+    "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
     "fetchpickandplace": ("fetchpickandplace-k2", "gauss-fetchpickandplace-dense", "gauss-fetchpickandplace-sparse"),
@@ -239,7 +240,26 @@ def write_report(out: Path) -> None:
             abl_rows.append((f"RL K={k} trajectory, actor lr 1e-5", variant, None, f"MT10/{task}", k))
     lines, summary["ablation"] = single_table(groups, with_sampled_rows(abl_rows))
     sections += ["## Trajectory vs final-step log-prob (one seed)", "", *lines, ""]
+    push = "MetaWorld-push-v3"
     mt1_rows: list[tuple[str, str, str | None, str, int]] = [
+        ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
+        ("SFT → RL K=2 (YAML recipe)", "mt1-push-sft10-k2", None, push, 2),
+        (
+            "SFT → RL K=2, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.02",
+            "mt1-push-sft10-k2-big",
+            None,
+            push,
+            2,
+        ),
+        ("SFT → RL K=2, dense reward (diagnostic)", "mt1-push-sft10-k2-dense", None, push, 2),
+        (
+            "SFT → RL K=2, MLP critic, 4 epochs x 4 minibatches, target_kl 0.02, 10 warm-up",
+            "mt1-push-sft10-k2-critic",
+            None,
+            push,
+            2,
+        ),
+        ("SFT → RL K=2, 16 envs x 256 steps x 5 epochs, 4x budget", "mt1-push-sft10-k2-long", None, push, 2),
         ("SFT K=2", "", "MetaWorld-MT10-v3-50demos", "MT10/push-v3", 2),
         ("SFT → RL K=2", "mt1-push-k2", None, "MT10/push-v3", 2),
         (
@@ -254,7 +274,12 @@ def write_report(out: Path) -> None:
     ]
     mt1_rows += [(f"SFT → RL K=1, {label}", f"mt1-reach-k1-{label}", None, "MT10/reach-v3", 1) for label in REACH_SWEEP]
     lines, summary["MT1"] = single_table(groups, mt1_rows)
-    sections += ["## One task (MT10 pinned with fixed_task: push-v3 = 1, reach-v3 = 0)", "", *lines, ""]
+    sections += [
+        "## One task (MetaWorld-push-v3 from its own 10-demo SFT; MT10 pinned with fixed_task: push = 1, reach = 0)",
+        "",
+        *lines,
+        "",
+    ]
     lines = [
         "| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
         "|---|---|---|---|---|",

@@ -42,6 +42,7 @@ MT10_SFT = SFT / "MetaWorld-MT10-v3-50demos.zip"
 PUSH_MT1, PUSH_MT1_SFT = "sb3_dvla/MetaWorld-push-v3", SFT / "MetaWorld-push-v3-10demos.zip"
 FETCH_SFT = {PUSH: SFT / "FetchPush-v4-50demos.zip", PICK: SFT / "FetchPickAndPlace-v4-50demos.zip"}
 MT10_DECISIONS, FETCH_DECISIONS, ABLATION_DECISIONS, MT1_DECISIONS = 40_000, 20_000, 20_000, 80_000
+MT1_EPISODES = 200  # one task: 4x the episodes, so that a 0.1 difference is ~2 standard errors
 MT10_SIM_STEPS, FETCH_SIM_STEPS = 300_000, 140_000  # Gaussian budgets: about what the DVLA runs simulated
 MODES = ("deterministic", "stochastic")  # greedy decoding; sampling, which is what PPO optimises
 
@@ -79,6 +80,7 @@ class Run:
     policy_kwargs: str | None = None
     env_kwargs: dict[str, str] = field(default_factory=dict)
     hyperparams: dict[str, str] = field(default_factory=dict)  # rl-zoo -params overrides of the YAML entry
+    eval_episodes: int | None = None  # per task; None: the script's --episodes
 
     def train_args(self, log_dir: Path) -> list[str]:
         args = ["--config", self.config, "--env", self.env_id]
@@ -209,6 +211,20 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     hyperparams=long,
                 )
             )
+        if "mt1" in only:  # the critic fed: an MLP value head, 4 epochs of 4 minibatches, a 10-update warm-up
+            table.append(
+                Run(
+                    f"mt1-push-sft10-k2-critic-s{seed}",
+                    "mt1-push-sft10-k2-critic",
+                    PUSH_MT1,
+                    seed,
+                    MT1_DECISIONS,
+                    sft=str(PUSH_MT1_SFT.relative_to(ROOT)),
+                    policy_kwargs="dict(denoising_steps=2, value_net_arch=(256, 256))",
+                    hyperparams=dict(n_epochs="4", batch_size="128", target_kl="0.02", callback=warmup(10)),
+                    eval_episodes=MT1_EPISODES,
+                )
+            )
         if "mt1" in only and seed == 0:  # diagnostic: the same start with the suite's dense reward (normalised)
             dense = dict(normalize="dict(norm_obs=False, norm_reward=True)")
             table.append(
@@ -309,7 +325,7 @@ def execute(run: Run, episodes: int) -> dict:
     fixed = run.env_kwargs.get("fixed_task")
     units = [TaskUnit(run.env_id, int(fixed))] if fixed is not None else task_units([run.env_id])
     if isinstance(model.policy, DVLAPolicy):  # each task decodes with the model's own K
-        rows = evaluate_model(model, units, None, episodes, **eval_kwargs)
+        rows = evaluate_model(model, units, None, run.eval_episodes or episodes, **eval_kwargs)
     else:  # Gaussian baseline on the unchunked env; K does not apply (recorded as 0)
         rows = evaluate_units(lambda _k: model, units, [0], episodes, chunk_size=None, **eval_kwargs)
     eval_s = time.perf_counter() - start
