@@ -43,7 +43,7 @@ CURVES = {  # figure -> its groups (label = group)
         "gauss-mt10-dense",
         "gauss-mt10-sparse",
     ),
-    "mt1-push": tuple(f"mt1-push-sft10-k2{v}" for v in ("", "-big", "-critic", "-long", "-dense")),
+    "mt1-push": tuple(f"mt1-push-sft10-k2{v}" for v in ("", "-big", "-critic", "-dense")),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
@@ -259,7 +259,6 @@ def write_report(out: Path) -> None:
             push,
             2,
         ),
-        ("SFT → RL K=2, 16 envs x 256 steps x 5 epochs, 4x budget", "mt1-push-sft10-k2-long", None, push, 2),
         ("SFT K=2", "", "MetaWorld-MT10-v3-50demos", "MT10/push-v3", 2),
         ("SFT → RL K=2", "mt1-push-k2", None, "MT10/push-v3", 2),
         (

@@ -197,20 +197,6 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                         hyperparams=hp,
                     )
                 )
-        if "mt1long" in only and seed < 2:  # the same start, 4x the budget, 16 envs x 256 = 4096 decisions per update
-            long = dict(BIG, n_envs="16", batch_size="1024", n_epochs="5", callback=warmup(3))
-            table.append(
-                Run(
-                    f"mt1-push-sft10-k2-long-s{seed}",
-                    "mt1-push-sft10-k2-long",
-                    PUSH_MT1,
-                    seed,
-                    4 * MT1_DECISIONS,
-                    sft=str(PUSH_MT1_SFT.relative_to(ROOT)),
-                    policy_kwargs="dict(denoising_steps=2)",
-                    hyperparams=long,
-                )
-            )
         if "mt1" in only:  # the critic fed: an MLP value head, 4 epochs of 4 minibatches, a 10-update warm-up
             table.append(
                 Run(
@@ -349,7 +335,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--only", default="mt10,mt1,mt1long,fetch,ablation,gaussian,variant,sampledconf")
+    parser.add_argument("--only", default="mt10,mt1,fetch,ablation,gaussian,variant,sampledconf")
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
     parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
