@@ -40,6 +40,7 @@ CURVES = {  # figure -> its groups (label = group)
         "mt10-hybrid-detach",
         "mt10-hybrid-lr1e-5",
         "mt10-hybrid-warmup20",
+        "mt10-hybrid-critic",
         "gauss-mt10-dense",
         "gauss-mt10-sparse",
     ),
@@ -136,6 +137,7 @@ def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dic
         ("mt10-hybrid-detach", "SFT → RL hybrid, value input detached"),
         ("mt10-hybrid-lr1e-5", "SFT → RL hybrid, actor lr 1e-5"),
         ("mt10-hybrid-warmup20", "SFT → RL hybrid, 20 warm-up updates"),
+        ("mt10-hybrid-critic", "SFT → RL hybrid, MLP critic, 4 epochs x 4 minibatches, target_kl 0.02, 10 warm-up"),
     )
     for group, label in (
         *rl_rows,

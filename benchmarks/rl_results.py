@@ -54,6 +54,7 @@ def warmup(n: int) -> str:
 
 K1_DETACH = "dict(denoising_steps=1, detach_value_input=True)"
 BIG = dict(n_steps="256", batch_size="512", n_epochs="4", target_kl="0.02", callback=warmup(2))  # 2048 decisions
+CRITIC = dict(n_epochs="4", batch_size="128", target_kl="0.02", callback=warmup(10))  # 16 steps per 512 decisions
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
     ("big-detach", BIG, K1_DETACH),
@@ -125,12 +126,12 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
     """All runs, most important first (seed 0 of every group before the other seeds).
 
     ``only`` picks the sets: mt10, mt1, mt1sweep, fetch, ablation, gaussian, variant, and sampledconf (every
-    multi-step run of mt10, variant, fetch and ablation again with ``confidence='sampled'``).
+    multi-step run of mt10, variant, fetch and ablation that existed before the fix, with ``confidence='sampled'``).
     """
     table: list[Run] = []
     if "sampledconf" in only:
         base = runs(seeds, {"mt10", "variant", "fetch", "ablation"})
-        table += [with_sampled_confidence(r) for r in base if multi_step(r)]
+        table += [with_sampled_confidence(r) for r in base if multi_step(r) and r.group != "mt10-hybrid-critic"]
     for seed in seeds:
         if "mt10" in only:
             for label, kwargs in (
@@ -156,6 +157,16 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     policy_kwargs=k4,
                     env_kwargs={"fixed_task": "1"},
                     hyperparams=dict(learning_rate="1e-5"),
+                )
+            )
+        if "variant" in only and seed < 2:  # MT10 with the one-task critic settings (mt1-push-sft10-k2-critic)
+            table.append(
+                mt10_run(
+                    "mt10-hybrid-critic",
+                    seed,
+                    MT10_DECISIONS,
+                    policy_kwargs="dict(value_net_arch=(256, 256))",
+                    hyperparams=CRITIC,
                 )
             )
         if "variant" in only and seed < 2:  # the recipe with a 3x smaller actor step; with a 4x longer warm-up
@@ -207,7 +218,7 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     MT1_DECISIONS,
                     sft=str(PUSH_MT1_SFT.relative_to(ROOT)),
                     policy_kwargs="dict(denoising_steps=2, value_net_arch=(256, 256))",
-                    hyperparams=dict(n_epochs="4", batch_size="128", target_kl="0.02", callback=warmup(10)),
+                    hyperparams=CRITIC,
                     eval_episodes=MT1_EPISODES,
                 )
             )
