@@ -122,6 +122,14 @@ def multi_step(run: Run) -> bool:
     return run.config.endswith("ppo.yml") and "denoising_steps=1)" not in (run.policy_kwargs or "")
 
 
+def push_run(label: str, seed: int, **kwargs: Any) -> Run:
+    """A run of MetaWorld-push-v3 (group ``mt1-push-sft10-k2<label>``) from its 10-demo SFT zip, K = 2."""
+    group = f"mt1-push-sft10-k2{label}"
+    kwargs.setdefault("policy_kwargs", "dict(denoising_steps=2)")
+    sft = str(PUSH_MT1_SFT.relative_to(ROOT))
+    return Run(f"{group}-s{seed}", group, PUSH_MT1, seed, MT1_DECISIONS, sft=sft, **kwargs)
+
+
 def runs(seeds: list[int], only: set[str]) -> list[Run]:
     """All runs, most important first (seed 0 of every group before the other seeds).
 
@@ -194,49 +202,15 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                         hyperparams=hp,
                     )
                 )
-        if "mt1" in only:  # a real MT1 env (39-d obs) from its own 10-demo SFT zip, K=2
-            for label, hp in (("", {}), ("-big", BIG)):
-                table.append(
-                    Run(
-                        f"mt1-push-sft10-k2{label}-s{seed}",
-                        f"mt1-push-sft10-k2{label}",
-                        PUSH_MT1,
-                        seed,
-                        MT1_DECISIONS,
-                        sft=str(PUSH_MT1_SFT.relative_to(ROOT)),
-                        policy_kwargs="dict(denoising_steps=2)",
-                        hyperparams=hp,
-                    )
-                )
-        if "mt1" in only:  # the critic fed: an MLP value head, 4 epochs of 4 minibatches, a 10-update warm-up
-            table.append(
-                Run(
-                    f"mt1-push-sft10-k2-critic-s{seed}",
-                    "mt1-push-sft10-k2-critic",
-                    PUSH_MT1,
-                    seed,
-                    MT1_DECISIONS,
-                    sft=str(PUSH_MT1_SFT.relative_to(ROOT)),
-                    policy_kwargs="dict(denoising_steps=2, value_net_arch=(256, 256))",
-                    hyperparams=CRITIC,
-                    eval_episodes=MT1_EPISODES,
-                )
-            )
+        if "mt1" in only:  # a real MT1 env (39-d obs) from its own 10-demo SFT zip, K=2: the YAML recipe, larger
+            # KL-capped updates, and the critic fed (an MLP value head, 4 epochs of 4 minibatches, 10 warm-up updates)
+            table.append(push_run("", seed))
+            table.append(push_run("-big", seed, hyperparams=BIG))
+            critic = dict(policy_kwargs="dict(denoising_steps=2, value_net_arch=(256, 256))", hyperparams=CRITIC)
+            table.append(push_run("-critic", seed, eval_episodes=MT1_EPISODES, **critic))
         if "mt1" in only and seed == 0:  # diagnostic: the same start with the suite's dense reward (normalised)
             dense = dict(normalize="dict(norm_obs=False, norm_reward=True)")
-            table.append(
-                Run(
-                    "mt1-push-sft10-k2-dense-s0",
-                    "mt1-push-sft10-k2-dense",
-                    PUSH_MT1,
-                    seed,
-                    MT1_DECISIONS,
-                    sft=str(PUSH_MT1_SFT.relative_to(ROOT)),
-                    policy_kwargs="dict(denoising_steps=2)",
-                    env_kwargs={"reward": "'dense'"},
-                    hyperparams=dense,
-                )
-            )
+            table.append(push_run("-dense", seed, env_kwargs={"reward": "'dense'"}, hyperparams=dense))
         if "mt1sweep" in only and seed < 2:  # one-task recipe search on reach-v3 (K=1: the path log-prob is exact)
             for label, hp, pk in MT1_SWEEP:
                 table.append(
