@@ -10,13 +10,16 @@ Protocol:
   grad clip 1.0, 5 critic warm-up updates), started from the committed SFT zips with ``--sft``; ``-n`` decisions.
 - Gaussian baseline: ``zoo_configs/ppo_gaussian.yml`` (``MlpPolicy`` / ``MultiInputPolicy``, unchunked env, from
   scratch) with ``reward`` dense or sparse, for about the simulator steps the DVLA runs used.
+- Position choice: the default ``confidence="max"``; the ``*-sampledconf`` groups (``--only sampledconf``) are the
+  runs made before 2026-12-13 with the biased ``confidence="sampled"`` (see sb3_dvla/sampler.py).
 - Evaluation: ``sb3_dvla.evaluation`` on the evaluation seed pool (held out from training's pool), ``--episodes``
-  per task, 10 parallel envs, seed 0, each model's own K per task; success =
+  per task (a run's ``eval_episodes`` where set), 10 parallel envs, seed 0, each model's own K per task; success =
   first success within the 500 (Meta-World) / 50 (Fetch) step episode. Both greedy (deterministic) and sampled
   decoding are evaluated, on the same episodes. SFT rows of MT10 and FetchPickAndPlace come
-  from benchmarks/results/sft (same harness and protocol); FetchPush's SFT model is evaluated here.
+  from benchmarks/results/sft (same harness and protocol).
 
-    python benchmarks/rl_results.py [--workers 2] [--only mt10,mt1,fetch,ablation,gaussian,variant] [--seeds 0,1,2]
+    python benchmarks/rl_results.py [--workers 2] [--only mt10,mt1,mt1sweep,fetch,ablation,gaussian,variant,sampledconf]
+        [--seeds 0,1,2] [--names RUN,...]
     python benchmarks/rl_results.py --report          # tables + curves from what has run
 """
 
