@@ -316,6 +316,11 @@ class DVLAPolicy(ActorCriticPolicy):
         )
 
 
+def is_value_head(name: str) -> bool:
+    """Whether a parameter / state-dict name belongs to the value head (``value_net``), not to the actor."""
+    return name.split(".", 1)[0] == "value_net"
+
+
 def value_mlp(in_dim: int, hidden: tuple[int, ...]) -> nn.Module:
     """``V(h⁽⁰⁾)``: ``Linear(in, 1)`` for ``hidden = ()``, else ``Linear -> ReLU`` per width, then ``Linear(., 1)``."""
     if not hidden:

@@ -34,7 +34,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_dvla.data.collect import METADATA_KEY, minari_root, require_dataset
 from sb3_dvla.data.samples import ChunkSamples, load_chunk_samples
-from sb3_dvla.policy import DVLAPolicy
+from sb3_dvla.policy import DVLAPolicy, is_value_head
 from sb3_dvla.schedule import reveal_counts
 
 
@@ -198,7 +198,7 @@ def train_sft(
     if config.drop_partial_chunks:
         full: np.ndarray = np.asarray(samples.valid.all(axis=1))
         train_idx, val_idx = train_idx[full[train_idx]], val_idx[full[val_idx]]
-    params = [p for name, p in policy.named_parameters() if not name.startswith("value_net")]
+    params = [p for name, p in policy.named_parameters() if not is_value_head(name)]
     optimizer = th.optim.AdamW(params, lr=config.learning_rate, betas=config.betas, weight_decay=config.weight_decay)
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None
     checkpoints = Path(f"{Path(out).with_suffix('')}.checkpoints")

@@ -23,6 +23,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
 
+from sb3_dvla.policy import is_value_head
+
 
 class ScaledLRAdamW(th.optim.AdamW):
     """AdamW where each parameter group steps with ``group["lr"] * group["lr_scale"]`` (default scale 1)."""
@@ -65,7 +67,7 @@ class CriticWarmup(BaseCallback):
 
     def _actor_parameters(self) -> list[th.nn.Parameter]:
         policy = self.model.policy
-        return [p for name, p in policy.named_parameters() if not name.startswith("value_net")]
+        return [p for name, p in policy.named_parameters() if not is_value_head(name)]
 
     def _set_actor_trainable(self, trainable: bool) -> None:
         for p in self._actor_parameters():
@@ -107,10 +109,7 @@ def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
         a, b = {k for k in saved if keep(k)}, {k for k in own if keep(k)}
         return sorted(a ^ b | {k for k in a & b if saved[k].shape != own[k].shape})
 
-    def is_value(key: str) -> bool:
-        return key.startswith("value_net.")
-
-    mismatched = differing(lambda k: not is_value(k))
+    mismatched = differing(lambda k: not is_value_head(k))
     action_space = data.get("action_space")
     if mismatched or (action_space is not None and action_space != policy.action_space):
         raise ValueError(
@@ -119,13 +118,13 @@ def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
             "use the same architecture (n_bins, embed_dim, n_layers, n_heads, n_cond_tokens, token_grouping) and "
             "the same env/chunk size"
         )
-    if differing(is_value):
+    if differing(is_value_head):
         warnings.warn(
             f"{path} has another value head ({data.get('policy_kwargs', {}).get('value_net_arch', ())!r}): copied "
             "the actor only, the value head keeps its fresh initialisation",
             stacklevel=2,
         )
-        saved = {**{k: v for k, v in saved.items() if not is_value(k)}, **{k: v for k, v in own.items() if is_value(k)}}
+        saved = {k: own[k] if is_value_head(k) else saved[k] for k in own}  # actor keys match: checked above
     policy.load_state_dict(saved)
     return data
 
