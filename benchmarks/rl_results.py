@@ -107,6 +107,24 @@ def mt10_run(group: str, seed: int, decisions: int, **kwargs: Any) -> Run:
 
 
 SAMPLED = "-sampledconf"  # group suffix of the runs made with the old, biased position choice
+# the groups run before the fix that decode some task with K > 1 (K = 1 and Gaussian runs do not depend on it)
+SAMPLED_GROUPS = (
+    "mt10-hybrid",
+    "mt10-k2",
+    "mt10-hybrid-b2048",
+    "mt10-hybrid-detach",
+    "mt10-hybrid-lr1e-5",
+    "mt10-hybrid-warmup20",
+    "abl-push-k4-trajectory-lr1e-5",
+    "fetchpush-k2",
+    "fetchpickandplace-k2",
+    *(
+        f"abl-{task}-k{k}-{mode}"
+        for task in ("push", "pick-place")
+        for k in (2, 4)
+        for mode in ("trajectory", "final_step")
+    ),
+)
 
 
 def with_sampled_confidence(run: Run) -> Run:
@@ -118,11 +136,6 @@ def with_sampled_confidence(run: Run) -> Run:
     kwargs = run.policy_kwargs or "dict()"
     policy_kwargs = kwargs.replace("dict(", "dict(confidence='sampled', ", 1).replace(", )", ")")
     return replace(run, name=f"{group}-s{run.seed}", group=group, policy_kwargs=policy_kwargs)
-
-
-def multi_step(run: Run) -> bool:
-    """Whether some task of the run decodes with K > 1 (only then does the position choice matter)."""
-    return run.config.endswith("ppo.yml") and "denoising_steps=1)" not in (run.policy_kwargs or "")
 
 
 def push_run(label: str, seed: int, **kwargs: Any) -> Run:
@@ -142,7 +155,7 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
     table: list[Run] = []
     if "sampledconf" in only:
         base = runs(seeds, {"mt10", "variant", "fetch", "ablation"})
-        table += [with_sampled_confidence(r) for r in base if multi_step(r) and r.group != "mt10-hybrid-critic"]
+        table += [with_sampled_confidence(r) for r in base if r.group in SAMPLED_GROUPS]
     for seed in seeds:
         if "mt10" in only:
             for label, kwargs in (
