@@ -56,6 +56,14 @@ def collect(root: Path, demos: int) -> dict[str, list[str]]:
     return datasets
 
 
+def write_model_results(rows: list[EvalRow], out: Path, name: str, env_id: str) -> tuple[list[dict], dict | None]:
+    """eval.json/csv/png under ``out/name`` (and hybrid_steps.json for MT10); returns the row dicts and mapping."""
+    write_results(rows, out / name, title=name)
+    records = [asdict(r) for r in rows]
+    mapping = write_mapping(records, out / name / "hybrid_steps.json") if env_id == MT10 else None
+    return records, mapping
+
+
 def reevaluate(out: Path, steps: list[int], modes: tuple[str, ...], episodes: int, names: list[str] | None) -> None:
     """Re-run the harness on each ``<out>/<name>.zip`` that has an ``eval.json`` and merge the new rows in."""
     summary_path = out / "summary.json"
@@ -72,9 +80,7 @@ def reevaluate(out: Path, steps: list[int], modes: tuple[str, ...], episodes: in
         eval_s = time.perf_counter() - start
         fresh = {(r.task, r.denoising_steps, r.mode): r for r in new}
         rows = [fresh.pop((r.task, r.denoising_steps, r.mode), r) for r in old] + list(fresh.values())
-        write_results(rows, out / name, title=name)
-        records = [asdict(r) for r in rows]
-        mapping = write_mapping(records, out / name / "hybrid_steps.json") if env_id == MT10 else None
+        records, mapping = write_model_results(rows, out, name, env_id)
         for entry in summary:
             if entry["name"] == name:
                 entry.update(rows=records, hybrid=mapping, reeval_seconds=round(eval_s, 1))
@@ -142,9 +148,7 @@ def main() -> None:
             start = time.perf_counter()
             rows = evaluate_model(model, [env_id], [1, 2, 4], args.episodes, n_envs=10, seed=0)
             eval_s = time.perf_counter() - start
-            write_results(rows, out / name, title=name)
-            records = [asdict(r) for r in rows]
-            mapping = write_mapping(records, out / name / "hybrid_steps.json") if env_id == MT10 else None
+            records, mapping = write_model_results(rows, out, name, env_id)
             summary = [e for e in summary if e["name"] != name]
             summary.append(
                 dict(
