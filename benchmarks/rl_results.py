@@ -58,6 +58,12 @@ def warmup(n: int) -> str:
 K1_DETACH = "dict(denoising_steps=1, detach_value_input=True)"
 BIG = dict(n_steps="256", batch_size="512", n_epochs="4", target_kl="0.02", callback=warmup(2))  # 2048 decisions
 CRITIC = dict(n_epochs="4", batch_size="128", target_kl="0.02", callback=warmup(10))  # 16 steps per 512 decisions
+MT1_LONG: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params
+    # Monte-Carlo advantages (λ = 1: no bias from a poor critic) and a 2x longer critic warm-up
+    ("-critic-lam1", {**CRITIC, "gae_lambda": "1.0", "callback": warmup(20)}),
+    # 4x more decisions per update (2048 ≈ 30 episodes) and a tighter KL cap: fewer, less noisy actor steps
+    ("-critic-kl", {**CRITIC, "n_steps": "256", "batch_size": "512", "target_kl": "0.01", "callback": warmup(5)}),
+)
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
     ("big-detach", BIG, K1_DETACH),
@@ -138,12 +144,12 @@ def with_sampled_confidence(run: Run) -> Run:
     return replace(run, name=f"{group}-s{run.seed}", group=group, policy_kwargs=policy_kwargs)
 
 
-def push_run(label: str, seed: int, **kwargs: Any) -> Run:
+def push_run(label: str, seed: int, decisions: int = MT1_DECISIONS, **kwargs: Any) -> Run:
     """A run of MetaWorld-push-v3 (group ``mt1-push-sft10-k2<label>``) from its 10-demo SFT zip, K = 2."""
     group = f"mt1-push-sft10-k2{label}"
     kwargs.setdefault("policy_kwargs", "dict(denoising_steps=2)")
     sft = str(PUSH_MT1_SFT.relative_to(ROOT))
-    return Run(f"{group}-s{seed}", group, PUSH_MT1, seed, MT1_DECISIONS, sft=sft, **kwargs)
+    return Run(f"{group}-s{seed}", group, PUSH_MT1, seed, decisions, sft=sft, **kwargs)
 
 
 def runs(seeds: list[int], only: set[str]) -> list[Run]:
@@ -224,6 +230,19 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
             table.append(push_run("-big", seed, hyperparams=BIG))
             critic = dict(policy_kwargs="dict(denoising_steps=2, value_net_arch=(256, 256))", hyperparams=CRITIC)
             table.append(push_run("-critic", seed, eval_episodes=MT1_EPISODES, **critic))
+        if "mt1long" in only:  # twice the budget, the MLP critic, and less noisy actor steps
+            critic_kwargs = "dict(denoising_steps=2, value_net_arch=(256, 256))"
+            for label, hp in MT1_LONG:
+                table.append(
+                    push_run(
+                        label,
+                        seed,
+                        2 * MT1_DECISIONS,
+                        policy_kwargs=critic_kwargs,
+                        hyperparams=hp,
+                        eval_episodes=MT1_EPISODES,
+                    )
+                )
         if "mt1" in only and seed == 0:  # diagnostic: the same start with the suite's dense reward (normalised)
             dense = dict(normalize="dict(norm_obs=False, norm_reward=True)")
             table.append(push_run("-dense", seed, env_kwargs={"reward": "'dense'"}, hyperparams=dense))
@@ -379,7 +398,7 @@ def main() -> None:
                 "--out",
                 str(OUT),
             ]
-            with open(run_dir(run) / "job.log", "w") as log:
+            with open(run_dir(run) / "job.log", "a") as log:  # a re-evaluation keeps the training log
                 rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
             print(f"{run.name}: rc {rc}", flush=True)
 
