@@ -38,18 +38,43 @@ def success_rate(model: Any, env: VecEnv, n_episodes: int = 100, deterministic: 
 
 
 def episode_successes(model: Any, env: VecEnv, n_episodes: int, deterministic: bool) -> list[bool]:
-    """Per-episode success flags, via ``evaluate_policy`` (balanced across the env's sub-envs)."""
-    successes: list[bool] = []
+    """Per-episode success flags, via ``evaluate_policy`` (balanced across the env's sub-envs).
+
+    The flags are ordered by (sub-env, episode index within it), not by when episodes finish: with the seed pool's
+    own RNG the j-th episode of sub-env i is the same task variation for every agent, so two calls on the same
+    seeded env pair up flag by flag (see :func:`paired_difference`).
+    """
+    by_key: dict[tuple[int, int], bool] = {}
 
     def record(local_vars: dict, _globals: dict) -> None:
         if local_vars["done"]:
             info = local_vars["info"]
             if "is_success" not in info:
                 raise ValueError("the env reports no info['is_success']; wrap it with sb3_dvla.ActionChunkWrapper")
-            successes.append(bool(info["is_success"]))
+            i = int(local_vars["i"])
+            by_key[(i, int(local_vars["episode_counts"][i]))] = bool(info["is_success"])
 
     evaluate_policy(model, env, n_eval_episodes=n_episodes, deterministic=deterministic, callback=record, warn=False)
-    return successes
+    return [by_key[key] for key in sorted(by_key)]
+
+
+def paired_difference(before: EvalRow, after: EvalRow) -> tuple[float, float]:
+    """Success difference ``after - before`` on the same episodes, and its standard error.
+
+    With per-episode outcomes ``a_j, b_j ∈ {0, 1}`` of the same ``n`` task variations, ``d_j = b_j - a_j``:
+    ``mean = Σ d_j / n`` and ``se = sqrt(Σ (d_j - mean)² / (n (n - 1)))``. Episodes both solve (or both fail)
+    cancel, so this is much tighter than the difference of two independent success rates.
+
+    :raises ValueError: if either row has no ``outcomes`` or they differ in length.
+    """
+    if not before.outcomes or len(before.outcomes) != len(after.outcomes):
+        raise ValueError(
+            f"paired rows need per-episode outcomes of equal length, got {len(before.outcomes)} and "
+            f"{len(after.outcomes)}: evaluate both with the same episodes, n_envs and seed"
+        )
+    d = np.array([int(b) - int(a) for a, b in zip(before.outcomes, after.outcomes, strict=True)], dtype=float)
+    se = float(np.sqrt(d.var(ddof=1) / len(d))) if len(d) > 1 else float("nan")
+    return float(d.mean()), se
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -120,6 +145,7 @@ class EvalRow:
     success_rate: float
     ci_low: float
     ci_high: float
+    outcomes: str = ""  # per-episode success ("1"/"0"), ordered as episode_successes orders them
 
 
 def evaluate_units(
@@ -158,6 +184,7 @@ def evaluate_units(
                         sum(flags) / len(flags),
                         low,
                         high,
+                        "".join("1" if f else "0" for f in flags),
                     )
                 )
         venv.close()

@@ -14,9 +14,11 @@ from stable_baselines3 import PPO
 from sb3_dvla.cli import main
 from sb3_dvla.data import collect_demos
 from sb3_dvla.evaluation import (
+    EvalRow,
     TaskUnit,
     evaluate_model,
     evaluate_units,
+    paired_difference,
     task_units,
     wilson_interval,
     write_results,
@@ -117,11 +119,25 @@ def test_sft_cli_and_bad_input(target_data, tmp_path, capsys):
         )
 
 
+class PickyExpert:
+    """A stateless expert that acts only when the goal's x is above ``x_min`` (else it stands still): it solves
+    some task variations and fails others, so the order of per-episode outcomes can be checked."""
+
+    stateless = True
+
+    def __init__(self, env_id: str, x_min: float) -> None:
+        self.inner, self.x_min, self.name = make_expert(env_id), x_min, "picky"
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        action = self.inner.act(obs)
+        return action if obs[-3] > self.x_min else np.zeros_like(action)
+
+
 def test_harness_matches_an_independent_loop():
-    """The harness's number for a scripted expert equals a plain loop over the same seeds."""
+    """The harness's number and per-episode outcomes for a scripted agent equal a plain loop over the same seeds."""
     env_id, episodes, n_envs, seed = "sb3_dvla/MetaWorld-door-open-v3", 9, 3, 5
-    expert = make_expert(env_id)
-    agent = ExpertAgent(expert)
+    expert = PickyExpert(env_id, x_min=-0.23)  # goal x ranges over about [-0.30, -0.20]
+    agent = ExpertAgent(expert)  # type: ignore[arg-type]
 
     rows = evaluate_units(
         lambda _k: agent,
@@ -147,6 +163,40 @@ def test_harness_matches_an_independent_loop():
                     break
     assert rows[0].episodes == episodes == len(successes)
     assert rows[0].successes == sum(successes)
+    assert 0 < sum(successes) < episodes  # both outcomes occur, so the order below is informative
+    # ordered by (sub-env, episode), whatever order the episodes finished in: flag j is the same variation for
+    # every agent, which is what paired_difference relies on
+    assert rows[0].outcomes == "".join("1" if s else "0" for s in successes)
+    always = evaluate_units(
+        lambda _k: ExpertAgent(make_expert(env_id)),
+        [TaskUnit(env_id)],
+        [1],
+        episodes,
+        modes=["deterministic"],
+        n_envs=n_envs,
+        seed=seed,
+        chunk_size=1,
+    )[0]
+    # where the picky agent acted it *is* the expert, on the same variation: the same episode, the same success
+    assert all(always.outcomes[j] == "1" for j, s in enumerate(successes) if s)
+    assert always.successes > rows[0].successes
+    diff, se = paired_difference(rows[0], always)
+    assert diff == pytest.approx((always.successes - rows[0].successes) / episodes)
+    assert se > 0
+
+
+def test_paired_difference_by_hand():
+    def row(outcomes: str) -> EvalRow:
+        n, k = len(outcomes), outcomes.count("1")
+        return EvalRow("t", "e", None, 1, "deterministic", n, k, k / max(n, 1), 0.0, 1.0, outcomes)
+
+    d = np.array([1, 0, 0, -1, 0, 0, 0, 1], dtype=float)  # after - before, episode by episode
+    diff, se = paired_difference(row("00110010"), row("10100011"))
+    assert diff == pytest.approx(d.mean()) and se == pytest.approx(np.sqrt(d.var(ddof=1) / len(d)))
+    with pytest.raises(ValueError, match="same episodes"):
+        paired_difference(row("0101"), row("01"))
+    with pytest.raises(ValueError, match="per-episode outcomes"):
+        paired_difference(row(""), row(""))
 
 
 def test_harness_rows_files_and_untrained_task_warning(target_data, tmp_path):
