@@ -11,6 +11,7 @@ from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
 from sb3_dvla.schedule import reveal_counts
 from sb3_dvla.tokenizer import ActionTokenizer
 from sb3_dvla.training import CriticWarmup, InitFromModel, ScaledLRAdamW, load_policy_weights
+from sb3_dvla.value_replay import ValueReplay
 from sb3_dvla.wrappers import ActionChunkWrapper
 
 __version__ = "0.1.0"
@@ -26,6 +27,7 @@ __all__ = [
     "PathCodec",
     "ScaledLRAdamW",
     "TargetChunkEnv",
+    "ValueReplay",
     "load_policy_weights",
     "reveal_counts",
 ]

@@ -283,11 +283,15 @@ class DVLAPolicy(ActorCriticPolicy):
         """``V`` from a first-pass hidden state ``(B, E)`` -> ``(B, 1)``."""
         return self._value(h0)
 
-    def predict_values(self, obs: PyTorchObs) -> th.Tensor:
-        """``V(s)`` from the fully masked first pass only."""
+    def first_pass(self, obs: PyTorchObs) -> th.Tensor:
+        """``(B, E)`` hidden state ``h⁽⁰⁾`` of the fully masked first pass, the value head's input."""
         cond = self._condition(obs)
         x_k = th.full((cond.shape[0], self.tokenizer.n_tokens), self.denoiser.mask_id, device=cond.device)
-        return self._value(self.denoiser(cond, x_k)[1])
+        return self.denoiser(cond, x_k)[1]
+
+    def predict_values(self, obs: PyTorchObs) -> th.Tensor:
+        """``V(s)`` from the fully masked first pass only."""
+        return self._value(self.first_pass(obs))
 
     def get_distribution(self, obs: PyTorchObs):  # type: ignore[override]
         raise NotImplementedError(

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO
 
-from sb3_dvla import CriticWarmup, ScaledLRAdamW
+from sb3_dvla import CriticWarmup, ScaledLRAdamW, ValueReplay
 
 
 def applied_step(model: PPO) -> tuple[float, float]:
@@ -75,6 +76,58 @@ def test_critic_warmup_leaves_the_actor_unchanged(make_target_env):
     assert any(not th.equal(params[n], p) for n, p in actor.items())
     with pytest.raises(ValueError, match="n_updates"):
         CriticWarmup(-1)
+
+
+@pytest.mark.parametrize("dict_obs", [False, True])
+def test_value_replay_refits_only_the_critic_and_recomputes_the_advantages(make_target_env, dict_obs):
+    env = make_target_env(n_envs=4, dict_obs=dict_obs)
+    # PPO's own lr is 0 and gamma 0: whatever moves is the refit, and the value targets are the rewards
+    model = PPO(
+        "DVLAPolicy", env, n_steps=16, batch_size=64, n_epochs=1, learning_rate=0.0, gamma=0.0, seed=0,
+        policy_kwargs=dict(n_bins=8, value_net_arch=(32,)),
+    )  # fmt: skip
+    params = dict(model.policy.named_parameters())
+    actor = {n: p.detach().clone() for n, p in params.items() if not n.startswith("value_net")}
+    value = {n: p.detach().clone() for n, p in params.items() if n.startswith("value_net")}
+    replay = ValueReplay(n_rollouts=3, n_epochs=30, batch_size=32, learning_rate=1e-2)
+    model.learn(16 * 4 * 4, callback=replay)  # 4 updates
+    params = dict(model.policy.named_parameters())
+    assert all(th.equal(params[n], p) for n, p in actor.items())
+    assert any(not th.equal(params[n], p) for n, p in value.items())
+    stats = replay.last_stats
+    assert stats["size"] == 3 * 64 == sum(len(r) for _, r in replay.fifo)  # the last three rollouts
+    assert stats["ev_after"] > stats["ev_before"]
+    # the refit minimised the squared error over the FIFO (shown on its last rollout)
+    obs, targets = replay.fifo[-1]
+    h0, target = replay._h0(obs), th.as_tensor(targets)
+    head = model.policy.value_net
+    with th.no_grad():
+        fitted = ((model.policy.value_of(h0).flatten() - target) ** 2).mean()
+        refit_state = {k: v.clone() for k, v in head.state_dict().items()}
+        head.load_state_dict({k.removeprefix("value_net."): v for k, v in value.items()})
+        initial = ((model.policy.value_of(h0).flatten() - target) ** 2).mean()
+        head.load_state_dict(refit_state)
+    # below the best constant's error (the targets' variance), which the initial head is not
+    assert fitted < target.var(unbiased=False) < initial
+    buffer = model.rollout_buffer  # PPO.train flattened it (get() swaps and flattens in place): 64 rows
+    with th.no_grad():  # the buffer's values are the refitted head's, and the advantages were recomputed with them
+        obs = buffer.observations
+        obs = {k: th.as_tensor(v) for k, v in obs.items()} if dict_obs else th.as_tensor(obs)
+        refit = model.policy.predict_values(obs).numpy()
+    assert buffer.values.shape == refit.shape == (64, 1)
+    assert np.allclose(buffer.values, refit, atol=1e-5)
+    rewards = buffer.swap_and_flatten(buffer.rewards)  # the one array get() left as (n_steps, n_envs)
+    assert np.allclose(buffer.returns, rewards) and np.allclose(buffer.advantages, rewards - refit)
+
+
+def test_value_replay_bad_input():
+    with pytest.raises(ValueError, match="n_rollouts"):
+        ValueReplay(n_rollouts=0)
+    with pytest.raises(ValueError, match="learning_rate"):
+        ValueReplay(learning_rate=0.0)
+    model = PPO("MlpPolicy", "Pendulum-v1", n_steps=8, batch_size=8)
+    with pytest.raises(TypeError, match="DVLAPolicy"):
+        model.learn(8, callback=ValueReplay())
 
 
 def test_loading_optimizer_state_keeps_this_models_learning_rate_ratio(make_target_env, tmp_path):
