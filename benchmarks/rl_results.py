@@ -50,14 +50,17 @@ MT10_SIM_STEPS, FETCH_SIM_STEPS = 300_000, 140_000  # Gaussian budgets: about wh
 MODES = ("deterministic", "stochastic")  # greedy decoding; sampling, which is what PPO optimises
 
 
-def warmup(n: int) -> str:
-    """The YAML's callback list with ``n`` critic warm-up updates (an rl-zoo ``-params callback:...`` value)."""
-    return repr([{"sb3_dvla.CriticWarmup": {"n_updates": n}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
+def warmup(n: int, *extra: dict[str, dict[str, int]]) -> str:
+    """The YAML's callback list with ``n`` critic warm-up updates and the ``extra`` callbacks (an rl-zoo
+    ``-params callback:...`` value)."""
+    return repr([{"sb3_dvla.CriticWarmup": {"n_updates": n}}, *extra, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
 
 
 K1_DETACH = "dict(denoising_steps=1, detach_value_input=True)"
 BIG = dict(n_steps="256", batch_size="512", n_epochs="4", target_kl="0.02", callback=warmup(2))  # 2048 decisions
 CRITIC = dict(n_epochs="4", batch_size="128", target_kl="0.02", callback=warmup(10))  # 16 steps per 512 decisions
+# the value head refitted before each update on the last 16 rollouts (≈ 130 episodes, i.e. task variations)
+REPLAY = {"sb3_dvla.ValueReplay": {"n_rollouts": 16, "n_epochs": 10, "batch_size": 256}}
 MT1_LONG: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params
     # Monte-Carlo advantages (λ = 1: no bias from a poor critic) and a 2x longer critic warm-up
     ("-critic-lam1", {**CRITIC, "gae_lambda": "1.0", "callback": warmup(20)}),
@@ -230,6 +233,8 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
             table.append(push_run("-big", seed, hyperparams=BIG))
             critic = dict(policy_kwargs="dict(denoising_steps=2, value_net_arch=(256, 256))", hyperparams=CRITIC)
             table.append(push_run("-critic", seed, eval_episodes=MT1_EPISODES, **critic))
+            replay = dict(critic, hyperparams={**CRITIC, "callback": warmup(10, REPLAY)})
+            table.append(push_run("-replay", seed, eval_episodes=MT1_EPISODES, **replay))
         if "mt1long" in only:  # twice the budget, the MLP critic, and less noisy actor steps
             critic_kwargs = "dict(denoising_steps=2, value_net_arch=(256, 256))"
             for label, hp in MT1_LONG:
