@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
+
 ROOT = Path(__file__).resolve().parents[1]
 SFT = ROOT / "benchmarks" / "results" / "sft"
 MT10_TASKS = (
@@ -194,6 +196,43 @@ def single_table(
     return lines, summary
 
 
+def paired_table(
+    groups: dict[str, list[dict]], sft_model: str, task: str, k: int, rows: list[tuple[str, str]]
+) -> tuple[list[str], dict]:
+    """RL − SFT on the *same* evaluation episodes (``EvalRow.outcomes``; :func:`sb3_dvla.evaluation.paired_difference`)
+    per seed, for the groups in ``rows`` (label, group) whose runs stored per-episode outcomes."""
+    sft = {
+        r["mode"]: EvalRow(**r)
+        for r in sft_rows(sft_model)
+        if r["task"] == task and r["denoising_steps"] == k and r.get("outcomes")
+    }
+    lines = [
+        "| method | seeds | greedy Δ per seed (± paired s.e.) | greedy mean Δ | sampled Δ per seed | sampled mean Δ |",
+        "|---|---|---|---|---|---|",
+    ]
+    summary: dict = {}
+    for label, group in rows:
+        cells, entry = [], {}
+        records = sorted(groups.get(group, []), key=lambda r: r["run"]["seed"])
+        for mode in MODES:
+            diffs = [
+                (record["run"]["seed"], *paired_difference(sft[mode], EvalRow(**row)))
+                for record in records
+                for row in record["rows"]
+                if mode in sft and row["mode"] == mode and row.get("outcomes")
+            ]
+            if not diffs:
+                break
+            per_seed = ", ".join(f"s{seed} {d:+.3f} ± {se:.3f}" for seed, d, se in diffs)
+            deltas = [d for _, d, _ in diffs]
+            cells += [per_seed, f"{np.mean(deltas):+.3f} ± {np.std(deltas):.3f}"]
+            entry[mode] = dict(per_seed={f"s{s}": [d, se] for s, d, se in diffs}, mean=float(np.mean(deltas)))
+        if len(cells) == 2 * len(MODES):
+            lines.append(f"| {label} | {len(records)} | " + " | ".join(cells) + " |")
+            summary[group] = entry
+    return lines, summary
+
+
 def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
     """Mean of the post-update statistics DVLAMetrics printed in the runs' logs (empty for Gaussian runs)."""
     values: dict[str, list[float]] = defaultdict(list)
@@ -277,6 +316,14 @@ def write_report(out: Path) -> None:
     lines, summary["MT1"] = single_table(groups, mt1_rows)
     sections += [
         "## One task (MetaWorld-push-v3 from its own 10-demo SFT; MT10 pinned with fixed_task: push = 1, reach = 0)",
+        "",
+        *lines,
+        "",
+    ]
+    paired = [(label, group) for label, group, sft, task, _ in mt1_rows if task == push and sft is None]
+    lines, summary["MT1_paired"] = paired_table(groups, "MetaWorld-push-v3-10demos", push, 2, paired)
+    sections += [
+        "### MetaWorld-push-v3: RL - SFT on the same 200 evaluation episodes (runs with per-episode outcomes)",
         "",
         *lines,
         "",
