@@ -21,6 +21,7 @@ Protocol:
     python benchmarks/rl_results.py [--workers 2] [--only mt10,mt1,mt1sweep,fetch,ablation,gaussian,variant,sampledconf]
         [--seeds 0,1,2] [--names RUN,...]
     python benchmarks/rl_results.py --report          # tables + curves from what has run
+    python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
 """
 
 from __future__ import annotations
@@ -364,6 +365,9 @@ def main() -> None:
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
     parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
+    parser.add_argument(
+        "--reevaluate", action="store_true", help="evaluate trained runs again (e.g. to add per-episode outcomes)"
+    )
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every budget (a smoke run: 0.02)")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rl"))
     args = parser.parse_args()
@@ -381,7 +385,7 @@ def main() -> None:
         (OUT / "runs" / f"{run.name}.json").write_text(json.dumps(record, indent=1))
         return
     if not args.report:
-        todo = [r for r in table if not evaluated(OUT / "runs" / f"{r.name}.json")]
+        todo = [r for r in table if args.reevaluate or not evaluated(OUT / "runs" / f"{r.name}.json")]
         print(f"{len(todo)} runs to do: {[r.name for r in todo]}", flush=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
