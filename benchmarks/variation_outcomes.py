@@ -2,10 +2,10 @@
 
 For ``--variations`` seeds of the training pool, run ``--episodes`` sampled-decoding episodes of a model on that one
 variation (``seed_pool=[v]``), and split the outcome variance: with per-variation success ``p_v`` and overall mean
-``p̄``, the between-variation share is ``Var_v(p_v) / (p̄ (1 − p̄))``, with ``Var_v(p_v)`` estimated without the
-binomial noise of ``m`` episodes per variation: ``Var_v(p̂_v) − mean_v p̂_v (1 − p̂_v) / (m − 1)``. It bounds how much of the return's variance
-a critic that only sees the start state can explain, and says how many variations a rollout must hold for a
-critic to learn ``V`` as a function of the variation (see ``sb3_dvla.ValueReplay``).
+``p̄``, the between-variation share is ``Var_v(p_v) / (p̄ (1 − p̄))``. ``Var_v(p_v)`` is estimated without the
+binomial noise of ``m`` episodes per variation: ``Var_v(p̂_v) − mean_v p̂_v (1 − p̂_v) / (m − 1)``. The share bounds
+how much of the return's variance a critic that only sees the start state can explain, and says how many
+variations a rollout must hold for a critic to learn ``V`` as a function of the variation (``sb3_dvla.ValueReplay``).
 
     python benchmarks/variation_outcomes.py [--model benchmarks/results/sft/MetaWorld-push-v3-10demos.zip]
         [--env sb3_dvla/MetaWorld-push-v3] [--variations 20] [--episodes 8] [--seed 0]
