@@ -47,6 +47,7 @@ CURVES = {  # figure -> its groups (label = group)
         "gauss-mt10-sparse",
     ),
     "mt1-push": tuple(f"mt1-push-sft10-k2{v}" for v in ("", "-big", "-critic", "-dense")),
+    "mt1-push-critic": tuple(f"mt1-push-sft10-k2{v}" for v in ("-critic", "-critic-lam1", "-critic-kl", "-replay")),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
@@ -296,6 +297,15 @@ def write_report(out: Path) -> None:
         (
             "SFT → RL K=2, MLP critic, 4 epochs x 4 minibatches, target_kl 0.02, 10 warm-up",
             "mt1-push-sft10-k2-critic",
+            None,
+            push,
+            2,
+        ),
+        ("SFT → RL K=2, MLP critic + ValueReplay (16 rollouts), as above", "mt1-push-sft10-k2-replay", None, push, 2),
+        ("SFT → RL K=2, MLP critic, λ = 1, 20 warm-up, 2x budget", "mt1-push-sft10-k2-critic-lam1", None, push, 2),
+        (
+            "SFT → RL K=2, MLP critic, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.01, 2x budget",
+            "mt1-push-sft10-k2-critic-kl",
             None,
             push,
             2,
