@@ -8,6 +8,11 @@ Protocol:
 - DVLA runs: ``zoo_configs/ppo.yml`` recipe (sparse 0/1 success reward, chunk 8, V = 64, 8 envs, 512 decisions per
   update, 1 epoch, AdamW β (0.9, 0.95) ε 1e-8 wd 0.01, actor lr 3e-5, value lr 2e-3, clip 0.2, value clip 0.2,
   grad clip 1.0, 5 critic warm-up updates), started from the committed SFT zips with ``--sft``; ``-n`` decisions.
+- One-task runs on ``sb3_dvla/MetaWorld-push-v3`` (``mt1``, ``mt1long``) start from its 10-demo SFT zip with K = 2.
+  The ``-critic*`` and ``-replay`` groups add an MLP value head ``(256, 256)`` and 4 epochs of minibatch 128 with
+  ``target_kl`` 0.02 (``CRITIC``); ``mt1long`` doubles the budget (160k decisions ≈ 1.27M simulator steps) with
+  ``gae_lambda`` 1 and 20 warm-up updates (``-critic-lam1``) or 2048-decision updates with ``target_kl`` 0.01
+  (``-critic-kl``); ``-replay`` adds ``ValueReplay`` over 16 rollouts. They are evaluated on 200 episodes.
 - Gaussian baseline: ``zoo_configs/ppo_gaussian.yml`` (``MlpPolicy`` / ``MultiInputPolicy``, unchunked env, from
   scratch) with ``reward`` dense or sparse, for about the simulator steps the DVLA runs used.
 - Position choice: the default ``confidence="max"``; the ``*-sampledconf`` groups (``--only sampledconf``) are the
@@ -18,7 +23,8 @@ Protocol:
   decoding are evaluated, on the same episodes. SFT rows of MT10 and FetchPickAndPlace come
   from benchmarks/results/sft (same harness and protocol).
 
-    python benchmarks/rl_results.py [--workers 2] [--only mt10,mt1,mt1sweep,fetch,ablation,gaussian,variant,sampledconf]
+    python benchmarks/rl_results.py [--workers 2]
+        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,sampledconf]
         [--seeds 0,1,2] [--names RUN,...]
     python benchmarks/rl_results.py --report          # tables + curves from what has run
     python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
@@ -159,7 +165,7 @@ def push_run(label: str, seed: int, decisions: int = MT1_DECISIONS, **kwargs: An
 def runs(seeds: list[int], only: set[str]) -> list[Run]:
     """All runs, most important first (seed 0 of every group before the other seeds).
 
-    ``only`` picks the sets: mt10, mt1, mt1sweep, fetch, ablation, gaussian, variant, and sampledconf (every
+    ``only`` picks the sets: mt10, mt1, mt1sweep, mt1long, fetch, ablation, gaussian, variant, and sampledconf (every
     multi-step run of mt10, variant, fetch and ablation that existed before the fix, with ``confidence='sampled'``).
     """
     table: list[Run] = []
@@ -361,7 +367,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--only", default="mt10,mt1,fetch,ablation,gaussian,variant,sampledconf")
+    parser.add_argument("--only", default="mt10,mt1,mt1long,fetch,ablation,gaussian,variant,sampledconf")
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
     parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
