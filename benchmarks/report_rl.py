@@ -226,7 +226,8 @@ def paired_table(
                 break
             per_seed = ", ".join(f"s{seed} {d:+.3f} ± {se:.3f}" for seed, d, se in diffs)
             deltas = [d for _, d, _ in diffs]
-            cells += [per_seed, f"{np.mean(deltas):+.3f} ± {np.std(deltas):.3f}"]
+            spread = f" ± {np.std(deltas):.3f}" if len(deltas) > 1 else ""
+            cells += [per_seed, f"{np.mean(deltas):+.3f}{spread}"]
             entry[mode] = dict(per_seed={f"s{s}": [d, se] for s, d, se in diffs}, mean=float(np.mean(deltas)))
         if len(cells) == 2 * len(MODES):
             lines.append(f"| {label} | {len(records)} | " + " | ".join(cells) + " |")
