@@ -47,7 +47,9 @@ CURVES = {  # figure -> its groups (label = group)
         "gauss-mt10-sparse",
     ),
     "mt1-push": tuple(f"mt1-push-sft10-k2{v}" for v in ("", "-big", "-critic", "-dense")),
-    "mt1-push-critic": tuple(f"mt1-push-sft10-k2{v}" for v in ("-critic", "-critic-lam1", "-critic-kl", "-replay")),
+    "mt1-push-critic": tuple(
+        f"mt1-push-sft10-k2{v}" for v in ("-critic", "-critic-lam1", "-critic-kl", "-critic-kl-replay")
+    ),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
@@ -302,7 +304,6 @@ def write_report(out: Path) -> None:
             push,
             2,
         ),
-        ("SFT → RL K=2, MLP critic + ValueReplay (16 rollouts), as above", "mt1-push-sft10-k2-replay", None, push, 2),
         ("SFT → RL K=2, MLP critic, λ = 1, 20 warm-up, 2x budget", "mt1-push-sft10-k2-critic-lam1", None, push, 2),
         (
             "SFT → RL K=2, MLP critic, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.01, 2x budget",
@@ -311,6 +312,7 @@ def write_report(out: Path) -> None:
             push,
             2,
         ),
+        ("SFT → RL K=2, the same + ValueReplay (16 rollouts)", "mt1-push-sft10-k2-critic-kl-replay", None, push, 2),
         ("SFT K=2", "", "MetaWorld-MT10-v3-50demos", "MT10/push-v3", 2),
         ("SFT → RL K=2", "mt1-push-k2", None, "MT10/push-v3", 2),
         (

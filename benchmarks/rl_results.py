@@ -12,7 +12,8 @@ Protocol:
   The ``-critic*`` and ``-replay`` groups add an MLP value head ``(256, 256)`` and 4 epochs of minibatch 128 with
   ``target_kl`` 0.02 (``CRITIC``); ``mt1long`` doubles the budget (160k decisions ≈ 1.27M simulator steps) with
   ``gae_lambda`` 1 and 20 warm-up updates (``-critic-lam1``) or 2048-decision updates with ``target_kl`` 0.01
-  (``-critic-kl``); ``-replay`` adds ``ValueReplay`` over 16 rollouts. They are evaluated on 200 episodes.
+  (``-critic-kl``); ``-critic-kl-replay`` adds ``ValueReplay`` over 16 rollouts. They are evaluated on 200
+  episodes.
 - Gaussian baseline: ``zoo_configs/ppo_gaussian.yml`` (``MlpPolicy`` / ``MultiInputPolicy``, unchunked env, from
   scratch) with ``reward`` dense or sparse, for about the simulator steps the DVLA runs used.
 - Position choice: the default ``confidence="max"``; the ``*-sampledconf`` groups (``--only sampledconf``) are the
@@ -66,13 +67,18 @@ def warmup(n: int, *extra: dict[str, dict[str, int]]) -> str:
 K1_DETACH = "dict(denoising_steps=1, detach_value_input=True)"
 BIG = dict(n_steps="256", batch_size="512", n_epochs="4", target_kl="0.02", callback=warmup(2))  # 2048 decisions
 CRITIC = dict(n_epochs="4", batch_size="128", target_kl="0.02", callback=warmup(10))  # 16 steps per 512 decisions
-# the value head refitted before each update on the last 16 rollouts (≈ 130 episodes, i.e. task variations)
+# the value head refitted before each update on the last 16 rollouts (of 2048 decisions: ≈ 500 episodes)
 REPLAY = {"sb3_dvla.ValueReplay": {"n_rollouts": 16, "n_epochs": 10, "batch_size": 256}}
 MT1_LONG: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params
     # Monte-Carlo advantages (λ = 1: no bias from a poor critic) and a 2x longer critic warm-up
     ("-critic-lam1", {**CRITIC, "gae_lambda": "1.0", "callback": warmup(20)}),
     # 4x more decisions per update (2048 ≈ 30 episodes) and a tighter KL cap: fewer, less noisy actor steps
     ("-critic-kl", {**CRITIC, "n_steps": "256", "batch_size": "512", "target_kl": "0.01", "callback": warmup(5)}),
+    # the same, with the value head refitted on the last 16 rollouts before each update (ValueReplay)
+    (
+        "-critic-kl-replay",
+        {**CRITIC, "n_steps": "256", "batch_size": "512", "target_kl": "0.01", "callback": warmup(5, REPLAY)},
+    ),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
@@ -240,8 +246,6 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
             table.append(push_run("-big", seed, hyperparams=BIG))
             critic = dict(policy_kwargs="dict(denoising_steps=2, value_net_arch=(256, 256))", hyperparams=CRITIC)
             table.append(push_run("-critic", seed, eval_episodes=MT1_EPISODES, **critic))
-            replay = dict(critic, hyperparams={**CRITIC, "callback": warmup(10, REPLAY)})
-            table.append(push_run("-replay", seed, eval_episodes=MT1_EPISODES, **replay))
         if "mt1long" in only:  # twice the budget, the MLP critic, and less noisy actor steps
             critic_kwargs = "dict(denoising_steps=2, value_net_arch=(256, 256))"
             for label, hp in MT1_LONG:
