@@ -232,7 +232,7 @@ def paired_table(
             cells += [per_seed, f"{np.mean(deltas):+.3f}{spread}"]
             entry[mode] = dict(per_seed={f"s{s}": [d, se] for s, d, se in diffs}, mean=float(np.mean(deltas)))
         if len(cells) == 2 * len(MODES):
-            lines.append(f"| {label} | {len(records)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {label} | {len(diffs)} | " + " | ".join(cells) + " |")
             summary[group] = entry
     return lines, summary
 
