@@ -139,16 +139,11 @@ def test_harness_matches_an_independent_loop():
     expert = PickyExpert(env_id, x_min=-0.23)  # goal x ranges over about [-0.30, -0.20]
     agent = ExpertAgent(expert)  # type: ignore[arg-type]
 
-    rows = evaluate_units(
-        lambda _k: agent,
-        [TaskUnit(env_id)],
-        [1],
-        episodes,
-        modes=["deterministic"],
-        n_envs=n_envs,
-        seed=seed,
-        chunk_size=1,
-    )
+    def harness(agent: ExpertAgent) -> EvalRow:
+        kwargs = dict(modes=["deterministic"], n_envs=n_envs, seed=seed, chunk_size=1)
+        return evaluate_units(lambda _k: agent, [TaskUnit(env_id)], [1], episodes, **kwargs)[0]  # type: ignore[arg-type]
+
+    row = harness(agent)
     # independent loop: env i starts at seed + i and runs its share of episodes back to back
     successes = []
     for i in range(n_envs):
@@ -161,27 +156,18 @@ def test_harness_matches_an_independent_loop():
                     successes.append(bool(info["is_success"]))
                     obs, _ = env.reset()
                     break
-    assert rows[0].episodes == episodes == len(successes)
-    assert rows[0].successes == sum(successes)
+    assert row.episodes == episodes == len(successes)
+    assert row.successes == sum(successes)
     assert 0 < sum(successes) < episodes  # both outcomes occur, so the order below is informative
     # ordered by (sub-env, episode), whatever order the episodes finished in: flag j is the same variation for
     # every agent, which is what paired_difference relies on
-    assert rows[0].outcomes == "".join("1" if s else "0" for s in successes)
-    always = evaluate_units(
-        lambda _k: ExpertAgent(make_expert(env_id)),
-        [TaskUnit(env_id)],
-        [1],
-        episodes,
-        modes=["deterministic"],
-        n_envs=n_envs,
-        seed=seed,
-        chunk_size=1,
-    )[0]
+    assert row.outcomes == "".join("1" if s else "0" for s in successes)
+    always = harness(ExpertAgent(make_expert(env_id)))
     # where the picky agent acted it *is* the expert, on the same variation: the same episode, the same success
     assert all(always.outcomes[j] == "1" for j, s in enumerate(successes) if s)
-    assert always.successes > rows[0].successes
-    diff, se = paired_difference(rows[0], always)
-    assert diff == pytest.approx((always.successes - rows[0].successes) / episodes)
+    assert always.successes > row.successes
+    diff, se = paired_difference(row, always)
+    assert diff == pytest.approx((always.successes - row.successes) / episodes)
     assert se > 0
 
 
