@@ -69,16 +69,15 @@ BIG = dict(n_steps="256", batch_size="512", n_epochs="4", target_kl="0.02", call
 CRITIC = dict(n_epochs="4", batch_size="128", target_kl="0.02", callback=warmup(10))  # 16 steps per 512 decisions
 # the value head refitted before each update on the last 16 rollouts (of 2048 decisions: ≈ 500 episodes)
 REPLAY = {"sb3_dvla.ValueReplay": {"n_rollouts": 16, "n_epochs": 10, "batch_size": 256}}
+MLP_CRITIC_K2 = "dict(denoising_steps=2, value_net_arch=(256, 256))"  # the one-task runs' MLP value head
+# 4x more decisions per update (2048 ≈ 30 episodes) and a tighter KL cap: fewer, less noisy actor steps
+CRITIC_KL = {**CRITIC, "n_steps": "256", "batch_size": "512", "target_kl": "0.01", "callback": warmup(5)}
 MT1_LONG: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params
     # Monte-Carlo advantages (λ = 1: no bias from a poor critic) and a 2x longer critic warm-up
     ("-critic-lam1", {**CRITIC, "gae_lambda": "1.0", "callback": warmup(20)}),
-    # 4x more decisions per update (2048 ≈ 30 episodes) and a tighter KL cap: fewer, less noisy actor steps
-    ("-critic-kl", {**CRITIC, "n_steps": "256", "batch_size": "512", "target_kl": "0.01", "callback": warmup(5)}),
+    ("-critic-kl", CRITIC_KL),
     # the same, with the value head refitted on the last 16 rollouts before each update (ValueReplay)
-    (
-        "-critic-kl-replay",
-        {**CRITIC, "n_steps": "256", "batch_size": "512", "target_kl": "0.01", "callback": warmup(5, REPLAY)},
-    ),
+    ("-critic-kl-replay", {**CRITIC_KL, "callback": warmup(5, REPLAY)}),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
@@ -244,17 +243,17 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
             # KL-capped updates, and the critic fed (an MLP value head, 4 epochs of 4 minibatches, 10 warm-up updates)
             table.append(push_run("", seed))
             table.append(push_run("-big", seed, hyperparams=BIG))
-            critic = dict(policy_kwargs="dict(denoising_steps=2, value_net_arch=(256, 256))", hyperparams=CRITIC)
-            table.append(push_run("-critic", seed, eval_episodes=MT1_EPISODES, **critic))
+            table.append(
+                push_run("-critic", seed, policy_kwargs=MLP_CRITIC_K2, hyperparams=CRITIC, eval_episodes=MT1_EPISODES)
+            )
         if "mt1long" in only:  # twice the budget, the MLP critic, and less noisy actor steps
-            critic_kwargs = "dict(denoising_steps=2, value_net_arch=(256, 256))"
             for label, hp in MT1_LONG:
                 table.append(
                     push_run(
                         label,
                         seed,
                         2 * MT1_DECISIONS,
-                        policy_kwargs=critic_kwargs,
+                        policy_kwargs=MLP_CRITIC_K2,
                         hyperparams=hp,
                         eval_episodes=MT1_EPISODES,
                     )
