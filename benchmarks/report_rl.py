@@ -218,11 +218,13 @@ def paired_table(
         cells, entry = [], {}
         records = sorted(groups.get(group, []), key=lambda r: r["run"]["seed"])
         for mode in MODES:
+            if mode not in sft:
+                break
             diffs = [
                 (record["run"]["seed"], *paired_difference(sft[mode], EvalRow(**row)))
                 for record in records
                 for row in record["rows"]
-                if mode in sft and row["mode"] == mode and row.get("outcomes")
+                if row["mode"] == mode and row.get("outcomes")
             ]
             if not diffs:
                 break
