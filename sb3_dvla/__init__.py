@@ -5,6 +5,8 @@ so ``PPO("DVLAPolicy", env)`` and ``python -m rl_zoo3.train --gym-packages sb3_d
 """
 
 from sb3_dvla.envs import TargetChunkEnv, register_envs
+from sb3_dvla.envs.groups import VariationGroups
+from sb3_dvla.group_advantage import GroupAdvantage
 from sb3_dvla.monitoring import DVLAMetrics
 from sb3_dvla.path import DenoisingPath, PathCodec
 from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
@@ -23,11 +25,13 @@ __all__ = [
     "DVLAMetrics",
     "DVLAPolicy",
     "DenoisingPath",
+    "GroupAdvantage",
     "InitFromModel",
     "PathCodec",
     "ScaledLRAdamW",
     "TargetChunkEnv",
     "ValueReplay",
+    "VariationGroups",
     "load_policy_weights",
     "reveal_counts",
 ]

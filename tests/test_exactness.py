@@ -39,6 +39,13 @@ CASES = {
     "mixed K final_step": dict(
         denoising_steps={0: 1, 1: 2, "default": 8}, task_slice=(0, 4), log_prob_mode="final_step"
     ),
+    "K=4 mean": dict(denoising_steps=4, log_prob_reduction="mean"),
+    "mixed K final_step mean": dict(
+        denoising_steps={0: 1, 1: 2, "default": 8},
+        task_slice=(0, 4),
+        log_prob_mode="final_step",
+        log_prob_reduction="mean",
+    ),
     "K=4 T=0.6 linear per-token slots": dict(
         denoising_steps=4, temperature=0.6, schedule="linear", token_grouping="token"
     ),
@@ -61,7 +68,8 @@ def test_replay_reproduces_rollout_log_prob(make_target_env, case, dict_obs):
     collect(model)
     buf = model.rollout_buffer
     assert buf.full and buf.actions.shape == (16, 3, 8)
-    assert buf.log_probs.mean() < -2.0  # sharp, non-uniform distributions
+    per_token = kwargs.get("log_prob_reduction") == "mean"
+    assert buf.log_probs.mean() < (-0.2 if per_token else -2.0)  # sharp, non-uniform distributions
     paths = model.policy.decode_path(buf.actions.reshape(-1, 8))
     ks = paths.n_steps
     if isinstance(kwargs["denoising_steps"], dict):
@@ -74,8 +82,8 @@ def test_replay_reproduces_rollout_log_prob(make_target_env, case, dict_obs):
     assert max_replay_error(model) < 1e-5
 
 
-@pytest.mark.parametrize("mode", ["trajectory", "final_step"])
-def test_first_minibatch_has_ratio_one(make_target_env, mode):
+@pytest.mark.parametrize(("mode", "reduction"), [("trajectory", "sum"), ("final_step", "sum"), ("trajectory", "mean")])
+def test_first_minibatch_has_ratio_one(make_target_env, mode, reduction):
     """n_epochs=1 and one minibatch: PPO's own logged approx_kl and clip fraction are exactly 0."""
     env = make_target_env(n_envs=2, horizon=4, n_bins=16)
     model = PPO(
@@ -85,7 +93,7 @@ def test_first_minibatch_has_ratio_one(make_target_env, mode):
         batch_size=64,
         n_epochs=1,
         seed=0,
-        policy_kwargs=dict(n_bins=16, denoising_steps=4, log_prob_mode=mode),
+        policy_kwargs=dict(n_bins=16, denoising_steps=4, log_prob_mode=mode, log_prob_reduction=reduction),
     )
     model.learn(64)
     logged = model.logger.name_to_value

@@ -6,7 +6,9 @@ A *variation seed* ``v`` fully determines an episode's task variation (goal and 
 - ``reset(seed=s)`` is reproducible: the same ``s`` gives the same sequence of variations;
 - parallel envs seeded ``s, s+1, ...`` (as SB3's ``make_vec_env`` does) draw different variations;
 - training and evaluation never share a variation: ``"train"`` is ``[0, 1000)`` and ``"eval"`` is
-  ``[1_000_000, 1_001_000)`` (the paper uses 1,000 training seeds per task and independent evaluation seeds).
+  ``[1_000_000, 1_001_000)`` (the paper uses 1,000 training seeds per task and independent evaluation seeds);
+- :meth:`SeedPoolWrapper.set_next_variation` lets a caller (e.g. :class:`sb3_dvla.VariationGroups`, through
+  SB3's ``env_method``) choose the variation of the next reset instead, so several envs can share one.
 """
 
 from __future__ import annotations
@@ -58,10 +60,22 @@ class SeedPoolWrapper(gym.Wrapper):
         super().__init__(env)
         self.pool = resolve_pool(pool)
         self._rng = np.random.default_rng()
+        self._next: int | None = None
+
+    def set_next_variation(self, variation: int) -> None:
+        """Make the next reset use ``variation`` (a seed of :attr:`pool`) instead of drawing one (once).
+
+        :raises ValueError: if ``variation`` is not in the pool (training and evaluation pools must not mix).
+        """
+        if int(variation) not in self.pool:
+            raise ValueError(f"variation {variation} is not in this env's seed pool ({len(self.pool)} seeds)")
+        self._next = int(variation)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        variation = self.pool[int(self._rng.integers(len(self.pool)))]
+        variation = self.pool[int(self._rng.integers(len(self.pool)))]  # drawn even when overridden: same RNG use
+        if self._next is not None:
+            variation, self._next = self._next, None
         obs, info = self.env.reset(seed=variation, options=options)
         return obs, {**info, "variation_seed": variation}
