@@ -79,6 +79,20 @@ MT1_LONG: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params
     # the same, with the value head refitted on the last 16 rollouts before each update (ValueReplay)
     ("-critic-kl-replay", {**CRITIC_KL, "callback": warmup(5, REPLAY)}),
 )
+# Paper-scale updates (App. C/D): 16 envs x 1024 decisions = 16,384 decisions per update (≥ 256 complete episodes
+# on reach and push), 512-decision minibatches, 1 epoch (32 gradient steps per update); 48 updates per run.
+REACH_MT1, REACH_MT1_SFT = "sb3_dvla/MetaWorld-reach-v3", SFT / "MetaWorld-reach-v3-50demos.zip"
+SCALE_DECISIONS = 48 * 16 * 1024
+PAPER = dict(n_envs="16", n_steps="1024", batch_size="512", n_epochs="1", callback=warmup(1))
+# + same-variation groups of 8 episodes and leave-one-out group advantages (no critic in the actor's advantage)
+GROUP_CALLBACKS = repr([{"sb3_dvla.GroupAdvantage": {}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
+GROUP = {
+    **PAPER,
+    "normalize_advantage": "False",
+    "vec_env_wrapper": repr([{"sb3_dvla.VariationGroups": {"group_size": 8}}]),
+    "callback": GROUP_CALLBACKS,
+}
+SCALE_GROUPS: tuple[tuple[str, dict[str, str]], ...] = (("-paper", PAPER), ("-paper-group", GROUP))
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
     ("big-detach", BIG, K1_DETACH),
@@ -254,6 +268,23 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                         seed,
                         2 * MT1_DECISIONS,
                         policy_kwargs=MLP_CRITIC_K2,
+                        hyperparams=hp,
+                        eval_episodes=MT1_EPISODES,
+                    )
+                )
+        if "scale" in only:  # paper-scale updates, with and without the group baseline, on reach-v3 (50-demo SFT)
+            sft = str(REACH_MT1_SFT.relative_to(ROOT))
+            for label, hp in SCALE_GROUPS:
+                group = f"mt1-reach-sft50-k2{label}"
+                table.append(
+                    Run(
+                        f"{group}-s{seed}",
+                        group,
+                        REACH_MT1,
+                        seed,
+                        SCALE_DECISIONS,
+                        sft=sft,
+                        policy_kwargs="dict(denoising_steps=2)",
                         hyperparams=hp,
                         eval_episodes=MT1_EPISODES,
                     )
