@@ -58,3 +58,23 @@ def test_zoo_recipe_on_a_meta_world_id_and_from_an_sft_zip(tmp_path):
     actor = [k for k in before if not k.startswith("value_net")]
     assert all(th.equal(before[k], after[k]) for k in actor)
     assert any(not th.equal(before[k], after[k]) for k in before if k.startswith("value_net"))  # it did train
+
+
+def test_every_registered_suite_id_has_the_generated_entry():
+    from sb3_dvla.envs import registered_ids
+    from sb3_dvla.zoo import suite_default_block, zoo_entry
+
+    config = ROOT / "zoo_configs" / "ppo.yml"
+    assert suite_default_block() in config.read_text(), "regenerate the block: sb3_dvla.zoo.suite_default_block()"
+    suite_ids = [i for i in registered_ids() if "MetaWorld-" in i or "Fetch" in i]
+    assert len(suite_ids) == 56
+    for env_id in suite_ids:
+        assert zoo_entry(config, env_id)["policy"] == "DVLAPolicy"
+
+
+def test_zoo_trains_an_id_without_a_hand_written_entry(tmp_path):
+    """basketball-v3 was never tuned or listed by hand: it trains from the generated suite default."""
+    small = ("--hyperparams", "n_envs:2", "n_steps:8", "batch_size:16")
+    model = zoo_train(tmp_path, "sb3_dvla/MetaWorld-basketball-v3", "-n", "32", *small)
+    assert isinstance(model.policy, DVLAPolicy) and model.num_timesteps >= 32
+    assert model.policy.value_learning_rate == 2e-3  # the suite recipe's settings, not rl-zoo's defaults
