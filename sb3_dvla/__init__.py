@@ -10,6 +10,7 @@ from sb3_dvla.group_advantage import GroupAdvantage
 from sb3_dvla.monitoring import DVLAMetrics
 from sb3_dvla.path import DenoisingPath, PathCodec
 from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
+from sb3_dvla.resume import Resumable
 from sb3_dvla.schedule import reveal_counts
 from sb3_dvla.tokenizer import ActionTokenizer
 from sb3_dvla.training import CriticWarmup, InitFromModel, ScaledLRAdamW, load_policy_weights
@@ -28,6 +29,7 @@ __all__ = [
     "GroupAdvantage",
     "InitFromModel",
     "PathCodec",
+    "Resumable",
     "ScaledLRAdamW",
     "TargetChunkEnv",
     "ValueReplay",

@@ -114,6 +114,11 @@ class GroupAdvantage(BaseCallback):
         if not self._open:
             self._open = [_Episode() for _ in range(self.training_env.num_envs)]
 
+    def on_env_reset(self) -> None:
+        """The envs restarted (a resume with fresh episodes): episodes in flight and pending groups are gone."""
+        self._open = [_Episode() for _ in range(self.training_env.num_envs)]
+        self.returns = {}
+
     def _on_rollout_start(self) -> None:
         for episode in self._open:
             episode.positions = []  # the previous rollout's rows are gone: those decisions had their fallback

@@ -22,6 +22,7 @@ Logged (through the model's SB3 logger, so rl-zoo's ``--tensorboard-log`` and ``
 from __future__ import annotations
 
 from collections import defaultdict, deque
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -53,7 +54,8 @@ class DVLAMetrics(BaseCallback):
         super().__init__(verbose)
         self.window = window
         self.n_snapshot = n_snapshot
-        self.successes: dict[str, deque[float]] = defaultdict(lambda: deque(maxlen=self.window))
+        # partial, not a lambda over self: the state pickles on its own (sb3_dvla.Resumable checkpoints it)
+        self.successes: dict[str, deque[float]] = defaultdict(partial(deque, maxlen=self.window))
         self.env_steps = 0
         self._snapshot: tuple[Any, th.Tensor, th.Tensor, th.Tensor] | None = None  # obs, codes, log π_old, K
 
