@@ -142,7 +142,7 @@ class GroupAdvantage(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        buffer = self.model.rollout_buffer
+        buffer = self.model.rollout_buffer  # type: ignore[attr-defined]
         gae = buffer.advantages.copy()  # (T, N)
         adv = np.zeros_like(gae)
         has = np.zeros(gae.shape, dtype=bool)

@@ -138,7 +138,7 @@ class Resumable(CallbackList):
 
     def _updates_done(self) -> int:
         """PPO updates (train() calls) so far: rollouts of ``n_steps × n_envs`` decisions."""
-        return self.model.num_timesteps // (self.model.n_steps * self.model.n_envs)
+        return self.model.num_timesteps // (self.model.n_steps * self.model.n_envs)  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ state
     def save(self) -> None:
@@ -160,7 +160,7 @@ class Resumable(CallbackList):
                 warnings.warn(f"{type(child).__name__}'s state cannot be saved ({err}); it restarts", stacklevel=2)
                 state["callbacks"].append(None)
         if self.env_state == "pickle":
-            layers, inner = _vec_layers(model.env)
+            layers, inner = _vec_layers(self.training_env)
             if not isinstance(inner, DummyVecEnv):
                 raise ValueError(f"env_state='pickle' needs a DummyVecEnv inside, got {type(inner).__name__}")
             state["env"] = cloudpickle.dumps(
@@ -190,7 +190,7 @@ class Resumable(CallbackList):
         model._num_timesteps_at_start = model.num_timesteps  # fps counts this session's steps
         if self.env_state == "pickle":
             wrappers, inner_state = cloudpickle.loads(state["env"])
-            layers, inner = _vec_layers(model.env)
+            layers, inner = _vec_layers(self.training_env)
             for layer, saved in zip(layers, wrappers, strict=True):
                 vars(layer).update(saved)
             vars(inner).update(inner_state)

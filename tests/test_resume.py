@@ -56,9 +56,10 @@ def test_resume_is_bit_identical(make_target_env, tmp_path, grouped):
     assert resumed.num_timesteps == straight.num_timesteps == TOTAL
     a, b = straight.policy.state_dict(), resumed.policy.state_dict()
     assert all(th.equal(a[k], b[k]) for k in a)
-    assert straight.policy.optimizer.state_dict()["state"][0]["step"] == resumed.policy.optimizer.state_dict()[
-        "state"
-    ][0]["step"]
+    assert (
+        straight.policy.optimizer.state_dict()["state"][0]["step"]
+        == resumed.policy.optimizer.state_dict()["state"][0]["step"]
+    )
     warmups = [cb for cb in second.callbacks if isinstance(cb, CriticWarmup)]
     assert warmups[0].updates_seen == 5  # counted across the restart, not from zero
     # a fresh model that never saw the checkpoint differs: the comparison above can fail
@@ -69,7 +70,7 @@ def test_resume_is_bit_identical(make_target_env, tmp_path, grouped):
 
 
 def test_resume_with_fresh_episodes_continues_the_run(make_target_env, tmp_path):
-    cut, _ = train(make_target_env, tmp_path / "run", stop_at=80, env_state="reset")
+    train(make_target_env, tmp_path / "run", stop_at=80, env_state="reset")
     resumed, second = train(make_target_env, tmp_path / "run", env_state="reset")
     assert second.resumed_from == 64 and resumed.num_timesteps == TOTAL
     with pytest.raises(ValueError, match="env_state"):

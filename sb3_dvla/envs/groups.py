@@ -20,6 +20,7 @@ The envs must have a :class:`~sb3_dvla.envs.seeding.SeedPoolWrapper` (every ``sb
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -66,7 +67,7 @@ class VariationGroups(VecEnvWrapper):
         self.venv.env_method("set_next_variation", self._variation, indices=[env_index])
         return self._group, self._variation
 
-    def seed(self, seed: int | None = None) -> list[int | None]:
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Reseed the envs (SB3: env ``i`` with ``seed + i``) and the group draws; the next reset starts new groups."""
         self._rng = np.random.default_rng(seed)
         self._slots_left = 0
