@@ -120,6 +120,7 @@ class Run:
     env_kwargs: dict[str, str] = field(default_factory=dict)
     hyperparams: dict[str, str] = field(default_factory=dict)  # rl-zoo -params overrides of the YAML entry
     eval_episodes: int | None = None  # per task; None: the script's --episodes
+    resumable: bool = False  # sb3-dvla train --checkpoint (runs started before it existed have no checkpoint)
 
     def train_args(self, log_dir: Path) -> list[str]:
         args = ["--config", self.config, "--env", self.env_id]
@@ -129,6 +130,8 @@ class Run:
             args += ["--policy-kwargs", self.policy_kwargs]
         args += ["-n", str(self.timesteps), "--seed", str(self.seed), "-f", str(log_dir), "--eval-freq", "-1"]
         args += ["--num-threads", "1", "--log-interval", "10", "--tensorboard-log", str(log_dir / "tb")]
+        if self.resumable:  # checkpoint after every update; launching the run again resumes it
+            args += ["--checkpoint", str(log_dir / "checkpoint")]
         if self.env_kwargs:
             args += ["--env-kwargs", *(f"{k}:{v}" for k, v in self.env_kwargs.items())]
         if self.hyperparams:
@@ -287,6 +290,7 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                         policy_kwargs="dict(denoising_steps=2)",
                         hyperparams=hp,
                         eval_episodes=MT1_EPISODES,
+                        resumable=seed > 0,  # seed 0 ran before --checkpoint existed
                     )
                 )
         if "mt1" in only and seed == 0:  # diagnostic: the same start with the suite's dense reward (normalised)
@@ -358,7 +362,7 @@ def execute(run: Run, episodes: int) -> dict:
 
     from sb3_dvla import DVLAPolicy
     from sb3_dvla.cli import main as cli
-    from sb3_dvla.curves import load_episodes
+    from sb3_dvla.curves import load_resumed_episodes
     from sb3_dvla.evaluation import TaskUnit, evaluate_model, evaluate_units, task_units
 
     th.set_num_threads(1)
@@ -370,7 +374,9 @@ def execute(run: Run, episodes: int) -> dict:
         start = time.perf_counter()
         cli(["train", *run.train_args(log_dir)])
         train_s = time.perf_counter() - start
-    folder = next((log_dir / "ppo").glob("*_1"))
+    # a resumed run (--checkpoint) continues in new rl-zoo folders ..._2, ...: the model is the last one's
+    folders = sorted((log_dir / "ppo").glob("*_[0-9]*"), key=lambda f: int(f.name.rpartition("_")[2]))
+    folder = next(f for f in reversed(folders) if any(f.glob("*.zip")))
     model = PPO.load(next(folder.glob("*.zip")), device="cpu")
     start = time.perf_counter()
     eval_kwargs = dict(modes=MODES, n_envs=10, seed=0)
@@ -381,7 +387,7 @@ def execute(run: Run, episodes: int) -> dict:
     else:  # Gaussian baseline on the unchunked env; K does not apply (recorded as 0)
         rows = evaluate_units(lambda _k: model, units, [0], episodes, chunk_size=None, **eval_kwargs)
     eval_s = time.perf_counter() - start
-    episodes_frame = load_episodes(folder)
+    episodes_frame = load_resumed_episodes(folders[: folders.index(folder) + 1])
     return dict(
         run=asdict(run),
         train_seconds=round(train_s, 1),

@@ -147,7 +147,10 @@ def _select(args: argparse.Namespace) -> None:
 def _train(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
     from sb3_dvla.zoo import run_zoo_train, zoo_train_argv
 
-    run_zoo_train(zoo_train_argv(args.config, args.env, zoo_args, sft=args.sft, policy_kwargs=args.policy_kwargs))
+    argv = zoo_train_argv(
+        args.config, args.env, zoo_args, sft=args.sft, policy_kwargs=args.policy_kwargs, checkpoint=args.checkpoint
+    )
+    run_zoo_train(argv)
 
 
 def _record_video(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
@@ -214,6 +217,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     train.add_argument("--env", required=True, help="env id with an entry in the YAML")
     train.add_argument("--sft", default=None, help="model zip whose policy weights start the run (sb3-dvla sft)")
     train.add_argument("--policy-kwargs", default=None, help='merged over the YAML\'s, e.g. "dict(denoising_steps=1)"')
+    train.add_argument(
+        "--checkpoint",
+        default=None,
+        help="checkpoint folder (sb3_dvla.Resumable): saved after every update; the same command again resumes",
+    )
     sub.add_parser(
         "record-video",
         help="rl_zoo3.record_video with the sb3_dvla ids registered (it has no --gym-packages); args go to rl-zoo",

@@ -37,6 +37,18 @@ def load_episodes(run: str | Path) -> pd.DataFrame:
     ).reset_index(drop=True)
 
 
+def load_resumed_episodes(folders: Sequence[str | Path]) -> pd.DataFrame:
+    """:func:`load_episodes` of a run that was resumed into new log folders (``..._1``, ``..._2``, in order): each
+    folder's ``env_steps`` and ``t`` continue from where the previous folder's ended."""
+    frames, steps, t = [], 0.0, 0.0
+    for folder in folders:
+        frame = load_episodes(folder)
+        frame = frame.assign(env_steps=frame["env_steps"] + steps, t=frame["t"] + t)
+        steps, t = float(frame["env_steps"].iloc[-1]), float(frame["t"].iloc[-1])
+        frames.append(frame)
+    return pd.concat(frames, ignore_index=True)
+
+
 def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.ndarray:
     """Rolling success over ``window`` finished episodes, interpolated at ``grid`` simulator steps.
 

@@ -9,7 +9,10 @@ seeding). What it adds to the arguments it is given:
   the YAML's hyperparameters, optimizer, ``K`` and log-prob mode train the SFT weights (rl-zoo's ``-i`` would
   keep the zip's own policy kwargs instead);
 - ``--policy-kwargs "dict(...)"``: merged over the entry's ``policy_kwargs`` (e.g. another ``denoising_steps`` or
-  ``log_prob_mode``).
+  ``log_prob_mode``);
+- ``--checkpoint DIR``: wraps the run's callbacks in ``sb3_dvla.Resumable(DIR, [...])``: a checkpoint after every
+  update, and the same command run again resumes from it (same ``num_timesteps``, schedule, optimizer, callback
+  state; fresh episodes). rl-zoo writes the resumed part into a new log folder (``..._2``).
 
 Both become one ``-params`` override, merged with any ``-params`` passed through.
 """
@@ -81,6 +84,7 @@ def zoo_train_argv(
     zoo_args: Sequence[str] = (),
     sft: str | None = None,
     policy_kwargs: str | None = None,
+    checkpoint: str | None = None,
 ) -> list[str]:
     """The ``rl_zoo3.train`` arguments of one ``sb3-dvla train`` call.
 
@@ -89,6 +93,8 @@ def zoo_train_argv(
     :param zoo_args: further rl-zoo arguments, passed through (``-n``, ``--seed``, ``-f``, ``--save-freq``, ...).
     :param sft: a model zip whose policy weights start the run.
     :param policy_kwargs: a ``dict(...)`` string merged over the entry's ``policy_kwargs``.
+    :param checkpoint: a folder: the run's callbacks are wrapped in ``sb3_dvla.Resumable(checkpoint, ...)``, which
+        checkpoints after every update and, when the same command runs again, resumes from the checkpoint.
     :raises ValueError: if ``policy_kwargs`` is given both ways.
     """
     rest, params = _split_params(zoo_args)
@@ -98,13 +104,17 @@ def zoo_train_argv(
             raise ValueError("give policy_kwargs either as --policy-kwargs or inside -params, not both")
         base = entry.get("policy_kwargs") or "dict()"
         params["policy_kwargs"] = repr(f"{{**{base}, **{policy_kwargs}}}")
-    if sft is not None:
-        if not Path(sft).is_file():
-            raise FileNotFoundError(f"no SFT model at {sft}: make one with `sb3-dvla sft --data ... --out {sft}`")
+    if sft is not None or checkpoint is not None:
         # the callbacks this run would have: a -params override (evaluated as rl-zoo's StoreDict does), else the YAML's
         callbacks = eval(params["callback"]) if "callback" in params else (entry.get("callback") or [])
         callbacks = [callbacks] if isinstance(callbacks, str | dict) else list(callbacks)
-        params["callback"] = repr([*callbacks, {"sb3_dvla.InitFromModel": {"path": str(sft)}}])
+        if sft is not None:
+            if not Path(sft).is_file():
+                raise FileNotFoundError(f"no SFT model at {sft}: make one with `sb3-dvla sft --data ... --out {sft}`")
+            callbacks.append({"sb3_dvla.InitFromModel": {"path": str(sft)}})
+        if checkpoint is not None:
+            callbacks = [{"sb3_dvla.Resumable": {"path": str(checkpoint), "callbacks": callbacks}}]
+        params["callback"] = repr(callbacks)
     argv = []
     if not _has(rest, "--algo"):
         argv += ["--algo", "ppo"]

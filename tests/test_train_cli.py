@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -130,3 +131,22 @@ def test_enjoy_and_record_video_on_a_trained_model(tmp_path):
     assert record.returncode == 0, record.stderr[-2000:]
     videos = list(video_dir.rglob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+def test_checkpoint_resumes_the_same_command(tmp_path):
+    """``--checkpoint``: the second call continues from the first one's checkpoint (counters, warm-up, optimizer)."""
+    ckpt = tmp_path / "ckpt"
+    extra = ("--checkpoint", str(ckpt), "-params", "callback:[{'sb3_dvla.CriticWarmup': {'n_updates': 3}}]")
+    first = sb3_dvla_train(tmp_path, "sb3_dvla/TargetChunk-v0", "-n", "512", *extra)
+    assert first.num_timesteps == 512 and (ckpt / "checkpoint.pt").is_file()
+    saved = th.load(ckpt / "checkpoint.pt", weights_only=False)
+    assert saved["model"]["num_timesteps"] == 512
+    cli(["train", "--config", CONFIG, "--env", "sb3_dvla/TargetChunk-v0", "-f", str(tmp_path), "--eval-freq", "-1",
+         "--seed", "0", "--log-interval", "-1", "-n", "1024", *extra])  # fmt: skip
+    (path,) = tmp_path.glob("ppo/sb3_dvla-TargetChunk-v0_2/*.zip")  # rl-zoo's new log folder for the second call
+    resumed = PPO.load(path)
+    assert resumed.num_timesteps == 1024  # 512 more, not 1024 more
+    assert resumed._n_updates == 2 * first._n_updates
+    resaved = th.load(ckpt / "checkpoint.pt", weights_only=False)
+    warmup = pickle.loads(resaved["callbacks"][0])
+    assert warmup["updates_seen"] == 4  # 2 updates per call, counted across both: the warm-up did not restart
