@@ -51,6 +51,7 @@ CURVES = {  # figure -> its groups (label = group)
         f"mt1-push-sft10-k2{v}" for v in ("-critic", "-critic-lam1", "-critic-kl", "-critic-kl-replay")
     ),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
+    "mt1-reach-scale": tuple(f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group")),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
     "fetchpickandplace": ("fetchpickandplace-k2", "gauss-fetchpickandplace-dense", "gauss-fetchpickandplace-sparse"),
@@ -343,6 +344,18 @@ def write_report(out: Path) -> None:
         *lines,
         "",
     ]
+    reach = "MetaWorld-reach-v3"
+    paper = "paper-scale updates (16,384 decisions, 1 epoch of 512-minibatches)"
+    scale_rows: list[tuple[str, str, str | None, str, int]] = [
+        ("SFT K=2 (50 demos)", "", "MetaWorld-reach-v3-50demos", reach, 2),
+        (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
+        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
+    ]
+    lines, summary["MT1_scale"] = single_table(groups, scale_rows)
+    sections += ["## Paper-scale updates on MetaWorld-reach-v3 (from its 50-demo SFT)", "", *lines, ""]
+    paired = [(label, group) for label, group, sft, _, _ in scale_rows if sft is None]
+    lines, summary["MT1_scale_paired"] = paired_table(groups, "MetaWorld-reach-v3-50demos", reach, 2, paired)
+    sections += ["### MetaWorld-reach-v3: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
     lines = [
         "| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
         "|---|---|---|---|---|",
@@ -360,7 +373,7 @@ def write_report(out: Path) -> None:
     curves = out / "curves"
     figures = [*CURVES.items(), *((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())]
     for figure, names in figures:
-        specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in names if g in groups]
+        specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in names if g in groups]  # resumed parts (_2, ...) not yet
         if specs:
             plot_learning_curves(specs, curves / f"{figure}.png", title=figure)
             sections.append(f"![{figure}](curves/{figure}.png)")
