@@ -34,6 +34,7 @@ def make(action_space=CHUNK, obs_space=OBS, **kwargs) -> DVLAPolicy:
         (dict(log_prob_mode="marginal"), "log_prob_mode"),
         (dict(temperature=0.0), "temperature"),
         (dict(confidence="token"), "confidence must be one of"),
+        (dict(log_prob_reduction="max"), "log_prob_reduction must be one of"),
         (dict(schedule="exp"), "unknown schedule"),
         (dict(denoising_steps={"pick": 2}), "integer task ids"),
         (dict(denoising_steps={}), "empty"),

@@ -179,3 +179,13 @@ def test_group_advantage_needs_the_wrapper():
         model.learn(4, callback=GroupAdvantage())
     with pytest.raises(ValueError, match="fallback"):
         GroupAdvantage(fallback="mean")
+
+
+def test_first_minibatch_ratio_is_one_with_group_advantages():
+    """GroupAdvantage rewrites only the advantages: PPO's first (only) minibatch is still exactly on-policy."""
+    venv = VariationGroups(DummyVecEnv([scripted_env] * 3), group_size=3)
+    model = PPO("DVLAPolicy", venv, n_steps=8, batch_size=24, n_epochs=1, seed=0, normalize_advantage=False)
+    model.learn(48, callback=GroupAdvantage(scale="std", drop_uniform=True))
+    logged = model.logger.name_to_value
+    assert logged["train/clip_fraction"] == 0.0 and abs(logged["train/approx_kl"]) < 1e-9
+    assert np.abs(model.rollout_buffer.advantages).max() > 0.1  # the last update did get group advantages

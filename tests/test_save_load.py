@@ -15,6 +15,7 @@ KWARGS = dict(
     temperature=0.8,
     choice_temperature=0.5,
     confidence="sampled",
+    log_prob_reduction="mean",
     schedule="linear",
     embed_dim=32,
     n_layers=1,
