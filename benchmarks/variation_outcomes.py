@@ -8,9 +8,11 @@ how much of the return's variance a critic that only sees the start state can ex
 variations a rollout must hold for a critic to learn ``V`` as a function of the variation (``sb3_dvla.ValueReplay``).
 
     python benchmarks/variation_outcomes.py [--model benchmarks/results/sft/MetaWorld-push-v3-10demos.zip]
-        [--env sb3_dvla/MetaWorld-push-v3] [--variations 20] [--episodes 8] [--seed 0]
+        [--env sb3_dvla/MetaWorld-push-v3] [--variations 20] [--episodes 8] [--seed 0] [--pool train|eval]
 
-Writes benchmarks/results/variation_outcomes/<model name>.json (per-variation outcome strings, the share).
+Writes benchmarks/results/variation_outcomes/<model name>[-<pool>].json (per-variation outcome strings, the share;
+``-eval`` for the evaluation pool, which tells before / after RL whether RL sharpened partly solved variations or
+reached never-solved ones: compare the never / sometimes / always counts of the two models).
 """
 
 from __future__ import annotations
@@ -40,12 +42,14 @@ def main() -> None:
     parser.add_argument("--variations", type=int, default=20)
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--pool", default="train", choices=("train", "eval"), help="variations: the first of this pool")
+    parser.add_argument("--name", default=None, help="output name (default: the model file's name)")
     args = parser.parse_args()
     th.set_num_threads(1)
     th.manual_seed(args.seed)
     model = PPO.load(args.model, device="cpu")
     outcomes = {}
-    for v in resolve_pool("train")[: args.variations]:
+    for v in resolve_pool(args.pool)[: args.variations]:
         venv = DummyVecEnv([lambda v=v: Monitor(gym.make(args.env, seed_pool=[v]))] * 4)
         venv.seed(args.seed)
         flags = episode_successes(model, venv, args.episodes, deterministic=False)
@@ -58,19 +62,24 @@ def main() -> None:
     record = dict(
         model=str(Path(args.model).relative_to(ROOT)) if Path(args.model).is_relative_to(ROOT) else args.model,
         env=args.env,
+        pool=args.pool,
         episodes_per_variation=args.episodes,
         seed=args.seed,
         outcomes=outcomes,
         success=mean,
         never=int((p == 0).sum()),
         always=int((p == 1).sum()),
+        sometimes=int(((p > 0) & (p < 1)).sum()),
         between_variation_share=share,
     )
-    out = ROOT / "benchmarks" / "results" / "variation_outcomes" / f"{Path(args.model).stem}.json"
+    name = args.name or Path(args.model).stem
+    suffix = "" if args.pool == "train" else "-eval"
+    out = ROOT / "benchmarks" / "results" / "variation_outcomes" / f"{name}{suffix}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(record, indent=1))
     print(
-        f"success {mean:.3f}; never {record['never']}, always {record['always']} of {len(p)} variations; "
+        f"success {mean:.3f}; never {record['never']}, sometimes {record['sometimes']}, always {record['always']} of "
+        f"{len(p)} variations; "
         f"between-variation share {share:.2f} -> {out}"
     )
 
