@@ -52,6 +52,7 @@ CURVES = {  # figure -> its groups (label = group)
     ),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
     "mt1-reach-scale": tuple(f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group")),
+    "mt1-push-scale": tuple(f"mt1-push-sft10-k2{v}" for v in ("-paper", "-paper-group")),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
     "fetchpickandplace": ("fetchpickandplace-k2", "gauss-fetchpickandplace-dense", "gauss-fetchpickandplace-sparse"),
@@ -351,11 +352,19 @@ def write_report(out: Path) -> None:
         (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
         (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
     ]
-    lines, summary["MT1_scale"] = single_table(groups, scale_rows)
-    sections += ["## Paper-scale updates on MetaWorld-reach-v3 (from its 50-demo SFT)", "", *lines, ""]
-    paired = [(label, group) for label, group, sft, _, _ in scale_rows if sft is None]
-    lines, summary["MT1_scale_paired"] = paired_table(groups, "MetaWorld-reach-v3-50demos", reach, 2, paired)
-    sections += ["### MetaWorld-reach-v3: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
+    push_scale = [
+        ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
+        (f"SFT → RL K=2, {paper}, critic", "mt1-push-sft10-k2-paper", None, push, 2),
+        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-push-sft10-k2-paper-group", None, push, 2),
+    ]
+    lines, summary["MT1_scale"] = single_table(groups, scale_rows + push_scale)
+    sections += ["## Paper-scale updates on one Meta-World task (reach-v3: 50-demo SFT, push-v3: 10-demo SFT)", ""]
+    sections += [*lines, ""]
+    for rows, sft_model, task in ((scale_rows, "MetaWorld-reach-v3-50demos", reach),
+                                  (push_scale, "MetaWorld-push-v3-10demos", push)):  # fmt: skip
+        paired = [(label, group) for label, group, sft, _, _ in rows if sft is None]
+        lines, summary[f"MT1_scale_paired {task}"] = paired_table(groups, sft_model, task, 2, paired)
+        sections += [f"### {task}: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
     lines = [
         "| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
         "|---|---|---|---|---|",

@@ -275,7 +275,7 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                         eval_episodes=MT1_EPISODES,
                     )
                 )
-        if "scale" in only:  # paper-scale updates, with and without the group baseline, on reach-v3 (50-demo SFT)
+        if "scale" in only:  # paper-scale updates, with and without the group baseline: reach-v3 (50-demo SFT), push-v3
             sft = str(REACH_MT1_SFT.relative_to(ROOT))
             for label, hp in SCALE_GROUPS:
                 group = f"mt1-reach-sft50-k2{label}"
@@ -292,6 +292,10 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                         eval_episodes=MT1_EPISODES,
                         resumable=seed > 0,  # seed 0 ran before --checkpoint existed
                     )
+                )
+            for label, hp in SCALE_GROUPS:  # push-v3 from its 10-demo SFT, the same settings
+                table.append(
+                    push_run(label, seed, SCALE_DECISIONS, hyperparams=hp, eval_episodes=MT1_EPISODES, resumable=True)
                 )
         if "mt1" in only and seed == 0:  # diagnostic: the same start with the suite's dense reward (normalised)
             dense = dict(normalize="dict(norm_obs=False, norm_reward=True)")
