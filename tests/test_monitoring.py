@@ -14,7 +14,7 @@ from stable_baselines3.common.logger import configure
 import sb3_dvla  # noqa: F401
 from sb3_dvla import DVLAMetrics
 from sb3_dvla.cli import main as cli
-from sb3_dvla.curves import load_episodes, success_curve
+from sb3_dvla.curves import load_episodes, load_resumed_episodes, success_curve
 
 
 def train_logged(tmp_path, learning_rate: float, denoising_steps, updates: int = 3) -> pd.DataFrame:
@@ -86,3 +86,15 @@ def test_plot_command_averages_seeds(tmp_path):
     assert ((mean >= 0) & (mean <= 1)).all()
     with pytest.raises(FileNotFoundError, match="no run folder"):
         cli(["plot", f"{tmp_path}/nothing_*", "--out", str(out)])
+
+
+def test_resumed_folders_make_one_curve(tmp_path):
+    """A run resumed into a second rl-zoo folder continues its env-step and time axes from the first's end."""
+    header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
+    for name, rows in (("run_1", ["1,8,1.0,True,8", "0,16,2.0,False,16"]), ("run_2", ["1,24,0.5,True,24"])):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "0.monitor.csv").write_text(header + "\n".join(rows) + "\n")
+    frame = load_resumed_episodes([tmp_path / "run_1", tmp_path / "run_2"])
+    assert frame["env_steps"].tolist() == [8, 24, 48]
+    assert frame["t"].tolist() == [1.0, 2.0, 2.5]
+    assert frame["is_success"].tolist() == [1.0, 0.0, 1.0]
