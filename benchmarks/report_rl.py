@@ -9,6 +9,7 @@ from benchmarks/results/sft/<model>/eval.json (the same harness and protocol), a
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 from collections import defaultdict
 from functools import lru_cache
@@ -382,9 +383,13 @@ def write_report(out: Path) -> None:
     curves = out / "curves"
     figures = [*CURVES.items(), *((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())]
     for figure, names in figures:
-        specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in names if g in groups]  # resumed parts (_2, ...) not yet
-        if specs:
+        present = [g for g in names if g in groups]
+        specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in present]  # resumed parts (_2, ...) are not drawn yet
+        if specs and all(glob.glob(spec.partition("=")[2]) for spec in specs):
             plot_learning_curves(specs, curves / f"{figure}.png", title=figure)
+        elif specs:  # logs/ is not committed: keep the committed figure rather than drop some of its curves
+            print(f"{figure}: training logs missing for some of {present}; kept the existing figure")
+        if specs and (curves / f"{figure}.png").exists():
             sections.append(f"![{figure}](curves/{figure}.png)")
     (out / "results.md").write_text("\n".join(["# RL results (benchmarks/rl_results.py)", "", *sections, ""]))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
