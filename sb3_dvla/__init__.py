@@ -6,6 +6,7 @@ so ``PPO("DVLAPolicy", env)`` and ``python -m rl_zoo3.train --gym-packages sb3_d
 
 from sb3_dvla.envs import TargetChunkEnv, register_envs
 from sb3_dvla.envs.groups import VariationGroups
+from sb3_dvla.envs.sharded import ShardedVecEnv
 from sb3_dvla.group_advantage import GroupAdvantage
 from sb3_dvla.monitoring import DVLAMetrics
 from sb3_dvla.path import DenoisingPath, PathCodec
@@ -31,6 +32,7 @@ __all__ = [
     "PathCodec",
     "Resumable",
     "ScaledLRAdamW",
+    "ShardedVecEnv",
     "TargetChunkEnv",
     "ValueReplay",
     "VariationGroups",
