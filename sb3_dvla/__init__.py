@@ -9,6 +9,7 @@ from sb3_dvla.envs.groups import VariationGroups
 from sb3_dvla.envs.sharded import ShardedVecEnv
 from sb3_dvla.group_advantage import GroupAdvantage
 from sb3_dvla.monitoring import DVLAMetrics
+from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.path import DenoisingPath, PathCodec
 from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
 from sb3_dvla.resume import Resumable
@@ -29,6 +30,7 @@ __all__ = [
     "DenoisingPath",
     "GroupAdvantage",
     "InitFromModel",
+    "ObsStandardizer",
     "PathCodec",
     "Resumable",
     "ScaledLRAdamW",

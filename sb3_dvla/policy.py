@@ -26,6 +26,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_dvla.denoiser import Denoiser
+from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.path import DenoisingPath, PathCodec
 from sb3_dvla.replay import ReplayOutput, replay_path
 from sb3_dvla.sampler import CONFIDENCES, LOG_PROB_MODES, Confidence, LogProbMode, SampleOutput, sample_path
@@ -75,7 +76,10 @@ class DVLAPolicy(ActorCriticPolicy):
         through PPO's per-update schedule (see :mod:`sb3_dvla.training`).
     :param task_key: Dict-observation key of the task id (per-task ``denoising_steps``).
     :param task_slice: ``(start, stop)`` of the one-hot task block in a Box observation.
-    :param features_extractor_class: defaults to ``CombinedExtractor`` for Dict and ``FlattenExtractor`` else.
+    :param normalize_observations: standardise observations inside the policy with statistics stored in it
+        (:class:`sb3_dvla.ObsStandardizer` as the features extractor; ``sb3-dvla sft`` fits them on the demos).
+    :param features_extractor_class: defaults to ``CombinedExtractor`` for Dict and ``FlattenExtractor`` else
+        (``ObsStandardizer`` with ``normalize_observations``).
     :param kwargs: the remaining ``ActorCriticPolicy`` arguments (``optimizer_class``, ``optimizer_kwargs``,
         ``features_extractor_kwargs``, ``normalize_images``). Gaussian-head options are rejected.
     """
@@ -103,6 +107,7 @@ class DVLAPolicy(ActorCriticPolicy):
         value_learning_rate: float | None = None,
         task_key: str = "task_id",
         task_slice: tuple[int, int] | None = None,
+        normalize_observations: bool = False,
         features_extractor_class: type[BaseFeaturesExtractor] | None = None,
         **kwargs: Any,
     ) -> None:
@@ -162,6 +167,14 @@ class DVLAPolicy(ActorCriticPolicy):
         if kwargs.get("optimizer_kwargs") is None and issubclass(optimizer_class, (th.optim.Adam, th.optim.AdamW)):
             # SB3's default eps for Adam, and torch's fused kernel: one op per step instead of one per parameter
             kwargs["optimizer_kwargs"] = dict(eps=1e-5, fused=True)
+        self.normalize_observations = bool(normalize_observations)
+        if normalize_observations:
+            if features_extractor_class not in (None, ObsStandardizer):
+                raise ValueError(
+                    "normalize_observations=True uses sb3_dvla.ObsStandardizer as the features extractor: drop "
+                    f"features_extractor_class={features_extractor_class.__name__} or normalize_observations"
+                )
+            features_extractor_class = ObsStandardizer
         if features_extractor_class is None:
             is_dict = isinstance(observation_space, spaces.Dict)
             features_extractor_class = CombinedExtractor if is_dict else FlattenExtractor
@@ -213,6 +226,7 @@ class DVLAPolicy(ActorCriticPolicy):
             value_learning_rate=self.value_learning_rate,
             task_key=self.steps.task_key,
             task_slice=self.steps.task_slice,
+            normalize_observations=self.normalize_observations,
             **self.denoiser_kwargs,
         )
         return data

@@ -12,7 +12,8 @@ step ``k`` uniformly in ``[0, K)``, and mask ``m = L - Σ_{j<k} n_j`` positions,
 ``k`` of a ``K``-step schedule runs. Every K-step decoding state count is thus covered, the fully masked first pass
 included. Chunks that run past an episode's end are padded by repeating its last action (``sb3_dvla.data.samples``);
 padded positions are masked and predicted like the others but carry no loss. Only the denoiser and the features
-extractor train; the value head is left to RL.
+extractor train; the value head is left to RL. With ``DVLAPolicy(normalize_observations=True)`` the observation
+statistics are fitted on the training demos' observations first (:class:`sb3_dvla.ObsStandardizer`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_dvla.data.collect import METADATA_KEY, minari_root, require_dataset
 from sb3_dvla.data.samples import ChunkSamples, load_chunk_samples
+from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.policy import DVLAPolicy, is_value_head
 from sb3_dvla.schedule import reveal_counts
 
@@ -198,6 +200,10 @@ def train_sft(
     if config.drop_partial_chunks:
         full: np.ndarray = np.asarray(samples.valid.all(axis=1))
         train_idx, val_idx = train_idx[full[train_idx]], val_idx[full[val_idx]]
+    extractor = policy.features_extractor
+    if isinstance(extractor, ObsStandardizer) and not bool(extractor.fitted):  # a zip given as init keeps its own
+        obs = samples.observations
+        extractor.fit({k: v[train_idx] for k, v in obs.items()} if isinstance(obs, dict) else obs[train_idx])
     params = [p for name, p in policy.named_parameters() if not is_value_head(name)]
     optimizer = th.optim.AdamW(params, lr=config.learning_rate, betas=config.betas, weight_decay=config.weight_decay)
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None

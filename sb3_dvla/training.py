@@ -144,6 +144,15 @@ class InitFromModel(BaseCallback):
         self.path = str(path)
 
     def _on_training_start(self) -> None:
+        from sb3_dvla.normalization import ObsStandardizer
+
+        normalize = self.model.get_vec_normalize_env()
+        extractor = getattr(self.model.policy, "features_extractor", None)
+        if normalize is not None and normalize.norm_obs and isinstance(extractor, ObsStandardizer):
+            raise ValueError(
+                "the policy standardises observations itself (normalize_observations / ObsStandardizer) and the env "
+                "is wrapped in VecNormalize(norm_obs=True): they would be standardised twice. Use norm_obs=False"
+            )
         if getattr(self.model, "init_from", None) == self.path:
             return  # a second learn() call continues from where the first stopped
         data = load_policy_weights(self.model.policy, self.path)

@@ -1,0 +1,80 @@
+"""Observation standardisation inside the policy: ``ObsStandardizer``, an SB3 features extractor.
+
+Shape legend: ``B`` batch, ``F`` flattened observation features (all keys of a Dict observation, concatenated in
+the space's key order, as SB3's ``CombinedExtractor`` does).
+
+    features = clip((flatten(obs) − μ) / σ, −c, c)
+
+``μ`` and ``σ`` are buffers of the policy, so they are saved in the model zip, loaded with it and applied
+identically in SFT, RL rollouts, replay and ``predict``; nothing depends on ``VecNormalize``. Until
+:meth:`ObsStandardizer.fit` is called (``sb3-dvla sft`` calls it with the training demos' observations) they are
+``μ = 0, σ = 1``: the identity. ``σ`` is floored at ``eps`` and constant features get ``σ = 1``.
+
+Use it with ``DVLAPolicy(normalize_observations=True)`` (or ``features_extractor_class=sb3_dvla.ObsStandardizer``).
+When the env is also wrapped in ``VecNormalize(norm_obs=True)`` the observations would be standardised twice:
+:class:`sb3_dvla.InitFromModel` refuses that combination.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_image_space
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+
+class ObsStandardizer(BaseFeaturesExtractor):
+    """Flatten a Box or Dict observation and standardise it with stored statistics (see the module docstring).
+
+    :param observation_space: Box, or Dict of Box, observations (no images).
+    :param clip: ``c``, the bound of the standardised features.
+    :param eps: the floor of ``σ``.
+    :raises ValueError: for image or other non-Box observations.
+    """
+
+    mean: th.Tensor  #: ``(F,)`` μ (a buffer)
+    std: th.Tensor  #: ``(F,)`` σ (a buffer)
+    fitted: th.Tensor  #: whether :meth:`fit` has run (a buffer, so it travels in the zip)
+
+    def __init__(self, observation_space: spaces.Space, clip: float = 10.0, eps: float = 1e-6) -> None:
+        parts = observation_space.spaces if isinstance(observation_space, spaces.Dict) else {None: observation_space}
+        for key, space in parts.items():
+            if not isinstance(space, spaces.Box) or is_image_space(space, check_channels=False):
+                raise ValueError(f"ObsStandardizer needs flat Box observations, got {space!r} for key {key!r}")
+        dim = sum(get_flattened_obs_dim(space) for space in parts.values())
+        super().__init__(observation_space, dim)
+        self.keys = list(parts)
+        self.clip, self.eps = float(clip), float(eps)
+        self.register_buffer("mean", th.zeros(dim))
+        self.register_buffer("std", th.ones(dim))
+        self.register_buffer("fitted", th.tensor(False))
+
+    def _flatten(self, obs: Any) -> th.Tensor:
+        if self.keys == [None]:
+            return obs.reshape(obs.shape[0], -1).float()
+        return th.cat([obs[k].reshape(obs[k].shape[0], -1).float() for k in self.keys], dim=1)
+
+    def fit(self, observations: np.ndarray | dict[str, np.ndarray]) -> None:
+        """Set ``μ, σ`` from a batch of observations (arrays, or a dict of arrays for Dict spaces).
+
+        :raises ValueError: for an empty batch or missing keys.
+        """
+        if isinstance(observations, dict):
+            obs: Any = {k: th.as_tensor(np.asarray(v)) for k, v in observations.items()}
+        else:
+            obs = th.as_tensor(np.asarray(observations))
+        flat = self._flatten(obs).double()
+        if flat.shape[0] < 2:
+            raise ValueError(f"fitting observation statistics needs at least 2 observations, got {flat.shape[0]}")
+        mean, std = flat.mean(0), flat.std(0)
+        std = th.where(std < self.eps, th.ones_like(std), std)  # constant features pass through centred
+        with th.no_grad():
+            self.mean.copy_(mean.float())
+            self.std.copy_(std.float())
+            self.fitted.fill_(True)
+
+    def forward(self, observations: Any) -> th.Tensor:
+        return ((self._flatten(observations) - self.mean) / self.std).clamp(-self.clip, self.clip)

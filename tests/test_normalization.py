@@ -1,0 +1,79 @@
+"""ObsStandardizer: standardisation inside the policy, fitted on demos, saved in the zip, exact in replay."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from test_exactness import collect, max_replay_error
+
+from sb3_dvla import DVLAPolicy, InitFromModel, ObsStandardizer
+from sb3_dvla.data import collect_demos
+from sb3_dvla.sft import SFTConfig, train_sft
+
+
+def test_standardised_features_by_hand():
+    space = spaces.Dict({"a": spaces.Box(-5, 5, (2,)), "b": spaces.Box(-5, 5, (1,))})
+    extractor = ObsStandardizer(space, clip=3.0)
+    data = {"a": np.array([[1.0, 2.0], [3.0, 2.0], [5.0, 2.0]]), "b": np.array([[0.0], [1.0], [2.0]])}
+    obs = {k: th.as_tensor(v, dtype=th.float32) for k, v in data.items()}
+    assert th.equal(extractor(obs), th.cat([obs["a"], obs["b"]], dim=1).clamp(-3, 3))  # unfitted: the identity
+    extractor.fit(data)
+    expected = np.array([[-1.0, 0.0, -1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 1.0]])  # a[:, 1] is constant: σ = 1
+    np.testing.assert_allclose(extractor(obs).numpy(), expected, atol=1e-6)
+    assert extractor(obs | {"a": obs["a"] * 100}).max() == 3.0  # clipped
+    with pytest.raises(ValueError, match="at least 2"):
+        extractor.fit({k: v[:1] for k, v in data.items()})
+    with pytest.raises(ValueError, match="flat Box"):
+        ObsStandardizer(spaces.Box(0, 255, (3, 8, 8), dtype=np.uint8))
+
+
+@pytest.mark.parametrize("dict_obs", [False, True], ids=["box", "dict"])
+def test_replay_is_exact_with_fitted_statistics(make_target_env, dict_obs):
+    env = make_target_env(n_envs=2, dict_obs=dict_obs, horizon=4, n_bins=16)
+    model = PPO("DVLAPolicy", env, n_steps=16, seed=0, policy_kwargs=dict(n_bins=16, normalize_observations=True))
+    extractor = model.policy.features_extractor
+    assert isinstance(extractor, ObsStandardizer)
+    rng = np.random.default_rng(0)
+    sample = [env.observation_space.sample() for _ in range(64)]
+    fake = {k: np.stack([s[k] for s in sample]) + rng.normal(size=(64, 1)) for k in sample[0]} if dict_obs else (
+        np.stack(sample) * 3 + 1
+    )  # fmt: skip
+    extractor.fit(fake)
+    assert bool(extractor.fitted) and not th.allclose(extractor.std, th.ones_like(extractor.std))
+    collect(model)
+    assert max_replay_error(model) < 1e-5
+
+
+def test_sft_fits_the_demos_statistics_and_the_zip_keeps_them(tmp_path):
+    root = tmp_path / "datasets"
+    dataset_id = collect_demos("sb3_dvla/TargetChunk-v0", 12, root=root, progress_bar=False).dataset_id
+    config = SFTConfig(epochs=2, chunk_size=2, val_fraction=0.25, progress_bar=False,
+                       policy_kwargs=dict(n_bins=8, normalize_observations=True))  # fmt: skip
+    train_sft([dataset_id], tmp_path / "sft.zip", root=root, config=config)
+    model = PPO.load(tmp_path / "sft.zip")
+    assert isinstance(model.policy, DVLAPolicy) and model.policy.normalize_observations
+    extractor = model.policy.features_extractor
+    assert isinstance(extractor, ObsStandardizer) and bool(extractor.fitted)
+    # TargetChunk observations are one-hot task ids: the fitted mean is each task's share of the training samples
+    assert float(extractor.mean.min()) > 0 and float(extractor.mean.sum()) == pytest.approx(1.0, abs=1e-5)
+    obs = np.eye(4, dtype=np.float32)[1]
+    again = PPO.load(tmp_path / "sft.zip")
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], again.predict(obs, deterministic=True)[0])
+
+
+def test_double_standardisation_is_refused(tmp_path):
+    make = lambda: gym.make("sb3_dvla/TargetChunk-v0", chunk_size=2)  # noqa: E731
+    sft = PPO("DVLAPolicy", DummyVecEnv([make]), policy_kwargs=dict(n_bins=8, normalize_observations=True))
+    sft.save(tmp_path / "sft.zip")
+    env = VecNormalize(DummyVecEnv([make]), norm_obs=True, norm_reward=False)
+    model = PPO("DVLAPolicy", env, n_steps=8, batch_size=8, policy_kwargs=dict(n_bins=8, normalize_observations=True))
+    with pytest.raises(ValueError, match="standardised twice"):
+        model.learn(8, callback=InitFromModel(str(tmp_path / "sft.zip")))
+    with pytest.raises(ValueError, match="normalize_observations"):
+        other = dict(normalize_observations=True, features_extractor_class=ObsStandardizer.__base__)
+        PPO("DVLAPolicy", DummyVecEnv([make]), policy_kwargs=other)
