@@ -97,6 +97,26 @@ def _sft(args: argparse.Namespace) -> None:
     )
 
 
+def _bc(args: argparse.Namespace) -> None:
+    from sb3_dvla.bc import BCConfig, train_bc
+    from sb3_dvla.evaluation import evaluate_units, task_units, write_results
+    from sb3_dvla.sft import dataset_env
+
+    fields = {f.name for f in dataclasses.fields(BCConfig)}
+    config = BCConfig(**{k: v for k, v in vars(args).items() if k in fields and k != "hidden"}, hidden=args.hidden)
+    datasets = args.data.split(",")
+    agent = train_bc(datasets, args.out, root=args.root, config=config)
+    print(f"continuous BC anchor on {len(datasets)} dataset(s) -> {args.out}")
+    if args.eval_episodes:
+        env_id = dataset_env(datasets[0], args.root)[0]
+        rows = evaluate_units(lambda _k: agent, task_units([env_id]), [0], args.eval_episodes,
+                              modes=["deterministic"], n_envs=10, seed=0, chunk_size=config.chunk_size)  # fmt: skip
+        for row in rows:
+            print(f"{row.task}: success {row.success_rate:.2f} [{row.ci_low:.2f}, {row.ci_high:.2f}] ({row.episodes})")
+        if args.eval_out:
+            write_results(rows, args.eval_out, title=f"continuous BC anchor {args.out}")
+
+
 def _eval(args: argparse.Namespace) -> None:
     from dataclasses import asdict
 
@@ -167,6 +187,7 @@ def _plot(args: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from sb3_dvla.bc import BCConfig
     from sb3_dvla.quickstart import QuickstartArgs
     from sb3_dvla.sft import SFTConfig
 
@@ -193,6 +214,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     _add_dataclass_args(sft, SFTConfig, skip={"policy_kwargs", "betas", "train_steps"})
     sft.add_argument("--train-steps", type=_parse_ints, default=(1, 2, 4), help="K values the masks cover: 1,2,4")
     sft.add_argument("--policy-kwargs", type=_parse_dict, default={}, help='e.g. "dict(n_bins=64)"')
+    bc = sub.add_parser("bc", help="the continuous MSE behaviour-cloning anchor on Minari datasets (same chunks)")
+    bc.add_argument("--data", required=True, help="dataset id(s), comma separated")
+    bc.add_argument("--out", required=True, help="torch file to write (sb3_dvla.bc.load_bc reads it)")
+    bc.add_argument("--root", default="datasets", help="Minari datasets root")
+    _add_dataclass_args(bc, BCConfig, skip={"hidden"})
+    bc.add_argument("--hidden", type=_parse_ints, default=(256, 256), help="MLP widths: 256,256")
+    bc.add_argument("--eval-episodes", type=int, default=0, help="then evaluate greedy on the evaluation pool")
+    bc.add_argument("--eval-out", default=None, help="folder for the evaluation's eval.json / csv / png")
     ev = sub.add_parser("eval", help="success per task, K and decoding mode on the evaluation seed pool")
     ev.add_argument("--model", required=True)
     ev.add_argument("--env", required=True, help="env id(s), comma separated; MT10/MT50 ids expand per task")
@@ -245,6 +274,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "collect": _collect,
         "quickstart": _quickstart,
         "sft": _sft,
+        "bc": _bc,
         "eval": _eval,
         "select-k": _select,
         "plot": _plot,

@@ -27,3 +27,14 @@ def test_bc_anchor_learns_target_chunk_and_reloads(tmp_path):
     obs = np.eye(4, dtype=np.float32)
     np.testing.assert_array_equal(agent.predict(obs)[0], again.predict(obs)[0])
     assert agent.predict(obs[0])[0].shape == (2, 2)
+
+
+def test_bc_cli_writes_the_anchor_and_its_evaluation(tmp_path, capsys):
+    from sb3_dvla.cli import main as cli
+
+    root = tmp_path / "datasets"
+    dataset_id = collect_demos("sb3_dvla/TargetChunk-v0", 8, root=root, progress_bar=False).dataset_id
+    cli(["bc", "--data", dataset_id, "--root", str(root), "--out", str(tmp_path / "bc.pt"), "--epochs", "5",
+         "--chunk-size", "2", "--eval-episodes", "4", "--eval-out", str(tmp_path / "eval")])  # fmt: skip
+    assert "TargetChunk-v0: success" in capsys.readouterr().out
+    assert (tmp_path / "bc.pt").is_file() and (tmp_path / "eval" / "eval.png").is_file()
