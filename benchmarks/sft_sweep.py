@@ -1,0 +1,137 @@
+"""Single-task SFT settings on Meta-World tasks, against the continuous BC anchor on the same demos and episodes.
+
+For each task: 50 scripted-expert demos (``collect_demos``, reset seeds 0..49, training pool, kept on success),
+then for each SFT setting one ``train_sft`` run (chunk 8, masks for K in {1, 2, 4}, seed 0) and the continuous
+BC anchor (``sb3_dvla.bc``, defaults, seed 0) on the same demos. Evaluation: the shared harness, evaluation
+pool, ``--episodes`` per task, 10 envs, seed 0 (so every model sees the same variations), K = 2 greedy and
+sampled for DVLA, greedy for the anchor (it is deterministic). Cells already in the result file are skipped, so
+the script resumes.
+
+    python benchmarks/sft_sweep.py [--tasks reach-v3,push-v3,assembly-v3,basketball-v3,plate-slide-v3]
+        [--settings default,lr1e-3-e40,...] [--episodes 50] [--out benchmarks/results/sft_sweep]
+
+Writes ``<out>/cells.json`` (every cell: task, setting, greedy, sampled, train / val loss, seconds) and
+``<out>/results.md`` (setting x task table with the average, the anchor row first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ("reach-v3", "push-v3", "assembly-v3", "basketball-v3", "plate-slide-v3")  # the last three: not in MT10
+SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs for DVLAPolicy
+    "default": {},  # what `sb3-dvla sft` does with no options
+    "lr1e-3-e40": dict(learning_rate=1e-3, epochs=40),
+    "lr1e-3-e100": dict(learning_rate=1e-3, epochs=100),
+    "lr1e-3-e40-norm": dict(learning_rate=1e-3, epochs=40, policy_kwargs=dict(normalize_observations=True)),
+    "lr1e-3-e100-norm": dict(learning_rate=1e-3, epochs=100, policy_kwargs=dict(normalize_observations=True)),
+}
+ANCHOR = "continuous BC anchor"
+
+
+def demos(task: str, root: Path, n: int) -> str:
+    """The task's demo dataset id, collected once."""
+    from sb3_dvla.data import collect_demos
+    from sb3_dvla.data.collect import require_dataset
+
+    dataset_id = f"sb3_dvla/metaworld-{task}/sweep-expert-v0"
+    try:
+        require_dataset(root, dataset_id)
+    except FileNotFoundError:
+        result = collect_demos(f"sb3_dvla/MetaWorld-{task}", n, seeds=range(n), root=root, dataset_id=dataset_id,
+                               progress_bar=False)  # fmt: skip
+        print(f"{task}: kept {result.kept}/{result.attempted} expert demos", flush=True)
+    return dataset_id
+
+
+def cell(task: str, setting: str, dataset_id: str, root: Path, out: Path, episodes: int) -> dict[str, Any]:
+    from stable_baselines3 import PPO
+
+    from sb3_dvla.bc import train_bc
+    from sb3_dvla.evaluation import evaluate_model, evaluate_units, task_units
+    from sb3_dvla.sft import SFTConfig, train_sft
+
+    env_id = f"sb3_dvla/MetaWorld-{task}"
+    start = time.perf_counter()
+    kwargs = dict(n_envs=10, seed=0)
+    if setting == ANCHOR:
+        agent = train_bc([dataset_id], out / "models" / f"{task}-bc.pt", root=root)
+        rows = evaluate_units(lambda _k: agent, task_units([env_id]), [0], episodes, modes=["deterministic"],
+                              chunk_size=8, **kwargs)  # fmt: skip
+        return dict(task=task, setting=setting, greedy=rows[0].success_rate, sampled=None,
+                    seconds=round(time.perf_counter() - start, 1), outcomes=rows[0].outcomes)  # fmt: skip
+    overrides = dict(SETTINGS[setting])
+    config = SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, **overrides)
+    path = out / "models" / f"{task}-{setting}.zip"
+    result = train_sft([dataset_id], path, root=root, config=config)
+    model = PPO.load(path, device="cpu")
+    rows = {r.mode: r for r in evaluate_model(model, [env_id], [2], episodes, **kwargs)}
+    last = result.history[-1]
+    return dict(
+        task=task,
+        setting=setting,
+        config={k: v for k, v in overrides.items()},
+        greedy=rows["deterministic"].success_rate,
+        sampled=rows["stochastic"].success_rate,
+        train_loss=round(last["train_loss"], 4),
+        val_loss=round(last["val_loss"], 4) if "val_loss" in last else None,
+        seconds=round(time.perf_counter() - start, 1),
+        outcomes=rows["deterministic"].outcomes,
+    )
+
+
+def table(cells: list[dict[str, Any]], tasks: list[str], settings: list[str]) -> str:
+    lines = ["| setting | " + " | ".join(tasks) + " | **avg** |", "|---" * (len(tasks) + 2) + "|"]
+    for setting in [ANCHOR, *settings]:
+        values = []
+        for task in tasks:
+            found = [c for c in cells if c["task"] == task and c["setting"] == setting]
+            values.append(found[0]["greedy"] if found else None)
+        shown = ["-" if v is None else f"{v:.2f}" for v in values]
+        done = [v for v in values if v is not None]
+        avg = f"**{np.mean(done):.2f}**" if len(done) == len(values) else "-"
+        lines.append(f"| {setting} | " + " | ".join(shown) + f" | {avg} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--settings", default=",".join(SETTINGS))
+    parser.add_argument("--demos", type=int, default=50)
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    out = Path(args.out)
+    (out / "models").mkdir(parents=True, exist_ok=True)
+    root = out / "datasets"
+    store = out / "cells.json"
+    cells: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
+    tasks, settings = args.tasks.split(","), args.settings.split(",")
+    for task in tasks:
+        dataset_id = demos(task, root, args.demos)
+        for setting in [ANCHOR, *settings]:
+            if any(c["task"] == task and c["setting"] == setting for c in cells):
+                continue
+            cells.append(cell(task, setting, dataset_id, root, out, args.episodes))
+            print({k: v for k, v in cells[-1].items() if k != "outcomes"}, flush=True)
+            store.write_text(json.dumps(cells, indent=1))
+    header = (
+        f"# SFT settings vs the continuous BC anchor ({args.demos} demos per task, {args.episodes} evaluation "
+        "episodes, K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n"
+    )
+    (out / "results.md").write_text(header + table(cells, tasks, settings) + "\n")
+    print((out / "results.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
