@@ -65,6 +65,7 @@ CURVES = {  # figure -> its groups (label = group)
 }
 
 
+RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale")
 SAMPLED = "-sampledconf"  # groups run before the position-choice fix (rl_results.with_sampled_confidence)
 SAMPLED_LABEL = " [old choice: confidence='sampled']"
 
@@ -384,9 +385,13 @@ def write_report(out: Path) -> None:
     figures = [*CURVES.items(), *((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())]
     for figure, names in figures:
         present = [g for g in names if g in groups]
-        specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in present]  # resumed parts (_2, ...) are not drawn yet
+        resumable = figure in RESUMABLE_FIGURES  # runs that may continue in new rl-zoo folders (_2, ...): join them
+        specs = [f"{g}={out}/logs/{g}-s*/ppo" + ("" if resumable else "/*_1") for g in present]
         if specs and all(glob.glob(spec.partition("=")[2]) for spec in specs):
             plot_learning_curves(specs, curves / f"{figure}.png", title=figure)
+            if resumable:  # and against wall time
+                plot_learning_curves(specs, curves / f"{figure}-wall.png", title=f"{figure} (wall time)", x="t")
+                sections.append(f"![{figure} vs wall time](curves/{figure}-wall.png)")
         elif specs:  # logs/ is not committed: keep the committed figure rather than drop some of its curves
             print(f"{figure}: training logs missing for some of {present}; kept the existing figure")
         if specs and (curves / f"{figure}.png").exists():

@@ -49,6 +49,18 @@ def load_resumed_episodes(folders: Sequence[str | Path]) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
+def load_run(folder: str | Path) -> pd.DataFrame:
+    """The episodes of one run: a folder of monitor files, or an rl-zoo algorithm folder (``logs/ppo``) whose
+    ``<env>_<n>`` subfolders are one run resumed into new folders (joined by :func:`load_resumed_episodes`)."""
+    path = Path(folder)
+    if any(path.glob("*.monitor.csv")):
+        return load_episodes(path)
+    parts = [f for f in path.glob("*_[0-9]*") if f.is_dir() and any(f.glob("*.monitor.csv"))]
+    if not parts:
+        raise FileNotFoundError(f"no *.monitor.csv in {path} or its <env>_<n> subfolders")
+    return load_resumed_episodes(sorted(parts, key=lambda f: int(f.name.rpartition("_")[2])))
+
+
 def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.ndarray:
     """Rolling success over ``window`` finished episodes, interpolated at ``grid`` simulator steps.
 
@@ -92,11 +104,16 @@ def plot_learning_curves(
     window: int = 50,
     n_points: int = 200,
     title: str | None = None,
+    x: str = "env_steps",
 ) -> Path:
     """Plot one mean ± std band per group and write ``out`` (an image) and ``out`` with ``.json`` (the points).
 
-    :param groups: ``"LABEL=GLOB[,GLOB]"`` or run folders (see :func:`parse_group`); seeds of a group are averaged.
+    :param groups: ``"LABEL=GLOB[,GLOB]"`` or run folders (see :func:`parse_group` and :func:`load_run`); seeds
+        of a group are averaged.
+    :param x: ``"env_steps"`` (simulator steps) or ``"t"`` (wall-clock seconds of training, from the monitors).
     """
+    if x not in ("env_steps", "t"):
+        raise ValueError(f"x must be 'env_steps' or 't', got {x!r}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -106,7 +123,9 @@ def plot_learning_curves(
     points: dict[str, dict[str, list[float] | int]] = {}
     for spec in groups:
         label, runs = parse_group(str(spec))
-        episodes = [load_episodes(r) for r in runs]
+        episodes = [load_run(r) for r in runs]
+        if x == "t":  # the curve's x axis is the wall time: put it where success_curve reads the x values
+            episodes = [e.assign(env_steps=e["t"]) for e in episodes]
         first = max(first_full_window(e, window) for e in episodes)
         last = min(float(e["env_steps"].iloc[-1]) for e in episodes)
         grid = np.linspace(first, last, n_points)
@@ -114,8 +133,8 @@ def plot_learning_curves(
         mean, std = curves.mean(0), curves.std(0)
         ax.plot(grid, mean, label=f"{label} (n={len(runs)})")
         ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
-        points[label] = {"env_steps": grid.tolist(), "mean": mean.tolist(), "std": std.tolist(), "n_runs": len(runs)}
-    ax.set_xlabel("simulator steps")
+        points[label] = {x: grid.tolist(), "mean": mean.tolist(), "std": std.tolist(), "n_runs": len(runs)}
+    ax.set_xlabel("simulator steps" if x == "env_steps" else "wall time (s)")
     ax.set_ylabel(f"training success (rolling {window} episodes)")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)

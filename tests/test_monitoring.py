@@ -98,3 +98,21 @@ def test_resumed_folders_make_one_curve(tmp_path):
     assert frame["env_steps"].tolist() == [8, 24, 48]
     assert frame["t"].tolist() == [1.0, 2.0, 2.5]
     assert frame["is_success"].tolist() == [1.0, 0.0, 1.0]
+
+
+def test_plot_joins_resumed_folders_and_draws_wall_time(tmp_path):
+    header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
+    for part in (1, 2):
+        folder = tmp_path / "run-s0" / "ppo" / f"env_{part}"
+        folder.mkdir(parents=True)
+        rows = [f"{i % 2},8,{i}.0,{bool(i % 2)},8" for i in range(1, 31)]
+        (folder / "0.monitor.csv").write_text(header + "\n".join(rows) + "\n")
+    from sb3_dvla.curves import load_run, plot_learning_curves
+
+    assert len(load_run(tmp_path / "run-s0" / "ppo")) == 60
+    spec = f"run={tmp_path}/run-s*/ppo"
+    plot_learning_curves([spec], tmp_path / "steps.png", window=10)
+    plot_learning_curves([spec], tmp_path / "wall.png", window=10, x="t")
+    steps = json.loads((tmp_path / "steps.json").read_text())["groups"]["run"]
+    wall = json.loads((tmp_path / "wall.json").read_text())["groups"]["run"]
+    assert steps["env_steps"][-1] == 480 and wall["t"][-1] == 60.0  # both folders, end to end
