@@ -58,7 +58,8 @@ def load_run(folder: str | Path) -> pd.DataFrame:
     parts = [f for f in path.glob("*_[0-9]*") if f.is_dir() and any(f.glob("*.monitor.csv"))]
     if not parts:
         raise FileNotFoundError(f"no *.monitor.csv in {path} or its <env>_<n> subfolders")
-    return load_resumed_episodes(sorted(parts, key=lambda f: int(f.name.rpartition("_")[2])))
+    ordered: list[Path] = sorted(parts, key=lambda f: int(f.name.rpartition("_")[2]))
+    return load_resumed_episodes(ordered)
 
 
 def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.ndarray:
