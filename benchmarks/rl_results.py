@@ -44,6 +44,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from sb3_dvla.zoo import recipe_params
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results" / "rl"
 SFT = ROOT / "benchmarks" / "results" / "sft"
@@ -79,19 +81,12 @@ MT1_LONG: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params
     # the same, with the value head refitted on the last 16 rollouts before each update (ValueReplay)
     ("-critic-kl-replay", {**CRITIC_KL, "callback": warmup(5, REPLAY)}),
 )
-# Paper-scale updates (App. C/D): 16 envs x 1024 decisions = 16,384 decisions per update (≥ 256 complete episodes
-# on reach and push), 512-decision minibatches, 1 epoch (32 gradient steps per update); 48 updates per run.
+# Paper-scale updates (App. C/D), the recipes of zoo_configs/ppo.yml: 16 envs x 1024 decisions = 16,384 decisions
+# per update (≥ 256 complete episodes on reach and push), 512-decision minibatches, 1 epoch (32 gradient steps per
+# update), with a critic (paper) or the same-variation group baseline (paper-group); 48 updates per run.
 REACH_MT1, REACH_MT1_SFT = "sb3_dvla/MetaWorld-reach-v3", SFT / "MetaWorld-reach-v3-50demos.zip"
 SCALE_DECISIONS = 48 * 16 * 1024
-PAPER = dict(n_envs="16", n_steps="1024", batch_size="512", n_epochs="1", callback=warmup(1))
-# + same-variation groups of 8 episodes and leave-one-out group advantages (no critic in the actor's advantage)
-GROUP_CALLBACKS = repr([{"sb3_dvla.GroupAdvantage": {}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
-GROUP = {
-    **PAPER,
-    "normalize_advantage": "False",
-    "vec_env_wrapper": repr([{"sb3_dvla.VariationGroups": {"group_size": 8}}]),
-    "callback": GROUP_CALLBACKS,
-}
+PAPER, GROUP = (recipe_params(ROOT / "zoo_configs" / "ppo.yml", name) for name in ("paper", "paper-group"))
 SCALE_GROUPS: tuple[tuple[str, dict[str, str]], ...] = (("-paper", PAPER), ("-paper-group", GROUP))
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),

@@ -168,7 +168,13 @@ def _train(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
     from sb3_dvla.zoo import run_zoo_train, zoo_train_argv
 
     argv = zoo_train_argv(
-        args.config, args.env, zoo_args, sft=args.sft, policy_kwargs=args.policy_kwargs, checkpoint=args.checkpoint
+        args.config,
+        args.env,
+        zoo_args,
+        sft=args.sft,
+        policy_kwargs=args.policy_kwargs,
+        checkpoint=args.checkpoint,
+        recipe=args.recipe,
     )
     run_zoo_train(argv)
 
@@ -246,6 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     train.add_argument("--env", required=True, help="env id with an entry in the YAML")
     train.add_argument("--sft", default=None, help="model zip whose policy weights start the run (sb3-dvla sft)")
     train.add_argument("--policy-kwargs", default=None, help='merged over the YAML\'s, e.g. "dict(denoising_steps=1)"')
+    train.add_argument("--recipe", default=None, help="the YAML's recipe/NAME over the entry: paper, paper-group")
     train.add_argument(
         "--checkpoint",
         default=None,

@@ -8,6 +8,7 @@ seeding). What it adds to the arguments it is given:
 - ``--sft Z.zip``: appends ``sb3_dvla.InitFromModel: {path: Z.zip}`` to the YAML entry's ``callback`` list, so
   the YAML's hyperparameters, optimizer, ``K`` and log-prob mode train the SFT weights (rl-zoo's ``-i`` would
   keep the zip's own policy kwargs instead);
+- ``--recipe NAME``: the YAML's ``recipe/NAME`` overrides (e.g. ``paper``, ``paper-group``) over the entry;
 - ``--policy-kwargs "dict(...)"``: merged over the entry's ``policy_kwargs`` (e.g. another ``denoising_steps`` or
   ``log_prob_mode``);
 - ``--checkpoint DIR``: wraps the run's callbacks in ``sb3_dvla.Resumable(DIR, [...])``: a checkpoint after every
@@ -57,6 +58,23 @@ def suite_default_block() -> str:
     return "\n".join([*lines, SUITE_BLOCK[1]]) + "\n"
 
 
+RECIPE_PREFIX = "recipe/"
+
+
+def recipe_params(config: str | Path, name: str) -> dict[str, str]:
+    """The ``recipe/<name>`` overrides of an rl-zoo YAML as rl-zoo ``-params`` values (Python literals as text,
+    strings such as ``policy_kwargs`` as they are).
+
+    :raises KeyError: naming the recipes the file has.
+    """
+    entries = yaml.safe_load(Path(config).read_text())
+    key = RECIPE_PREFIX + name
+    if key not in entries:
+        known = ", ".join(k.removeprefix(RECIPE_PREFIX) for k in entries if k.startswith(RECIPE_PREFIX))
+        raise KeyError(f"{config} has no recipe {name!r}; it has: {known or 'none'}")
+    return {k: v if isinstance(v, str) else repr(v) for k, v in entries[key].items()}
+
+
 def _split_params(args: Sequence[str]) -> tuple[list[str], dict[str, str]]:
     """Take ``-params k:v ...`` out of ``args``: the other arguments and the ``{k: "v"}`` overrides (unevaluated)."""
     rest: list[str] = []
@@ -85,6 +103,7 @@ def zoo_train_argv(
     sft: str | None = None,
     policy_kwargs: str | None = None,
     checkpoint: str | None = None,
+    recipe: str | None = None,
 ) -> list[str]:
     """The ``rl_zoo3.train`` arguments of one ``sb3-dvla train`` call.
 
@@ -93,12 +112,16 @@ def zoo_train_argv(
     :param zoo_args: further rl-zoo arguments, passed through (``-n``, ``--seed``, ``-f``, ``--save-freq``, ...).
     :param sft: a model zip whose policy weights start the run.
     :param policy_kwargs: a ``dict(...)`` string merged over the entry's ``policy_kwargs``.
+    :param recipe: a ``recipe/<name>`` of the YAML (:func:`recipe_params`) applied over the env's entry; explicit
+        ``-params`` override it.
     :param checkpoint: a folder: the run's callbacks are wrapped in ``sb3_dvla.Resumable(checkpoint, ...)``, which
         checkpoints after every update and, when the same command runs again, resumes from the checkpoint.
     :raises ValueError: if ``policy_kwargs`` is given both ways.
     """
     rest, params = _split_params(zoo_args)
     entry = zoo_entry(config, env_id)
+    if recipe is not None:
+        params = {**recipe_params(config, recipe), **params}
     if policy_kwargs is not None:
         if "policy_kwargs" in params:
             raise ValueError("give policy_kwargs either as --policy-kwargs or inside -params, not both")

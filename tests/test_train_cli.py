@@ -150,3 +150,26 @@ def test_checkpoint_resumes_the_same_command(tmp_path):
     resaved = th.load(ckpt / "checkpoint.pt", weights_only=False)
     warmup = pickle.loads(resaved["callbacks"][0])
     assert warmup["updates_seen"] == 4  # 2 updates per call, counted across both: the warm-up did not restart
+
+
+def test_recipe_overrides_the_entry_and_params_override_the_recipe(tmp_path):
+    from sb3_dvla.zoo import recipe_params
+
+    argv = zoo_train_argv(CONFIG, REACH, ["-params", "n_steps:64"], recipe="paper-group", checkpoint=str(tmp_path))
+    params = dict(p.split(":", 1) for p in argv[argv.index("-params") + 1 :])
+    assert params["n_envs"] == "16" and params["n_steps"] == "64"  # the recipe, then the explicit override
+    assert eval(params["vec_env_wrapper"]) == [{"sb3_dvla.VariationGroups": {"group_size": 8}}]
+    (resumable,) = eval(params["callback"])  # the recipe's callbacks, wrapped by --checkpoint
+    children = resumable["sb3_dvla.Resumable"]["callbacks"]
+    assert children[0] == {"sb3_dvla.GroupAdvantage": {}}
+    assert recipe_params(CONFIG, "paper")["callback"] == repr(
+        [{"sb3_dvla.CriticWarmup": {"n_updates": 1}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}]
+    )
+    with pytest.raises(KeyError, match="paper-group"):
+        recipe_params(CONFIG, "huge")
+
+
+def test_paper_group_recipe_trains_through_rl_zoo(tmp_path):
+    model = sb3_dvla_train(tmp_path, REACH, "--recipe", "paper-group", "-n", "64",
+                           "-params", "n_envs:4", "n_steps:16", "batch_size:32")  # fmt: skip
+    assert model.num_timesteps == 64 and not model.normalize_advantage

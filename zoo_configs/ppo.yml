@@ -62,6 +62,32 @@ metaworld: &metaworld
 
 # every Meta-World task and Fetch id: see the generated block at the end of this file
 
+# Recipes: overrides of an env's entry, picked with `sb3-dvla train --recipe NAME` (they become one -params
+# override of the printed rl-zoo command; rl-zoo itself only reads the env-id keys). docs/rl_at_scale.md.
+# paper: the paper's App. C/D batch scale: 16 envs x 1024 = 16,384 decisions per update (>= 256 complete Meta-World
+# episodes), 1 epoch of 512-decision minibatches (32 gradient steps), 1 critic warm-up update (32 value-head steps).
+recipe/paper: &paper
+  n_envs: 16
+  n_steps: 1024
+  batch_size: 512
+  n_epochs: 1
+  callback:
+    - sb3_dvla.CriticWarmup:
+        n_updates: 1
+    - sb3_dvla.DVLAMetrics:
+        window: 100
+# paper-group: the same with same-variation groups of 8 episodes and leave-one-out (RLOO) group advantages
+recipe/paper-group:
+  <<: *paper
+  normalize_advantage: false
+  vec_env_wrapper:
+    - sb3_dvla.VariationGroups:
+        group_size: 8
+  callback:
+    - sb3_dvla.GroupAdvantage: {}
+    - sb3_dvla.DVLAMetrics:
+        window: 100
+
 # MT10 as one env (task id in the observation; `--env-kwargs fixed_task:3` pins one task). The per-task K is the
 # hybrid mapping `sb3-dvla select-k` wrote for the 50-demo SFT model
 # (benchmarks/results/sft/MetaWorld-MT10-v3-50demos/hybrid_steps.json); `--policy-kwargs "dict(denoising_steps=1)"`
