@@ -66,6 +66,7 @@ CURVES = {  # figure -> its groups (label = group)
 
 
 RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale")
+UPDATE_KEYS = ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std")
 SAMPLED = "-sampledconf"  # groups run before the position-choice fix (rl_results.with_sampled_confidence)
 SAMPLED_LABEL = " [old choice: confidence='sampled']"
 
@@ -257,6 +258,72 @@ def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
     return {k: round(float(np.mean(v)), 4) for k, v in values.items()}
 
 
+def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """The paper-scale one-task tables: success (greedy, sampled) and RL - SFT paired on the same episodes."""
+    sections: list[str] = []
+    push = "MetaWorld-push-v3"
+    reach = "MetaWorld-reach-v3"
+    paper = "paper-scale updates (16,384 decisions, 1 epoch of 512-minibatches)"
+    scale_rows: list[tuple[str, str, str | None, str, int]] = [
+        ("SFT K=2 (50 demos)", "", "MetaWorld-reach-v3-50demos", reach, 2),
+        (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
+        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
+    ]
+    push_scale = [
+        ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
+        (f"SFT → RL K=2, {paper}, critic", "mt1-push-sft10-k2-paper", None, push, 2),
+        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-push-sft10-k2-paper-group", None, push, 2),
+    ]
+    lines, summary["MT1_scale"] = single_table(groups, scale_rows + push_scale)
+    sections += ["## Paper-scale updates on one Meta-World task (reach-v3: 50-demo SFT, push-v3: 10-demo SFT)", ""]
+    sections += [*lines, ""]
+    for rows, sft_model, task in ((scale_rows, "MetaWorld-reach-v3-50demos", reach),
+                                  (push_scale, "MetaWorld-push-v3-10demos", push)):  # fmt: skip
+        paired = [(label, group) for label, group, sft, _, _ in rows if sft is None]
+        lines, summary[f"MT1_scale_paired {task}"] = paired_table(groups, sft_model, task, 2, paired)
+        sections += [f"### {task}: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
+    return sections
+
+
+def write_scale_report(out: Path) -> None:
+    """``scale.md`` / ``summary_scale.json``: the paper-scale runs (``rl_results.py --only scale``) with their
+    curves (against simulator steps and wall time) and post-update statistics."""
+    from sb3_dvla.curves import plot_learning_curves
+
+    groups = load_groups(out)
+    summary: dict = {}
+    sections = scale_sections(groups, summary)
+    lines = ["| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for figure in RESUMABLE_FIGURES:
+        for group in CURVES[figure]:
+            for record in groups.get(group, []):  # keep each run's statistics in its committed record
+                if "update_stats" not in record and (stats := update_stats(out, [record])):
+                    record["update_stats"] = stats
+                    path = out / "runs" / f"{record['run']['name']}.json"
+                    path.write_text(json.dumps(record, indent=1))
+            per_run = [r["update_stats"] for r in groups.get(group, []) if r.get("update_stats")]
+            keys = sorted({k for run in per_run for k in run})
+            stats = {k: round(float(np.mean([run[k] for run in per_run if k in run])), 4) for k in keys}
+            if stats:
+                summary.setdefault("update_stats", {})[group] = stats
+                cells = [f"{stats.get(k, float('nan')):.4f}" for k in UPDATE_KEYS]
+                lines.append(f"| {group} | {len(groups[group])} | " + " | ".join(cells) + " |")
+        present = [g for g in CURVES[figure] if g in groups]
+        specs = [f"{g}={out}/logs/{g}-s*/ppo" for g in present]  # a resumed run's folders (_1, _2, ...) are joined
+        if specs and all(glob.glob(spec.partition("=")[2]) for spec in specs):
+            plot_learning_curves(specs, out / "curves" / f"{figure}.png", title=figure)
+            plot_learning_curves(specs, out / "curves" / f"{figure}-wall.png", title=f"{figure} (wall time)", x="t")
+        for name in (figure, f"{figure}-wall"):
+            if specs and (out / "curves" / f"{name}.png").exists():
+                sections.append(f"![{name}](curves/{name}.png)")
+    sections += ["", "## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
+    title = "# RL at paper scale (benchmarks/rl_results.py --only scale; report: benchmarks/report_rl.py --only scale)"
+    (out / "scale.md").write_text("\n".join([title, "", *sections, ""]))
+    (out / "summary_scale.json").write_text(json.dumps(summary, indent=1))
+    print((out / "scale.md").read_text())
+
+
 def write_report(out: Path) -> None:
     from sb3_dvla.curves import plot_learning_curves
 
@@ -347,32 +414,14 @@ def write_report(out: Path) -> None:
         *lines,
         "",
     ]
-    reach = "MetaWorld-reach-v3"
-    paper = "paper-scale updates (16,384 decisions, 1 epoch of 512-minibatches)"
-    scale_rows: list[tuple[str, str, str | None, str, int]] = [
-        ("SFT K=2 (50 demos)", "", "MetaWorld-reach-v3-50demos", reach, 2),
-        (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
-        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
-    ]
-    push_scale = [
-        ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
-        (f"SFT → RL K=2, {paper}, critic", "mt1-push-sft10-k2-paper", None, push, 2),
-        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-push-sft10-k2-paper-group", None, push, 2),
-    ]
-    lines, summary["MT1_scale"] = single_table(groups, scale_rows + push_scale)
-    sections += ["## Paper-scale updates on one Meta-World task (reach-v3: 50-demo SFT, push-v3: 10-demo SFT)", ""]
-    sections += [*lines, ""]
-    for rows, sft_model, task in ((scale_rows, "MetaWorld-reach-v3-50demos", reach),
-                                  (push_scale, "MetaWorld-push-v3-10demos", push)):  # fmt: skip
-        paired = [(label, group) for label, group, sft, _, _ in rows if sft is None]
-        lines, summary[f"MT1_scale_paired {task}"] = paired_table(groups, sft_model, task, 2, paired)
-        sections += [f"### {task}: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
     lines = [
         "| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
         "|---|---|---|---|---|",
     ]
     summary["update_stats"] = {}
     for group, records in sorted(groups.items()):
+        if any(group in CURVES[f] for f in RESUMABLE_FIGURES):
+            continue  # on the scale page
         stats = update_stats(out, records)
         if stats:
             summary["update_stats"][group] = stats
@@ -384,14 +433,12 @@ def write_report(out: Path) -> None:
     curves = out / "curves"
     figures = [*CURVES.items(), *((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())]
     for figure, names in figures:
+        if figure in RESUMABLE_FIGURES:
+            continue  # on the scale page
         present = [g for g in names if g in groups]
-        resumable = figure in RESUMABLE_FIGURES  # runs that may continue in new rl-zoo folders (_2, ...): join them
-        specs = [f"{g}={out}/logs/{g}-s*/ppo" + ("" if resumable else "/*_1") for g in present]
+        specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in present]
         if specs and all(glob.glob(spec.partition("=")[2]) for spec in specs):
             plot_learning_curves(specs, curves / f"{figure}.png", title=figure)
-            if resumable:  # and against wall time
-                plot_learning_curves(specs, curves / f"{figure}-wall.png", title=f"{figure} (wall time)", x="t")
-                sections.append(f"![{figure} vs wall time](curves/{figure}-wall.png)")
         elif specs:  # logs/ is not committed: keep the committed figure rather than drop some of its curves
             print(f"{figure}: training logs missing for some of {present}; kept the existing figure")
         if specs and (curves / f"{figure}.png").exists():
@@ -404,4 +451,6 @@ def write_report(out: Path) -> None:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rl"))
-    write_report(Path(parser.parse_args().out))
+    parser.add_argument("--only", default=None, help="'scale': write only the paper-scale page (scale.md)")
+    args = parser.parse_args()
+    (write_scale_report if args.only == "scale" else write_report)(Path(args.out))

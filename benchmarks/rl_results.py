@@ -458,9 +458,9 @@ def main() -> None:
 
         with ThreadPoolExecutor(args.workers) as pool:
             list(pool.map(launch, todo))
-    from report_rl import write_report  # benchmarks/report_rl.py
+    from report_rl import write_report, write_scale_report  # benchmarks/report_rl.py
 
-    write_report(OUT)
+    write_scale_report(OUT) if set(args.only.split(",")) == {"scale"} else write_report(OUT)
 
 
 if __name__ == "__main__":
