@@ -310,10 +310,13 @@ def write_scale_report(out: Path) -> None:
                 cells = [f"{stats.get(k, float('nan')):.4f}" for k in UPDATE_KEYS]
                 lines.append(f"| {group} | {len(groups[group])} | " + " | ".join(cells) + " |")
         present = [g for g in CURVES[figure] if g in groups]
-        specs = [f"{g}={out}/logs/{g}-s*/ppo" for g in present]  # a resumed run's folders (_1, _2, ...) are joined
-        if specs and all(glob.glob(spec.partition("=")[2]) for spec in specs):
-            plot_learning_curves(specs, out / "curves" / f"{figure}.png", title=figure)
-            plot_learning_curves(specs, out / "curves" / f"{figure}-wall.png", title=f"{figure} (wall time)", x="t")
+        # the finished runs only (a run in progress has logs but no record); a resumed run's folders are joined
+        specs = [f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/ppo" for r in groups[g]) for g in present]
+        if specs and all(glob.glob(p) for spec in specs for p in spec.partition("=")[2].split(",")):
+            # thousands of episodes per run: a 500-episode window (≈ one update) instead of 50
+            plot_learning_curves(specs, out / "curves" / f"{figure}.png", title=figure, window=500)
+            plot_learning_curves(specs, out / "curves" / f"{figure}-wall.png", title=f"{figure} (wall time)", x="t",
+                                 window=500)  # fmt: skip
         for name in (figure, f"{figure}-wall"):
             if specs and (out / "curves" / f"{name}.png").exists():
                 sections.append(f"![{name}](curves/{name}.png)")
