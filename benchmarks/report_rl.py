@@ -285,6 +285,28 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
     return sections
 
 
+def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """Never / sometimes / always solved evaluation variations before (SFT) and after RL, from the
+    ``benchmarks/variation_outcomes.py --pool eval`` records ``<SFT zip name>-eval.json`` and ``<run>-eval.json``."""
+    folder = out.parent / "variation_outcomes"
+    names = ["MetaWorld-reach-v3-50demos", "MetaWorld-push-v3-10demos"]
+    names += [r["run"]["name"] for f in RESUMABLE_FIGURES for g in CURVES[f] for r in groups.get(g, [])]
+    lines = ["| model | variations x sampled episodes | success | never | sometimes | always |", "|---" * 6 + "|"]
+    for name in names:
+        path = folder / f"{name}-eval.json"
+        if path.exists():
+            rec = json.loads(path.read_text())
+            count = f"{len(rec['outcomes'])} x {rec['episodes_per_variation']}"
+            cells = [f"{rec['success']:.3f}", str(rec["never"]), str(rec["sometimes"]), str(rec["always"])]
+            lines.append(f"| {name} | {count} | " + " | ".join(cells) + " |")
+            counts = {k: rec[k] for k in ("success", "never", "sometimes", "always")}
+            summary.setdefault("variations", {})[name] = counts
+    if len(lines) == 2:
+        return []
+    title = "## Evaluation variations never / sometimes / always solved (sampled decoding), before and after RL"
+    return [title, "", *lines, ""]
+
+
 def write_scale_report(out: Path) -> None:
     """``scale.md`` / ``summary_scale.json``: the paper-scale runs (``rl_results.py --only scale``) with their
     curves (against simulator steps and wall time) and post-update statistics."""
@@ -321,6 +343,7 @@ def write_scale_report(out: Path) -> None:
             if specs and (out / "curves" / f"{name}.png").exists():
                 sections.append(f"![{name}](curves/{name}.png)")
     sections += ["", "## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
+    sections += variation_section(out, groups, summary)
     title = "# RL at paper scale (benchmarks/rl_results.py --only scale; report: benchmarks/report_rl.py --only scale)"
     (out / "scale.md").write_text("\n".join([title, "", *sections, ""]))
     (out / "summary_scale.json").write_text(json.dumps(summary, indent=1))
