@@ -19,7 +19,7 @@ Simulator steps are inner env steps (``info["chunk_steps"]`` summed). One script
 
     python benchmarks/rollout_throughput.py [--decisions 2048] [--ks 1,2,4] [--layouts ...]
 
-Writes benchmarks/results/rollout_throughput.json.
+Writes benchmarks/results/rollout_throughput.json and .md (``--table-only`` rewrites the table from the JSON).
 """
 
 from __future__ import annotations
@@ -85,13 +85,35 @@ def measure(layout: str, k: int, decisions: int) -> dict[str, float]:
     return {"rollout_sim_steps_per_s": round(rollout, 1), "learn_sim_steps_per_s": round(learn, 1)}
 
 
+def write_table(record: dict, path: Path) -> None:
+    """The markdown table of a result record (next to the JSON)."""
+    lines = [
+        f"# Rollout and learn() throughput, {record['env']} ({record['decisions']} decisions per measurement; "
+        "benchmarks/rollout_throughput.py)",
+        "",
+        f"Simulator steps per second; ratios against `{record['baseline']}` at the same K. {record['protocol']}.",
+        "",
+        "| K | layout | rollout sim steps/s | x baseline | learn() sim steps/s | x baseline |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in record["rows"]:
+        rollout = f"{r['rollout_sim_steps_per_s']:.0f} | {r['rollout_x_baseline']:.2f}"
+        learn = f"{r['learn_sim_steps_per_s']:.0f} | {r['learn_x_baseline']:.2f}"
+        lines.append(f"| {r['K']} | {r['layout']} | {rollout} | {learn} |")
+    path.write_text("\n".join(lines) + "\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--decisions", type=int, default=2048)
     parser.add_argument("--ks", default="1,2,4")
     parser.add_argument("--layouts", default=",".join(LAYOUTS))
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rollout_throughput.json"))
+    parser.add_argument("--table-only", action="store_true", help="rewrite the .md table from the saved JSON")
     args = parser.parse_args()
+    if args.table_only:
+        write_table(json.loads(Path(args.out).read_text()), Path(args.out).with_suffix(".md"))
+        return
     rows = []
     for k in (int(x) for x in args.ks.split(",")):
         base = None
@@ -111,6 +133,7 @@ def main() -> None:
         rows=rows,
     )
     Path(args.out).write_text(json.dumps(record, indent=1))
+    write_table(record, Path(args.out).with_suffix(".md"))
     print(f"-> {args.out}")
 
 
