@@ -175,6 +175,7 @@ def _train(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
         policy_kwargs=args.policy_kwargs,
         checkpoint=args.checkpoint,
         recipe=args.recipe,
+        vec_env=args.vec_env,
     )
     run_zoo_train(argv)
 
@@ -253,6 +254,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     train.add_argument("--sft", default=None, help="model zip whose policy weights start the run (sb3-dvla sft)")
     train.add_argument("--policy-kwargs", default=None, help='merged over the YAML\'s, e.g. "dict(denoising_steps=1)"')
     train.add_argument("--recipe", default=None, help="the YAML's recipe/NAME over the entry: paper, paper-group")
+    train.add_argument(
+        "--vec-env",
+        choices=("dummy", "subproc", "sharded"),
+        default=None,
+        help="sharded: sb3_dvla.ShardedVecEnv, the envs in 2 worker processes (SB3_DVLA_WORKERS)",
+    )
     train.add_argument(
         "--checkpoint",
         default=None,

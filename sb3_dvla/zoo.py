@@ -104,6 +104,7 @@ def zoo_train_argv(
     policy_kwargs: str | None = None,
     checkpoint: str | None = None,
     recipe: str | None = None,
+    vec_env: str | None = None,
 ) -> list[str]:
     """The ``rl_zoo3.train`` arguments of one ``sb3-dvla train`` call.
 
@@ -114,6 +115,9 @@ def zoo_train_argv(
     :param policy_kwargs: a ``dict(...)`` string merged over the entry's ``policy_kwargs``.
     :param recipe: a ``recipe/<name>`` of the YAML (:func:`recipe_params`) applied over the env's entry; explicit
         ``-params`` override it.
+    :param vec_env: ``"sharded"``: rl-zoo builds the envs as ``sb3_dvla.ShardedVecEnv`` (the module
+        ``sb3_dvla.envs.zoo_sharded`` joins ``--gym-packages``); ``"dummy"`` / ``"subproc"`` go to rl-zoo's
+        ``--vec-env``.
     :param checkpoint: a folder: the run's callbacks are wrapped in ``sb3_dvla.Resumable(checkpoint, ...)``, which
         checkpoints after every update and, when the same command runs again, resumes from the checkpoint.
     :raises ValueError: if ``policy_kwargs`` is given both ways.
@@ -143,7 +147,11 @@ def zoo_train_argv(
         argv += ["--algo", "ppo"]
     argv += ["--env", env_id, "--conf-file", str(config)]
     if not _has(rest, "--gym-packages"):
-        argv += ["--gym-packages", "sb3_dvla"]
+        argv += ["--gym-packages", "sb3_dvla", *(["sb3_dvla.envs.zoo_sharded"] if vec_env == "sharded" else [])]
+    elif vec_env == "sharded":
+        raise ValueError("--vec-env sharded adds its own --gym-packages: pass only one of them")
+    if vec_env in ("dummy", "subproc"):
+        argv += ["--vec-env", vec_env]
     argv += rest
     if params:
         argv += ["-params", *(f"{k}:{v}" for k, v in params.items())]

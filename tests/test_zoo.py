@@ -29,7 +29,9 @@ def zoo_train(tmp_path: Path, env_id: str, *extra: str) -> PPO:
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     name = env_id.replace("/", "-")  # rl_zoo3's folder name for a namespaced id
     (model_path,) = tmp_path.glob(f"ppo/{name}_1/{name}.zip")
-    return PPO.load(model_path)
+    model = PPO.load(model_path)
+    model.zoo_stdout = result.stdout  # type: ignore[attr-defined]
+    return model
 
 
 @pytest.mark.parametrize("env_id", ["sb3_dvla/TargetChunk-v0", "sb3_dvla/TargetChunkDict-v0"])
@@ -78,3 +80,19 @@ def test_zoo_trains_an_id_without_a_hand_written_entry(tmp_path):
     model = zoo_train(tmp_path, "sb3_dvla/MetaWorld-basketball-v3", "-n", "32", *small)
     assert isinstance(model.policy, DVLAPolicy) and model.num_timesteps >= 32
     assert model.policy.value_learning_rate == 2e-3  # the suite recipe's settings, not rl-zoo's defaults
+
+
+def test_zoo_trains_on_sharded_envs(tmp_path):
+    """``--gym-packages sb3_dvla sb3_dvla.envs.zoo_sharded`` (what ``sb3-dvla train --vec-env sharded`` adds)."""
+    from sb3_dvla.zoo import zoo_train_argv
+
+    argv = zoo_train_argv(ROOT / "zoo_configs" / "ppo.yml", "sb3_dvla/MetaWorld-reach-v3", vec_env="sharded")
+    assert argv[argv.index("--gym-packages") + 1 : argv.index("--gym-packages") + 3] == [
+        "sb3_dvla",
+        "sb3_dvla.envs.zoo_sharded",
+    ]
+    small = ("--hyperparams", "n_envs:4", "n_steps:8", "batch_size:32")
+    model = zoo_train(tmp_path, "sb3_dvla/MetaWorld-reach-v3", "-n", "64", *small,
+                      "--gym-packages", "sb3_dvla", "sb3_dvla.envs.zoo_sharded")  # fmt: skip
+    assert isinstance(model.policy, DVLAPolicy) and model.num_timesteps == 64
+    assert "rl-zoo envs are ShardedVecEnv(n_workers=2)" in model.zoo_stdout
