@@ -93,7 +93,7 @@ def test_variation_groups_rejects_bad_input():
 
 
 def reference_advantages(
-    records: list[list[list[tuple[int, float, bool]]]], group_size: int
+    records: list[list[list[tuple[int, float, bool]]]], group_size: int, uniform_masks: list | None = None
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Group advantages and where they apply, by hand, from the per-rollout ``[row][env] = (group, reward, done)``."""
     returns: dict[int, list[float]] = defaultdict(list)
@@ -103,6 +103,7 @@ def reference_advantages(
         n_rows, n_envs = len(rollout), len(rollout[0])
         adv = np.zeros((n_rows, n_envs))
         has = np.zeros((n_rows, n_envs), dtype=bool)
+        uniform = np.zeros((n_rows, n_envs), dtype=bool)
         ended = []
         rows_of: dict[int, list[int]] = defaultdict(list)  # env -> rows of its open episode in this rollout
         for row, step in enumerate(rollout):
@@ -118,7 +119,10 @@ def reference_advantages(
             if len(rs) == group_size:
                 adv[rows, env] = ret - (sum(rs) - ret) / (group_size - 1)
                 has[rows, env] = True
+                uniform[rows, env] = len(set(rs)) == 1
         out.append((adv, has))
+        if uniform_masks is not None:
+            uniform_masks.append(uniform)
     return out
 
 
@@ -189,3 +193,20 @@ def test_first_minibatch_ratio_is_one_with_group_advantages():
     logged = model.logger.name_to_value
     assert logged["train/clip_fraction"] == 0.0 and abs(logged["train/approx_kl"]) < 1e-9
     assert np.abs(model.rollout_buffer.advantages).max() > 0.1  # the last update did get group advantages
+
+
+def test_drop_uniform_rescales_the_informative_decisions():
+    """Dynamic sampling: all-equal groups get 0 and the rest is scaled by N / N_kept (the loss mean over the kept)."""
+    venv = VariationGroups(DummyVecEnv([scripted_env] * 3), group_size=2)
+    model = PPO("DVLAPolicy", venv, n_steps=5, batch_size=15, n_epochs=1, seed=3, normalize_advantage=False)
+    callback = Recorder(drop_uniform=True)
+    callback.records, callback.gae, callback.advantages = [], [], []
+    model.learn(45, callback=callback)
+    uniform_masks: list[np.ndarray] = []
+    expected = reference_advantages(callback.records, 2, uniform_masks)
+    dropped = 0
+    for (exp, has), uniform, got in zip(expected, uniform_masks, callback.advantages, strict=True):
+        scale = uniform.size / (uniform.size - uniform.sum()) if uniform.any() else 1.0
+        np.testing.assert_allclose(got[has], np.where(uniform, 0.0, exp * scale)[has], atol=1e-5)
+        dropped += int(uniform.sum())
+    assert dropped > 0  # some groups were all-equal and were dropped
