@@ -282,6 +282,13 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         paired = [(label, group) for label, group, sft, _, _ in rows if sft is None]
         lines, summary[f"MT1_scale_paired {task}"] = paired_table(groups, sft_model, task, 2, paired)
         sections += [f"### {task}: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
+    lines = ["| run | decisions | simulator steps | training episodes | train wall (min) | eval episodes |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for _, group, sft, _, _ in scale_rows + push_scale:
+        for r in sorted(groups.get(group, []) if sft is None else [], key=lambda r: r["run"]["seed"]):
+            lines.append(f"| {r['run']['name']} | {r['decisions']} | {r['sim_steps']} | {r['train_episodes']} | "
+                         f"{r['train_seconds'] / 60:.0f} | {r['run']['eval_episodes']} |")  # fmt: skip
+    sections += ["### Budgets (wall time on the 2-core machine, one torch thread, two runs at a time)", "", *lines, ""]
     return sections
 
 
