@@ -97,7 +97,7 @@ def train_bc(datasets: list[str], out: str | Path, *, root: str | Path = "datase
 
     :raises ValueError: for datasets of different spaces (via the chunk loader) or without a recorded env.
     """
-    from sb3_dvla.sft import _split, dataset_env
+    from sb3_dvla.sft import dataset_env, split_episodes
 
     config = config or BCConfig()
     env_id, env_kwargs = dataset_env(datasets[0], root)
@@ -106,7 +106,7 @@ def train_bc(datasets: list[str], out: str | Path, *, root: str | Path = "datase
     samples = load_chunk_samples(datasets, config.chunk_size, root=root, max_episodes=config.max_episodes)
     th.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    train_idx, val_idx = _split(samples, config.val_fraction, rng)
+    train_idx, val_idx = split_episodes(samples, config.val_fraction, rng)
     if config.drop_partial_chunks:
         full: np.ndarray = np.asarray(samples.valid.all(axis=1))
         train_idx, val_idx = train_idx[full[train_idx]], val_idx[full[val_idx]]

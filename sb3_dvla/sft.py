@@ -115,7 +115,10 @@ def masked_token_loss(
     return loss, accuracy
 
 
-def _split(samples: ChunkSamples, val_fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def split_episodes(
+    samples: ChunkSamples, val_fraction: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Train / validation sample indices, holding out a ``val_fraction`` share of whole *episodes*."""
     episodes = np.unique(samples.episode)
     n_val = round(val_fraction * len(episodes)) if len(episodes) > 1 else 0
     val_episodes = rng.choice(episodes, size=n_val, replace=False) if n_val else np.array([], dtype=int)
@@ -196,7 +199,7 @@ def train_sft(
     valid_all = np.repeat(samples.valid, policy.tokenizer.action_dim, axis=1)  # (N, H) -> (N, L)
     rng = np.random.default_rng(config.seed)
     th.manual_seed(config.seed)
-    train_idx, val_idx = _split(samples, config.val_fraction, rng)
+    train_idx, val_idx = split_episodes(samples, config.val_fraction, rng)
     if config.drop_partial_chunks:
         full: np.ndarray = np.asarray(samples.valid.all(axis=1))
         train_idx, val_idx = train_idx[full[train_idx]], val_idx[full[val_idx]]
