@@ -27,7 +27,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from sb3_dvla.data.samples import load_chunk_samples
+from sb3_dvla.data.samples import load_chunk_samples, take_observations
 from sb3_dvla.normalization import ObsStandardizer
 
 
@@ -85,19 +85,13 @@ class BCAgent(nn.Module):
         return (chunk[0] if single else chunk), None
 
 
-def _index(observations: Any, index: np.ndarray) -> Any:
-    if isinstance(observations, dict):
-        return {k: th.as_tensor(v[index], dtype=th.float32) for k, v in observations.items()}
-    return th.as_tensor(observations[index], dtype=th.float32)
-
-
 def train_bc(datasets: list[str], out: str | Path, *, root: str | Path = "datasets",
              config: BCConfig | None = None) -> BCAgent:  # fmt: skip
     """Train the anchor on Minari datasets of one env (``sb3-dvla collect``) and save it to ``out`` (torch file).
 
     :raises ValueError: for datasets of different spaces (via the chunk loader) or without a recorded env.
     """
-    from sb3_dvla.sft import dataset_env, split_episodes
+    from sb3_dvla.sft import batch_obs, dataset_env, split_episodes
 
     config = config or BCConfig()
     env_id, env_kwargs = dataset_env(datasets[0], root)
@@ -113,13 +107,13 @@ def train_bc(datasets: list[str], out: str | Path, *, root: str | Path = "datase
     assert isinstance(env.action_space, gym.spaces.Box)
     agent = BCAgent(env.observation_space, env.action_space, config.chunk_size, config.hidden)
     obs = samples.observations
-    agent.normalizer.fit({k: v[train_idx] for k, v in obs.items()} if isinstance(obs, dict) else obs[train_idx])
+    agent.normalizer.fit(take_observations(obs, train_idx))
     target = th.as_tensor(samples.chunks, dtype=th.float32)  # (N, H, D)
     valid = th.as_tensor(samples.valid, dtype=th.float32).unsqueeze(-1).expand_as(target)  # (N, H, D)
     optimizer = th.optim.AdamW(agent.net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
 
     def loss_of(index: np.ndarray) -> th.Tensor:
-        err = (agent(_index(obs, index)) - target[index]) ** 2 * valid[index]
+        err = (agent(batch_obs(obs, index)) - target[index]) ** 2 * valid[index]
         return err.sum() / valid[index].sum().clamp(min=1)
 
     best, best_state = float("inf"), {k: v.clone() for k, v in agent.state_dict().items()}

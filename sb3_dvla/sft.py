@@ -34,7 +34,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_dvla.data.collect import METADATA_KEY, minari_root, require_dataset
-from sb3_dvla.data.samples import ChunkSamples, load_chunk_samples
+from sb3_dvla.data.samples import ChunkSamples, load_chunk_samples, take_observations
 from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.policy import DVLAPolicy, is_value_head
 from sb3_dvla.schedule import reveal_counts
@@ -126,10 +126,12 @@ def split_episodes(
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 
 
-def _batch_obs(observations: Any, index: np.ndarray, device: th.device) -> Any:
-    if isinstance(observations, dict):
-        return {k: th.as_tensor(v[index], device=device) for k, v in observations.items()}
-    return th.as_tensor(observations[index], device=device)
+def batch_obs(observations: Any, index: np.ndarray, device: th.device | str = "cpu") -> Any:
+    """Rows ``index`` of the samples' observations as tensors (a dict of them for Dict observations)."""
+    rows = take_observations(observations, index)
+    if isinstance(rows, dict):
+        return {k: th.as_tensor(v, device=device) for k, v in rows.items()}
+    return th.as_tensor(rows, device=device)
 
 
 def build_model(env_id: str, env_kwargs: dict[str, Any], config: SFTConfig, init: str | Path | None) -> PPO:
@@ -205,8 +207,7 @@ def train_sft(
         train_idx, val_idx = train_idx[full[train_idx]], val_idx[full[val_idx]]
     extractor = policy.features_extractor
     if isinstance(extractor, ObsStandardizer) and not bool(extractor.fitted):  # a zip given as init keeps its own
-        obs = samples.observations
-        extractor.fit({k: v[train_idx] for k, v in obs.items()} if isinstance(obs, dict) else obs[train_idx])
+        extractor.fit(take_observations(samples.observations, train_idx))
     params = [p for name, p in policy.named_parameters() if not is_value_head(name)]
     optimizer = th.optim.AdamW(params, lr=config.learning_rate, betas=config.betas, weight_decay=config.weight_decay)
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None
@@ -224,7 +225,7 @@ def train_sft(
             with th.set_grad_enabled(train):
                 loss, acc = masked_token_loss(
                     policy,
-                    _batch_obs(samples.observations, batch, device),
+                    batch_obs(samples.observations, batch, device),
                     th.as_tensor(tokens_all[batch]),
                     n_masked,
                     th.as_tensor(valid_all[batch]),

@@ -71,3 +71,10 @@ def load_chunk_samples(
     return ChunkSamples(
         observations, np.concatenate(chunk_parts), np.concatenate(valid_parts), np.concatenate(episode_parts)
     )
+
+
+def take_observations(observations: Any, index: np.ndarray) -> Any:
+    """Rows ``index`` of an observation array, or of every array of a dict of them (Dict observation spaces)."""
+    if isinstance(observations, dict):
+        return {k: v[index] for k, v in observations.items()}
+    return observations[index]
