@@ -26,6 +26,13 @@ import numpy as np
 import torch as th
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def norm_floor(min_std: float) -> dict[str, Any]:
+    """DVLAPolicy kwargs: observations standardised in the policy with ``σ`` floored at ``min_std``."""
+    return dict(normalize_observations=True, features_extractor_kwargs=dict(min_std=min_std))
+
+
 TASKS = ("reach-v3", "push-v3", "assembly-v3", "basketball-v3", "plate-slide-v3")  # the last three: not in MT10
 SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs for DVLAPolicy
     "default": {},  # what `sb3-dvla sft` does with no options
@@ -33,6 +40,17 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "lr1e-3-e100": dict(learning_rate=1e-3, epochs=100),
     "lr1e-3-e40-norm": dict(learning_rate=1e-3, epochs=40, policy_kwargs=dict(normalize_observations=True)),
     "lr1e-3-e100-norm": dict(learning_rate=1e-3, epochs=100, policy_kwargs=dict(normalize_observations=True)),
+    # σ floored at 1 cm / 5 cm: features that barely move in the demos are not magnified (ObsStandardizer.min_std)
+    **{
+        f"lr1e-3-e{e}-norm-floor{f}": dict(learning_rate=1e-3, epochs=e, policy_kwargs=norm_floor(float(f)))
+        for e in (40, 100)
+        for f in ("0.01", "0.05")
+    },
+    # early stopping on the validation loss (10 epochs' patience, best epoch kept) inside a 200-epoch budget
+    "lr1e-3-e200-es10-norm-floor0.05": dict(
+        learning_rate=1e-3, epochs=200, patience=10, policy_kwargs=norm_floor(0.05)
+    ),
+    "lr1e-3-e200-es10": dict(learning_rate=1e-3, epochs=200, patience=10),
 }
 ANCHOR = "continuous BC anchor"
 
@@ -74,7 +92,7 @@ def cell(task: str, setting: str, dataset_id: str, root: Path, out: Path, episod
     result = train_sft([dataset_id], path, root=root, config=config)
     model = PPO.load(path, device="cpu")
     rows = {r.mode: r for r in evaluate_model(model, [env_id], [2], episodes, **kwargs)}
-    last = result.history[-1]
+    last = result.kept  # the saved epoch's row (the best validation epoch with early stopping)
     return dict(
         task=task,
         setting=setting,
@@ -83,6 +101,8 @@ def cell(task: str, setting: str, dataset_id: str, root: Path, out: Path, episod
         sampled=rows["stochastic"].success_rate,
         train_loss=round(last["train_loss"], 4),
         val_loss=round(last["val_loss"], 4) if "val_loss" in last else None,
+        epochs_run=len(result.history),
+        best_epoch=result.best_epoch,
         seconds=round(time.perf_counter() - start, 1),
         outcomes=rows["deterministic"].outcomes,
     )

@@ -89,11 +89,12 @@ def _sft(args: argparse.Namespace) -> None:
         init=args.init,
         tensorboard_log=args.tensorboard_log,
     )
-    last = result.history[-1]
+    kept = result.kept
     print(
         f"SFT {result.env_id} on {len(result.datasets)} dataset(s), {result.n_train} train / {result.n_val} val "
-        f"samples: loss {last['train_loss']:.3f}, val accuracy {last.get('val_accuracy', float('nan')):.3f}, "
-        f"{last['samples_per_second']:.0f} samples/s -> {result.model_path}"
+        f"samples, epoch {result.best_epoch} of {len(result.history)} kept: loss {kept['train_loss']:.3f}, "
+        f"val accuracy {kept.get('val_accuracy', float('nan')):.3f}, {kept['samples_per_second']:.0f} samples/s "
+        f"-> {result.model_path}"
     )
 
 

@@ -8,7 +8,10 @@ the space's key order, as SB3's ``CombinedExtractor`` does).
 ``μ`` and ``σ`` are buffers of the policy, so they are saved in the model zip, loaded with it and applied
 identically in SFT, RL rollouts, replay and ``predict``; nothing depends on ``VecNormalize``. Until
 :meth:`ObsStandardizer.fit` is called (``sb3-dvla sft`` calls it with the training demos' observations) they are
-``μ = 0, σ = 1``: the identity. ``σ`` is floored at ``eps`` and constant features get ``σ = 1``.
+``μ = 0, σ = 1``: the identity. Constant features (``σ < eps``) get ``σ = 1``; the others are floored at
+``min_std`` (in the observation's own units): ``σ ← max(σ, min_std)``. The floor matters on small demo sets, where
+a feature that barely moves in the demos (a gripper opening with ``σ ≈ 10⁻³``) would otherwise be magnified a
+thousand-fold and fitted as if it carried the action; ``benchmarks/sft_sweep.py`` measures it.
 
 Use it with ``DVLAPolicy(normalize_observations=True)`` (or ``features_extractor_class=sb3_dvla.ObsStandardizer``).
 When the env is also wrapped in ``VecNormalize(norm_obs=True)`` the observations would be standardised twice:
@@ -31,7 +34,8 @@ class ObsStandardizer(BaseFeaturesExtractor):
 
     :param observation_space: Box, or Dict of Box, observations (no images).
     :param clip: ``c``, the bound of the standardised features.
-    :param eps: the floor of ``σ``.
+    :param eps: features with ``σ < eps`` in the fitted batch count as constant (``σ = 1``).
+    :param min_std: the floor of every other feature's ``σ``.
     :raises ValueError: for image or other non-Box observations.
     """
 
@@ -39,7 +43,9 @@ class ObsStandardizer(BaseFeaturesExtractor):
     std: th.Tensor  #: ``(F,)`` σ (a buffer)
     fitted: th.Tensor  #: whether :meth:`fit` has run (a buffer, so it travels in the zip)
 
-    def __init__(self, observation_space: spaces.Space, clip: float = 10.0, eps: float = 1e-6) -> None:
+    def __init__(
+        self, observation_space: spaces.Space, clip: float = 10.0, eps: float = 1e-6, min_std: float = 0.0
+    ) -> None:
         parts = observation_space.spaces if isinstance(observation_space, spaces.Dict) else {None: observation_space}
         for key, space in parts.items():
             if not isinstance(space, spaces.Box) or is_image_space(space, check_channels=False):
@@ -47,7 +53,9 @@ class ObsStandardizer(BaseFeaturesExtractor):
         dim = sum(get_flattened_obs_dim(space) for space in parts.values())
         super().__init__(observation_space, dim)
         self.keys = list(parts)
-        self.clip, self.eps = float(clip), float(eps)
+        self.clip, self.eps, self.min_std = float(clip), float(eps), float(min_std)
+        if self.min_std < 0:
+            raise ValueError(f"min_std must be >= 0, got {min_std}")
         self.register_buffer("mean", th.zeros(dim))
         self.register_buffer("std", th.ones(dim))
         self.register_buffer("fitted", th.tensor(False))
@@ -70,7 +78,8 @@ class ObsStandardizer(BaseFeaturesExtractor):
         if flat.shape[0] < 2:
             raise ValueError(f"fitting observation statistics needs at least 2 observations, got {flat.shape[0]}")
         mean, std = flat.mean(0), flat.std(0)
-        std = th.where(std < self.eps, th.ones_like(std), std)  # constant features pass through centred
+        # constant features pass through centred; the others are floored at min_std
+        std = th.where(std < self.eps, th.ones_like(std), std.clamp(min=self.min_std))
         with th.no_grad():
             self.mean.copy_(mean.float())
             self.std.copy_(std.float())

@@ -55,6 +55,9 @@ class SFTConfig:
     drop_partial_chunks: bool = False  #: train only on chunks that lie inside their episode
     max_episodes: int | None = None  #: demos used per dataset (the first ones); None = all
     checkpoint_every: int = 1  #: epochs between checkpoints
+    #: early stopping: stop once the validation loss has not improved for this many epochs and keep the weights
+    #: of the best epoch (None: train all ``epochs`` and keep the last; needs ``val_fraction > 0``)
+    patience: int | None = None
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
@@ -70,6 +73,12 @@ class SFTResult:
     n_train: int
     n_val: int
     history: list[dict[str, float]]
+    best_epoch: int  #: the epoch whose weights were saved (the last one without early stopping)
+
+    @property
+    def kept(self) -> dict[str, float]:
+        """The history row of the saved weights."""
+        return self.history[self.best_epoch - 1]
 
 
 def dataset_env(dataset_id: str, root: str | Path) -> tuple[str, dict[str, Any]]:
@@ -215,6 +224,12 @@ def train_sft(
     checkpoints.mkdir(parents=True, exist_ok=True)
     device = policy.device
     history: list[dict[str, float]] = []
+    if config.patience is not None and (config.patience < 1 or not len(val_idx)):
+        raise ValueError(
+            f"patience={config.patience} needs patience >= 1 and validation episodes (val_fraction > 0, got "
+            f"{config.val_fraction} with {len(val_idx)} validation samples); set patience=None to train all epochs"
+        )
+    best: tuple[float, int, dict[str, th.Tensor]] | None = None  # (val loss, epoch, weights)
 
     def run(index: np.ndarray, train: bool) -> tuple[float, float]:
         policy.set_training_mode(train)
@@ -261,6 +276,13 @@ def train_sft(
             logger.dump(step=epoch)
         if epoch % config.checkpoint_every == 0:
             model.save(checkpoints / f"epoch_{epoch}.zip")
+        if config.patience is not None:
+            if best is None or row["val_loss"] < best[0]:
+                best = (row["val_loss"], epoch, {k: v.detach().clone() for k, v in policy.state_dict().items()})
+            elif epoch - best[1] >= config.patience:
+                break
+    if best is not None:  # early stopping keeps the best validation epoch
+        policy.load_state_dict(best[2])
     policy.set_training_mode(False)
     # SB3 saves every model attribute: sft_info travels in the zip
     model.sft_info = dict(  # type: ignore[attr-defined]
@@ -268,6 +290,8 @@ def train_sft(
         env_id=env_id,
         env_kwargs=env_kwargs,
         config=asdict(config),
+        epochs_run=len(history),
+        best_epoch=best[1] if best is not None else len(history),
         tasks=[list(t) for t in sorted({(eid, kw.get("fixed_task")) for eid, kw in envs}, key=str)],  # [id, task]
     )
     if len({eid for eid, _ in envs}) > 1:
@@ -276,4 +300,5 @@ def train_sft(
             stacklevel=2,
         )
     model.save(out)
-    return SFTResult(str(out), env_id, list(datasets), len(train_idx), len(val_idx), history)
+    best_epoch = model.sft_info["best_epoch"]  # type: ignore[attr-defined]
+    return SFTResult(str(out), env_id, list(datasets), len(train_idx), len(val_idx), history, best_epoch)

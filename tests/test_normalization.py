@@ -32,6 +32,28 @@ def test_standardised_features_by_hand():
         ObsStandardizer(spaces.Box(0, 255, (3, 8, 8), dtype=np.uint8))
 
 
+def test_min_std_floors_features_that_barely_move():
+    space = spaces.Box(-5, 5, (3,))
+    data = np.array([[0.0, 1.0, 2.0], [0.002, 3.0, 2.0], [0.004, 5.0, 2.0]])  # σ = 0.002, 2, 0
+    plain, floored = ObsStandardizer(space), ObsStandardizer(space, min_std=0.05, clip=100.0)
+    plain.fit(data)
+    floored.fit(data)
+    np.testing.assert_allclose(plain.std.numpy(), [0.002, 2.0, 1.0], rtol=1e-5)
+    np.testing.assert_allclose(floored.std.numpy(), [0.05, 2.0, 1.0], rtol=1e-5)  # constant: still σ = 1
+    probe = th.tensor([[0.102, 3.0, 2.0]])  # 0.1 off the demos' mean in the first feature
+    assert plain(probe)[0, 0] == 10.0  # 50 σ: clipped
+    assert abs(float(floored(probe)[0, 0]) - 2.0) < 1e-5  # 0.1 / 0.05
+    with pytest.raises(ValueError, match="min_std"):
+        ObsStandardizer(space, min_std=-1.0)
+
+
+def test_min_std_reaches_the_extractor_through_policy_kwargs(make_target_env):
+    env = make_target_env(n_envs=1, horizon=4, n_bins=8)
+    kwargs = dict(n_bins=8, normalize_observations=True, features_extractor_kwargs=dict(min_std=0.5))
+    model = PPO("DVLAPolicy", env, n_steps=8, batch_size=8, policy_kwargs=kwargs)
+    assert model.policy.features_extractor.min_std == 0.5
+
+
 @pytest.mark.parametrize("dict_obs", [False, True], ids=["box", "dict"])
 def test_replay_is_exact_with_fitted_statistics(make_target_env, dict_obs):
     env = make_target_env(n_envs=2, dict_obs=dict_obs, horizon=4, n_bins=16)

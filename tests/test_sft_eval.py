@@ -9,6 +9,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from stable_baselines3 import PPO
 
 from sb3_dvla.cli import main
@@ -85,6 +86,26 @@ def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path):
     model._setup_model()  # a fresh buffer for the new n_steps; weights stay
     model.learn(32)
     assert model.num_timesteps == 32
+
+
+def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
+    root, dataset_id = target_data
+    config = SFTConfig(epochs=40, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
+                       policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
+    result = train_sft([dataset_id], tmp_path / "es.zip", root=root, config=config)
+    val = [row["val_loss"] for row in result.history]
+    assert len(val) < 40  # it stopped (seeded: the validation loss rises at some epoch within 40)
+    assert result.best_epoch == int(np.argmin(val)) + 1 and len(val) == result.best_epoch + 1
+    assert result.kept["val_loss"] == min(val)
+    saved, best = PPO.load(tmp_path / "es.zip"), PPO.load(tmp_path / f"es.checkpoints/epoch_{result.best_epoch}.zip")
+    last = PPO.load(tmp_path / f"es.checkpoints/epoch_{len(val)}.zip")
+    for (name, a), b in zip(saved.policy.state_dict().items(), best.policy.state_dict().values(), strict=True):
+        assert th.equal(a, b), name
+    assert any(not th.equal(b, c) for b, c in zip(best.policy.parameters(), last.policy.parameters(), strict=True))
+    assert saved.sft_info["best_epoch"] == result.best_epoch and saved.sft_info["epochs_run"] == len(val)
+    with pytest.raises(ValueError, match="patience"):
+        train_sft([dataset_id], tmp_path / "x.zip", root=root, config=SFTConfig(epochs=1, chunk_size=2, patience=3,
+                  val_fraction=0.0, progress_bar=False))  # fmt: skip
 
 
 def test_sft_cli_and_bad_input(target_data, tmp_path, capsys):
