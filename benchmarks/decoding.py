@@ -1,7 +1,7 @@
 """Decoding variants of one DVLA model on the same evaluation episodes: which noise greedy decoding misses.
 
 After RL the sampled policy can beat its own greedy decode (reach-v3 paper-group: 0.92 sampled vs 0.82 greedy).
-Greedy decoding drops two noises at once (``sb3_dvla.sampler``): the token draw (argmax instead of
+Greedy decoding drops two noises at once (``sb3_dvla.diffusion.sampler``): the token draw (argmax instead of
 ``x̂ ~ p``) and the position choice (the ``n`` most confident positions instead of Gumbel-top-k). This script
 separates them, on the evaluation pool with the shared harness (same seed, so every variant sees the same
 episodes):

@@ -21,8 +21,8 @@ import numpy as np
 
 import sb3_dvla
 from sb3_dvla.envs import metaworld
+from sb3_dvla.envs.wrappers import ActionChunkWrapper, find_wrapper
 from sb3_dvla.experts import expert_chunk, make_expert
-from sb3_dvla.wrappers import ActionChunkWrapper, find_wrapper
 
 FETCH_IDS = ["sb3_dvla/FetchReach-v4", "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchPickAndPlace-v4"]
 

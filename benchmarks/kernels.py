@@ -1,4 +1,4 @@
-"""Micro-benchmarks behind two choices in ``sb3_dvla/denoiser.py``, at the shapes a train minibatch uses.
+"""Micro-benchmarks behind two choices in ``sb3_dvla/diffusion/denoiser.py``, at the shapes a train minibatch uses.
 
 - attention softmax over rows of ``C + S = 9`` entries: ``torch.softmax`` vs padding the rows to 16 with ``-inf``;
 - MLP activation: GELU vs ReLU, forward + backward.
@@ -20,7 +20,7 @@ from pathlib import Path
 import torch as th
 import torch.nn.functional as F
 
-from sb3_dvla.denoiser import attention_softmax
+from sb3_dvla.diffusion.denoiser import attention_softmax
 
 
 def timed_us(fn: Callable[[], object], calls: int = 100, repeats: int = 5) -> float:

@@ -30,7 +30,7 @@ from stable_baselines3 import PPO
 
 from sb3_dvla.data import collect_demos, load_chunk_samples
 from sb3_dvla.evaluation import EvalRow, evaluate_model, write_results
-from sb3_dvla.hybrid import write_mapping
+from sb3_dvla.select_k import write_mapping
 from sb3_dvla.sft import SFTConfig, train_sft
 
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"

@@ -4,20 +4,22 @@ Importing the package registers ``"DVLAPolicy"`` with SB3's PPO and A2C and the 
 so ``PPO("DVLAPolicy", env)`` and ``python -m rl_zoo3.train --gym-packages sb3_dvla`` work.
 """
 
+from sb3_dvla.callbacks.group_advantage import GroupAdvantage
+from sb3_dvla.callbacks.init_from import InitFromModel, load_policy_weights
+from sb3_dvla.callbacks.metrics import DVLAMetrics
+from sb3_dvla.callbacks.resume import Resumable
+from sb3_dvla.callbacks.value_replay import ValueReplay
+from sb3_dvla.callbacks.warmup import CriticWarmup
+from sb3_dvla.diffusion.path import DenoisingPath, PathCodec
+from sb3_dvla.diffusion.schedule import reveal_counts
+from sb3_dvla.diffusion.tokenizer import ActionTokenizer
 from sb3_dvla.envs import TargetChunkEnv, register_envs
 from sb3_dvla.envs.groups import VariationGroups
 from sb3_dvla.envs.sharded import ShardedVecEnv
-from sb3_dvla.group_advantage import GroupAdvantage
-from sb3_dvla.monitoring import DVLAMetrics
+from sb3_dvla.envs.wrappers import ActionChunkWrapper
 from sb3_dvla.normalization import ObsStandardizer
-from sb3_dvla.path import DenoisingPath, PathCodec
+from sb3_dvla.optim import ScaledLRAdamW
 from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
-from sb3_dvla.resume import Resumable
-from sb3_dvla.schedule import reveal_counts
-from sb3_dvla.tokenizer import ActionTokenizer
-from sb3_dvla.training import CriticWarmup, InitFromModel, ScaledLRAdamW, load_policy_weights
-from sb3_dvla.value_replay import ValueReplay
-from sb3_dvla.wrappers import ActionChunkWrapper
 
 __version__ = "0.1.0"
 

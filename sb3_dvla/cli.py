@@ -124,7 +124,7 @@ def _eval(args: argparse.Namespace) -> None:
     from stable_baselines3 import PPO
 
     from sb3_dvla.evaluation import evaluate_model, write_results
-    from sb3_dvla.hybrid import DEFAULT_TOLERANCE, write_mapping
+    from sb3_dvla.select_k import DEFAULT_TOLERANCE, write_mapping
 
     model = PPO.load(args.model)
     rows = evaluate_model(
@@ -155,7 +155,7 @@ def _eval(args: argparse.Namespace) -> None:
 
 
 def _select(args: argparse.Namespace) -> None:
-    from sb3_dvla.hybrid import DEFAULT_TOLERANCE, write_mapping
+    from sb3_dvla.select_k import DEFAULT_TOLERANCE, write_mapping
 
     rows = json.loads(Path(args.eval).read_text())["rows"]
     out = Path(args.out) if args.out else Path(args.eval).with_name("hybrid_steps.json")

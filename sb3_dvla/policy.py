@@ -5,8 +5,8 @@ Shape legend: ``B`` batch, ``H`` chunk, ``D`` action dims, ``L = H·D`` tokens, 
 How it plugs into stock SB3 PPO (no PPO subclass, no buffer subclass):
 
 - ``forward`` samples a denoising path and returns it *packed* as the action: ``(B, L)`` float32 codes
-  ``token + V·step`` (:class:`sb3_dvla.path.PathCodec`). SB3's ``RolloutBuffer`` stores those codes as they
-  are; ``evaluate_actions`` unpacks them and replays the exact path (:func:`sb3_dvla.replay.replay_path`).
+  ``token + V·step`` (:class:`sb3_dvla.diffusion.path.PathCodec`). SB3's ``RolloutBuffer`` stores those codes as they
+  are; ``evaluate_actions`` unpacks them and replays the exact path (:func:`sb3_dvla.diffusion.replay.replay_path`).
 - ``squash_output`` is ``True``, so ``collect_rollouts`` and ``predict`` send ``unscale_action(codes)``
   to the env: the decoded ``(B, H, D)`` continuous chunk.
 - Values come from ``h⁽⁰⁾``, the conditioning hidden state of the fully masked first pass.
@@ -25,13 +25,21 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_dvla.denoiser import Denoiser
+from sb3_dvla.diffusion.denoiser import Denoiser
+from sb3_dvla.diffusion.path import DenoisingPath, PathCodec
+from sb3_dvla.diffusion.replay import ReplayOutput, replay_path
+from sb3_dvla.diffusion.sampler import (
+    CONFIDENCES,
+    LOG_PROB_MODES,
+    Confidence,
+    LogProbMode,
+    SampleOutput,
+    sample_path,
+)
+from sb3_dvla.diffusion.steps import DenoisingSteps, StepsSpec
+from sb3_dvla.diffusion.tokenizer import ActionTokenizer
 from sb3_dvla.normalization import ObsStandardizer
-from sb3_dvla.path import DenoisingPath, PathCodec
-from sb3_dvla.replay import ReplayOutput, replay_path
-from sb3_dvla.sampler import CONFIDENCES, LOG_PROB_MODES, Confidence, LogProbMode, SampleOutput, sample_path
-from sb3_dvla.steps import DenoisingSteps, StepsSpec
-from sb3_dvla.tokenizer import ActionTokenizer
+from sb3_dvla.optim import ScaledLRAdamW
 
 LOG_PROB_REDUCTIONS = ("sum", "mean")
 
@@ -44,7 +52,7 @@ class DVLAPolicy(ActorCriticPolicy):
     :param lr_schedule: learning-rate schedule (from the algorithm).
     :param n_bins: ``V`` uniform bins per action dimension.
     :param denoising_steps: ``K`` as an int, or a per-task mapping ``{task_id: K, "default": K}``
-        (see :class:`sb3_dvla.steps.DenoisingSteps`).
+        (see :class:`sb3_dvla.diffusion.steps.DenoisingSteps`).
     :param log_prob_mode: ``"trajectory"`` (the sampled path's log-prob) or ``"final_step"`` (the last
         transition only, the ablation).
     :param log_prob_reduction: ``"sum"`` (default): ``log π(τ | s)`` is the sum over the counted tokens (all ``L``
@@ -57,7 +65,7 @@ class DVLAPolicy(ActorCriticPolicy):
     :param confidence: what the position choice ranks: ``"max"`` (``max_v p^i_v``, chosen before the tokens are
         drawn as in the paper's Alg. 1, so the path log-prob without the unmasking term is unbiased) or
         ``"sampled"`` (the drawn token's probability, MaskGIT style; biased, kept for comparison). See
-        :mod:`sb3_dvla.sampler`. Greedy decoding is the same for both.
+        :mod:`sb3_dvla.diffusion.sampler`. Greedy decoding is the same for both.
     :param schedule: ``"cosine"`` or ``"linear"`` reveal schedule.
     :param embed_dim: transformer width ``E``.
     :param n_layers: transformer blocks.
@@ -65,7 +73,7 @@ class DVLAPolicy(ActorCriticPolicy):
     :param n_cond_tokens: conditioning tokens made from the observation features.
     :param token_grouping: ``"step"`` (default) puts the ``D`` tokens of each chunk step into one transformer
         slot (sequence length ``H``); ``"token"`` gives each of the ``L`` tokens its own slot (see
-        :mod:`sb3_dvla.denoiser`). Masking and log-probs are per token either way.
+        :mod:`sb3_dvla.diffusion.denoiser`). Masking and log-probs are per token either way.
     :param detach_value_input: stop the value loss's gradient at ``h⁽⁰⁾`` (keeps the critic from moving the
         denoiser; the value head still reads the same features).
     :param value_net_arch: hidden widths of the value head, an MLP (ReLU) on ``h⁽⁰⁾``; ``()`` (default) is one
@@ -73,7 +81,7 @@ class DVLAPolicy(ActorCriticPolicy):
         zip whose value head differs.
     :param value_learning_rate: a separate (initial) learning rate for the value head; the actor uses the
         algorithm's ``learning_rate``. Needs ``optimizer_class=sb3_dvla.ScaledLRAdamW``, which keeps the ratio
-        through PPO's per-update schedule (see :mod:`sb3_dvla.training`).
+        through PPO's per-update schedule (see :mod:`sb3_dvla.optim`).
     :param task_key: Dict-observation key of the task id (per-task ``denoising_steps``).
     :param task_slice: ``(start, stop)`` of the one-hot task block in a Box observation.
     :param normalize_observations: standardise observations inside the policy with statistics stored in it
@@ -155,14 +163,13 @@ class DVLAPolicy(ActorCriticPolicy):
         if any(w < 1 for w in self.value_net_arch):
             raise ValueError(f"value_net_arch must hold positive layer widths, got {value_net_arch!r}")
         self.value_learning_rate = value_learning_rate
-        if value_learning_rate is not None:
-            from sb3_dvla.training import ScaledLRAdamW
-
-            if not issubclass(kwargs.get("optimizer_class", th.optim.Adam), ScaledLRAdamW):
-                raise ValueError(
-                    "value_learning_rate needs an optimizer that keeps per-group learning-rate ratios through "
-                    "PPO's schedule: pass optimizer_class=sb3_dvla.ScaledLRAdamW"
-                )
+        if value_learning_rate is not None and not issubclass(
+            kwargs.get("optimizer_class", th.optim.Adam), ScaledLRAdamW
+        ):
+            raise ValueError(
+                "value_learning_rate needs an optimizer that keeps per-group learning-rate ratios through "
+                "PPO's schedule: pass optimizer_class=sb3_dvla.ScaledLRAdamW"
+            )
         optimizer_class = kwargs.get("optimizer_class", th.optim.Adam)
         if kwargs.get("optimizer_kwargs") is None and issubclass(optimizer_class, (th.optim.Adam, th.optim.AdamW)):
             # SB3's default eps for Adam, and torch's fused kernel: one op per step instead of one per parameter
@@ -198,14 +205,22 @@ class DVLAPolicy(ActorCriticPolicy):
         base_lr = lr_schedule(1)
         params: Any = self.parameters()
         if self.value_learning_rate is not None:
-            value = set(self.value_net.parameters())
             # a policy loaded on its own has a dummy zero schedule: its optimizer is never used
             scale = self.value_learning_rate / base_lr if base_lr > 0 else 1.0
             params = [
-                {"params": [p for p in self.parameters() if p not in value], "lr_scale": 1.0},
-                {"params": list(self.value_net.parameters()), "lr_scale": scale},
+                {"params": self.actor_parameters(), "lr_scale": 1.0},
+                {"params": self.value_parameters(), "lr_scale": scale},
             ]
         self.optimizer = self.optimizer_class(params, lr=base_lr, **self.optimizer_kwargs)  # type: ignore[call-arg]
+
+    def actor_parameters(self) -> list[nn.Parameter]:
+        """The actor's parameters: features extractor and denoiser, everything but the value head (what SFT
+        trains and :class:`sb3_dvla.CriticWarmup` freezes)."""
+        return [p for name, p in self.named_parameters() if not is_value_head(name)]
+
+    def value_parameters(self) -> list[nn.Parameter]:
+        """The value head's parameters (``value_net``)."""
+        return [p for name, p in self.named_parameters() if is_value_head(name)]
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -285,7 +300,7 @@ class DVLAPolicy(ActorCriticPolicy):
         return self.codec.encode(self._sample(observation, deterministic).path)
 
     def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """Replay stored paths: values, ``log π(τ | s)`` and the per-step entropy (see :mod:`sb3_dvla.replay`).
+        """Replay stored paths: values, ``log π(τ | s)`` and the per-step entropy (:mod:`sb3_dvla.diffusion.replay`).
 
         :param obs: the stored observations.
         :param actions: ``(B, L)`` packed path codes from the rollout buffer.

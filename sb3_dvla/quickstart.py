@@ -16,8 +16,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_dvla.envs.target_chunk import PPO_KWARGS
+from sb3_dvla.envs.wrappers import ActionChunkWrapper
 from sb3_dvla.evaluation import success_rate
-from sb3_dvla.wrappers import ActionChunkWrapper
 
 
 @dataclass

@@ -35,9 +35,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_dvla.data.collect import METADATA_KEY, minari_root, require_dataset
 from sb3_dvla.data.samples import ChunkSamples, load_chunk_samples, take_observations
+from sb3_dvla.diffusion.schedule import reveal_counts
 from sb3_dvla.normalization import ObsStandardizer
-from sb3_dvla.policy import DVLAPolicy, is_value_head
-from sb3_dvla.schedule import reveal_counts
+from sb3_dvla.policy import DVLAPolicy
 
 
 @dataclass
@@ -217,7 +217,7 @@ def train_sft(
     extractor = policy.features_extractor
     if isinstance(extractor, ObsStandardizer) and not bool(extractor.fitted):  # a zip given as init keeps its own
         extractor.fit(take_observations(samples.observations, train_idx))
-    params = [p for name, p in policy.named_parameters() if not is_value_head(name)]
+    params = policy.actor_parameters()
     optimizer = th.optim.AdamW(params, lr=config.learning_rate, betas=config.betas, weight_decay=config.weight_decay)
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None
     checkpoints = Path(f"{Path(out).with_suffix('')}.checkpoints")

@@ -15,8 +15,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_dvla  # noqa: F401
 from sb3_dvla import GroupAdvantage, VariationGroups
+from sb3_dvla.callbacks.group_advantage import leave_one_out
 from sb3_dvla.envs.seeding import SeedPoolWrapper
-from sb3_dvla.group_advantage import leave_one_out
 
 
 class ScriptedVariations(gym.Env):

@@ -3,10 +3,10 @@
 import pytest
 import torch as th
 
-from sb3_dvla.denoiser import Denoiser
-from sb3_dvla.replay import replay_path
-from sb3_dvla.sampler import gumbel_like, sample_path, top_n_mask
-from sb3_dvla.schedule import reveal_counts
+from sb3_dvla.diffusion.denoiser import Denoiser
+from sb3_dvla.diffusion.replay import replay_path
+from sb3_dvla.diffusion.sampler import gumbel_like, sample_path, top_n_mask
+from sb3_dvla.diffusion.schedule import reveal_counts
 
 L, V = 12, 16
 

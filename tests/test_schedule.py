@@ -1,6 +1,6 @@
 import pytest
 
-from sb3_dvla.schedule import reveal_counts
+from sb3_dvla.diffusion.schedule import reveal_counts
 
 
 @pytest.mark.parametrize("schedule", ["cosine", "linear"])

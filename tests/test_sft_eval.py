@@ -14,6 +14,7 @@ from stable_baselines3 import PPO
 
 from sb3_dvla.cli import main
 from sb3_dvla.data import collect_demos
+from sb3_dvla.diffusion.schedule import reveal_counts
 from sb3_dvla.evaluation import (
     EvalRow,
     TaskUnit,
@@ -25,8 +26,7 @@ from sb3_dvla.evaluation import (
     write_results,
 )
 from sb3_dvla.experts import ExpertAgent, make_expert
-from sb3_dvla.hybrid import hybrid_mapping, select_steps
-from sb3_dvla.schedule import reveal_counts
+from sb3_dvla.select_k import hybrid_mapping, select_steps
 from sb3_dvla.sft import SFTConfig, mask_counts, train_sft
 
 
@@ -298,7 +298,7 @@ def test_eval_and_select_k_cli(target_data, tmp_path, capsys):
 
 
 def test_evaluate_model_with_its_own_per_task_steps():
-    from sb3_dvla.steps import DenoisingSteps
+    from sb3_dvla.diffusion.steps import DenoisingSteps
 
     steps = DenoisingSteps({0: 1, 3: 2, "default": 4}, n_tokens=8, schedule="cosine")
     assert [steps.for_task(t) for t in (0, 3, 7, None)] == [1, 2, 4, 4]

@@ -10,8 +10,8 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_dvla.envs import metaworld, registered_ids
 from sb3_dvla.envs.seeding import NAMED_POOLS, resolve_pool
+from sb3_dvla.envs.wrappers import ActionChunkWrapper, find_wrapper
 from sb3_dvla.experts import expert_chunk, make_expert
-from sb3_dvla.wrappers import ActionChunkWrapper, find_wrapper
 
 SUITE_IDS = [i for i in registered_ids() if "TargetChunk" not in i]
 

@@ -15,7 +15,7 @@ from gymnasium.wrappers import TimeLimit
 
 from sb3_dvla.envs.seeding import SeedPoolSpec, SeedPoolWrapper
 from sb3_dvla.envs.success import SuccessReward
-from sb3_dvla.wrappers import ActionChunkWrapper
+from sb3_dvla.envs.wrappers import ActionChunkWrapper
 
 
 class RegisteredSpec(gym.Wrapper):

@@ -14,7 +14,7 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 
-from sb3_dvla.wrappers import success_flag
+from sb3_dvla.envs.wrappers import success_flag
 
 REWARDS = ("sparse", "dense")
 

@@ -5,7 +5,7 @@ Shape legend: ``N`` tasks (targets), ``H`` horizon (= chunk length), ``D`` actio
 Each episode draws a task ``n ∈ [0, N)``; the observation is its one-hot id (Box), or, with
 ``dict_obs=True``, ``{"task_id": one-hot, "noise": U(-1, 1)^3}``. Task ``n`` has a fixed random target chunk
 ``T_n ∈ [0, V)^{H×D}`` of bin indices (seeded by ``target_seed``). The episode lasts ``H`` inner steps; at step
-``t`` the action ``a_t ∈ [-1, 1]^D`` is binned like :class:`sb3_dvla.tokenizer.ActionTokenizer` and
+``t`` the action ``a_t ∈ [-1, 1]^D`` is binned like :class:`sb3_dvla.diffusion.tokenizer.ActionTokenizer` and
 
     r_t = (1 / (H·D)) · #{d : bin(a_t^d) = T_n[t, d]},
 
@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_dvla.tokenizer import ActionTokenizer
+from sb3_dvla.diffusion.tokenizer import ActionTokenizer
 
 #: PPO settings tuned for this env (a contextual bandit: ``gamma = 0``). ``target_kl`` matters: without it the
 #: summed chunk log-prob lets late updates overshoot (approx_kl > 1) once the task is solved.
@@ -99,7 +99,7 @@ def make_target_chunk(
     its reset seeds from a pool with ``seed_pool`` (as the suite envs do; the evaluation harness asks for "eval")."""
     from sb3_dvla.envs.compose import RegisteredSpec
     from sb3_dvla.envs.seeding import SeedPoolWrapper
-    from sb3_dvla.wrappers import ActionChunkWrapper
+    from sb3_dvla.envs.wrappers import ActionChunkWrapper
 
     env: gym.Env = TargetChunkEnv(**kwargs)
     if seed_pool is not None:

@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
+from sb3_dvla.envs.wrappers import ActionChunkWrapper
 from sb3_dvla.experts.base import Expert
 from sb3_dvla.experts.fetch import FetchPickAndPlaceExpert, FetchPushExpert, FetchReachExpert
 from sb3_dvla.experts.metaworld import MetaWorldExpert
 from sb3_dvla.experts.target_chunk import TargetChunkExpert
-from sb3_dvla.wrappers import ActionChunkWrapper
 
 __all__ = ["Expert", "ExpertAgent", "MetaWorldExpert", "TargetChunkExpert", "expert_chunk", "make_expert"]
 

@@ -22,9 +22,9 @@ from typing import NamedTuple
 
 import torch as th
 
-from sb3_dvla.denoiser import Denoiser
-from sb3_dvla.path import DenoisingPath
-from sb3_dvla.sampler import LogProbMode
+from sb3_dvla.diffusion.denoiser import Denoiser
+from sb3_dvla.diffusion.path import DenoisingPath
+from sb3_dvla.diffusion.sampler import LogProbMode
 
 
 class ReplayOutput(NamedTuple):

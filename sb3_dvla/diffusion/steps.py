@@ -10,7 +10,7 @@ optional ``"default"`` entry. The task id is read from the raw observation:
 
 A one-hot block is read with ``argmax``, which survives ``VecNormalize`` (the hot entry is the only
 positive one after centring). The ``K`` of every stored decision is recoverable from the stored path
-itself (:attr:`sb3_dvla.path.DenoisingPath.n_steps`), so replay never needs this resolver.
+itself (:attr:`sb3_dvla.diffusion.path.DenoisingPath.n_steps`), so replay never needs this resolver.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from collections.abc import Mapping
 
 import torch as th
 
-from sb3_dvla.schedule import reveal_counts
+from sb3_dvla.diffusion.schedule import reveal_counts
 
 StepsSpec = int | Mapping[int | str, int]
 
@@ -30,7 +30,7 @@ class DenoisingSteps:
     :param spec: an int, or a mapping from task id (int, or a string of one) to ``K``, with optional
         ``"default"`` for tasks not listed.
     :param n_tokens: ``L``.
-    :param schedule: schedule name, see :mod:`sb3_dvla.schedule`.
+    :param schedule: schedule name, see :mod:`sb3_dvla.diffusion.schedule`.
     :param task_key: Dict-observation key holding the task id.
     :param task_slice: ``(start, stop)`` of the one-hot task block in a Box observation.
     :raises ValueError: for a K outside ``[1, L]``, a bad mapping key, or a mapping with nowhere to read a task id.

@@ -5,7 +5,7 @@ Shape legend: ``B`` batch, ``L = H·D`` tokens, ``V`` bins, ``K`` denoising step
 Step ``k = 0, ..., K_b - 1`` (step 0 sees the fully masked ``x_K``):
 
 1. ``log p = log_softmax(logits_θ(x_k, s) / T)`` for every position (``T`` = ``temperature``; the same ``T``
-   is used by the replay in :mod:`sb3_dvla.replay`, so the stored log-prob is the replayed one);
+   is used by the replay in :mod:`sb3_dvla.diffusion.replay`, so the stored log-prob is the replayed one);
 2. a token is drawn at every masked position: ``x̂^i = argmax_v (log p^i_v + g^i_v)`` with Gumbel noise
    ``g`` (the Gumbel-max trick, i.e. ``x̂^i ~ p^i``);
 3. ``n_{b,k}`` masked positions are revealed (``U_k = M_k``): the top-``n`` of ``c^i + τ_c·g'^i`` with fresh
@@ -41,8 +41,8 @@ from typing import Literal, NamedTuple
 
 import torch as th
 
-from sb3_dvla.denoiser import Denoiser
-from sb3_dvla.path import DenoisingPath
+from sb3_dvla.diffusion.denoiser import Denoiser
+from sb3_dvla.diffusion.path import DenoisingPath
 
 LogProbMode = Literal["trajectory", "final_step"]
 LOG_PROB_MODES: tuple[str, ...] = ("trajectory", "final_step")

@@ -1,0 +1,97 @@
+"""Start RL from a saved model's policy weights: ``load_policy_weights`` and the ``InitFromModel`` callback.
+
+The callback copies an SFT checkpoint's weights into the model being trained before its first rollout, so the
+YAML's hyperparameters, optimizer, ``K`` and log-prob mode apply to SFT weights (rl-zoo's ``-i`` would keep the
+checkpoint's own policy kwargs).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_zip_file
+
+from sb3_dvla.normalization import ObsStandardizer
+from sb3_dvla.policy import is_value_head
+
+
+def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
+    """Copy the policy parameters stored in the SB3 zip ``path`` into ``policy`` (in place, optimizer untouched).
+
+    Every actor tensor (all but ``value_net.*``) must match. The value head is copied when its tensors match too;
+    otherwise (e.g. an MLP ``value_net_arch`` over an SFT zip's linear head, which SFT never trains) ``policy``
+    keeps its own freshly initialised head and a warning says so.
+
+    :return: the zip's saved attributes (``policy_kwargs``, ``sft_info``, ...).
+    :raises FileNotFoundError: if there is no such zip.
+    :raises ValueError: if the actor architectures or action spaces differ, naming the zip's ``policy_kwargs``.
+    """
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"no model zip at {path}: train one with `sb3-dvla sft --data ... --out {path}`")
+    data, params, _ = load_from_zip_file(path, device=policy.device)
+    assert data is not None
+    saved: dict[str, th.Tensor] = dict(params["policy"])
+    own = policy.state_dict()
+
+    def differing(keep: Callable[[str], bool]) -> list[str]:
+        a, b = {k for k in saved if keep(k)}, {k for k in own if keep(k)}
+        return sorted(a ^ b | {k for k in a & b if saved[k].shape != own[k].shape})
+
+    mismatched = differing(lambda k: not is_value_head(k))
+    action_space = data.get("action_space")
+    if mismatched or (action_space is not None and action_space != policy.action_space):
+        raise ValueError(
+            f"{path} does not fit this policy (different tensors: {mismatched[:6]}; action space "
+            f"{action_space} vs {policy.action_space}). Its policy_kwargs were {data.get('policy_kwargs')}: "
+            "use the same architecture (n_bins, embed_dim, n_layers, n_heads, n_cond_tokens, token_grouping) and "
+            "the same env/chunk size"
+        )
+    if differing(is_value_head):
+        warnings.warn(
+            f"{path} has another value head ({data.get('policy_kwargs', {}).get('value_net_arch', ())!r}): copied "
+            "the actor only, the value head keeps its fresh initialisation",
+            stacklevel=2,
+        )
+        saved = {k: own[k] if is_value_head(k) else saved[k] for k in own}  # actor keys match: checked above
+    policy.load_state_dict(saved)
+    return data
+
+
+class InitFromModel(BaseCallback):
+    """Start training from the policy weights of a saved model (e.g. ``sb3-dvla sft`` output).
+
+    The weights are copied at the start of ``learn()``; everything else (optimizer, learning rates, ``K``,
+    log-prob mode) comes from the model being trained. The path and the checkpoint's ``sft_info`` are kept on the
+    model as ``init_from`` / ``init_sft_info`` and so saved with it.
+
+    :param path: the model zip.
+    """
+
+    def __init__(self, path: str, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.path = str(path)
+
+    def _on_training_start(self) -> None:
+        normalize = self.model.get_vec_normalize_env()
+        extractor = getattr(self.model.policy, "features_extractor", None)
+        if normalize is not None and normalize.norm_obs and isinstance(extractor, ObsStandardizer):
+            raise ValueError(
+                "the policy standardises observations itself (normalize_observations / ObsStandardizer) and the env "
+                "is wrapped in VecNormalize(norm_obs=True): they would be standardised twice. Use norm_obs=False"
+            )
+        if getattr(self.model, "init_from", None) == self.path:
+            return  # a second learn() call continues from where the first stopped
+        data = load_policy_weights(self.model.policy, self.path)
+        self.model.init_from = self.path  # type: ignore[attr-defined]
+        self.model.init_sft_info = data.get("sft_info")  # type: ignore[attr-defined]
+        if self.verbose:
+            print(f"policy initialised from {self.path}")
+
+    def _on_step(self) -> bool:
+        return True
