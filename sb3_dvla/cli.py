@@ -43,7 +43,8 @@ def _collect(args: argparse.Namespace) -> None:
         root=args.out,
         dataset_id=args.dataset_id,
         append=args.append,
-        env_kwargs=dict(reward=args.reward, seed_pool=args.seed_pool),
+        # only what was asked for: envs outside the suites (TargetChunk) take neither option
+        env_kwargs={k: v for k, v in dict(reward=args.reward, seed_pool=args.seed_pool).items() if v is not None},
         progress_bar=not args.no_progress_bar,
     )
     print(
@@ -210,8 +211,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     collect.add_argument("--out", default="datasets", help="Minari datasets root (default: ./datasets)")
     collect.add_argument("--dataset-id", default=None, help="default: sb3_dvla/<env>/expert-v0")
     collect.add_argument("--append", action="store_true", help="extend an existing dataset")
-    collect.add_argument("--reward", choices=("sparse", "dense"), default="sparse")
-    collect.add_argument("--seed-pool", default="train", help="'train' (default) or 'eval'")
+    collect.add_argument("--reward", choices=("sparse", "dense"), default=None, help="suite envs: sparse (default)")
+    collect.add_argument("--seed-pool", default=None, help="suite envs: 'train' (default) or 'eval'")
     collect.add_argument("--no-progress-bar", action="store_true")
     sft = sub.add_parser("sft", help="masked-diffusion SFT of DVLAPolicy on Minari datasets -> model zip")
     sft.add_argument("--data", required=True, help="dataset id(s), comma separated (multi-task joint training)")

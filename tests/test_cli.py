@@ -18,3 +18,18 @@ def test_quickstart_cli(tmp_path, capsys):
     result = json.loads((out / "result.json").read_text())
     assert result["args"]["timesteps"] == 256 and 0.0 <= result["success_greedy"] <= 1.0
     assert PPO.load(out / "model.zip").num_timesteps >= 256
+
+
+def test_collect_relative_root_then_sft_with_the_folder_by_mistake(tmp_path, monkeypatch, capsys):
+    import pytest
+
+    monkeypatch.chdir(tmp_path)  # `--out datasets` as a user types it: a relative root
+    argv = ["collect", "--env", "sb3_dvla/TargetChunk-v0", "--episodes", "3", "--out", "datasets"]
+    assert main([*argv, "--no-progress-bar"]) == 0  # TargetChunk takes no reward / seed-pool options
+    assert "kept 3/3" in capsys.readouterr().out
+    sft = ["sft", "--out", "m.zip", "--epochs", "1", "--chunk-size", "2", "--no-progress-bar"]
+    with pytest.raises(FileNotFoundError, match="--root datasets --data sb3_dvla/targetchunk-v0/expert-v0"):
+        main([*sft, "--data", "datasets"])
+    with pytest.raises(FileNotFoundError, match="ids there: sb3_dvla/targetchunk-v0/expert-v0"):
+        main([*sft, "--root", "datasets", "--data", "sb3_dvla/nothing/expert-v0"])
+    assert main([*sft, "--root", "datasets", "--data", "sb3_dvla/targetchunk-v0/expert-v0"]) == 0

@@ -62,9 +62,12 @@ def default_dataset_id(env_id: str) -> str:
 
 @contextmanager
 def minari_root(root: Path) -> Iterator[None]:
-    """Point Minari at ``root`` for the duration (it reads ``MINARI_DATASETS_PATH`` on every call)."""
+    """Point Minari at ``root`` for the duration (it reads ``MINARI_DATASETS_PATH`` on every call).
+
+    The path is made absolute: Minari joins a relative one onto paths it already built from it.
+    """
     before = os.environ.get("MINARI_DATASETS_PATH")
-    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(root).resolve())
     try:
         yield
     finally:
@@ -80,9 +83,25 @@ def require_dataset(root: str | Path, dataset_id: str) -> Path:
     :raises FileNotFoundError: saying how to make it.
     """
     path = Path(root) / dataset_id
-    if not path.exists():
-        raise FileNotFoundError(f"no dataset {dataset_id!r} under {root}; collect it with `sb3-dvla collect`")
+    if not (path / "data").is_dir():
+        found = dataset_ids(dataset_id) if Path(dataset_id).is_dir() else []
+        if found:  # a datasets folder (what `collect --out` wrote) given where an id belongs
+            raise FileNotFoundError(
+                f"{dataset_id!r} is a folder of datasets, not a dataset id: pass its folder as the root and an id "
+                f"from it, e.g. `--root {dataset_id} --data {found[0]}` (ids there: {', '.join(found[:5])})"
+            )
+        raise FileNotFoundError(
+            f"no dataset {dataset_id!r} under {root} (ids there: {', '.join(dataset_ids(root)[:5]) or 'none'}); "
+            "collect it with `sb3-dvla collect`, or pass the folder it was collected into as the root"
+        )
     return path
+
+
+def dataset_ids(root: str | Path) -> list[str]:
+    """The ids of the datasets stored under ``root`` (folders holding a ``data/`` folder), sorted."""
+    root = Path(root)
+    found = (p.parent.relative_to(root) for p in root.glob("**/data") if p.is_dir() and p.parent != root)
+    return sorted(str(p) for p in found if not any(part.startswith(".") for part in p.parts))  # not .staging
 
 
 def _stack(steps: list[Any]) -> Any:

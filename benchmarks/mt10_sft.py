@@ -1,0 +1,179 @@
+"""MT10 joint SFT against its per-task anchors, on the same demos and evaluation episodes.
+
+For each MT10 task: ``--demos`` scripted-expert demos (``collect_demos`` on ``sb3_dvla/MetaWorld-MT10-v3``
+pinned to the task, reset seeds 0..demos-1, training pool, kept on success; observations carry the one-hot task
+id). Models, for each ``--settings`` entry (``SETTINGS`` of ``benchmarks/sft_sweep.py``, ``SFTConfig`` overrides):
+
+- **joint**: one ``train_sft`` run on all ten datasets;
+- **single-task** anchor: one ``train_sft`` run per task on its own dataset;
+
+and once per task the **continuous BC anchor** (``sb3_dvla.bc`` defaults). Chunk 8, masks for K in {1, 2, 4},
+seed 0 everywhere. Evaluation: the shared harness on the evaluation pool, ``--episodes`` per task, 10 envs,
+seed 0 (every model sees the same variations), K = 2 greedy (and sampled for DVLA); the anchor is greedy.
+Cells already in ``cells.json`` are skipped, so the script resumes.
+
+    python benchmarks/mt10_sft.py [--demos 50] [--settings default,...] [--episodes 50]
+
+Writes ``benchmarks/results/mt10_sft/<demos>demos/{cells.json,results.md}``: per task and average, the joint
+model next to the better of its two anchors, and whether it is within 5 points (or inside the anchor's 95 %
+Wilson interval).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from sft_sweep import ANCHOR, SETTINGS  # benchmarks/sft_sweep.py
+
+ROOT = Path(__file__).resolve().parents[1]
+MT10 = "sb3_dvla/MetaWorld-MT10-v3"
+
+
+def datasets(root: Path, demos: int) -> list[str]:
+    """The ten pinned-task datasets, collected once."""
+    from sb3_dvla.data import collect_demos
+    from sb3_dvla.data.collect import require_dataset
+
+    ids = []
+    for task in range(10):
+        dataset_id = f"sb3_dvla/metaworld-mt10-v3/task{task}-{demos}-expert-v0"
+        try:
+            require_dataset(root, dataset_id)
+        except FileNotFoundError:
+            result = collect_demos(MT10, demos, seeds=range(demos), root=root, dataset_id=dataset_id,
+                                   env_kwargs=dict(fixed_task=task), progress_bar=False)  # fmt: skip
+            print(f"MT10 task {task}: kept {result.kept}/{result.attempted} expert demos", flush=True)
+        ids.append(dataset_id)
+    return ids
+
+
+def evaluate(model: Any, tasks: list[int], episodes: int, dvla: bool) -> dict[int, dict[str, Any]]:
+    """Greedy (and, for DVLA, sampled) success per task at K = 2 on the evaluation pool."""
+    from sb3_dvla.evaluation import TaskUnit, evaluate_model, evaluate_units
+
+    units = [TaskUnit(MT10, t) for t in tasks]
+    kwargs: dict[str, Any] = dict(n_envs=10, seed=0)
+    if dvla:
+        rows = evaluate_model(model, units, [2], episodes, **kwargs)
+    else:
+        rows = evaluate_units(lambda _k: model, units, [0], episodes, modes=["deterministic"], chunk_size=8, **kwargs)
+    out: dict[int, dict[str, Any]] = {t: {} for t in tasks}
+    for row in rows:
+        assert row.fixed_task is not None
+        key = "greedy" if row.mode == "deterministic" else "sampled"
+        out[row.fixed_task][key] = row.success_rate
+        if key == "greedy":
+            out[row.fixed_task] |= dict(ci_low=row.ci_low, ci_high=row.ci_high, outcomes=row.outcomes)
+    return out
+
+
+def sft(ids: list[str], setting: str, path: Path, root: Path) -> dict[str, Any]:
+    from sb3_dvla.sft import SFTConfig, train_sft
+
+    config = SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, **SETTINGS[setting])
+    result = train_sft(ids, path, root=root, config=config)
+    kept = result.kept
+    return dict(train_loss=round(kept["train_loss"], 4), val_loss=round(kept.get("val_loss", float("nan")), 4),
+                best_epoch=result.best_epoch, epochs_run=len(result.history))  # fmt: skip
+
+
+def run_cell(kind: str, setting: str, task: int | None, ids: list[str], root: Path, out: Path, episodes: int) -> list:
+    """One trained model and its evaluation rows (one per task it is evaluated on)."""
+    from stable_baselines3 import PPO
+
+    from sb3_dvla.bc import train_bc
+
+    start = time.perf_counter()
+    tasks = list(range(10)) if task is None else [task]
+    name = f"{kind}-{setting}" + ("" if task is None else f"-task{task}")
+    if kind == "bc":
+        model: Any = train_bc([ids[tasks[0]]], out / "models" / f"{name}.pt", root=root)
+        info: dict[str, Any] = {}
+    else:
+        path = out / "models" / f"{name}.zip"
+        info = sft(ids if task is None else [ids[task]], setting, path, root)
+        model = PPO.load(path, device="cpu")
+    scores = evaluate(model, tasks, episodes, dvla=kind != "bc")
+    seconds = round(time.perf_counter() - start, 1)
+    return [dict(kind=kind, setting=setting, task=t, **scores[t], **info, seconds=seconds) for t in tasks]
+
+
+def table(cells: list[dict[str, Any]], settings: list[str]) -> str:
+    from sb3_dvla.envs.metaworld import benchmark_tasks
+
+    names = [str(n).removesuffix("-v3") for n in (benchmark_tasks(MT10) or [])]
+    lines = ["| model | " + " | ".join(names) + " | **avg** |", "|---" * 12 + "|"]
+
+    def row(label: str, kind: str, setting: str) -> list[float | None]:
+        values = []
+        for t in range(10):
+            found = [c for c in cells if c["kind"] == kind and c["setting"] == setting and c["task"] == t]
+            values.append(found[0]["greedy"] if found else None)
+        done = [v for v in values if v is not None]
+        avg = f"**{np.mean(done):.2f}**" if len(done) == 10 else "-"
+        lines.append(f"| {label} | " + " | ".join("-" if v is None else f"{v:.2f}" for v in values) + f" | {avg} |")
+        return values
+
+    bc = row(ANCHOR, "bc", ANCHOR)
+    for setting in settings:
+        single = row(f"single-task SFT, {setting}", "single", setting)
+        joint = row(f"**joint SFT, {setting}**", "joint", setting)
+        marks = []
+        for t in range(10):
+            anchors = [v for v in (bc[t], single[t]) if v is not None]
+            if joint[t] is None or not anchors:
+                marks.append("-")
+                continue
+            best = max(anchors)
+            kind, key = ("bc", ANCHOR) if bc[t] == best else ("single", setting)
+            low = next(c["ci_low"] for c in cells if c["kind"] == kind and c["setting"] == key and c["task"] == t)
+            marks.append("ok" if joint[t] >= best - 0.05 or joint[t] >= low else f"{joint[t] - best:+.2f}")
+        lines.append(f"| joint vs better anchor ({setting}) | " + " | ".join(marks) + " | |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--demos", type=int, default=50)
+    parser.add_argument("--settings", default="default")
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--skip-single", action="store_true", help="no single-task DVLA anchors (joint and BC only)")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    out = ROOT / "benchmarks" / "results" / "mt10_sft" / f"{args.demos}demos"
+    (out / "models").mkdir(parents=True, exist_ok=True)
+    root = ROOT / "benchmarks" / "results" / "mt10_sft" / "datasets"
+    store = out / "cells.json"
+    cells: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
+    ids = datasets(root, args.demos)
+    settings = args.settings.split(",")
+    todo: list[tuple[str, str, int | None]] = [("bc", ANCHOR, t) for t in range(10)]
+    for setting in settings:
+        todo.append(("joint", setting, None))
+        todo += [] if args.skip_single else [("single", setting, t) for t in range(10)]
+    for kind, setting, task in todo:
+        want = range(10) if task is None else [task]
+        if all(any(c["kind"] == kind and c["setting"] == setting and c["task"] == t for c in cells) for t in want):
+            continue
+        new = run_cell(kind, setting, task, ids, root, out, args.episodes)
+        cells += new
+        print([{k: v for k, v in c.items() if k != "outcomes"} for c in new], flush=True)
+        store.write_text(json.dumps(cells, indent=1))
+    done = [s for s in SETTINGS if any(c["setting"] == s for c in cells)]
+    header = (
+        f"# MT10 joint SFT vs per-task anchors ({args.demos} demos per task, {args.episodes} evaluation episodes per "
+        "task, K = 2 greedy, seed 0; benchmarks/mt10_sft.py)\n\n"
+        '"ok": the joint model is within 5 points of the better anchor, or inside its 95 % Wilson interval.\n\n'
+    )
+    (out / "results.md").write_text(header + table(cells, done) + "\n")
+    print((out / "results.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
