@@ -18,10 +18,11 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.env_util import unwrap_wrapper
 
 import sb3_dvla
 from sb3_dvla.envs import metaworld
-from sb3_dvla.envs.wrappers import ActionChunkWrapper, find_wrapper
+from sb3_dvla.envs.wrappers import ActionChunkWrapper
 from sb3_dvla.experts import expert_chunk, make_expert
 
 FETCH_IDS = ["sb3_dvla/FetchReach-v4", "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchPickAndPlace-v4"]
@@ -29,7 +30,8 @@ FETCH_IDS = ["sb3_dvla/FetchReach-v4", "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchP
 
 def measure(env_id: str, episodes: int, chunk_size: int) -> dict:
     env = gym.make(env_id, chunk_size=chunk_size, reward="dense", seed_pool="eval")
-    chunked = find_wrapper(env, ActionChunkWrapper)
+    chunked = unwrap_wrapper(env, ActionChunkWrapper)
+    assert chunked is not None
     assert isinstance(chunked, ActionChunkWrapper)
     expert = make_expert(env_id)
     any_step, at_end = [], []

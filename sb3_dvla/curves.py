@@ -1,7 +1,8 @@
 """Learning curves from SB3 ``Monitor`` files: success vs simulator steps, mean ± std over seeds.
 
-One run is a folder of ``*.monitor.csv`` files (rl-zoo writes one per env in its run folder). Its episodes are
-ordered by finishing time ``t``; the x value of an episode is the cumulative number of simulator steps of the
+One run is a folder of ``*.monitor.csv`` files (rl-zoo writes one per env in its run folder), read with SB3's
+``monitor.load_results`` (each file's ``t`` is offset by its header's ``t_start``). Its episodes are ordered by
+finishing time ``t``; the x value of an episode is the cumulative number of simulator steps of the
 finished episodes, ``Σ inner_steps`` (chunked envs; monitor ``info_keywords`` must include ``inner_steps``) or
 ``Σ l`` (unchunked envs, one simulator step per decision). The y value is the rolling mean of ``is_success`` over
 the last ``window`` episodes, from the ``window``-th finished episode on. Seeds of one group are interpolated onto a
@@ -25,10 +26,11 @@ def load_episodes(run: str | Path) -> pd.DataFrame:
     :raises FileNotFoundError: if the folder has no monitor file.
     :raises ValueError: if the monitor files carry no ``is_success`` column.
     """
-    files = sorted(Path(run).glob("*.monitor.csv"))
-    if not files:
+    from stable_baselines3.common.monitor import load_results
+
+    if not any(Path(run).glob("*.monitor.csv")):
         raise FileNotFoundError(f"no *.monitor.csv in {run}: train with rl-zoo (-f LOGS) or wrap envs in Monitor")
-    frame = pd.concat([pd.read_csv(f, skiprows=1) for f in files], ignore_index=True).sort_values("t")
+    frame = load_results(str(run))  # SB3's reader: every file's t offset by its t_start, sorted by t
     if "is_success" not in frame:
         raise ValueError(f"{run}: monitor files have no is_success; set monitor_kwargs info_keywords=('is_success',)")
     steps = frame["inner_steps"] if "inner_steps" in frame else frame["l"]

@@ -240,11 +240,6 @@ def evaluate_model(
         policy.set_denoising_steps(original)
 
 
-def load_rows(path: str | Path) -> list[EvalRow]:
-    """The rows of an ``eval.json`` written by :func:`write_results`."""
-    return [EvalRow(**r) for r in json.loads(Path(path).read_text())["rows"]]
-
-
 def write_results(rows: Sequence[EvalRow], out_dir: str | Path, title: str = "") -> dict[str, str]:
     """Write ``eval.json``, ``eval.csv`` and ``eval.png`` (success vs K per task, 95 % intervals)."""
     import matplotlib

@@ -6,11 +6,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3 import PPO
-from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.env_util import make_vec_env, unwrap_wrapper
 
 from sb3_dvla.envs import metaworld, registered_ids
 from sb3_dvla.envs.seeding import NAMED_POOLS, resolve_pool
-from sb3_dvla.envs.wrappers import ActionChunkWrapper, find_wrapper
+from sb3_dvla.envs.wrappers import ActionChunkWrapper
 from sb3_dvla.experts import expert_chunk, make_expert
 
 SUITE_IDS = [i for i in registered_ids() if "TargetChunk" not in i]
@@ -117,7 +117,8 @@ def test_episode_steps_limit_counts_inner_steps():
 @pytest.mark.parametrize("env_id", ["sb3_dvla/MetaWorld-reach-v3", "sb3_dvla/FetchReach-v4"])
 def test_sparse_reward_is_one_exactly_once_and_terminates(env_id):
     env = gym.make(env_id, chunk_size=4)
-    chunked = find_wrapper(env, ActionChunkWrapper)
+    chunked = unwrap_wrapper(env, ActionChunkWrapper)
+    assert chunked is not None
     expert = make_expert(env_id)
     for seed in range(3):
         env.reset(seed=seed)

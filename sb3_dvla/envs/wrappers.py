@@ -103,17 +103,3 @@ class ActionChunkWrapper(gym.Wrapper):
             info["is_success"] = bool(success_flag(info))
             info["chunk_any_success"] = any_success
         return np.stack(executed), obs, total, terminated, truncated, info
-
-
-def find_wrapper(env: gym.Env, cls: type[gym.Wrapper]) -> gym.Wrapper:
-    """The outermost wrapper of type ``cls`` in ``env``'s stack (``gym.make`` adds checkers around ours).
-
-    :raises ValueError: if there is none.
-    """
-    current: gym.Env = env
-    while True:
-        if isinstance(current, cls):
-            return current
-        if not isinstance(current, gym.Wrapper):
-            raise ValueError(f"{env} has no {cls.__name__}")
-        current = current.env
