@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from stable_baselines3 import PPO
 
 from sb3_dvla.cli import main
@@ -20,9 +21,18 @@ def test_quickstart_cli(tmp_path, capsys):
     assert PPO.load(out / "model.zip").num_timesteps >= 256
 
 
-def test_collect_relative_root_then_sft_with_the_folder_by_mistake(tmp_path, monkeypatch, capsys):
-    import pytest
+@pytest.mark.slow
+def test_quickstart_default_run_learns_what_the_readme_says(tmp_path, capsys):
+    """The README's first command with its defaults: the untrained policy essentially never copies the chunk
+    (8 tokens of 8 bins), the trained one does on almost every evaluation episode."""
+    assert main(["quickstart", "--out", str(tmp_path / "qs"), "--no-progress-bar"]) == 0
+    result = json.loads((tmp_path / "qs" / "result.json").read_text())
+    assert result["success_untrained"] <= 0.05
+    assert result["success_greedy"] >= 0.95
+    assert f"{result['success_greedy']:.2f} greedy" in capsys.readouterr().out
 
+
+def test_collect_relative_root_then_sft_with_the_folder_by_mistake(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)  # `--out datasets` as a user types it: a relative root
     argv = ["collect", "--env", "sb3_dvla/TargetChunk-v0", "--episodes", "3", "--out", "datasets"]
     assert main([*argv, "--no-progress-bar"]) == 0  # TargetChunk takes no reward / seed-pool options

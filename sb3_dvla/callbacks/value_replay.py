@@ -2,7 +2,7 @@
 
 Why: with the recipe's 512 decisions per update a rollout holds about eight episodes, i.e. eight task variations
 (object and goal placements). On a one-task Meta-World run most of the variance of the sparse return is *between*
-variations (≈ 57 % of the outcome variance for the 10-demo push SFT policy, benchmarks/variation_outcomes.py), so a
+variations (measured by benchmarks/variation_outcomes.py for the 10-demo push SFT policy), so a
 critic fitted to one rollout at a time cannot learn ``V`` as a function of the variation, and PPO's advantages then
 mostly say which variation an episode had, not which actions helped. The value head is a small MLP on the
 first-pass state ``h⁽⁰⁾``, so it can be fitted on many more variations at little cost.
