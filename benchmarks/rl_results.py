@@ -25,7 +25,7 @@ Protocol:
   from benchmarks/results/sft (same harness and protocol).
 
     python benchmarks/rl_results.py [--workers 2]
-        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,sampledconf]
+        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,sampledconf,scale,continue]
         [--seeds 0,1,2] [--names RUN,...]
     python benchmarks/rl_results.py --report          # tables + curves from what has run
     python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
@@ -88,6 +88,9 @@ REACH_MT1, REACH_MT1_SFT = "sb3_dvla/MetaWorld-reach-v3", SFT / "MetaWorld-reach
 SCALE_DECISIONS = 48 * 16 * 1024
 PAPER, GROUP = (recipe_params(ROOT / "zoo_configs" / "ppo.yml", name) for name in ("paper", "paper-group"))
 SCALE_GROUPS: tuple[tuple[str, dict[str, str]], ...] = (("-paper", PAPER), ("-paper-group", GROUP))
+# Continuations of a finished paper-group run (its final model as the start), 16 more updates at rollout
+# temperature T: does sharpening the sampled policy (T < 1) carry RL's gain over to greedy decoding?
+CONTINUE_DECISIONS, CONTINUE_TEMPERATURES = 16 * 16 * 1024, (1.0, 0.5)
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
     ("big-detach", BIG, K1_DETACH),
@@ -292,6 +295,25 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                 table.append(
                     push_run(label, seed, SCALE_DECISIONS, hyperparams=hp, eval_episodes=MT1_EPISODES, resumable=True)
                 )
+        if "continue" in only:  # 16 more updates from a finished reach paper-group run, at T = 1 and T = 0.5
+            start = f"mt1-reach-sft50-k2-paper-group-s{seed}"
+            if (OUT / "runs" / f"{start}.json").exists():
+                for t in CONTINUE_TEMPERATURES:
+                    group = f"mt1-reach-sft50-k2-paper-group-then-T{t}"
+                    table.append(
+                        Run(
+                            f"{group}-s{seed}",
+                            group,
+                            REACH_MT1,
+                            seed,
+                            CONTINUE_DECISIONS,
+                            sft=str(final_model(start).relative_to(ROOT)),
+                            policy_kwargs=f"dict(denoising_steps=2, temperature={t})",
+                            hyperparams=GROUP,
+                            eval_episodes=MT1_EPISODES,
+                            resumable=True,
+                        )
+                    )
         if "mt1" in only and seed == 0:  # diagnostic: the same start with the suite's dense reward (normalised)
             dense = dict(normalize="dict(norm_obs=False, norm_reward=True)")
             table.append(push_run("-dense", seed, env_kwargs={"reward": "'dense'"}, hyperparams=dense))
@@ -354,6 +376,17 @@ def run_dir(run: Run) -> Path:
     return OUT / "logs" / run.name
 
 
+def run_folders(name: str) -> list[Path]:
+    """A run's rl-zoo folders ``<env>_1, <env>_2, ...`` in order (a resumed run continues in a new one)."""
+    return sorted((OUT / "logs" / name / "ppo").glob("*_[0-9]*"), key=lambda f: int(f.name.rpartition("_")[2]))
+
+
+def final_model(name: str) -> Path:
+    """The model zip a finished run saved (in its last folder that has one)."""
+    folder = next(f for f in reversed(run_folders(name)) if any(f.glob("*.zip")))
+    return next(folder.glob("*.zip"))
+
+
 def execute(run: Run, episodes: int) -> dict:
     """Train (through `sb3-dvla train`), then evaluate the final model; returns the result record."""
     import torch as th
@@ -374,9 +407,10 @@ def execute(run: Run, episodes: int) -> dict:
         cli(["train", *run.train_args(log_dir)])
         train_s = time.perf_counter() - start
     # a resumed run (--checkpoint) continues in new rl-zoo folders ..._2, ...: the model is the last one's
-    folders = sorted((log_dir / "ppo").glob("*_[0-9]*"), key=lambda f: int(f.name.rpartition("_")[2]))
-    folder = next(f for f in reversed(folders) if any(f.glob("*.zip")))
-    model = PPO.load(next(folder.glob("*.zip")), device="cpu")
+    folders = run_folders(run.name)
+    path = final_model(run.name)
+    folder = path.parent
+    model = PPO.load(path, device="cpu")
     start = time.perf_counter()
     eval_kwargs = dict(modes=MODES, n_envs=10, seed=0)
     fixed = run.env_kwargs.get("fixed_task")
@@ -460,7 +494,7 @@ def main() -> None:
             list(pool.map(launch, todo))
     from report_rl import write_report, write_scale_report  # benchmarks/report_rl.py
 
-    write_scale_report(OUT) if set(args.only.split(",")) == {"scale"} else write_report(OUT)
+    write_scale_report(OUT) if set(args.only.split(",")) <= {"scale", "continue"} else write_report(OUT)
 
 
 if __name__ == "__main__":
