@@ -96,6 +96,19 @@ def _has(args: Sequence[str], *flags: str) -> bool:
     return any(a in flags or a.split("=")[0] in flags for a in args)
 
 
+#: policy kwargs that shape the actor's tensors: a run started from a zip (``--sft``) takes the zip's values
+ARCH_KWARGS = ("n_bins", "embed_dim", "n_layers", "n_heads", "n_cond_tokens", "token_grouping",
+               "normalize_observations", "features_extractor_kwargs")  # fmt: skip
+
+
+def zip_architecture(path: str | Path) -> dict[str, Any]:
+    """The architecture kwargs (:data:`ARCH_KWARGS`) a model zip was built with (only those it set)."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
+    return {k: v for k, v in ((data or {}).get("policy_kwargs") or {}).items() if k in ARCH_KWARGS}
+
+
 def zoo_train_argv(
     config: str | Path,
     env_id: str,
@@ -111,7 +124,9 @@ def zoo_train_argv(
     :param config: the rl-zoo YAML (``zoo_configs/ppo.yml``).
     :param env_id: the entry / env id to train.
     :param zoo_args: further rl-zoo arguments, passed through (``-n``, ``--seed``, ``-f``, ``--save-freq``, ...).
-    :param sft: a model zip whose policy weights start the run.
+    :param sft: a model zip whose policy weights start the run; its architecture kwargs (:data:`ARCH_KWARGS`, e.g.
+        ``normalize_observations`` of the SFT defaults) are merged over the entry's ``policy_kwargs``, so the
+        weights fit, and ``policy_kwargs`` can still override them.
     :param policy_kwargs: a ``dict(...)`` string merged over the entry's ``policy_kwargs``.
     :param recipe: a ``recipe/<name>`` of the YAML (:func:`recipe_params`) applied over the env's entry; explicit
         ``-params`` override it.
@@ -126,11 +141,13 @@ def zoo_train_argv(
     entry = zoo_entry(config, env_id)
     if recipe is not None:
         params = {**recipe_params(config, recipe), **params}
-    if policy_kwargs is not None:
-        if "policy_kwargs" in params:
-            raise ValueError("give policy_kwargs either as --policy-kwargs or inside -params, not both")
+    arch = zip_architecture(sft) if sft is not None and Path(sft).is_file() else {}
+    if policy_kwargs is not None and "policy_kwargs" in params:
+        raise ValueError("give policy_kwargs either as --policy-kwargs or inside -params, not both")
+    if policy_kwargs is not None or (arch and "policy_kwargs" not in params):  # -params policy_kwargs: as given
         base = entry.get("policy_kwargs") or "dict()"
-        params["policy_kwargs"] = repr(f"{{**{base}, **{policy_kwargs}}}")
+        merged = f"**{base}" + (f", **{arch!r}" if arch else "") + (f", **{policy_kwargs}" if policy_kwargs else "")
+        params["policy_kwargs"] = repr(f"{{{merged}}}")
     if sft is not None or checkpoint is not None:
         # the callbacks this run would have: a -params override (evaluated as rl-zoo's StoreDict does), else the YAML's
         callbacks = eval(params["callback"]) if "callback" in params else (entry.get("callback") or [])

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO
@@ -38,7 +39,7 @@ def sb3_dvla_train(log_dir: Path, env_id: str, *extra: str) -> PPO:
 
 def test_argv_adds_the_defaults_and_merges_overrides(tmp_path):
     sft = tmp_path / "sft.zip"
-    sft.write_bytes(b"")
+    PPO("DVLAPolicy", gym.make(REACH), policy_kwargs=dict(n_bins=16, denoising_steps=4)).save(sft)
     argv = zoo_train_argv(
         CONFIG, REACH, ["-n", "64", "-params", "n_envs:2"], sft=str(sft), policy_kwargs="dict(denoising_steps=1)"
     )
@@ -48,6 +49,7 @@ def test_argv_adds_the_defaults_and_merges_overrides(tmp_path):
     policy_kwargs = eval(next(p for p in params if p.startswith("policy_kwargs:")).partition(":")[2])
     value = eval(policy_kwargs, {"importlib": __import__("importlib"), "th": th})
     assert value["denoising_steps"] == 1 and value["value_learning_rate"] == 2e-3  # override + the YAML's own
+    assert value["n_bins"] == 16  # the zip's architecture (its K is not architecture: the override and YAML rule)
     callbacks = eval(next(p for p in params if p.startswith("callback:")).partition(":")[2])
     assert callbacks[0] == {"sb3_dvla.CriticWarmup": {"n_updates": 5}}
     assert callbacks[-1] == {"sb3_dvla.InitFromModel": {"path": str(sft)}}
@@ -55,7 +57,7 @@ def test_argv_adds_the_defaults_and_merges_overrides(tmp_path):
 
 def test_sft_start_is_added_to_callbacks_given_in_params(tmp_path):
     sft = tmp_path / "sft.zip"
-    sft.write_bytes(b"")
+    PPO("DVLAPolicy", gym.make(REACH)).save(sft)
     given = "callback:[{'sb3_dvla.CriticWarmup': {'n_updates': 2}}]"
     argv = zoo_train_argv(CONFIG, REACH, ["-params", given], sft=str(sft))
     callbacks = eval(next(a for a in argv if a.startswith("callback:")).partition(":")[2])
@@ -105,11 +107,19 @@ def test_training_from_an_sft_zip_starts_from_its_weights_and_checkpoints(tmp_pa
     assert isinstance(PPO.load(checkpoints[0]).policy, DVLAPolicy)
 
 
-def test_an_sft_zip_of_another_architecture_is_refused(tmp_path):
+def test_an_sft_zip_brings_its_architecture_and_an_explicit_other_one_is_refused(tmp_path):
     sft_path = tmp_path / "sft.zip"
-    PPO("DVLAPolicy", gym.make(REACH), policy_kwargs=dict(n_bins=16)).save(sft_path)
-    with pytest.raises(ValueError, match=r"does not fit.*'n_bins': 16"):
-        sb3_dvla_train(tmp_path / "logs", REACH, "--sft", str(sft_path), "-n", "32", *SMALL)
+    arch = dict(n_bins=16, normalize_observations=True, features_extractor_kwargs=dict(min_std=0.05))
+    sft = PPO("DVLAPolicy", gym.make(REACH), policy_kwargs=arch)
+    sft.policy.features_extractor.fit(np.stack([sft.observation_space.sample() for _ in range(8)]))
+    sft.save(sft_path)
+    model = sb3_dvla_train(tmp_path / "logs", REACH, "--sft", str(sft_path), "-n", "32", *SMALL)
+    assert model.policy.n_bins == 16 and model.policy.features_extractor.min_std == 0.05
+    before, after = sft.policy.state_dict(), model.policy.state_dict()
+    assert th.equal(before["features_extractor.std"], after["features_extractor.std"])  # the demos' statistics
+    with pytest.raises(ValueError, match=r"does not fit.*'n_bins': 16"):  # an explicit override wins, and misfits
+        sb3_dvla_train(tmp_path / "logs2", REACH, "--sft", str(sft_path), "--policy-kwargs", "dict(n_bins=8)",
+                       "-n", "32", *SMALL)  # fmt: skip
 
 
 def test_enjoy_and_record_video_on_a_trained_model(tmp_path):
