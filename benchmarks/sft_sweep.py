@@ -34,15 +34,20 @@ def norm_floor(min_std: float) -> dict[str, Any]:
 
 
 TASKS = ("reach-v3", "push-v3", "assembly-v3", "basketball-v3", "plate-slide-v3")  # the last three: not in MT10
+# the settings before early stopping and in-policy standardisation became the defaults state both switches off
+OFF = dict(patience=None, normalize_observations=False)
 SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs for DVLAPolicy
     "default": {},  # what `sb3-dvla sft` does with no options
-    "lr1e-3-e40": dict(learning_rate=1e-3, epochs=40),
-    "lr1e-3-e100": dict(learning_rate=1e-3, epochs=100),
-    "lr1e-3-e40-norm": dict(learning_rate=1e-3, epochs=40, policy_kwargs=dict(normalize_observations=True)),
-    "lr1e-3-e100-norm": dict(learning_rate=1e-3, epochs=100, policy_kwargs=dict(normalize_observations=True)),
+    "lr3e-4-e20-old-default": dict(learning_rate=3e-4, epochs=20, **OFF),
+    "lr1e-3-e40": dict(learning_rate=1e-3, epochs=40, **OFF),
+    "lr1e-3-e100": dict(learning_rate=1e-3, epochs=100, **OFF),
+    "lr1e-3-e40-norm": dict(learning_rate=1e-3, epochs=40, patience=None, policy_kwargs=norm_floor(0.0)),
+    "lr1e-3-e100-norm": dict(learning_rate=1e-3, epochs=100, patience=None, policy_kwargs=norm_floor(0.0)),
     # σ floored at 1 cm / 5 cm: features that barely move in the demos are not magnified (ObsStandardizer.min_std)
     **{
-        f"lr1e-3-e{e}-norm-floor{f}": dict(learning_rate=1e-3, epochs=e, policy_kwargs=norm_floor(float(f)))
+        f"lr1e-3-e{e}-norm-floor{f}": dict(
+            learning_rate=1e-3, epochs=e, patience=None, policy_kwargs=norm_floor(float(f))
+        )
         for e in (40, 100)
         for f in ("0.01", "0.05")
     },
@@ -50,7 +55,7 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "lr1e-3-e200-es10-norm-floor0.05": dict(
         learning_rate=1e-3, epochs=200, patience=10, policy_kwargs=norm_floor(0.05)
     ),
-    "lr1e-3-e200-es10": dict(learning_rate=1e-3, epochs=200, patience=10),
+    "lr1e-3-e200-es10": dict(learning_rate=1e-3, epochs=200, patience=10, normalize_observations=False),
 }
 ANCHOR = "continuous BC anchor"
 

@@ -44,9 +44,9 @@ from sb3_dvla.policy import DVLAPolicy
 class SFTConfig:
     """SFT settings."""
 
-    epochs: int = 20  #: passes over the training samples
+    epochs: int = 200  #: the most passes over the training samples (early stopping usually ends sooner)
     batch_size: int = 256
-    learning_rate: float = 3e-4  #: AdamW
+    learning_rate: float = 1e-3  #: AdamW
     weight_decay: float = 0.01
     betas: tuple[float, float] = (0.9, 0.95)
     val_fraction: float = 0.1  #: share of *episodes* held out for validation
@@ -56,8 +56,11 @@ class SFTConfig:
     max_episodes: int | None = None  #: demos used per dataset (the first ones); None = all
     checkpoint_every: int = 1  #: epochs between checkpoints
     #: early stopping: stop once the validation loss has not improved for this many epochs and keep the weights
-    #: of the best epoch (None: train all ``epochs`` and keep the last; needs ``val_fraction > 0``)
-    patience: int | None = None
+    #: of the best epoch (None or 0: train all ``epochs`` and keep the last; needs ``val_fraction > 0``)
+    patience: int | None = 10
+    #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
+    normalize_observations: bool = True
+    obs_min_std: float = 0.05  #: ... with ``σ`` floored at this (observation units); see ObsStandardizer.min_std
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
@@ -143,6 +146,18 @@ def batch_obs(observations: Any, index: np.ndarray, device: th.device | str = "c
     return th.as_tensor(rows, device=device)
 
 
+def sft_policy_kwargs(config: SFTConfig) -> dict[str, Any]:
+    """``DVLAPolicy`` kwargs of a fresh SFT model: ``config.policy_kwargs`` over the standardisation defaults
+    (``normalize_observations``, ``min_std``), which a ``features_extractor_class`` of the user's turns off."""
+    kwargs = dict(config.policy_kwargs)
+    if not config.normalize_observations or "features_extractor_class" in kwargs:
+        return kwargs
+    if not kwargs.get("normalize_observations", True):  # the user's own False
+        return kwargs
+    extractor = {"min_std": config.obs_min_std, **kwargs.get("features_extractor_kwargs", {})}
+    return {"normalize_observations": True, **kwargs, "features_extractor_kwargs": extractor}
+
+
 def build_model(env_id: str, env_kwargs: dict[str, Any], config: SFTConfig, init: str | Path | None) -> PPO:
     """A PPO(DVLAPolicy) model on the chunked env of the data, fresh or loaded from ``init``.
 
@@ -152,7 +167,7 @@ def build_model(env_id: str, env_kwargs: dict[str, Any], config: SFTConfig, init
     make_kwargs = {k: v for k, v in env_kwargs.items() if k != "fixed_task"} | {"chunk_size": config.chunk_size}
     venv = DummyVecEnv([lambda: gym.make(env_id, **make_kwargs)])
     if init is None:
-        return PPO("DVLAPolicy", venv, seed=config.seed, policy_kwargs=config.policy_kwargs, verbose=0)
+        return PPO("DVLAPolicy", venv, seed=config.seed, policy_kwargs=sft_policy_kwargs(config), verbose=0)
     model = PPO.load(init, env=None)
     assert model.action_space.shape is not None
     if model.action_space.shape != venv.action_space.shape or model.observation_space != venv.observation_space:
@@ -224,11 +239,16 @@ def train_sft(
     checkpoints.mkdir(parents=True, exist_ok=True)
     device = policy.device
     history: list[dict[str, float]] = []
-    if config.patience is not None and (config.patience < 1 or not len(val_idx)):
-        raise ValueError(
-            f"patience={config.patience} needs patience >= 1 and validation episodes (val_fraction > 0, got "
-            f"{config.val_fraction} with {len(val_idx)} validation samples); set patience=None to train all epochs"
+    patience = config.patience or None
+    if patience is not None and patience < 0:
+        raise ValueError(f"patience must be >= 1 (or 0 / None: train all epochs), got {patience}")
+    if patience is not None and not len(val_idx):
+        warnings.warn(
+            f"no validation episodes (val_fraction={config.val_fraction}, {len(np.unique(samples.episode))} episodes): "
+            "early stopping is off, all epochs train and the last is kept",
+            stacklevel=2,
         )
+        patience = None
     best: tuple[float, int, dict[str, th.Tensor]] | None = None  # (val loss, epoch, weights)
 
     def run(index: np.ndarray, train: bool) -> tuple[float, float]:
@@ -276,10 +296,10 @@ def train_sft(
             logger.dump(step=epoch)
         if epoch % config.checkpoint_every == 0:
             model.save(checkpoints / f"epoch_{epoch}.zip")
-        if config.patience is not None:
+        if patience is not None:
             if best is None or row["val_loss"] < best[0]:
                 best = (row["val_loss"], epoch, {k: v.detach().clone() for k, v in policy.state_dict().items()})
-            elif epoch - best[1] >= config.patience:
+            elif epoch - best[1] >= patience:
                 break
     if best is not None:  # early stopping keeps the best validation epoch
         policy.load_state_dict(best[2])

@@ -103,9 +103,13 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
         assert th.equal(a, b), name
     assert any(not th.equal(b, c) for b, c in zip(best.policy.parameters(), last.policy.parameters(), strict=True))
     assert saved.sft_info["best_epoch"] == result.best_epoch and saved.sft_info["epochs_run"] == len(val)
-    with pytest.raises(ValueError, match="patience"):
-        train_sft([dataset_id], tmp_path / "x.zip", root=root, config=SFTConfig(epochs=1, chunk_size=2, patience=3,
-                  val_fraction=0.0, progress_bar=False))  # fmt: skip
+    with pytest.raises(ValueError, match="patience must be >= 1"):
+        train_sft([dataset_id], tmp_path / "x.zip", root=root, config=SFTConfig(epochs=1, chunk_size=2, patience=-1,
+                  progress_bar=False))  # fmt: skip
+    with pytest.warns(UserWarning, match="early stopping is off"):
+        r = train_sft([dataset_id], tmp_path / "y.zip", root=root, config=SFTConfig(epochs=2, chunk_size=2,
+                      patience=1, val_fraction=0.0, progress_bar=False))  # fmt: skip
+    assert r.best_epoch == len(r.history) == 2
 
 
 def test_sft_cli_and_bad_input(target_data, tmp_path, capsys):
@@ -313,3 +317,19 @@ def test_evaluate_model_with_its_own_per_task_steps():
 
     unit = TaskUnit("sb3_dvla/MetaWorld-MT10-v3", 3)
     assert task_units([unit, "sb3_dvla/TargetChunk-v0"]) == [unit, TaskUnit("sb3_dvla/TargetChunk-v0")]
+
+
+def test_sft_defaults_standardise_observations_unless_told_otherwise():
+    from sb3_dvla.sft import sft_policy_kwargs
+
+    assert sft_policy_kwargs(SFTConfig()) == dict(
+        normalize_observations=True, features_extractor_kwargs={"min_std": 0.05}
+    )
+    mine = sft_policy_kwargs(SFTConfig(policy_kwargs=dict(n_bins=8, features_extractor_kwargs=dict(clip=5.0))))
+    assert mine == dict(normalize_observations=True, n_bins=8, features_extractor_kwargs={"min_std": 0.05, "clip": 5.0})
+    assert sft_policy_kwargs(SFTConfig(policy_kwargs=dict(normalize_observations=False))) == dict(
+        normalize_observations=False
+    )
+    assert sft_policy_kwargs(SFTConfig(normalize_observations=False, policy_kwargs=dict(n_bins=8))) == dict(n_bins=8)
+    custom = dict(features_extractor_class=object)
+    assert sft_policy_kwargs(SFTConfig(policy_kwargs=custom)) == custom
