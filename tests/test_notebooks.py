@@ -17,13 +17,19 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("SB3_DVLA_NB_TIMESTEPS", "256")
     monkeypatch.setenv("SB3_DVLA_NB_EVAL_EVERY", "128")
     monkeypatch.setenv("SB3_DVLA_NB_SEEDS", "0")
+    monkeypatch.setenv("SB3_DVLA_NB_FAST", "1")
     monkeypatch.chdir(tmp_path)  # figures land here, not in the repository
     cells = json.loads(path.read_text())["cells"]
     namespace: dict = {}
     for cell in cells:
         if cell["cell_type"] == "code":
             exec(compile("".join(cell["source"]), f"{path.name}", "exec"), namespace)
-    assert any(tmp_path.glob("*.png")), "the notebook should save its figure"
+    assert any(tmp_path.rglob("*.png")), "the notebook should save its figure"
+    if "trace" in namespace:  # 01: a whole pipeline; the path picture and the before/after figure exist
+        assert {"denoising_path.png", "before_after.png", "learning_curve.png"} <= {
+            p.name for p in tmp_path.rglob("*.png")
+        }
+        assert namespace["model"].num_timesteps >= 32
     if "results" in namespace:  # target_chunk_steps: one curve per (K, mode) and seed, from 0 to the budget
         for runs in namespace["results"].values():
             assert runs[0][0, 0] == 0 and runs[0][-1, 0] >= 256
