@@ -53,6 +53,7 @@ CURVES = {  # figure -> its groups (label = group)
     ),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
     "mt1-reach-scale": tuple(f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group")),
+    "mt1-reach-continue": tuple(f"mt1-reach-sft50-k2-paper-group-then-T{t}" for t in ("1.0", "0.5")),
     "mt1-push-scale": tuple(f"mt1-push-sft10-k2{v}" for v in ("-paper", "-paper-group")),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
@@ -65,7 +66,7 @@ CURVES = {  # figure -> its groups (label = group)
 }
 
 
-RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale")
+RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale", "mt1-reach-continue")
 UPDATE_KEYS = ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std")
 SAMPLED = "-sampledconf"  # groups run before the position-choice fix (rl_results.with_sampled_confidence)
 SAMPLED_LABEL = " [old choice: confidence='sampled']"
@@ -268,6 +269,16 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         ("SFT K=2 (50 demos)", "", "MetaWorld-reach-v3-50demos", reach, 2),
         (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
         (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
+        *(
+            (
+                f"the group run + 16 updates at rollout T = {t}",
+                f"mt1-reach-sft50-k2-paper-group-then-T{t}",
+                None,
+                reach,
+                2,
+            )
+            for t in ("1.0", "0.5")
+        ),
     ]
     push_scale = [
         ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
@@ -282,6 +293,10 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         paired = [(label, group) for label, group, sft, _, _ in rows if sft is None]
         lines, summary[f"MT1_scale_paired {task}"] = paired_table(groups, sft_model, task, 2, paired)
         sections += [f"### {task}: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
+    lines, summary["MT1_scale_continue"] = continuation_table(groups)
+    if len(lines) > 2:
+        sections += ["### reach-v3: 16 more updates of the group run, continued - started, same 200 episodes", ""]
+        sections += [*lines, ""]
     lines = ["| run | decisions | simulator steps | training episodes | train wall (min) | eval episodes |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     for _, group, sft, _, _ in scale_rows + push_scale:
@@ -290,6 +305,30 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
                          f"{r['train_seconds'] / 60:.0f} | {r['run']['eval_episodes']} |")  # fmt: skip
     sections += ["### Budgets (wall time on the 2-core machine, one torch thread, two runs at a time)", "", *lines, ""]
     return sections
+
+
+def continuation_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
+    """Each continuation run (``rl_results.py --only continue``) against the run it started from, per seed, on the
+    same evaluation episodes (paired)."""
+    start = {r["run"]["seed"]: r for r in groups.get("mt1-reach-sft50-k2-paper-group", [])}
+    lines = ["| continuation | seed | greedy: start → end (Δ ± paired s.e.) | sampled: start → end (Δ ± s.e.) |",
+             "|---|---|---|---|"]  # fmt: skip
+    summary: dict = {}
+    for t in ("1.0", "0.5"):
+        group = f"mt1-reach-sft50-k2-paper-group-then-T{t}"
+        for record in sorted(groups.get(group, []), key=lambda r: r["run"]["seed"]):
+            seed = record["run"]["seed"]
+            if seed not in start:
+                continue
+            cells = []
+            for mode in MODES:
+                a = next(EvalRow(**r) for r in start[seed]["rows"] if r["mode"] == mode)
+                b = next(EvalRow(**r) for r in record["rows"] if r["mode"] == mode)
+                diff, se = paired_difference(a, b)
+                cells.append(f"{a.success_rate:.3f} → {b.success_rate:.3f} ({diff:+.3f} ± {se:.3f})")
+                summary.setdefault(group, {})[f"s{seed} {mode}"] = [a.success_rate, b.success_rate, diff, se]
+            lines.append(f"| rollout T = {t} | {seed} | " + " | ".join(cells) + " |")
+    return lines, summary
 
 
 def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -> list[str]:
