@@ -182,6 +182,22 @@ def push_run(label: str, seed: int, decisions: int = MT1_DECISIONS, **kwargs: An
     return Run(f"{group}-s{seed}", group, PUSH_MT1, seed, decisions, sft=sft, **kwargs)
 
 
+def reach_run(
+    group: str,
+    seed: int,
+    decisions: int,
+    hyperparams: dict[str, str],
+    sft: Path = REACH_MT1_SFT,
+    policy_kwargs: str = "dict(denoising_steps=2)",
+    resumable: bool = True,
+) -> Run:
+    """A resumable run of MetaWorld-reach-v3 from ``sft`` (default: its 50-demo SFT zip), K = 2, 200 evaluation
+    episodes."""
+    name, start = f"{group}-s{seed}", str(sft.relative_to(ROOT))
+    return Run(name, group, REACH_MT1, seed, decisions, sft=start, policy_kwargs=policy_kwargs,
+               hyperparams=hyperparams, eval_episodes=MT1_EPISODES, resumable=resumable)  # fmt: skip
+
+
 def runs(seeds: list[int], only: set[str]) -> list[Run]:
     """All runs, most important first (seed 0 of every group before the other seeds).
 
@@ -274,23 +290,8 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                     )
                 )
         if "scale" in only:  # paper-scale updates, with and without the group baseline: reach-v3 (50-demo SFT), push-v3
-            sft = str(REACH_MT1_SFT.relative_to(ROOT))
-            for label, hp in SCALE_GROUPS:
-                group = f"mt1-reach-sft50-k2{label}"
-                table.append(
-                    Run(
-                        f"{group}-s{seed}",
-                        group,
-                        REACH_MT1,
-                        seed,
-                        SCALE_DECISIONS,
-                        sft=sft,
-                        policy_kwargs="dict(denoising_steps=2)",
-                        hyperparams=hp,
-                        eval_episodes=MT1_EPISODES,
-                        resumable=seed > 0,  # seed 0 ran before --checkpoint existed
-                    )
-                )
+            for label, hp in SCALE_GROUPS:  # seed 0 ran before --checkpoint existed
+                table.append(reach_run(f"mt1-reach-sft50-k2{label}", seed, SCALE_DECISIONS, hp, resumable=seed > 0))
             for label, hp in SCALE_GROUPS:  # push-v3 from its 10-demo SFT, the same settings
                 table.append(
                     push_run(label, seed, SCALE_DECISIONS, hyperparams=hp, eval_episodes=MT1_EPISODES, resumable=True)
@@ -300,20 +301,9 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
             if (OUT / "runs" / f"{start}.json").exists():
                 for t in CONTINUE_TEMPERATURES:
                     group = f"mt1-reach-sft50-k2-paper-group-then-T{t}"
-                    table.append(
-                        Run(
-                            f"{group}-s{seed}",
-                            group,
-                            REACH_MT1,
-                            seed,
-                            CONTINUE_DECISIONS,
-                            sft=str(final_model(start).relative_to(ROOT)),
-                            policy_kwargs=f"dict(denoising_steps=2, temperature={t})",
-                            hyperparams=GROUP,
-                            eval_episodes=MT1_EPISODES,
-                            resumable=True,
-                        )
-                    )
+                    start_zip = final_model(start)
+                    pk = f"dict(denoising_steps=2, temperature={t})"
+                    table.append(reach_run(group, seed, CONTINUE_DECISIONS, GROUP, sft=start_zip, policy_kwargs=pk))
         if "mt1" in only and seed == 0:  # diagnostic: the same start with the suite's dense reward (normalised)
             dense = dict(normalize="dict(norm_obs=False, norm_reward=True)")
             table.append(push_run("-dense", seed, env_kwargs={"reward": "'dense'"}, hyperparams=dense))
