@@ -68,3 +68,28 @@ def test_predict_single_obs_and_bounds(make_target_env):
     assert np.allclose((action + 1) / (2 / 16) - 0.5, np.round((action + 1) / (2 / 16) - 0.5), atol=1e-5)
     stochastic = {model.predict(single)[0].tobytes() for _ in range(10)}
     assert len(stochastic) > 1
+
+
+def test_every_committed_sft_zip_loads_and_acts():
+    """Zips saved before the package layout changed (their policy_kwargs name sb3_dvla.training.ScaledLRAdamW
+    or nothing) still load and predict."""
+    from pathlib import Path
+
+    import numpy as np
+    from stable_baselines3 import PPO
+
+    zips = sorted((Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "sft").glob("*.zip"))
+    assert len(zips) >= 5
+    for path in zips:
+        model = PPO.load(path, device="cpu")
+        action, _ = model.predict(model.observation_space.sample(), deterministic=True)
+        assert action.shape == model.action_space.shape and np.all(np.abs(action) <= 1), path.name
+
+
+def test_zips_from_before_the_layout_change_find_the_optimizer():
+    """RL zips pickle ``optimizer_class`` by reference, as ``sb3_dvla.training.ScaledLRAdamW`` before the move."""
+    import pickle
+
+    from sb3_dvla import ScaledLRAdamW
+
+    assert pickle.loads(b"csb3_dvla.training\nScaledLRAdamW\n.") is ScaledLRAdamW
