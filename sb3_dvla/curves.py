@@ -117,12 +117,10 @@ def plot_learning_curves(
     """
     if x not in ("env_steps", "t"):
         raise ValueError(f"x must be 'env_steps' or 't', got {x!r}")
-    import matplotlib
+    from matplotlib.figure import Figure  # no pyplot: no backend switch, no global figure state
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig = Figure(figsize=(6.4, 4.0))
+    ax = fig.subplots()
     points: dict[str, dict[str, list[float] | int]] = {}
     for spec in groups:
         label, runs = parse_group(str(spec))
@@ -148,6 +146,5 @@ def plot_learning_curves(
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
-    plt.close(fig)
     out.with_suffix(".json").write_text(json.dumps({"window": window, "groups": points}, indent=1))
     return out

@@ -242,10 +242,7 @@ def evaluate_model(
 
 def write_results(rows: Sequence[EvalRow], out_dir: str | Path, title: str = "") -> dict[str, str]:
     """Write ``eval.json``, ``eval.csv`` and ``eval.png`` (success vs K per task, 95 % intervals)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: no backend switch, no global figure state
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -256,7 +253,8 @@ def write_results(rows: Sequence[EvalRow], out_dir: str | Path, title: str = "")
         writer.writeheader()
         writer.writerows(records)
     tasks = list(dict.fromkeys(r.task for r in rows))
-    fig, axes = plt.subplots(1, len(MODES), figsize=(5 * len(MODES) + 2.5, 4), sharey=True, squeeze=False)
+    fig = Figure(figsize=(5 * len(MODES) + 2.5, 4))
+    axes = fig.subplots(1, len(MODES), sharey=True, squeeze=False)
     for ax, mode in zip(axes[0], MODES, strict=True):
         for task in tasks:
             sel = sorted((r for r in rows if r.task == task and r.mode == mode), key=lambda r: r.denoising_steps)
@@ -277,5 +275,4 @@ def write_results(rows: Sequence[EvalRow], out_dir: str | Path, title: str = "")
     axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.tight_layout()
     fig.savefig(out / "eval.png", dpi=100)
-    plt.close(fig)
     return {kind: str(out / f"eval.{kind}") for kind in ("json", "csv", "png")}

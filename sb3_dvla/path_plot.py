@@ -63,15 +63,14 @@ def plot_path(trace: PathTrace, path: str | None = None, title: str = "") -> Any
     """Three panels: the reveal step of every token on the ``(D, H)`` grid (annotated with the revealed token's
     probability), the decoded chunk per action dimension over its ``H`` steps, and each token's confidence at its
     reveal, grouped by step. Saves to ``path`` when given; returns the figure."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib import colormaps
+    from matplotlib.figure import Figure  # no pyplot: no backend switch, no global figure state
 
     horizon, dims = trace.chunk.shape
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig = Figure(figsize=(13, 3.6))
+    axes = fig.subplots(1, 3)
     grid = trace.steps.reshape(horizon, dims).T  # (D, H)
-    cmap = plt.get_cmap("viridis", trace.n_steps)
+    cmap = colormaps["viridis"].resampled(trace.n_steps)
     image = axes[0].imshow(grid, cmap=cmap, vmin=-0.5, vmax=trace.n_steps - 0.5, aspect="auto")
     for (d, h), p in np.ndenumerate(trace.token_prob.reshape(horizon, dims).T):
         axes[0].text(h, d, f"{p:.2f}", ha="center", va="center", fontsize=7, color="white")
