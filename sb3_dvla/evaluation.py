@@ -96,12 +96,13 @@ class TaskUnit:
 
     @property
     def name(self) -> str:
+        from sb3_dvla.envs import suite_of
         from sb3_dvla.envs.metaworld import benchmark_tasks
 
         tasks = benchmark_tasks(self.env_id)
         if self.fixed_task is None or tasks is None:
             return self.env_id.removeprefix("sb3_dvla/")
-        return f"{self.env_id.removeprefix('sb3_dvla/MetaWorld-').removesuffix('-v3')}/{tasks[self.fixed_task]}"
+        return f"{suite_of(self.env_id)[1]}/{tasks[self.fixed_task]}"  # e.g. MT10/reach-v3
 
 
 def task_units(env_ids: Sequence[str | TaskUnit]) -> list[TaskUnit]:

@@ -17,7 +17,24 @@ import gymnasium as gym
 
 from sb3_dvla.envs.target_chunk import TargetChunkEnv
 
-__all__ = ["TargetChunkEnv", "register_envs", "registered_ids"]
+__all__ = ["TargetChunkEnv", "register_envs", "registered_ids", "suite_of"]
+
+SUITES = {  # entry-point module -> suite name
+    "sb3_dvla.envs.metaworld": "metaworld",
+    "sb3_dvla.envs.fetch": "fetch",
+    "sb3_dvla.envs.target_chunk": "target_chunk",
+}
+
+
+def suite_of(env_id: str) -> tuple[str | None, str | None]:
+    """``(suite, task)`` of a registered id, read from its gymnasium spec: ``("metaworld", "reach-v3")``,
+    ``("metaworld", "MT10")``, ``("fetch", "FetchPush")``, ``("target_chunk", None)``; ``(None, None)`` for an id
+    this package does not register."""
+    spec = gym.registry.get(env_id)
+    if spec is None or not isinstance(spec.entry_point, str):
+        return None, None
+    suite = SUITES.get(spec.entry_point.partition(":")[0])
+    return (suite, spec.kwargs.get("task")) if suite is not None else (None, None)
 
 
 def _registrations() -> dict[str, dict]:

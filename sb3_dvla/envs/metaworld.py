@@ -33,8 +33,10 @@ EPISODE_STEPS = 500  # Meta-World's max_path_length; its step() raises past it
 
 def benchmark_tasks(env_id: str) -> tuple[str, ...] | None:
     """The task list of an MT10/MT50 id (``sb3_dvla/MetaWorld-MT10-v3``), ``None`` for any other id."""
-    name = env_id.removeprefix("sb3_dvla/MetaWorld-").removesuffix("-v3")
-    return BENCHMARKS.get(name) if env_id.startswith("sb3_dvla/MetaWorld-MT") else None
+    from sb3_dvla.envs import suite_of
+
+    suite, task = suite_of(env_id)
+    return BENCHMARKS.get(task or "") if suite == "metaworld" else None
 
 
 def check_task(task: str) -> str:

@@ -30,19 +30,17 @@ def make_expert(env_id: str) -> Expert:
 
     :raises ValueError: for an id without an expert (FetchSlide, TargetChunk).
     """
-    from sb3_dvla.envs import metaworld
+    from sb3_dvla.envs import metaworld, suite_of
 
     if not env_id.startswith("sb3_dvla/"):
         env_id = f"sb3_dvla/{env_id}"
-    name = env_id.removeprefix("sb3_dvla/")
-    if name.startswith("MetaWorld-"):
-        task = name.removeprefix("MetaWorld-")
+    suite, task = suite_of(env_id)
+    if suite == "metaworld" and task is not None:
         return MetaWorldExpert(metaworld.benchmark_tasks(env_id) or (task,))
-    if name.startswith("TargetChunk"):
+    if suite == "target_chunk":
         return TargetChunkExpert()
-    fetch = name.removesuffix("-v4")
-    if fetch in _FETCH:
-        return _FETCH[fetch]()
+    if suite == "fetch" and task in _FETCH:
+        return _FETCH[task]()
     raise ValueError(
         f"no scripted expert for {env_id!r}; experts exist for Meta-World ids, TargetChunk and {sorted(_FETCH)}"
     )
