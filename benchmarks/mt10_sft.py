@@ -91,7 +91,7 @@ def run_cell(kind: str, setting: str, task: int | None, ids: list[str], root: Pa
 
     start = time.perf_counter()
     tasks = list(range(10)) if task is None else [task]
-    name = f"{kind}-{setting}" + ("" if task is None else f"-task{task}")
+    name = ("bc" if kind == "bc" else f"{kind}-{setting}") + ("" if task is None else f"-task{task}")
     if kind == "bc":
         model: Any = train_bc([ids[tasks[0]]], out / "models" / f"{name}.pt", root=root)
         info: dict[str, Any] = {}
