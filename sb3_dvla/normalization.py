@@ -10,8 +10,8 @@ identically in SFT, RL rollouts, replay and ``predict``; nothing depends on ``Ve
 :meth:`ObsStandardizer.fit` is called (``sb3-dvla sft`` calls it with the training demos' observations) they are
 ``μ = 0, σ = 1``: the identity. Constant features (``σ < eps``) get ``σ = 1``; the others are floored at
 ``min_std`` (in the observation's own units): ``σ ← max(σ, min_std)``. The floor matters on small demo sets, where
-a feature that barely moves in the demos (a gripper opening with ``σ ≈ 10⁻³``) would otherwise be magnified a
-thousand-fold and fitted as if it carried the action; ``benchmarks/sft_sweep.py`` measures it.
+a feature that barely moves in the demos (such as a gripper opening) would otherwise be magnified many times
+over and fitted as if it carried the action; ``benchmarks/sft_sweep.py`` measures it.
 
 Use it with ``DVLAPolicy(normalize_observations=True)`` (or ``features_extractor_class=sb3_dvla.ObsStandardizer``).
 When the env is also wrapped in ``VecNormalize(norm_obs=True)`` the observations would be standardised twice:
