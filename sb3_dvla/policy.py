@@ -42,6 +42,9 @@ from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.optim import ScaledLRAdamW
 
 LOG_PROB_REDUCTIONS = ("sum", "mean")
+#: the kwargs that shape the actor's tensors: weights copied between two policies need the same values
+ARCH_KWARGS = ("n_bins", "embed_dim", "n_layers", "n_heads", "n_cond_tokens", "token_grouping",
+               "normalize_observations", "features_extractor_kwargs")  # fmt: skip
 
 
 class DVLAPolicy(ActorCriticPolicy):

@@ -303,6 +303,7 @@ def train_sft(
                 break
     if best is not None:  # early stopping keeps the best validation epoch
         policy.load_state_dict(best[2])
+    best_epoch = best[1] if best is not None else len(history)
     policy.set_training_mode(False)
     # SB3 saves every model attribute: sft_info travels in the zip
     model.sft_info = dict(  # type: ignore[attr-defined]
@@ -311,7 +312,7 @@ def train_sft(
         env_kwargs=env_kwargs,
         config=asdict(config),
         epochs_run=len(history),
-        best_epoch=best[1] if best is not None else len(history),
+        best_epoch=best_epoch,
         tasks=[list(t) for t in sorted({(eid, kw.get("fixed_task")) for eid, kw in envs}, key=str)],  # [id, task]
     )
     if len({eid for eid, _ in envs}) > 1:
@@ -320,5 +321,4 @@ def train_sft(
             stacklevel=2,
         )
     model.save(out)
-    best_epoch = model.sft_info["best_epoch"]  # type: ignore[attr-defined]
     return SFTResult(str(out), env_id, list(datasets), len(train_idx), len(val_idx), history, best_epoch)

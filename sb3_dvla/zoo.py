@@ -96,14 +96,12 @@ def _has(args: Sequence[str], *flags: str) -> bool:
     return any(a in flags or a.split("=")[0] in flags for a in args)
 
 
-#: policy kwargs that shape the actor's tensors: a run started from a zip (``--sft``) takes the zip's values
-ARCH_KWARGS = ("n_bins", "embed_dim", "n_layers", "n_heads", "n_cond_tokens", "token_grouping",
-               "normalize_observations", "features_extractor_kwargs")  # fmt: skip
-
-
 def zip_architecture(path: str | Path) -> dict[str, Any]:
-    """The architecture kwargs (:data:`ARCH_KWARGS`) a model zip was built with (only those it set)."""
+    """The architecture kwargs (:data:`sb3_dvla.policy.ARCH_KWARGS`) a model zip was built with (only those it
+    set): a run started from the zip (``--sft``) takes them, so its weights fit."""
     from stable_baselines3.common.save_util import load_from_zip_file
+
+    from sb3_dvla.policy import ARCH_KWARGS
 
     data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
     return {k: v for k, v in ((data or {}).get("policy_kwargs") or {}).items() if k in ARCH_KWARGS}
@@ -124,7 +122,7 @@ def zoo_train_argv(
     :param config: the rl-zoo YAML (``zoo_configs/ppo.yml``).
     :param env_id: the entry / env id to train.
     :param zoo_args: further rl-zoo arguments, passed through (``-n``, ``--seed``, ``-f``, ``--save-freq``, ...).
-    :param sft: a model zip whose policy weights start the run; its architecture kwargs (:data:`ARCH_KWARGS`, e.g.
+    :param sft: a model zip whose policy weights start the run; its architecture kwargs (:func:`zip_architecture`, e.g.
         ``normalize_observations`` of the SFT defaults) are merged over the entry's ``policy_kwargs``, so the
         weights fit, and ``policy_kwargs`` can still override them.
     :param policy_kwargs: a ``dict(...)`` string merged over the entry's ``policy_kwargs``.

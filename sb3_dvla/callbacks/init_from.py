@@ -18,7 +18,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from sb3_dvla.normalization import ObsStandardizer
-from sb3_dvla.policy import is_value_head
+from sb3_dvla.policy import ARCH_KWARGS, is_value_head
 
 
 def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
@@ -49,8 +49,7 @@ def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
         raise ValueError(
             f"{path} does not fit this policy (different tensors: {mismatched[:6]}; action space "
             f"{action_space} vs {policy.action_space}). Its policy_kwargs were {data.get('policy_kwargs')}: "
-            "use the same architecture (n_bins, embed_dim, n_layers, n_heads, n_cond_tokens, token_grouping) and "
-            "the same env/chunk size"
+            f"use the same architecture ({', '.join(ARCH_KWARGS)}) and the same env/chunk size"
         )
     if differing(is_value_head):
         warnings.warn(
