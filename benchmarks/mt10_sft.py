@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from sft_sweep import ANCHOR, SETTINGS  # benchmarks/sft_sweep.py
+from sft_sweep import ANCHOR, SETTINGS, sft_config  # benchmarks/sft_sweep.py
 
 ROOT = Path(__file__).resolve().parents[1]
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
@@ -74,10 +74,9 @@ def evaluate(model: Any, tasks: list[int], episodes: int, dvla: bool) -> dict[in
 
 
 def sft(ids: list[str], setting: str, path: Path, root: Path) -> dict[str, Any]:
-    from sb3_dvla.sft import SFTConfig, train_sft
+    from sb3_dvla.sft import train_sft
 
-    config = SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, **SETTINGS[setting])
-    result = train_sft(ids, path, root=root, config=config)
+    result = train_sft(ids, path, root=root, config=sft_config(setting))
     kept = result.kept
     return dict(train_loss=round(kept["train_loss"], 4), val_loss=round(kept.get("val_loss", float("nan")), 4),
                 best_epoch=result.best_epoch, epochs_run=len(result.history))  # fmt: skip

@@ -60,6 +60,13 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
 ANCHOR = "continuous BC anchor"
 
 
+def sft_config(setting: str) -> Any:
+    """The ``SFTConfig`` of a setting: chunk 8, masks for K in {1, 2, 4}, seed 0, no progress bar, its overrides."""
+    from sb3_dvla.sft import SFTConfig
+
+    return SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, **SETTINGS[setting])
+
+
 def demos(task: str, root: Path, n: int) -> str:
     """The task's demo dataset id, collected once."""
     from sb3_dvla.data import collect_demos
@@ -80,7 +87,7 @@ def cell(task: str, setting: str, dataset_id: str, root: Path, out: Path, episod
 
     from sb3_dvla.bc import train_bc
     from sb3_dvla.evaluation import evaluate_model, evaluate_units, task_units
-    from sb3_dvla.sft import SFTConfig, train_sft
+    from sb3_dvla.sft import train_sft
 
     env_id = f"sb3_dvla/MetaWorld-{task}"
     start = time.perf_counter()
@@ -92,9 +99,8 @@ def cell(task: str, setting: str, dataset_id: str, root: Path, out: Path, episod
         return dict(task=task, setting=setting, greedy=rows[0].success_rate, sampled=None,
                     seconds=round(time.perf_counter() - start, 1), outcomes=rows[0].outcomes)  # fmt: skip
     overrides = dict(SETTINGS[setting])
-    config = SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, **overrides)
     path = out / "models" / f"{task}-{setting}.zip"
-    result = train_sft([dataset_id], path, root=root, config=config)
+    result = train_sft([dataset_id], path, root=root, config=sft_config(setting))
     model = PPO.load(path, device="cpu")
     rows = {r.mode: r for r in evaluate_model(model, [env_id], [2], episodes, **kwargs)}
     last = result.kept  # the saved epoch's row (the best validation epoch with early stopping)
