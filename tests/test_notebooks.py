@@ -7,6 +7,7 @@ from pathlib import Path
 
 import matplotlib
 import pytest
+import torch as th
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
@@ -21,9 +22,13 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # figures land here, not in the repository
     cells = json.loads(path.read_text())["cells"]
     namespace: dict = {}
-    for cell in cells:
-        if cell["cell_type"] == "code":
-            exec(compile("".join(cell["source"]), f"{path.name}", "exec"), namespace)
+    threads = th.get_num_threads()  # a notebook may set its own; later tests in this process must not inherit it
+    try:
+        for cell in cells:
+            if cell["cell_type"] == "code":
+                exec(compile("".join(cell["source"]), f"{path.name}", "exec"), namespace)
+    finally:
+        th.set_num_threads(threads)
     assert any(tmp_path.rglob("*.png")), "the notebook should save its figure"
     if "trace" in namespace:  # 01: a whole pipeline; the path picture and the before/after figure exist
         assert {"denoising_path.png", "before_after.png", "learning_curve.png"} <= {

@@ -78,6 +78,7 @@ def test_sb3_dvla_train_is_the_zoo_run(tmp_path):
     ours = sb3_dvla_train(tmp_path / "ours", env_id, "-n", "512")
     cmd = [sys.executable, "-m", "rl_zoo3.train", *zoo_train_argv(CONFIG, env_id)]
     cmd += ["-f", str(tmp_path / "zoo"), "--eval-freq", "-1", "--seed", "0", "--log-interval", "-1", "-n", "512"]
+    cmd += ["--num-threads", str(th.get_num_threads())]  # bitwise equality needs the same reduction order
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     zoo = saved_model(tmp_path / "zoo", env_id)
