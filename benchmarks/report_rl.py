@@ -53,7 +53,8 @@ CURVES = {  # figure -> its groups (label = group)
     ),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
     "mt1-reach-scale": tuple(f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group")),
-    "mt1-reach-continue": tuple(f"mt1-reach-sft50-k2-paper-group-then-T{t}" for t in ("1.0", "0.5")),
+    "mt1-reach-continue": tuple(f"mt1-reach-sft50-k2-paper-group-then-T{t}" for t in ("1.0", "0.5", "0.5-then-T0.5")),
+    "mt1-push-continue": ("mt1-push-sft10-k2-paper-group-then-T0.5",),
     "mt1-push-scale": tuple(f"mt1-push-sft10-k2{v}" for v in ("-paper", "-paper-group")),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
@@ -66,7 +67,8 @@ CURVES = {  # figure -> its groups (label = group)
 }
 
 
-RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale", "mt1-reach-continue")
+RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale", "mt1-reach-continue", "mt1-push-continue")
+CONTINUED = "-then-T"  # a continuation's group: <start group>-then-T<rollout temperature> (rl_results.continuation)
 UPDATE_KEYS = ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std")
 SAMPLED = "-sampledconf"  # groups run before the position-choice fix (rl_results.with_sampled_confidence)
 SAMPLED_LABEL = " [old choice: confidence='sampled']"
@@ -269,21 +271,13 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         ("SFT K=2 (50 demos)", "", "MetaWorld-reach-v3-50demos", reach, 2),
         (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
         (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
-        *(
-            (
-                f"the group run + 16 updates at rollout T = {t}",
-                f"mt1-reach-sft50-k2-paper-group-then-T{t}",
-                None,
-                reach,
-                2,
-            )
-            for t in ("1.0", "0.5")
-        ),
+        *continuation_rows(groups, "mt1-reach-sft50-k2-paper-group", reach),
     ]
     push_scale = [
         ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
         (f"SFT → RL K=2, {paper}, critic", "mt1-push-sft10-k2-paper", None, push, 2),
         (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-push-sft10-k2-paper-group", None, push, 2),
+        *continuation_rows(groups, "mt1-push-sft10-k2-paper-group", push),
     ]
     lines, summary["MT1_scale"] = single_table(groups, scale_rows + push_scale)
     sections += ["## Paper-scale updates on one Meta-World task (reach-v3: 50-demo SFT, push-v3: 10-demo SFT)", ""]
@@ -295,7 +289,7 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         sections += [f"### {task}: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
     lines, summary["MT1_scale_continue"] = continuation_table(groups)
     if len(lines) > 2:
-        sections += ["### reach-v3: 16 more updates of the group run, continued - started, same 200 episodes", ""]
+        sections += ["### 16 more updates of a finished run at rollout T, continued - started, same 200 episodes", ""]
         sections += [*lines, ""]
     lines = ["| run | decisions | simulator steps | training episodes | train wall (min) | eval episodes |",
              "|---|---|---|---|---|---|"]  # fmt: skip
@@ -307,16 +301,27 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
     return sections
 
 
+def continuation_rows(groups: dict[str, list[dict]], base: str, task: str) -> list[tuple[str, str, None, str, int]]:
+    """Table rows of every continuation of ``base`` (chains included: ``base-then-T0.5-then-T0.5``), shortest first."""
+    found = sorted((g for g in groups if g.startswith(base + CONTINUED)), key=lambda g: (g.count(CONTINUED), g))
+    rows = []
+    for group in found:
+        temperatures = [t for t in group.removeprefix(base).split(CONTINUED) if t]  # 16 updates at each
+        label = f"the group run + {16 * len(temperatures)} updates at rollout T = {' then '.join(temperatures)}"
+        rows.append((label, group, None, task, 2))
+    return rows
+
+
 def continuation_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
-    """Each continuation run (``rl_results.py --only continue``) against the run it started from, per seed, on the
-    same evaluation episodes (paired)."""
-    start = {r["run"]["seed"]: r for r in groups.get("mt1-reach-sft50-k2-paper-group", [])}
+    """Each continuation run (``rl_results.py --only continue``; group ``<start>-then-T<T>``) against the run it
+    started from, per seed, on the same evaluation episodes (paired)."""
     lines = ["| continuation | seed | greedy: start → end (Δ ± paired s.e.) | sampled: start → end (Δ ± s.e.) |",
              "|---|---|---|---|"]  # fmt: skip
     summary: dict = {}
-    for t in ("1.0", "0.5"):
-        group = f"mt1-reach-sft50-k2-paper-group-then-T{t}"
-        for record in sorted(groups.get(group, []), key=lambda r: r["run"]["seed"]):
+    for group in sorted((g for g in groups if CONTINUED in g), key=lambda g: (g.count(CONTINUED), g)):
+        start_group, _, t = group.rpartition(CONTINUED)
+        start = {r["run"]["seed"]: r for r in groups.get(start_group, [])}
+        for record in sorted(groups[group], key=lambda r: r["run"]["seed"]):
             seed = record["run"]["seed"]
             if seed not in start:
                 continue
@@ -327,7 +332,7 @@ def continuation_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
                 diff, se = paired_difference(a, b)
                 cells.append(f"{a.success_rate:.3f} → {b.success_rate:.3f} ({diff:+.3f} ± {se:.3f})")
                 summary.setdefault(group, {})[f"s{seed} {mode}"] = [a.success_rate, b.success_rate, diff, se]
-            lines.append(f"| rollout T = {t} | {seed} | " + " | ".join(cells) + " |")
+            lines.append(f"| {start_group} → T = {t} | {seed} | " + " | ".join(cells) + " |")
     return lines, summary
 
 

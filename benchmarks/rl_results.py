@@ -90,7 +90,14 @@ PAPER, GROUP = (recipe_params(ROOT / "zoo_configs" / "ppo.yml", name) for name i
 SCALE_GROUPS: tuple[tuple[str, dict[str, str]], ...] = (("-paper", PAPER), ("-paper-group", GROUP))
 # Continuations of a finished paper-group run (its final model as the start), 16 more updates at rollout
 # temperature T: does sharpening the sampled policy (T < 1) carry RL's gain over to greedy decoding?
-CONTINUE_DECISIONS, CONTINUE_TEMPERATURES = 16 * 16 * 1024, (1.0, 0.5)
+# (start group, T); a start may itself be a continuation (``...-then-T0.5``: 32 updates at T = 0.5 in all)
+CONTINUE_DECISIONS = 16 * 16 * 1024
+CONTINUATIONS: tuple[tuple[str, float], ...] = (
+    ("mt1-reach-sft50-k2-paper-group", 1.0),
+    ("mt1-reach-sft50-k2-paper-group", 0.5),
+    ("mt1-push-sft10-k2-paper-group", 0.5),
+    ("mt1-reach-sft50-k2-paper-group-then-T0.5", 0.5),
+)
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
     ("big-detach", BIG, K1_DETACH),
@@ -182,20 +189,25 @@ def push_run(label: str, seed: int, decisions: int = MT1_DECISIONS, **kwargs: An
     return Run(f"{group}-s{seed}", group, PUSH_MT1, seed, decisions, sft=sft, **kwargs)
 
 
-def reach_run(
-    group: str,
-    seed: int,
-    decisions: int,
-    hyperparams: dict[str, str],
-    sft: Path = REACH_MT1_SFT,
-    policy_kwargs: str = "dict(denoising_steps=2)",
-    resumable: bool = True,
-) -> Run:
-    """A resumable run of MetaWorld-reach-v3 from ``sft`` (default: its 50-demo SFT zip), K = 2, 200 evaluation
-    episodes."""
-    name, start = f"{group}-s{seed}", str(sft.relative_to(ROOT))
-    return Run(name, group, REACH_MT1, seed, decisions, sft=start, policy_kwargs=policy_kwargs,
+def reach_run(group: str, seed: int, decisions: int, hyperparams: dict[str, str], resumable: bool = True) -> Run:
+    """A run of MetaWorld-reach-v3 from its 50-demo SFT zip, K = 2, 200 evaluation episodes."""
+    sft = str(REACH_MT1_SFT.relative_to(ROOT))
+    return Run(f"{group}-s{seed}", group, REACH_MT1, seed, decisions, sft=sft, policy_kwargs="dict(denoising_steps=2)",
                hyperparams=hyperparams, eval_episodes=MT1_EPISODES, resumable=resumable)  # fmt: skip
+
+
+def continuation(start_group: str, temperature: float, seed: int) -> Run | None:
+    """16 more paper-group updates (group ``<start_group>-then-T<temperature>``) from the final model of the
+    finished run ``<start_group>-s<seed>``, on its task, at rollout temperature T; None while it has not finished."""
+    start = f"{start_group}-s{seed}"
+    record = OUT / "runs" / f"{start}.json"
+    if not record.exists():
+        return None
+    group, env_id = f"{start_group}-then-T{temperature}", json.loads(record.read_text())["run"]["env_id"]
+    sft = str(final_model(start).relative_to(ROOT))
+    return Run(f"{group}-s{seed}", group, env_id, seed, CONTINUE_DECISIONS, sft=sft,
+               policy_kwargs=f"dict(denoising_steps=2, temperature={temperature})", hyperparams=GROUP,
+               eval_episodes=MT1_EPISODES, resumable=True)  # fmt: skip
 
 
 def runs(seeds: list[int], only: set[str]) -> list[Run]:
@@ -296,14 +308,8 @@ def runs(seeds: list[int], only: set[str]) -> list[Run]:
                 table.append(
                     push_run(label, seed, SCALE_DECISIONS, hyperparams=hp, eval_episodes=MT1_EPISODES, resumable=True)
                 )
-        if "continue" in only:  # 16 more updates from a finished reach paper-group run, at T = 1 and T = 0.5
-            start = f"mt1-reach-sft50-k2-paper-group-s{seed}"
-            if (OUT / "runs" / f"{start}.json").exists():
-                for t in CONTINUE_TEMPERATURES:
-                    group = f"mt1-reach-sft50-k2-paper-group-then-T{t}"
-                    start_zip = final_model(start)
-                    pk = f"dict(denoising_steps=2, temperature={t})"
-                    table.append(reach_run(group, seed, CONTINUE_DECISIONS, GROUP, sft=start_zip, policy_kwargs=pk))
+        if "continue" in only:  # 16 more paper-group updates from each finished start, at its temperature
+            table += [run for start, t in CONTINUATIONS if (run := continuation(start, t, seed))]
         if "mt1" in only and seed == 0:  # diagnostic: the same start with the suite's dense reward (normalised)
             dense = dict(normalize="dict(norm_obs=False, norm_reward=True)")
             table.append(push_run("-dense", seed, env_kwargs={"reward": "'dense'"}, hyperparams=dense))
