@@ -513,7 +513,8 @@ def write_report(out: Path) -> None:
         if figure in RESUMABLE_FIGURES:
             continue  # on the scale page
         present = [g for g in names if g in groups]
-        specs = [f"{g}={out}/logs/{g}-s*/ppo/*_1" for g in present]
+        # -s<digit>: "g-s*" would also match the group's "-sampledconf-s0" twin and mix its runs into the curve
+        specs = [f"{g}={out}/logs/{g}-s[0-9]*/ppo/*_1" for g in present]
         if specs and all(glob.glob(spec.partition("=")[2]) for spec in specs):
             plot_learning_curves(specs, curves / f"{figure}.png", title=figure)
         elif specs:  # logs/ is not committed: keep the committed figure rather than drop some of its curves

@@ -35,6 +35,10 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
             p.name for p in tmp_path.rglob("*.png")
         }
         assert namespace["model"].num_timesteps >= 32
-    if "results" in namespace:  # target_chunk_steps: one curve per (K, mode) and seed, from 0 to the budget
+    if "results" in namespace:  # 02: per (K, objective) and seed, a curve from 0 to the budget and the run's log
+        assert set(namespace["results"]) == {(k, m) for k in (2, 4) for m in ("trajectory", "final_step")}
         for runs in namespace["results"].values():
-            assert runs[0][0, 0] == 0 and runs[0][-1, 0] >= 256
+            points, stats = runs[0]
+            assert points[0, 0] == 0 and points[-1, 0] >= 256 and "time/total_timesteps" in stats
+        assert {"ablation_committed.png", "ablation_live.png"} <= {p.name for p in tmp_path.rglob("*.png")}
+        assert len(namespace["table"]) == 12  # the committed records: 2 tasks x 2 K x (SFT, two objectives)

@@ -132,6 +132,25 @@ class Denoiser(nn.Module):
         """``(B, F)`` features -> ``(B, C, E)`` conditioning tokens (computed once per observation)."""
         return self.cond_proj(features).view(features.shape[0], self.n_cond_tokens, self.embed_dim)
 
+    def condition_flops(self, batch: int = 1) -> int:
+        """Matmul FLOPs of :meth:`condition` on ``batch`` rows: ``2·B·F·C·E`` (one ``(B, F) @ (F, C·E)`` product)."""
+        return 2 * batch * self.cond_proj.in_features * self.cond_proj.out_features
+
+    def pass_flops(self, batch: int = 1) -> int:
+        """Matmul FLOPs of one :meth:`forward` on ``batch`` rows, counting ``2·m·n·k`` per ``(m, k) @ (k, n)``
+        product as ``torch.utils.flop_counter`` does (embeddings, norms, softmax and adds are not counted).
+
+        With ``T = C + S`` positions, width ``E`` and MLP width ``W``, each block costs
+        ``2·T·E·3E`` (qkv) ``+ 2·T²·E`` (``q kᵀ``) ``+ 2·T²·E`` (``attn · v``) ``+ 2·T·E²`` (proj)
+        ``+ 4·T·E·W`` (MLP); the head adds ``2·S·E·G·V``. All of it times ``B``.
+        """
+        t, s, e = self.n_cond_tokens + self.pos_embed.shape[1], self.pos_embed.shape[1], self.embed_dim
+        per_block = sum(
+            2 * t * e * 3 * e + 4 * t * t * e + 2 * t * e * e + 4 * t * e * block.mlp[0].out_features
+            for block in self.blocks
+        )
+        return batch * (per_block + 2 * s * e * self.logits.out_features)
+
     def forward(self, cond: th.Tensor, x: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """One denoising pass.
 

@@ -1,0 +1,272 @@
+"""The paper's Table 4 for this library: latency, FLOPs, replay speed and time per PPO update for K = 1, 2, 4 and
+hybrid, for the default policy and a larger one, with ``PPO("MlpPolicy")`` as the reference row.
+
+Protocol (one script run; every config in its own subprocess, so its peak memory is its own):
+
+- env: ``sb3_dvla/MetaWorld-MT10-v3`` (39-float state + a 10-way one-hot task id, chunks of ``H = 8`` steps of
+  ``D = 4``, so ``L = 32`` tokens); the hybrid row uses the per-task K of ``zoo_configs/ppo.yml``'s MT10 entry;
+- ``predict`` latency per action chunk at batch 1 and batch ``--n-envs`` (16, the recipe's): median and p95 over
+  ``--calls`` warm calls on recorded observations (every task appears in the batch);
+- FLOPs per chunk counted by ``torch.utils.flop_counter`` next to the analytic count
+  (:meth:`sb3_dvla.diffusion.denoiser.Denoiser.pass_flops`);
+- ``evaluate_actions`` forward + backward at the recipe's minibatch (512): time, FLOP/s (counted), and its share of
+  the dense-matmul FLOP/s this machine reaches at one thread in the same process (a square float32 ``mm``);
+- one PPO update at the paper-group recipe's settings (``--n-envs`` x ``--n-steps`` decisions, 512-decision
+  minibatches, 1 epoch): wall time split into simulator (``VecEnv.step``), rollout policy calls (the rest of the
+  rollout), replay (``evaluate_actions`` forward) and the rest of ``train()`` (backward, optimizer, bookkeeping);
+- peak resident memory of the config's process (``ru_maxrss``).
+
+One torch thread; run it on idle cores (nothing else running) or the times mean nothing.
+
+    python benchmarks/efficiency.py                    # writes benchmarks/results/efficiency.{json,md}
+    python benchmarks/efficiency.py --n-steps 64 --calls 50 --out /tmp/eff   # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+
+RESULTS = Path(__file__).parent / "results"
+ENV_ID = "sb3_dvla/MetaWorld-MT10-v3"
+HYBRID = {0: 1, 1: 1, 2: 2, 3: 2, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1}  # zoo_configs/ppo.yml, MT10 entry
+ARCHS = {"default": {}, "large": dict(embed_dim=256, n_layers=4, n_heads=8)}
+STEPS: dict[str, Any] = {"K=1": 1, "K=2": 2, "K=4": 4, "hybrid": HYBRID}
+MINIBATCH = 512
+
+
+def percentiles(fn: Callable[[], object], calls: int) -> dict[str, float]:
+    """Median and p95 wall time of ``fn`` in milliseconds over ``calls`` calls after 20 warm-up calls."""
+    for _ in range(20):
+        fn()
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - start) * 1e3)
+    return dict(median_ms=round(float(np.median(times)), 4), p95_ms=round(float(np.percentile(times, 95)), 4))
+
+
+def counted_flops(fn: Callable[[], object]) -> int:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return int(counter.get_total_flops())
+
+
+def matmul_flops_per_s(size: int = 1024, calls: int = 20) -> float:
+    """Dense float32 ``(n, n) @ (n, n)`` FLOP/s at the current thread count (median of ``calls``)."""
+    a, b = th.randn(size, size), th.randn(size, size)
+    ms = percentiles(lambda: a @ b, calls)["median_ms"]
+    return 2 * size**3 / (ms / 1e3)
+
+
+class Timed:
+    """Wraps a callable and accumulates its wall time in seconds."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.fn, self.seconds = fn, 0.0
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.seconds += time.perf_counter() - start
+
+
+def make_model(policy: str, steps: Any, arch: dict[str, Any], args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """A PPO at the paper-group recipe's update shape on ``args.n_envs`` MT10 envs (each env pinned to one task,
+    so every batch holds every task)."""
+    from stable_baselines3 import PPO
+
+    from sb3_dvla.envs.metaworld import make_metaworld_vec_env
+
+    chunk = 8 if policy == "DVLAPolicy" else None
+    tasks = [i % 10 for i in range(args.n_envs)]
+    env = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=chunk)
+    kwargs: dict[str, Any] = {}
+    if policy == "DVLAPolicy":
+        kwargs = dict(denoising_steps=steps, task_slice=(39, 49), **arch)
+    ppo = dict(n_steps=args.n_steps, batch_size=MINIBATCH, n_epochs=1, learning_rate=3e-5)
+    return PPO(policy, env, seed=0, policy_kwargs=kwargs or None, **ppo)
+
+
+def latency_rows(model: Any, obs: np.ndarray, calls: int) -> dict[str, Any]:
+    """``predict`` latency (deterministic, as deployed) at batch 1 (one env's observation per call, in turn) and
+    at the envs' batch; FLOPs per chunk, counted by torch and analytic (one conditioning map and ``K_b`` denoiser
+    passes per decision ``b``), over the envs' batch."""
+    from sb3_dvla import DVLAPolicy
+
+    one_by_one = itertools.cycle([obs[i : i + 1] for i in range(len(obs))])  # batch 1 visits every env's task
+    row: dict[str, Any] = {
+        "predict_batch1": percentiles(lambda: model.predict(next(one_by_one), deterministic=True), calls),
+        f"predict_batch{len(obs)}": percentiles(lambda: model.predict(obs, deterministic=True), calls),
+    }
+    row["flops_per_chunk_counted"] = counted_flops(lambda: model.predict(obs, deterministic=True)) // len(obs)
+    policy = model.policy
+    if isinstance(policy, DVLAPolicy):
+        obs_t, _ = policy.obs_to_tensor(obs)
+        k_mean = float(policy.steps.for_obs(obs_t, len(obs), policy.device).float().mean())
+        denoiser = policy.denoiser
+        row["mean_k"] = k_mean
+        row["flops_per_chunk_analytic"] = round(denoiser.condition_flops(1) + k_mean * denoiser.pass_flops(1))
+    return row
+
+
+def replay_row(model: Any, args: argparse.Namespace, matmul: float) -> dict[str, Any]:
+    """``evaluate_actions`` forward + backward on one 512-decision minibatch of the last rollout."""
+    buffer = model.rollout_buffer
+    batch = next(buffer.get(MINIBATCH))
+    policy = model.policy
+
+    def step() -> None:
+        values, log_prob, entropy = policy.evaluate_actions(batch.observations, batch.actions)
+        (log_prob.mean() + values.mean() + (0 if entropy is None else entropy.mean())).backward()
+        policy.zero_grad(set_to_none=True)
+
+    timing = percentiles(step, max(5, args.calls // 10))
+    flops = counted_flops(step)
+    per_s = flops / (timing["median_ms"] / 1e3)
+    return dict(**timing, flops=flops, flops_per_s=round(per_s), share_of_matmul=round(per_s / matmul, 4))
+
+
+def update_row(model: Any) -> dict[str, Any]:
+    """One rollout + one update, timed by parts."""
+    env = model.get_env()
+    env_step, replay = Timed(env.step), Timed(model.policy.evaluate_actions)
+    env.step, model.policy.evaluate_actions = env_step, replay  # instance attributes: this model only
+    collect, train = Timed(model.collect_rollouts), Timed(model.train)
+    model.collect_rollouts, model.train = collect, train
+    start = time.perf_counter()
+    model.learn(model.n_steps * model.n_envs, reset_num_timesteps=False)
+    total = time.perf_counter() - start
+    sim_steps = model.n_steps * model.n_envs * (8 if model.policy.__class__.__name__ == "DVLAPolicy" else 1)
+    return dict(
+        total_s=round(total, 3),
+        simulator_s=round(env_step.seconds, 3),
+        rollout_policy_s=round(collect.seconds - env_step.seconds, 3),
+        replay_forward_s=round(replay.seconds, 3),
+        train_rest_s=round(train.seconds - replay.seconds, 3),
+        other_s=round(total - collect.seconds - train.seconds, 3),
+        decisions=model.n_steps * model.n_envs,
+        sim_steps=sim_steps,
+    )
+
+
+def run_config(policy: str, arch: str, steps: str, args: argparse.Namespace) -> dict[str, Any]:
+    th.set_num_threads(1)
+    th.manual_seed(0)
+    matmul = matmul_flops_per_s()
+    model = make_model(policy, STEPS.get(steps), ARCHS.get(arch, {}), args)
+    obs = model.get_env().reset()
+    row: dict[str, Any] = dict(policy=policy, arch=arch, steps=steps, matmul_flops_per_s=round(matmul))
+    row.update(latency_rows(model, obs, args.calls))
+    row["update"] = update_row(model)  # also fills the rollout buffer replay_row reads
+    row["replay"] = replay_row(model, args, matmul)
+    row["peak_rss_mib"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    return row
+
+
+def linear_fit(rows: list[dict[str, Any]], arch: str, key: str) -> dict[str, float]:
+    """Least squares ``latency = overhead + per_step · K`` over the fixed-K rows of one architecture."""
+    fixed = [r for r in rows if r["policy"] == "DVLAPolicy" and r["arch"] == arch and r["steps"].startswith("K=")]
+    k = np.array([r["mean_k"] for r in fixed])
+    ms = np.array([r[key]["median_ms"] for r in fixed])
+    per_step, overhead = np.polyfit(k, ms, 1)
+    return dict(overhead_ms=round(float(overhead), 4), per_step_ms=round(float(per_step), 4))
+
+
+def markdown(result: dict[str, Any]) -> str:
+    rows, batch = result["rows"], f"predict_batch{result['protocol']['n_envs']}"
+    mlp = next(r for r in rows if r["policy"] == "MlpPolicy")
+    lines = [
+        "# Efficiency (benchmarks/efficiency.py)",
+        "",
+        f"{result['protocol']['env']}, one torch thread, {result['machine']['platform']}, torch "
+        f"{result['machine']['torch']}. Latency: median (p95) of {result['protocol']['calls']} warm `predict` calls "
+        f"per action chunk (8 simulator steps; MlpPolicy: one step). Update: one rollout of "
+        f"{result['protocol']['n_envs']} x {result['protocol']['n_steps']} decisions and one epoch of "
+        f"{MINIBATCH}-decision minibatches. Replay: `evaluate_actions` forward + backward on one minibatch.",
+        "",
+        "| policy | K | predict, batch 1 (ms) | per sim step vs MlpPolicy | predict, batch "
+        f"{result['protocol']['n_envs']} (ms) | FLOPs / chunk (torch) | analytic / torch | update (s) | simulator "
+        "| rollout policy | replay fwd | rest of train | replay (ms) | replay GFLOP/s | share of matmul | peak RSS "
+        "(MiB) |",
+        "|---" * 16 + "|",
+    ]
+    for r in rows:
+        chunk = 8 if r["policy"] == "DVLAPolicy" else 1
+        b1 = r["predict_batch1"]
+        per_step = b1["median_ms"] / chunk / mlp["predict_batch1"]["median_ms"]
+        analytic = r.get("flops_per_chunk_analytic")
+        agree = f"{analytic / r['flops_per_chunk_counted']:.3f}" if analytic else "-"
+        u, rp = r["update"], r["replay"]
+        name = r["policy"] if r["policy"] == "MlpPolicy" else f"DVLA {r['arch']}"
+        lines.append(
+            f"| {name} | {r['steps']} | {b1['median_ms']:.3f} "
+            f"({b1['p95_ms']:.3f}) | {per_step:.2f}x | {r[batch]['median_ms']:.3f} | {r['flops_per_chunk_counted']:,} "
+            f"| {agree} | {u['total_s']:.1f} | {u['simulator_s']:.1f} | {u['rollout_policy_s']:.1f} "
+            f"| {u['replay_forward_s']:.1f} | {u['train_rest_s']:.1f} | {rp['median_ms']:.1f} "
+            f"| {rp['flops_per_s'] / 1e9:.2f} | {rp['share_of_matmul']:.3f} | {r['peak_rss_mib']:.0f} |"
+        )
+    lines += ["", "Latency at batch 1 against K (least squares over K = 1, 2, 4):", ""]
+    for arch, fit in result["latency_fit"].items():
+        lines.append(f"- {arch}: {fit['overhead_ms']:.3f} ms per call + {fit['per_step_ms']:.3f} ms per step")
+    lines += ["", f"Dense float32 matmul on this machine (1024², one thread): "
+              f"{rows[0]['matmul_flops_per_s'] / 1e9:.1f} GFLOP/s.", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--n-envs", type=int, default=16)
+    parser.add_argument("--n-steps", type=int, default=1024, help="decisions per env per update (recipe: 1024)")
+    parser.add_argument("--calls", type=int, default=300)
+    parser.add_argument("--archs", default="default,large")
+    parser.add_argument("--out", default=str(RESULTS / "efficiency"))
+    parser.add_argument("--config", default=None, help=argparse.SUPPRESS)  # internal: policy:arch:steps
+    args = parser.parse_args()
+    if args.config:  # one config, in its own process: print its row as JSON
+        print(json.dumps(run_config(*args.config.split(":"), args)))
+        return
+    configs = [("MlpPolicy", "-", "-")]
+    configs += [("DVLAPolicy", arch, steps) for arch in args.archs.split(",") for steps in STEPS]
+    rows = []
+    for config in configs:
+        cmd = [sys.executable, __file__, "--config", ":".join(config), "--n-envs", str(args.n_envs),
+               "--n-steps", str(args.n_steps), "--calls", str(args.calls)]  # fmt: skip
+        done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+        print(
+            ":".join(config), json.dumps({k: v for k, v in rows[-1].items() if k != "matmul_flops_per_s"}), flush=True
+        )
+    result = dict(
+        protocol=dict(env=ENV_ID, n_envs=args.n_envs, n_steps=args.n_steps, minibatch=MINIBATCH, calls=args.calls,
+                      hybrid=HYBRID, archs=ARCHS, threads=1),
+        machine=dict(platform=platform.platform(), torch=th.__version__, processor=platform.processor()),
+        latency_fit={a: linear_fit(rows, a, "predict_batch1") for a in args.archs.split(",")},
+        rows=rows,
+    )  # fmt: skip
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(result, indent=1))
+    out.with_suffix(".md").write_text(markdown(result))
+    print(markdown(result))
+
+
+if __name__ == "__main__":
+    main()
