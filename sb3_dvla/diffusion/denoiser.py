@@ -114,7 +114,8 @@ class Denoiser(nn.Module):
         self._member_offset: th.Tensor
         self.register_buffer("_member_offset", th.arange(group_size) * (n_bins + 1), persistent=False)
         self.pos_embed = nn.Parameter(th.zeros(1, n_tokens // group_size, embed_dim))
-        self.blocks = nn.ModuleList(TransformerBlock(embed_dim, n_heads) for _ in range(n_layers))
+        self.mlp_ratio = 2  # MLP width W = 2E
+        self.blocks = nn.ModuleList(TransformerBlock(embed_dim, n_heads, self.mlp_ratio) for _ in range(n_layers))
         self.norm = nn.LayerNorm(embed_dim)
         self.logits = nn.Linear(embed_dim, group_size * n_bins)
         self._init_weights()
@@ -145,11 +146,8 @@ class Denoiser(nn.Module):
         ``+ 4·T·E·W`` (MLP); the head adds ``2·S·E·G·V``. All of it times ``B``.
         """
         t, s, e = self.n_cond_tokens + self.pos_embed.shape[1], self.pos_embed.shape[1], self.embed_dim
-        per_block = sum(
-            2 * t * e * 3 * e + 4 * t * t * e + 2 * t * e * e + 4 * t * e * block.mlp[0].out_features
-            for block in self.blocks
-        )
-        return batch * (per_block + 2 * s * e * self.logits.out_features)
+        per_block = 2 * t * e * 3 * e + 4 * t * t * e + 2 * t * e * e + 4 * t * e * self.mlp_ratio * e
+        return batch * (len(self.blocks) * per_block + 2 * s * e * self.logits.out_features)
 
     def forward(self, cond: th.Tensor, x: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """One denoising pass.
