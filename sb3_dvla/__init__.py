@@ -10,6 +10,7 @@ from sb3_dvla.callbacks.metrics import DVLAMetrics
 from sb3_dvla.callbacks.resume import Resumable
 from sb3_dvla.callbacks.value_replay import ValueReplay
 from sb3_dvla.callbacks.warmup import CriticWarmup
+from sb3_dvla.diffusion.distribution import DenoisingPathDistribution
 from sb3_dvla.diffusion.path import DenoisingPath, PathCodec
 from sb3_dvla.diffusion.schedule import reveal_counts
 from sb3_dvla.diffusion.tokenizer import ActionTokenizer
@@ -30,6 +31,7 @@ __all__ = [
     "DVLAMetrics",
     "DVLAPolicy",
     "DenoisingPath",
+    "DenoisingPathDistribution",
     "GroupAdvantage",
     "InitFromModel",
     "ObsStandardizer",

@@ -26,22 +26,15 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_dvla.diffusion.denoiser import Denoiser
+from sb3_dvla.diffusion.distribution import DenoisingPathDistribution, check_decoding_options
 from sb3_dvla.diffusion.path import DenoisingPath, PathCodec
-from sb3_dvla.diffusion.replay import ReplayOutput, replay_path
-from sb3_dvla.diffusion.sampler import (
-    CONFIDENCES,
-    LOG_PROB_MODES,
-    Confidence,
-    LogProbMode,
-    SampleOutput,
-    sample_path,
-)
+from sb3_dvla.diffusion.replay import ReplayOutput
+from sb3_dvla.diffusion.sampler import Confidence, LogProbMode, SampleOutput
 from sb3_dvla.diffusion.steps import DenoisingSteps, StepsSpec
 from sb3_dvla.diffusion.tokenizer import ActionTokenizer
 from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.optim import ScaledLRAdamW
 
-LOG_PROB_REDUCTIONS = ("sum", "mean")
 #: the kwargs that shape the actor's tensors: weights copied between two policies need the same values
 ARCH_KWARGS = ("n_bins", "embed_dim", "n_layers", "n_heads", "n_cond_tokens", "token_grouping",
                "normalize_observations", "features_extractor_kwargs")  # fmt: skip
@@ -124,17 +117,8 @@ class DVLAPolicy(ActorCriticPolicy):
     ) -> None:
         # Validate everything that does not need the network before SB3 builds anything.
         self.tokenizer = ActionTokenizer(action_space, n_bins)
-        if log_prob_mode not in LOG_PROB_MODES:
-            raise ValueError(f"log_prob_mode must be one of {LOG_PROB_MODES}, got {log_prob_mode!r}")
-        if log_prob_reduction not in LOG_PROB_REDUCTIONS:
-            raise ValueError(f"log_prob_reduction must be one of {LOG_PROB_REDUCTIONS}, got {log_prob_reduction!r}")
+        check_decoding_options(log_prob_mode, log_prob_reduction, temperature, choice_temperature, confidence)
         self.log_prob_reduction = log_prob_reduction
-        if not temperature > 0:
-            raise ValueError(f"temperature must be > 0, got {temperature}")
-        if choice_temperature < 0:
-            raise ValueError(f"choice_temperature must be >= 0, got {choice_temperature}")
-        if confidence not in CONFIDENCES:
-            raise ValueError(f"confidence must be one of {CONFIDENCES}, got {confidence!r}")
         for name in ("use_sde", "squash_output"):
             if kwargs.pop(name, False):
                 raise ValueError(f"{name}=True is a Gaussian-policy option; DVLAPolicy does not support it")
@@ -277,19 +261,26 @@ class DVLAPolicy(ActorCriticPolicy):
     def _value(self, h0: th.Tensor) -> th.Tensor:
         return self.value_net(h0.detach() if self.detach_value_input else h0)
 
-    def _sample(self, obs: PyTorchObs, deterministic: bool) -> SampleOutput:
-        cond = self._condition(obs)
-        n_steps = self.steps.for_obs(obs, cond.shape[0], cond.device)  # type: ignore[arg-type]
-        return sample_path(
+    def _distribution(self, cond: th.Tensor, counts: th.Tensor | None = None) -> DenoisingPathDistribution:
+        return DenoisingPathDistribution(
             self.denoiser,
             cond,
-            self.steps.counts(n_steps),
+            counts,
             temperature=self.temperature,
             choice_temperature=self.choice_temperature,
-            deterministic=deterministic,
-            log_prob_mode=self.log_prob_mode,
             confidence=self.confidence,
+            log_prob_mode=self.log_prob_mode,
+            log_prob_reduction=self.log_prob_reduction,
         )
+
+    def get_distribution(self, obs: PyTorchObs) -> DenoisingPathDistribution:  # type: ignore[override]
+        """``π(· | s)`` for a batch of observations, with each row's ``K`` (its task's, for a per-task map)."""
+        cond = self._condition(obs)
+        n_steps = self.steps.for_obs(obs, cond.shape[0], cond.device)  # type: ignore[arg-type]
+        return self._distribution(cond, self.steps.counts(n_steps))
+
+    def _sample(self, obs: PyTorchObs, deterministic: bool) -> SampleOutput:
+        return self.get_distribution(obs).sample(deterministic)
 
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """Sample paths for a batch of observations.
@@ -297,7 +288,7 @@ class DVLAPolicy(ActorCriticPolicy):
         :return: ``(B, L)`` packed path codes (the buffer's "actions"), ``(B, 1)`` values and ``(B,)`` path log-probs.
         """
         out = self._sample(obs, deterministic)
-        return self.codec.encode(out.path), self._value(out.h0), out.log_prob / self._n_counted(out.path)
+        return self.codec.encode(out.path), self._value(out.h0), out.log_prob
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self.codec.encode(self._sample(observation, deterministic).path)
@@ -311,27 +302,11 @@ class DVLAPolicy(ActorCriticPolicy):
         out = self.replay(obs, actions)
         return self._value(out.h0), out.log_prob, out.entropy
 
-    def _n_counted(self, path: DenoisingPath) -> th.Tensor | float:
-        """The divisor of the log-prob: 1 for ``"sum"``; for ``"mean"``, ``(B,)`` tokens the log-prob counts."""
-        if self.log_prob_reduction == "sum":
-            return 1.0
-        if self.log_prob_mode == "trajectory":
-            return float(self.tokenizer.n_tokens)
-        return (path.steps == (path.n_steps - 1).unsqueeze(-1)).sum(dim=-1).to(th.float32)  # |M_{K_b - 1}|
-
     def replay(self, obs: PyTorchObs, actions: th.Tensor) -> ReplayOutput:
         """The full replay of stored paths for packed codes: log-prob and entropy (reduced by
         ``log_prob_reduction``, as :meth:`forward` reduces the log-prob), per-step entropy (summed) and ``h⁽⁰⁾``."""
         path = self.codec.decode(actions.reshape(actions.shape[0], -1).to(self.device))
-        out = replay_path(
-            self.denoiser,
-            self._condition(obs),
-            path,
-            temperature=self.temperature,
-            log_prob_mode=self.log_prob_mode,
-        )
-        n = self._n_counted(path)
-        return out._replace(log_prob=out.log_prob / n, entropy=out.entropy / n)
+        return self._distribution(self._condition(obs)).replay(path)
 
     def value_of(self, h0: th.Tensor) -> th.Tensor:
         """``V`` from a first-pass hidden state ``(B, E)`` -> ``(B, 1)``."""
@@ -346,12 +321,6 @@ class DVLAPolicy(ActorCriticPolicy):
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:
         """``V(s)`` from the fully masked first pass only."""
         return self._value(self.first_pass(obs))
-
-    def get_distribution(self, obs: PyTorchObs):  # type: ignore[override]
-        raise NotImplementedError(
-            "DVLAPolicy has no closed-form action distribution: use forward()/predict() to sample and "
-            "evaluate_actions() for the log-prob of a stored denoising path."
-        )
 
     # ------------------------------------------------------------------ action codec
     def decode_path(self, codes: np.ndarray | th.Tensor) -> DenoisingPath:

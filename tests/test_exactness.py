@@ -116,3 +116,21 @@ def test_two_models_with_different_K_do_not_interfere(make_target_env):
     assert (a.policy.decode_path(a.rollout_buffer.actions.reshape(-1, 8)).n_steps == 1).all()
     assert (b.policy.decode_path(b.rollout_buffer.actions.reshape(-1, 8)).n_steps == 8).all()
     assert max_replay_error(a) < 1e-5 and max_replay_error(b) < 1e-5
+
+
+@pytest.mark.parametrize("case", ["K=4", "mixed K final_step mean"])
+def test_get_distribution_samples_and_scores_the_same_paths(make_target_env, case):
+    """``policy.get_distribution(obs)``: its ``log_prob`` / ``entropy`` of the paths it sampled are the sampled
+    log-prob and what ``evaluate_actions`` returns for them."""
+    env = make_target_env(n_envs=3, horizon=4, n_bins=16)
+    policy = PPO("DVLAPolicy", env, seed=2, policy_kwargs=dict(n_bins=16, **CASES[case])).policy
+    obs = th.as_tensor(env.reset())
+    with th.no_grad():
+        dist = policy.get_distribution(obs)
+        out = dist.sample()
+        _, log_prob, entropy = policy.evaluate_actions(obs, policy.codec.encode(out.path))
+        assert th.allclose(dist.log_prob(out.path), out.log_prob, atol=1e-5)
+        assert th.allclose(log_prob, out.log_prob, atol=1e-5) and th.equal(dist.entropy(out.path), entropy)
+    assert (out.log_prob < 0).all()
+    with pytest.raises(ValueError, match="counts"):
+        policy._distribution(dist.cond).sample()  # a replay-only distribution cannot sample
