@@ -91,7 +91,8 @@ def train_bc(datasets: list[str], out: str | Path, *, root: str | Path = "datase
 
     :raises ValueError: for datasets of different spaces (via the chunk loader) or without a recorded env.
     """
-    from sb3_dvla.sft import batch_obs, dataset_env, split_episodes
+    from sb3_dvla.data.samples import batch_obs, split_episodes
+    from sb3_dvla.sft import dataset_env
 
     config = config or BCConfig()
     env_id, env_kwargs = dataset_env(datasets[0], root)

@@ -27,7 +27,8 @@ from sb3_dvla.evaluation import (
 )
 from sb3_dvla.experts import ExpertAgent, make_expert
 from sb3_dvla.select_k import hybrid_mapping, select_steps
-from sb3_dvla.sft import SFTConfig, mask_counts, train_sft
+from sb3_dvla.sft import SFTConfig, train_sft
+from sb3_dvla.sft_loop import mask_counts
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import torch as th
 
 from sb3_dvla.data.collect import minari_root, require_dataset
 
@@ -78,3 +79,22 @@ def take_observations(observations: Any, index: np.ndarray) -> Any:
     if isinstance(observations, dict):
         return {k: v[index] for k, v in observations.items()}
     return observations[index]
+
+
+def split_episodes(
+    samples: ChunkSamples, val_fraction: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Train / validation sample indices, holding out a ``val_fraction`` share of whole *episodes*."""
+    episodes = np.unique(samples.episode)
+    n_val = round(val_fraction * len(episodes)) if len(episodes) > 1 else 0
+    val_episodes = rng.choice(episodes, size=n_val, replace=False) if n_val else np.array([], dtype=int)
+    is_val = np.isin(samples.episode, val_episodes)
+    return np.flatnonzero(~is_val), np.flatnonzero(is_val)
+
+
+def batch_obs(observations: Any, index: np.ndarray, device: th.device | str = "cpu") -> Any:
+    """Rows ``index`` of the samples' observations as tensors (a dict of them for Dict observations)."""
+    rows = take_observations(observations, index)
+    if isinstance(rows, dict):
+        return {k: th.as_tensor(v, device=device) for k, v in rows.items()}
+    return th.as_tensor(rows, device=device)

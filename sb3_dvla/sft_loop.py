@@ -1,0 +1,159 @@
+"""The pieces of the SFT loop: mask counts, the masked-token loss, one epoch, and early stopping.
+
+Shape legend: ``B`` batch, ``L = H·D`` tokens, ``V`` bins, ``K`` denoising steps.
+
+Objective (masked-token cross-entropy, MaskGIT / MDLM style): a demonstrated chunk is tokenized to ``x_0``; a
+masked count ``m`` is drawn; ``m`` random positions are replaced by ``[MASK]`` giving ``x̃``; the loss is
+
+    ℓ = - (1 / m) Σ_{i masked} log p_θ(x_0^i | x̃, s).
+
+Mask counts follow the states the sampler visits: draw ``K`` uniformly from ``train_steps`` (e.g. 1, 2, 4), then a
+step ``k`` uniformly in ``[0, K)``, and mask ``m = L - Σ_{j<k} n_j`` positions, the count still masked when step
+``k`` of a ``K``-step schedule runs. Every K-step decoding state count is thus covered, the fully masked first pass
+included. Padded positions (past an episode's end) are masked and predicted like the others but carry no loss.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+
+from sb3_dvla.data.samples import ChunkSamples, batch_obs
+from sb3_dvla.diffusion.schedule import reveal_counts
+from sb3_dvla.policy import DVLAPolicy
+
+
+def mask_counts(n_tokens: int, train_steps: Sequence[int], size: int, rng: np.random.Generator) -> np.ndarray:
+    """``(size,)`` masked counts ``m`` drawn as in the module docstring (each in ``[1, L]``)."""
+    tables = [np.concatenate([[0], np.cumsum(reveal_counts(n_tokens, k))[:-1]]) for k in train_steps]
+    ks = rng.integers(len(train_steps), size=size)
+    steps = rng.integers(0, np.asarray(train_steps)[ks])
+    revealed_before = np.array([tables[i][s] for i, s in zip(ks, steps, strict=True)])
+    return n_tokens - revealed_before
+
+
+def masked_token_loss(
+    policy: DVLAPolicy, obs: Any, tokens: th.Tensor, n_masked: th.Tensor, valid: th.Tensor
+) -> tuple[th.Tensor, th.Tensor]:
+    """Cross-entropy on ``n_masked`` random positions per row, and the argmax accuracy there.
+
+    :param obs: observation batch (tensor or dict of tensors), as the policy takes it.
+    :param tokens: ``(B, L)`` int64 demonstrated tokens ``x_0``.
+    :param n_masked: ``(B,)`` masked counts.
+    :param valid: ``(B, L)`` bool, false on padding past the episode end (no loss there).
+    """
+    b, n_tokens = tokens.shape
+    rank = th.rand(b, n_tokens, device=tokens.device).argsort(dim=1).argsort(dim=1)  # random position ranks
+    masked = rank < n_masked.unsqueeze(1)  # (B, L)
+    x = th.where(masked, th.full_like(tokens, policy.denoiser.mask_id), tokens)
+    features = policy.extract_features(obs)
+    assert isinstance(features, th.Tensor)
+    logits, _ = policy.denoiser(policy.denoiser.condition(features), x)  # (B, L, V)
+    nll = th.nn.functional.cross_entropy(logits.transpose(1, 2), tokens, reduction="none")  # (B, L)
+    scored = masked & valid
+    loss = ((nll * scored).sum(1) / scored.sum(1).clamp(min=1)).mean()
+    accuracy = ((logits.argmax(-1) == tokens) & scored).sum() / scored.sum().clamp(min=1)
+    return loss, accuracy
+
+
+class SFTEpochs:
+    """One pass of masked-token SFT over a set of sample indices (AdamW on the actor, gradients clipped at 1).
+
+    Each minibatch masks ``n`` of the ``L`` tokens (:func:`mask_counts`) and minimises the cross-entropy of the
+    masked, valid ones (:func:`masked_token_loss`).
+    """
+
+    def __init__(
+        self,
+        policy: DVLAPolicy,
+        samples: ChunkSamples,
+        rng: np.random.Generator,
+        *,
+        batch_size: int,
+        train_steps: Sequence[int],
+        learning_rate: float,
+        betas: tuple[float, float] = (0.9, 0.999),
+        weight_decay: float = 0.0,
+    ) -> None:
+        self.policy, self.samples, self.rng = policy, samples, rng
+        self.batch_size, self.train_steps = batch_size, tuple(train_steps)
+        self.tokens = policy.tokenizer.encode(samples.chunks)  # (N, L)
+        self.valid = np.repeat(samples.valid, policy.tokenizer.action_dim, axis=1)  # (N, H) -> (N, L)
+        self.params = policy.actor_parameters()
+        self.optimizer = th.optim.AdamW(self.params, lr=learning_rate, betas=betas, weight_decay=weight_decay)
+
+    def epoch(self, epoch: int, train_idx: np.ndarray, val_idx: np.ndarray) -> dict[str, float]:
+        """Train on a fresh permutation of ``train_idx``, then score ``val_idx``: the epoch's logged row."""
+        start = time.perf_counter()
+        train_loss, train_acc = self.run(self.rng.permutation(train_idx), train=True)
+        seconds = time.perf_counter() - start
+        row = dict(epoch=epoch, train_loss=train_loss, train_accuracy=train_acc, epoch_seconds=seconds,
+                   samples_per_second=len(train_idx) / seconds)  # fmt: skip
+        if len(val_idx):
+            row["val_loss"], row["val_accuracy"] = self.run(val_idx, train=False)
+        return row
+
+    def run(self, index: np.ndarray, train: bool) -> tuple[float, float]:
+        """Minibatches of ``index`` in order; ``train`` steps the optimizer. Returns the mean loss and accuracy."""
+        policy = self.policy
+        policy.set_training_mode(train)
+        losses, accs, weights = [], [], []
+        for start in range(0, len(index), self.batch_size):
+            batch = index[start : start + self.batch_size]
+            n_masked = th.as_tensor(mask_counts(policy.tokenizer.n_tokens, self.train_steps, len(batch), self.rng))
+            with th.set_grad_enabled(train):
+                loss, acc = masked_token_loss(
+                    policy,
+                    batch_obs(self.samples.observations, batch, policy.device),
+                    th.as_tensor(self.tokens[batch]),
+                    n_masked,
+                    th.as_tensor(self.valid[batch]),
+                )
+            if train:
+                self.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.params, 1.0)
+                self.optimizer.step()
+            losses.append(loss.item())
+            accs.append(acc.item())
+            weights.append(len(batch))
+        return float(np.average(losses, weights=weights)), float(np.average(accs, weights=weights))
+
+
+class EarlyStopping:
+    """Stop after ``patience`` epochs without a lower validation loss; :meth:`restore` loads the best epoch."""
+
+    def __init__(self, patience: int) -> None:
+        self.patience = patience
+        self.best: tuple[float, int, dict[str, th.Tensor]] | None = None  # (val loss, epoch, weights)
+
+    @classmethod
+    def for_run(cls, patience: int | None, n_val: int, why_no_val: str = "") -> EarlyStopping | None:
+        """``None`` when ``patience`` is 0 / None, or (with a warning) when there are no validation samples."""
+        patience = patience or None
+        if patience is not None and patience < 0:
+            raise ValueError(f"patience must be >= 1 (or 0 / None: train all epochs), got {patience}")
+        if patience is not None and not n_val:
+            warnings.warn(
+                f"no validation episodes{why_no_val}: early stopping is off, all epochs train and the last is kept",
+                stacklevel=3,
+            )
+            return None
+        return None if patience is None else cls(patience)
+
+    def should_stop(self, epoch: int, val_loss: float, policy: DVLAPolicy) -> bool:
+        if self.best is None or val_loss < self.best[0]:
+            self.best = (val_loss, epoch, {k: v.detach().clone() for k, v in policy.state_dict().items()})
+            return False
+        return epoch - self.best[1] >= self.patience
+
+    def restore(self, policy: DVLAPolicy) -> int:
+        """Load the best epoch's weights into ``policy``; returns that epoch."""
+        assert self.best is not None, "restore() before any epoch"
+        policy.load_state_dict(self.best[2])
+        return self.best[1]
