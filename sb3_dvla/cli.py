@@ -8,6 +8,10 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    SubParsers = argparse._SubParsersAction[argparse.ArgumentParser]
 
 
 def _add_dataclass_args(parser: argparse.ArgumentParser, cls: type, skip: set[str] = frozenset()) -> None:  # type: ignore[assignment]
@@ -195,15 +199,15 @@ def _plot(args: argparse.Namespace) -> None:
     print("wrote", figure)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from sb3_dvla.bc import BCConfig
+def _quickstart_parser(sub: SubParsers) -> None:
     from sb3_dvla.quickstart import QuickstartArgs
-    from sb3_dvla.sft import SFTConfig
 
-    parser = argparse.ArgumentParser(prog="sb3-dvla", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
     quick = sub.add_parser("quickstart", help="train PPO('DVLAPolicy') on the embedded TargetChunk task")
     _add_dataclass_args(quick, QuickstartArgs)
+    quick.set_defaults(handler=_quickstart)
+
+
+def _collect_parser(sub: SubParsers) -> None:
     collect = sub.add_parser("collect", help="scripted-expert demonstrations -> Minari dataset")
     collect.add_argument("--env", required=True, help="a registered sb3_dvla/... id, e.g. sb3_dvla/MetaWorld-reach-v3")
     collect.add_argument("--episodes", type=int, required=True, help="episodes to attempt in this run")
@@ -214,6 +218,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     collect.add_argument("--reward", choices=("sparse", "dense"), default=None, help="suite envs: sparse (default)")
     collect.add_argument("--seed-pool", default=None, help="suite envs: 'train' (default) or 'eval'")
     collect.add_argument("--no-progress-bar", action="store_true")
+    collect.set_defaults(handler=_collect)
+
+
+def _sft_parser(sub: SubParsers) -> None:
+    from sb3_dvla.sft import SFTConfig
+
     sft = sub.add_parser("sft", help="masked-diffusion SFT of DVLAPolicy on Minari datasets -> model zip")
     sft.add_argument("--data", required=True, help="dataset id(s), comma separated (multi-task joint training)")
     sft.add_argument("--out", required=True, help="model zip to write")
@@ -223,6 +233,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     _add_dataclass_args(sft, SFTConfig, skip={"policy_kwargs", "betas", "train_steps"})
     sft.add_argument("--train-steps", type=_parse_ints, default=(1, 2, 4), help="K values the masks cover: 1,2,4")
     sft.add_argument("--policy-kwargs", type=_parse_dict, default={}, help='e.g. "dict(n_bins=64)"')
+    sft.set_defaults(handler=_sft)
+
+
+def _bc_parser(sub: SubParsers) -> None:
+    from sb3_dvla.bc import BCConfig
+
     bc = sub.add_parser("bc", help="the continuous MSE behaviour-cloning anchor on Minari datasets (same chunks)")
     bc.add_argument("--data", required=True, help="dataset id(s), comma separated")
     bc.add_argument("--out", required=True, help="torch file to write (sb3_dvla.bc.load_bc reads it)")
@@ -231,6 +247,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     bc.add_argument("--hidden", type=_parse_ints, default=(256, 256), help="MLP widths: 256,256")
     bc.add_argument("--eval-episodes", type=int, default=0, help="then evaluate greedy on the evaluation pool")
     bc.add_argument("--eval-out", default=None, help="folder for the evaluation's eval.json / csv / png")
+    bc.set_defaults(handler=_bc)
+
+
+def _eval_parser(sub: SubParsers) -> None:
     ev = sub.add_parser("eval", help="success per task, K and decoding mode on the evaluation seed pool")
     ev.add_argument("--model", required=True)
     ev.add_argument("--env", required=True, help="env id(s), comma separated; MT10/MT50 ids expand per task")
@@ -241,11 +261,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ev.add_argument("--modes", default="deterministic,stochastic")
     ev.add_argument("--out", default="eval", help="folder for eval.json / eval.csv / eval.png / hybrid_steps.json")
     ev.add_argument("--tolerance", type=float, default=None, help="hybrid K tolerance (default 0.05)")
+    ev.set_defaults(handler=_eval)
     select = sub.add_parser("select-k", help="hybrid K per task from an eval.json")
     select.add_argument("--eval", required=True, help="eval.json written by `sb3-dvla eval`")
     select.add_argument("--tolerance", type=float, default=None)
     select.add_argument("--mode", default="deterministic", choices=("deterministic", "stochastic"))
     select.add_argument("--out", default=None, help="where to write the mapping (default: beside eval.json)")
+    select.set_defaults(handler=_select)
+
+
+def _zoo_parsers(sub: SubParsers) -> None:
+    """``train`` and ``record-video``: rl-zoo3's own scripts; the arguments this CLI does not know go to rl-zoo."""
     train = sub.add_parser(
         "train",
         help="PPO through rl-zoo3 (python -m rl_zoo3.train) with an SFT start; other arguments go to rl-zoo",
@@ -267,11 +293,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="checkpoint folder (sb3_dvla.Resumable): saved after every update; the same command again resumes",
     )
-    sub.add_parser(
+    train.set_defaults(handler=_train, zoo=True)
+    video = sub.add_parser(
         "record-video",
         help="rl_zoo3.record_video with the sb3_dvla ids registered (it has no --gym-packages); args go to rl-zoo",
         add_help=False,
     )
+    video.set_defaults(handler=_record_video, zoo=True)
+
+
+def _plot_parser(sub: SubParsers) -> None:
     plot = sub.add_parser("plot", help="success vs simulator steps, mean +- std over seeds, from monitor files")
     plot.add_argument(
         "runs", nargs="+", help="run folders with *.monitor.csv, or LABEL=GLOB[,GLOB] to average seeds in one curve"
@@ -279,23 +310,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot.add_argument("--out", required=True, help="image to write (.png/.svg/.pdf); the points go beside as .json")
     plot.add_argument("--window", type=int, default=50, help="episodes in the rolling success average")
     plot.add_argument("--title", default=None)
+    plot.set_defaults(handler=_plot)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """``sb3-dvla`` and its subcommands; each sets ``handler`` (and ``zoo=True`` when rl-zoo takes the rest)."""
+    parser = argparse.ArgumentParser(prog="sb3-dvla", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_quickstart_parser, _collect_parser, _sft_parser, _bc_parser, _eval_parser, _zoo_parsers,
+                _plot_parser):  # fmt: skip
+        add(sub)
+    parser.set_defaults(zoo=False)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
     args, extra = parser.parse_known_args(argv)
-    zoo_commands = {"train": _train, "record-video": _record_video}  # the unknown arguments go to rl-zoo
-    if args.command in zoo_commands:
-        zoo_commands[args.command](args, extra)
+    if args.zoo:  # the unknown arguments go to rl-zoo
+        args.handler(args, extra)
         return 0
     if extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
-    commands = {
-        "collect": _collect,
-        "quickstart": _quickstart,
-        "sft": _sft,
-        "bc": _bc,
-        "eval": _eval,
-        "select-k": _select,
-        "plot": _plot,
-    }
-    commands[args.command](args)
+    args.handler(args)
     return 0
 
 
