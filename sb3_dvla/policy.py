@@ -119,16 +119,7 @@ class DVLAPolicy(ActorCriticPolicy):
         self.tokenizer = ActionTokenizer(action_space, n_bins)
         check_decoding_options(log_prob_mode, log_prob_reduction, temperature, choice_temperature, confidence)
         self.log_prob_reduction = log_prob_reduction
-        for name in ("use_sde", "squash_output"):
-            if kwargs.pop(name, False):
-                raise ValueError(f"{name}=True is a Gaussian-policy option; DVLAPolicy does not support it")
-        if not kwargs.pop("share_features_extractor", True):
-            raise ValueError(
-                "DVLAPolicy's value head reads the denoiser's first-pass hidden state, so the features extractor "
-                "is always shared: drop share_features_extractor=False"
-            )
-        for ignored in ("net_arch", "activation_fn", "ortho_init", "log_std_init", "full_std", "use_expln"):
-            kwargs.pop(ignored, None)  # saved by ActorCriticPolicy; meaningless for the denoiser
+        _drop_gaussian_options(kwargs)
         self.steps = DenoisingSteps(
             denoising_steps, self.tokenizer.n_tokens, schedule, task_key=task_key, task_slice=task_slice
         )
@@ -162,21 +153,12 @@ class DVLAPolicy(ActorCriticPolicy):
             # SB3's default eps for Adam, and torch's fused kernel: one op per step instead of one per parameter
             kwargs["optimizer_kwargs"] = dict(eps=1e-5, fused=True)
         self.normalize_observations = bool(normalize_observations)
-        if normalize_observations:
-            if features_extractor_class not in (None, ObsStandardizer):
-                raise ValueError(
-                    "normalize_observations=True uses sb3_dvla.ObsStandardizer as the features extractor: drop "
-                    f"features_extractor_class={features_extractor_class.__name__} or normalize_observations"
-                )
-            features_extractor_class = ObsStandardizer
-        if features_extractor_class is None:
-            is_dict = isinstance(observation_space, spaces.Dict)
-            features_extractor_class = CombinedExtractor if is_dict else FlattenExtractor
+        extractor = _extractor_class(observation_space, self.normalize_observations, features_extractor_class)
         super().__init__(
             observation_space,
             action_space,
             lr_schedule,
-            features_extractor_class=features_extractor_class,
+            features_extractor_class=extractor,
             ortho_init=False,
             **kwargs,
         )
@@ -341,6 +323,36 @@ class DVLAPolicy(ActorCriticPolicy):
             "DVLAPolicy actions are denoising paths: a continuous action has no reveal order to encode. "
             "Use policy.tokenizer.encode(action) for its tokens."
         )
+
+
+def _drop_gaussian_options(kwargs: dict[str, Any]) -> None:
+    """Refuse the Gaussian-head options that would change behaviour; drop the inert ones SB3 saves."""
+    for name in ("use_sde", "squash_output"):
+        if kwargs.pop(name, False):
+            raise ValueError(f"{name}=True is a Gaussian-policy option; DVLAPolicy does not support it")
+    if not kwargs.pop("share_features_extractor", True):
+        raise ValueError(
+            "DVLAPolicy's value head reads the denoiser's first-pass hidden state, so the features extractor "
+            "is always shared: drop share_features_extractor=False"
+        )
+    for ignored in ("net_arch", "activation_fn", "ortho_init", "log_std_init", "full_std", "use_expln"):
+        kwargs.pop(ignored, None)  # saved by ActorCriticPolicy; meaningless for the denoiser
+
+
+def _extractor_class(
+    observation_space: spaces.Space, normalize: bool, given: type[BaseFeaturesExtractor] | None
+) -> type[BaseFeaturesExtractor]:
+    """``ObsStandardizer`` with ``normalize_observations``, else ``given``, else SB3's default for the space."""
+    if normalize:
+        if given not in (None, ObsStandardizer):
+            raise ValueError(
+                "normalize_observations=True uses sb3_dvla.ObsStandardizer as the features extractor: drop "
+                f"features_extractor_class={given.__name__} or normalize_observations"
+            )
+        return ObsStandardizer
+    if given is not None:
+        return given
+    return CombinedExtractor if isinstance(observation_space, spaces.Dict) else FlattenExtractor
 
 
 def is_value_head(name: str) -> bool:

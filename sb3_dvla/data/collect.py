@@ -235,6 +235,36 @@ def _write_dataset(progress: Progress, root: Path, dataset_id: str, staging: Pat
     shutil.rmtree(old, ignore_errors=True)
 
 
+def _start_progress(checkpoint: Path, root: Path, dataset_id: str, fresh: Progress, append: bool) -> Progress:
+    """An interrupted run's checkpoint (same env and kwargs), else the complete dataset to append to, else
+    ``fresh``.
+
+    :raises ValueError: if the checkpoint belongs to another env or kwargs.
+    :raises FileExistsError: if the dataset exists and ``append`` is false.
+    """
+    if checkpoint.exists():  # an interrupted run: resume it
+        with open(checkpoint, "rb") as f:
+            progress: Progress = pickle.load(f)
+        if (progress.env_id, progress.env_kwargs) != (fresh.env_id, fresh.env_kwargs):
+            raise ValueError(
+                f"{checkpoint} belongs to {progress.env_id} {progress.env_kwargs}; delete it or use another dataset_id"
+            )
+        return progress
+    existing = _load_complete(root, dataset_id)
+    if existing is not None and not append:
+        raise FileExistsError(f"{root / dataset_id} exists: pass append=True (--append) to extend it")
+    return existing or fresh
+
+
+def _seeds_to_attempt(attempted: Sequence[int], episodes: int, seeds: Sequence[int] | None) -> list[int]:
+    """``seeds`` not attempted yet, or (no ``seeds``) the next ``episodes`` integers after the attempted ones."""
+    done = set(attempted)
+    if seeds is None:
+        start = max(done, default=-1) + 1
+        return list(range(start, start + episodes))
+    return [int(s) for s in seeds if int(s) not in done]
+
+
 def collect_demos(
     env_id: str,
     episodes: int,
@@ -270,24 +300,8 @@ def collect_demos(
     expert = make_expert(env_id)
     staging = root / ".staging" / dataset_id
     checkpoint = staging / "progress.pkl"
-    if checkpoint.exists():  # an interrupted run: resume it
-        with open(checkpoint, "rb") as f:
-            progress: Progress = pickle.load(f)
-        if (progress.env_id, progress.env_kwargs) != (env_id, kwargs):
-            raise ValueError(
-                f"{checkpoint} belongs to {progress.env_id} {progress.env_kwargs}; delete it or use another dataset_id"
-            )
-    else:
-        existing = _load_complete(root, dataset_id)
-        if existing is not None and not append:
-            raise FileExistsError(f"{root / dataset_id} exists: pass append=True (--append) to extend it")
-        progress = existing or Progress(env_id, kwargs, expert.name)
-    done = set(progress.attempted)
-    if seeds is None:
-        start = max(done, default=-1) + 1
-        todo = [s for s in range(start, start + episodes)]
-    else:
-        todo = [int(s) for s in seeds if int(s) not in done]
+    progress = _start_progress(checkpoint, root, dataset_id, Progress(env_id, kwargs, expert.name), append)
+    todo = _seeds_to_attempt(progress.attempted, episodes, seeds)
     env = gym.make(env_id, **kwargs)
     bar = tqdm(todo, desc=f"collect {env_id}", disable=not progress_bar)
     for i, seed in enumerate(bar):
@@ -301,6 +315,14 @@ def collect_demos(
         if (i + 1) % checkpoint_every == 0:
             _save_progress(progress, checkpoint)
     env.close()
+    return _finish(progress, checkpoint, root, dataset_id, staging)
+
+
+def _finish(progress: Progress, checkpoint: Path, root: Path, dataset_id: str, staging: Path) -> CollectResult:
+    """Write the dataset from the kept episodes, then drop the staging folder.
+
+    :raises RuntimeError: if no episode was kept.
+    """
     if not progress.episodes:
         raise RuntimeError(f"the expert succeeded in none of {len(progress.attempted)} episodes: no dataset written")
     _save_progress(progress, checkpoint)
