@@ -16,11 +16,11 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+from common import RL_RESULTS, SFT_RESULTS  # benchmarks/common.py
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
 
-ROOT = Path(__file__).resolve().parents[1]
-SFT = ROOT / "benchmarks" / "results" / "sft"
+SFT = SFT_RESULTS
 MT10_TASKS = (
     "reach-v3",
     "push-v3",
@@ -528,7 +528,7 @@ def write_report(out: Path) -> None:
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rl"))
+    parser.add_argument("--out", default=str(RL_RESULTS))
     parser.add_argument("--only", default=None, help="'scale': write only the paper-scale page (scale.md)")
     args = parser.parse_args()
     (write_scale_report if args.only == "scale" else write_report)(Path(args.out))

@@ -1,0 +1,342 @@
+"""The RL experiments of ``benchmarks/rl_results.py`` as data: every group (env, SFT start, policy kwargs, rl-zoo
+params, budget, seeds, evaluation episodes) in one table, :data:`GROUPS`, plus the continuations of finished runs.
+
+A run's settings are its group's; its name is ``<group>-s<seed>``. ``runs(seeds, only)`` lists what
+``rl_results.py --only ... --seeds ...`` trains, in launch order.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from common import RL_RESULTS, ROOT, SFT_RESULTS  # benchmarks/common.py
+
+from sb3_dvla.zoo import recipe_params
+
+SFT = SFT_RESULTS
+MT10 = "sb3_dvla/MetaWorld-MT10-v3"
+PUSH, PICK = "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchPickAndPlace-v4"
+MT10_SFT = SFT / "MetaWorld-MT10-v3-50demos.zip"
+PUSH_MT1, PUSH_MT1_SFT = "sb3_dvla/MetaWorld-push-v3", SFT / "MetaWorld-push-v3-10demos.zip"
+FETCH_SFT = {PUSH: SFT / "FetchPush-v4-50demos.zip", PICK: SFT / "FetchPickAndPlace-v4-50demos.zip"}
+MT10_DECISIONS, FETCH_DECISIONS, ABLATION_DECISIONS, MT1_DECISIONS = 40_000, 20_000, 20_000, 80_000
+MT1_EPISODES = 200  # one task: 4x the episodes, so that a 0.1 difference is ~2 standard errors
+MT10_SIM_STEPS, FETCH_SIM_STEPS = 300_000, 140_000  # Gaussian budgets: about what the DVLA runs simulated
+
+
+def warmup(n: int, *extra: dict[str, dict[str, int]]) -> str:
+    """The YAML's callback list with ``n`` critic warm-up updates and the ``extra`` callbacks (an rl-zoo
+    ``-params callback:...`` value)."""
+    return repr([{"sb3_dvla.CriticWarmup": {"n_updates": n}}, *extra, {"sb3_dvla.DVLAMetrics": {"window": 100}}])
+
+
+K1_DETACH = "dict(denoising_steps=1, detach_value_input=True)"
+BIG = dict(n_steps="256", batch_size="512", n_epochs="4", target_kl="0.02", callback=warmup(2))  # 2048 decisions
+CRITIC = dict(n_epochs="4", batch_size="128", target_kl="0.02", callback=warmup(10))  # 16 steps per 512 decisions
+# the value head refitted before each update on the last 16 rollouts (of 2048 decisions: ≈ 500 episodes)
+REPLAY = {"sb3_dvla.ValueReplay": {"n_rollouts": 16, "n_epochs": 10, "batch_size": 256}}
+MLP_CRITIC_K2 = "dict(denoising_steps=2, value_net_arch=(256, 256))"  # the one-task runs' MLP value head
+# 4x more decisions per update (2048 ≈ 30 episodes) and a tighter KL cap: fewer, less noisy actor steps
+CRITIC_KL = {**CRITIC, "n_steps": "256", "batch_size": "512", "target_kl": "0.01", "callback": warmup(5)}
+MT1_LONG: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params
+    # Monte-Carlo advantages (λ = 1: no bias from a poor critic) and a 2x longer critic warm-up
+    ("-critic-lam1", {**CRITIC, "gae_lambda": "1.0", "callback": warmup(20)}),
+    ("-critic-kl", CRITIC_KL),
+    # the same, with the value head refitted on the last 16 rollouts before each update (ValueReplay)
+    ("-critic-kl-replay", {**CRITIC_KL, "callback": warmup(5, REPLAY)}),
+)
+# Paper-scale updates (App. C/D), the recipes of zoo_configs/ppo.yml: 16 envs x 1024 decisions = 16,384 decisions
+# per update (≥ 256 complete episodes on reach and push), 512-decision minibatches, 1 epoch (32 gradient steps per
+# update), with a critic (paper) or the same-variation group baseline (paper-group); 48 updates per run.
+REACH_MT1, REACH_MT1_SFT = "sb3_dvla/MetaWorld-reach-v3", SFT / "MetaWorld-reach-v3-50demos.zip"
+SCALE_DECISIONS = 48 * 16 * 1024
+PAPER, GROUP = (recipe_params(ROOT / "zoo_configs" / "ppo.yml", name) for name in ("paper", "paper-group"))
+SCALE_GROUPS: tuple[tuple[str, dict[str, str]], ...] = (("-paper", PAPER), ("-paper-group", GROUP))
+# Continuations of a finished paper-group run (its final model as the start), 16 more updates at rollout
+# temperature T: does sharpening the sampled policy (T < 1) carry RL's gain over to greedy decoding?
+# (start group, T); a start may itself be a continuation (``...-then-T0.5``: 32 updates at T = 0.5 in all)
+CONTINUE_DECISIONS = 16 * 16 * 1024
+CONTINUATIONS: tuple[tuple[str, float], ...] = (
+    ("mt1-reach-sft50-k2-paper-group", 1.0),
+    ("mt1-reach-sft50-k2-paper-group", 0.5),
+    ("mt1-push-sft10-k2-paper-group", 0.5),
+    ("mt1-reach-sft50-k2-paper-group-then-T0.5", 0.5),
+)
+MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
+    ("big", BIG, None),
+    ("big-detach", BIG, K1_DETACH),
+    (
+        "huge-lr1e-4",
+        {**BIG, "n_steps": "512", "batch_size": "1024", "learning_rate": "1e-4", "callback": warmup(1)},
+        None,
+    ),
+    ("detach", {}, K1_DETACH),
+)
+
+
+@dataclass
+class Run:
+    """One training run and its evaluation."""
+
+    name: str
+    group: str  # runs of one group differ only by seed (one curve, one table row)
+    env_id: str
+    seed: int
+    timesteps: int
+    config: str = "zoo_configs/ppo.yml"
+    sft: str | None = None
+    policy_kwargs: str | None = None
+    env_kwargs: dict[str, str] = field(default_factory=dict)
+    hyperparams: dict[str, str] = field(default_factory=dict)  # rl-zoo -params overrides of the YAML entry
+    eval_episodes: int | None = None  # per task; None: the script's --episodes
+    resumable: bool = False  # sb3-dvla train --checkpoint (runs started before it existed have no checkpoint)
+
+    def train_args(self, log_dir: Path) -> list[str]:
+        args = ["--config", self.config, "--env", self.env_id]
+        if self.sft:
+            args += ["--sft", self.sft]
+        if self.policy_kwargs:
+            args += ["--policy-kwargs", self.policy_kwargs]
+        args += ["-n", str(self.timesteps), "--seed", str(self.seed), "-f", str(log_dir), "--eval-freq", "-1"]
+        args += ["--num-threads", "1", "--log-interval", "10", "--tensorboard-log", str(log_dir / "tb")]
+        if self.resumable:  # checkpoint after every update; launching the run again resumes it
+            args += ["--checkpoint", str(log_dir / "checkpoint")]
+        if self.env_kwargs:
+            args += ["--env-kwargs", *(f"{k}:{v}" for k, v in self.env_kwargs.items())]
+        if self.hyperparams:
+            args += ["-params", *(f"{k}:{v}" for k, v in self.hyperparams.items())]
+        return args
+
+
+@dataclass(frozen=True)
+class Group:
+    """One experiment group: the runs that differ only by seed (one table row, one curve).
+
+    ``max_seed``: only seeds below it run (``None``: every requested seed); ``resumable_from``: seeds from it on
+    checkpoint after every update (runs made before ``--checkpoint`` existed have none).
+    """
+
+    only: str  #: the ``--only`` set
+    name: str
+    env_id: str
+    decisions: int
+    sft: Path | None = None
+    policy_kwargs: str | None = None
+    env_kwargs: dict[str, str] = field(default_factory=dict)
+    hyperparams: dict[str, str] = field(default_factory=dict)
+    eval_episodes: int | None = None
+    max_seed: int | None = None
+    resumable_from: int | None = None
+    config: str = "zoo_configs/ppo.yml"
+
+    def run(self, seed: int) -> Run:
+        sft = str(self.sft.relative_to(ROOT)) if self.sft else None
+        resumable = self.resumable_from is not None and seed >= self.resumable_from
+        return Run(f"{self.name}-s{seed}", self.name, self.env_id, seed, self.decisions, self.config, sft,
+                   self.policy_kwargs, dict(self.env_kwargs), dict(self.hyperparams), self.eval_episodes,
+                   resumable)  # fmt: skip
+
+
+def mt10(only: str, name: str, decisions: int = MT10_DECISIONS, **kwargs: Any) -> Group:
+    """The MT10 env (all tasks, or one with ``env_kwargs={"fixed_task": ...}``) from the 50-demo MT10 SFT zip."""
+    return Group(only, name, MT10, decisions, MT10_SFT, **kwargs)
+
+
+def push(only: str, label: str, decisions: int = MT1_DECISIONS, **kwargs: Any) -> Group:
+    """MetaWorld-push-v3 (group ``mt1-push-sft10-k2<label>``) from its 10-demo SFT zip, K = 2."""
+    kwargs.setdefault("policy_kwargs", K2)
+    return Group(only, f"mt1-push-sft10-k2{label}", PUSH_MT1, decisions, PUSH_MT1_SFT, **kwargs)
+
+
+def reach(only: str, name: str, decisions: int, hyperparams: dict[str, str], **kwargs: Any) -> Group:
+    """MetaWorld-reach-v3 from its 50-demo SFT zip, K = 2, 200 evaluation episodes, resumable."""
+    kwargs.setdefault("resumable_from", 0)
+    return Group(only, name, REACH_MT1, decisions, REACH_MT1_SFT, K2, hyperparams=hyperparams,
+                 eval_episodes=MT1_EPISODES, **kwargs)  # fmt: skip
+
+
+K1, K2 = "dict(denoising_steps=1)", "dict(denoising_steps=2)"
+PUSH_TASK, PICK_TASK, REACH_TASK = {"fixed_task": "1"}, {"fixed_task": "2"}, {"fixed_task": "0"}
+BIG_UPDATES = dict(n_steps="256", batch_size="2048", n_epochs="4", target_kl="0.05", callback=warmup(2))
+K4_TRAJECTORY = "dict(denoising_steps=4, log_prob_mode='trajectory', value_learning_rate=2e-3)"
+#: every group, in launch order within a seed (the ``--only`` set first)
+GROUPS: tuple[Group, ...] = (
+    mt10("mt10", "mt10-hybrid"),
+    mt10("mt10", "mt10-k1", policy_kwargs=K1),
+    mt10("mt10", "mt10-k2", policy_kwargs=K2),
+    # larger, multi-epoch updates: 2048 decisions, full batch, 4 epochs
+    mt10("variant", "mt10-hybrid-b2048", hyperparams=BIG_UPDATES, max_seed=1),
+    # the value loss kept out of the denoiser (value head on h0.detach())
+    mt10("variant", "mt10-hybrid-detach", policy_kwargs="dict(detach_value_input=True)", max_seed=1),
+    # the ablation's collapsing case with a 3x smaller actor step
+    mt10(
+        "variant",
+        "abl-push-k4-trajectory-lr1e-5",
+        ABLATION_DECISIONS,
+        policy_kwargs=K4_TRAJECTORY,
+        env_kwargs=PUSH_TASK,
+        hyperparams=dict(learning_rate="1e-5"),
+        max_seed=1,
+    ),
+    # MT10 with the one-task critic settings (mt1-push-sft10-k2-critic)
+    mt10(
+        "variant", "mt10-hybrid-critic", policy_kwargs="dict(value_net_arch=(256, 256))", hyperparams=CRITIC, max_seed=2
+    ),
+    # the recipe with a 3x smaller actor step; with a 4x longer warm-up
+    mt10("variant", "mt10-hybrid-lr1e-5", hyperparams=dict(learning_rate="1e-5"), max_seed=2),
+    mt10("variant", "mt10-hybrid-warmup20", hyperparams=dict(callback=warmup(20)), max_seed=2),
+    # one Meta-World task: MT10 pinned to reach-v3; to push-v3 with the YAML recipe and larger KL-capped updates
+    mt10("mt1", "mt1-reach-k1", policy_kwargs=K1, env_kwargs=REACH_TASK),
+    mt10("mt1", "mt1-push-k2", MT1_DECISIONS, policy_kwargs=K2, env_kwargs=PUSH_TASK),
+    mt10("mt1", "mt1-push-k2-big", MT1_DECISIONS, policy_kwargs=K2, env_kwargs=PUSH_TASK, hyperparams=BIG),
+    # a real MT1 env (39-d obs) from its own 10-demo SFT zip: the YAML recipe, larger KL-capped updates, and the
+    # critic fed (an MLP value head, 4 epochs of 4 minibatches, 10 warm-up updates)
+    push("mt1", ""),
+    push("mt1", "-big", hyperparams=BIG),
+    push("mt1", "-critic", policy_kwargs=MLP_CRITIC_K2, hyperparams=CRITIC, eval_episodes=MT1_EPISODES),
+    # twice the budget, the MLP critic, and less noisy actor steps
+    *(
+        push(
+            "mt1long", label, 2 * MT1_DECISIONS, policy_kwargs=MLP_CRITIC_K2, hyperparams=hp, eval_episodes=MT1_EPISODES
+        )
+        for label, hp in MT1_LONG
+    ),
+    # paper-scale updates, with and without the group baseline (reach seed 0 ran before --checkpoint existed)
+    *(
+        reach("scale", f"mt1-reach-sft50-k2{label}", SCALE_DECISIONS, hp, resumable_from=1)
+        for label, hp in SCALE_GROUPS
+    ),
+    *(
+        push("scale", label, SCALE_DECISIONS, hyperparams=hp, eval_episodes=MT1_EPISODES, resumable_from=0)
+        for label, hp in SCALE_GROUPS
+    ),
+    # diagnostic: the same start with the suite's dense reward (normalised)
+    push(
+        "mt1",
+        "-dense",
+        env_kwargs={"reward": "'dense'"},
+        hyperparams=dict(normalize="dict(norm_obs=False, norm_reward=True)"),
+        max_seed=1,
+    ),
+    # one-task recipe search on reach-v3 (K = 1: the path log-prob is exact)
+    *(
+        mt10(
+            "mt1sweep",
+            f"mt1-reach-k1-{label}",
+            policy_kwargs=pk or K1,
+            env_kwargs=REACH_TASK,
+            hyperparams=hp,
+            max_seed=2,
+        )
+        for label, hp, pk in MT1_SWEEP
+    ),
+    *(
+        Group("fetch", env_id.split("/")[1].removesuffix("-v4").lower() + "-k2", env_id, FETCH_DECISIONS, sft)
+        for env_id, sft in FETCH_SFT.items()
+    ),
+    *(
+        mt10(
+            "ablation",
+            f"abl-{name}-k{k}-{mode}",
+            ABLATION_DECISIONS,
+            env_kwargs=task,
+            max_seed=1,
+            policy_kwargs=f"dict(denoising_steps={k}, log_prob_mode='{mode}')",
+        )
+        for task, name in ((PUSH_TASK, "push"), (PICK_TASK, "pick-place"))
+        for k in (2, 4)
+        for mode in ("trajectory", "final_step")
+    ),
+    *(
+        Group(
+            "gaussian",
+            f"gauss-{short}-{reward}",
+            env_id,
+            budget,
+            config="zoo_configs/ppo_gaussian.yml",
+            env_kwargs={"chunk_size": "None", "reward": f"'{reward}'"},
+            max_seed=1,
+        )
+        for reward in ("dense", "sparse")
+        for env_id, budget, short in (
+            (MT10, MT10_SIM_STEPS, "mt10"),
+            (PUSH, FETCH_SIM_STEPS, "fetchpush"),
+            (PICK, FETCH_SIM_STEPS, "fetchpickandplace"),
+        )
+    ),
+)
+
+
+SAMPLED = "-sampledconf"  # group suffix of the runs made with the old, biased position choice
+# the groups run before the fix that decode some task with K > 1 (K = 1 and Gaussian runs do not depend on it)
+SAMPLED_GROUPS = (
+    "mt10-hybrid",
+    "mt10-k2",
+    "mt10-hybrid-b2048",
+    "mt10-hybrid-detach",
+    "mt10-hybrid-lr1e-5",
+    "mt10-hybrid-warmup20",
+    "abl-push-k4-trajectory-lr1e-5",
+    "fetchpush-k2",
+    "fetchpickandplace-k2",
+    *(
+        f"abl-{task}-k{k}-{mode}"
+        for task in ("push", "pick-place")
+        for k in (2, 4)
+        for mode in ("trajectory", "final_step")
+    ),
+)
+
+
+def with_sampled_confidence(run: Run) -> Run:
+    """The same run with ``confidence='sampled'`` (positions ranked by the drawn token's probability).
+
+    That was the sampler's only behaviour before 2026-12-13; these runs reproduce the results made with it.
+    """
+    group = run.group + SAMPLED
+    kwargs = run.policy_kwargs or "dict()"
+    policy_kwargs = kwargs.replace("dict(", "dict(confidence='sampled', ", 1).replace(", )", ")")
+    return replace(run, name=f"{group}-s{run.seed}", group=group, policy_kwargs=policy_kwargs)
+
+
+def continuation(start_group: str, temperature: float, seed: int, out: Path = RL_RESULTS) -> Run | None:
+    """16 more paper-group updates (group ``<start_group>-then-T<temperature>``) from the final model of the
+    finished run ``<start_group>-s<seed>``, on its task, at rollout temperature T; None while it has not finished."""
+    start = f"{start_group}-s{seed}"
+    record = out / "runs" / f"{start}.json"
+    if not record.exists():
+        return None
+    group, env_id = f"{start_group}-then-T{temperature}", json.loads(record.read_text())["run"]["env_id"]
+    sft = str(final_model(start, out).relative_to(ROOT))
+    return Run(f"{group}-s{seed}", group, env_id, seed, CONTINUE_DECISIONS, sft=sft,
+               policy_kwargs=f"dict(denoising_steps=2, temperature={temperature})", hyperparams=GROUP,
+               eval_episodes=MT1_EPISODES, resumable=True)  # fmt: skip
+
+
+def runs(seeds: list[int], only: set[str], out: Path = RL_RESULTS) -> list[Run]:
+    """The runs of the ``only`` sets (:data:`GROUPS`, then the continuations of finished runs), seed 0 of every
+    group before the other seeds; ``sampledconf`` adds the ``confidence='sampled'`` twin of every multi-step run
+    of mt10, variant, fetch and ablation that existed before the fix."""
+    table: list[Run] = []
+    if "sampledconf" in only:
+        base = runs(seeds, {"mt10", "variant", "fetch", "ablation"}, out)
+        table += [with_sampled_confidence(r) for r in base if r.group in SAMPLED_GROUPS]
+    for seed in seeds:
+        table += [g.run(seed) for g in GROUPS if g.only in only and (g.max_seed is None or seed < g.max_seed)]
+        if "continue" in only:
+            table += [run for start, t in CONTINUATIONS if (run := continuation(start, t, seed, out))]
+    return table
+
+
+def run_folders(name: str, out: Path = RL_RESULTS) -> list[Path]:
+    """A run's rl-zoo folders ``<env>_1, <env>_2, ...`` in order (a resumed run continues in a new one)."""
+    return sorted((out / "logs" / name / "ppo").glob("*_[0-9]*"), key=lambda f: int(f.name.rpartition("_")[2]))
+
+
+def final_model(name: str, out: Path = RL_RESULTS) -> Path:
+    """The model zip a finished run saved (in its last folder that has one)."""
+    folder = next(f for f in reversed(run_folders(name, out)) if any(f.glob("*.zip")))
+    return next(folder.glob("*.zip"))
