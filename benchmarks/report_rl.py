@@ -401,96 +401,61 @@ def write_scale_report(out: Path) -> None:
     print((out / "scale.md").read_text())
 
 
-def write_report(out: Path) -> None:
-    from sb3_dvla.curves import plot_learning_curves
+Row = tuple[str, str, str | None, str, int]  # label, group ('' for an SFT row), SFT model or None, task, K
+PUSH_TASK = "MetaWorld-push-v3"
+MT1_ROWS: tuple[Row, ...] = (
+    ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", PUSH_TASK, 2),
+    ("SFT → RL K=2 (YAML recipe)", "mt1-push-sft10-k2", None, PUSH_TASK, 2),
+    ("SFT → RL K=2, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.02", "mt1-push-sft10-k2-big", None,
+     PUSH_TASK, 2),
+    ("SFT → RL K=2, dense reward (diagnostic)", "mt1-push-sft10-k2-dense", None, PUSH_TASK, 2),
+    ("SFT → RL K=2, MLP critic, 4 epochs x 4 minibatches, target_kl 0.02, 10 warm-up", "mt1-push-sft10-k2-critic",
+     None, PUSH_TASK, 2),
+    ("SFT → RL K=2, MLP critic, λ = 1, 20 warm-up, 2x budget", "mt1-push-sft10-k2-critic-lam1", None, PUSH_TASK, 2),
+    ("SFT → RL K=2, MLP critic, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.01, 2x budget",
+     "mt1-push-sft10-k2-critic-kl", None, PUSH_TASK, 2),
+    ("SFT → RL K=2, the same + ValueReplay (16 rollouts)", "mt1-push-sft10-k2-critic-kl-replay", None, PUSH_TASK, 2),
+    ("SFT K=2", "", "MetaWorld-MT10-v3-50demos", "MT10/push-v3", 2),
+    ("SFT → RL K=2", "mt1-push-k2", None, "MT10/push-v3", 2),
+    ("SFT → RL K=2, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.02", "mt1-push-k2-big", None,
+     "MT10/push-v3", 2),
+    ("SFT K=1", "", "MetaWorld-MT10-v3-50demos", "MT10/reach-v3", 1),
+    ("SFT → RL K=1", "mt1-reach-k1", None, "MT10/reach-v3", 1),
+    *((f"SFT → RL K=1, {label}", f"mt1-reach-k1-{label}", None, "MT10/reach-v3", 1) for label in REACH_SWEEP),
+)  # fmt: skip
 
-    groups = load_groups(out)
-    sections: list[str] = []
-    summary: dict = {}
-    for mode, name in (("deterministic", "greedy"), ("stochastic", "sampled")):
-        lines, summary[f"MT10 {name}"] = mt10_table(groups, mode)
-        sections += [f"## MT10, {name} decoding (success, 50 evaluation episodes per task)", "", *lines, ""]
-    fetch_rows = []
+
+def fetch_rows() -> list[Row]:
+    rows: list[Row] = []
     for env, model in (
         ("FetchPush-v4", "FetchPush-v4-50demos"),
         ("FetchPickAndPlace-v4", "FetchPickAndPlace-v4-50demos"),
     ):
         short = env.removesuffix("-v4").lower()
-        fetch_rows += [
+        rows += [
             ("SFT K=2", "", model, env, 2),
             ("SFT → RL K=2", f"{short}-k2", None, env, 2),
             ("Gaussian PPO, dense", f"gauss-{short}-dense", None, env, 0),
             ("Gaussian PPO, sparse", f"gauss-{short}-sparse", None, env, 0),
         ]
-    lines, summary["Fetch"] = single_table(groups, with_sampled_rows(fetch_rows))
-    sections += ["## Fetch", "", *lines, ""]
-    abl_rows = []
+    return rows
+
+
+def ablation_rows() -> list[Row]:
+    rows: list[Row] = []
     for task in ("push-v3", "pick-place-v3"):
         name = task.removesuffix("-v3")
         for k in (2, 4):
-            abl_rows.append((f"SFT K={k}", "", "MetaWorld-MT10-v3-50demos", f"MT10/{task}", k))
+            rows.append((f"SFT K={k}", "", "MetaWorld-MT10-v3-50demos", f"MT10/{task}", k))
             for mode in ("trajectory", "final_step"):
-                abl_rows.append((f"RL K={k} {mode}", f"abl-{name}-k{k}-{mode}", None, f"MT10/{task}", k))
+                rows.append((f"RL K={k} {mode}", f"abl-{name}-k{k}-{mode}", None, f"MT10/{task}", k))
             variant = f"abl-{name}-k{k}-trajectory-lr1e-5"
-            abl_rows.append((f"RL K={k} trajectory, actor lr 1e-5", variant, None, f"MT10/{task}", k))
-    lines, summary["ablation"] = single_table(groups, with_sampled_rows(abl_rows))
-    sections += ["## Trajectory vs final-step log-prob (one seed)", "", *lines, ""]
-    push = "MetaWorld-push-v3"
-    mt1_rows: list[tuple[str, str, str | None, str, int]] = [
-        ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
-        ("SFT → RL K=2 (YAML recipe)", "mt1-push-sft10-k2", None, push, 2),
-        (
-            "SFT → RL K=2, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.02",
-            "mt1-push-sft10-k2-big",
-            None,
-            push,
-            2,
-        ),
-        ("SFT → RL K=2, dense reward (diagnostic)", "mt1-push-sft10-k2-dense", None, push, 2),
-        (
-            "SFT → RL K=2, MLP critic, 4 epochs x 4 minibatches, target_kl 0.02, 10 warm-up",
-            "mt1-push-sft10-k2-critic",
-            None,
-            push,
-            2,
-        ),
-        ("SFT → RL K=2, MLP critic, λ = 1, 20 warm-up, 2x budget", "mt1-push-sft10-k2-critic-lam1", None, push, 2),
-        (
-            "SFT → RL K=2, MLP critic, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.01, 2x budget",
-            "mt1-push-sft10-k2-critic-kl",
-            None,
-            push,
-            2,
-        ),
-        ("SFT → RL K=2, the same + ValueReplay (16 rollouts)", "mt1-push-sft10-k2-critic-kl-replay", None, push, 2),
-        ("SFT K=2", "", "MetaWorld-MT10-v3-50demos", "MT10/push-v3", 2),
-        ("SFT → RL K=2", "mt1-push-k2", None, "MT10/push-v3", 2),
-        (
-            "SFT → RL K=2, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.02",
-            "mt1-push-k2-big",
-            None,
-            "MT10/push-v3",
-            2,
-        ),
-        ("SFT K=1", "", "MetaWorld-MT10-v3-50demos", "MT10/reach-v3", 1),
-        ("SFT → RL K=1", "mt1-reach-k1", None, "MT10/reach-v3", 1),
-    ]
-    mt1_rows += [(f"SFT → RL K=1, {label}", f"mt1-reach-k1-{label}", None, "MT10/reach-v3", 1) for label in REACH_SWEEP]
-    lines, summary["MT1"] = single_table(groups, mt1_rows)
-    sections += [
-        "## One task (MetaWorld-push-v3 from its own 10-demo SFT; MT10 pinned with fixed_task: push = 1, reach = 0)",
-        "",
-        *lines,
-        "",
-    ]
-    paired = [(label, group) for label, group, sft, task, _ in mt1_rows if task == push and sft is None]
-    lines, summary["MT1_paired"] = paired_table(groups, "MetaWorld-push-v3-10demos", push, 2, paired)
-    sections += [
-        "### MetaWorld-push-v3: RL - SFT on the same 200 evaluation episodes (runs with per-episode outcomes)",
-        "",
-        *lines,
-        "",
-    ]
+            rows.append((f"RL K={k} trajectory, actor lr 1e-5", variant, None, f"MT10/{task}", k))
+    return rows
+
+
+def update_stats_section(out: Path, groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """Mean post-update statistics per group (the paper-scale groups are on the scale page)."""
     lines = [
         "| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
         "|---|---|---|---|---|",
@@ -506,8 +471,14 @@ def write_report(out: Path) -> None:
                 f"| {group} | {len(records)} | {stats.get('approx_kl_after_update', float('nan')):.4f} | "
                 f"{stats.get('ratio_clip_fraction', float('nan')):.3f} | {stats.get('ratio_std', float('nan')):.3f} |"
             )
-    sections += ["## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
-    curves = out / "curves"
+    return ["## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
+
+
+def figure_links(out: Path, groups: dict[str, list[dict]]) -> list[str]:
+    """Redraw each figure whose runs' logs are all on disk, and link every figure that exists."""
+    from sb3_dvla.curves import plot_learning_curves
+
+    curves, links = out / "curves", []
     figures = [*CURVES.items(), *((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())]
     for figure, names in figures:
         if figure in RESUMABLE_FIGURES:
@@ -520,7 +491,32 @@ def write_report(out: Path) -> None:
         elif specs:  # logs/ is not committed: keep the committed figure rather than drop some of its curves
             print(f"{figure}: training logs missing for some of {present}; kept the existing figure")
         if specs and (curves / f"{figure}.png").exists():
-            sections.append(f"![{figure}](curves/{figure}.png)")
+            links.append(f"![{figure}](curves/{figure}.png)")
+    return links
+
+
+def write_report(out: Path) -> None:
+    """``results.md`` / ``summary.json``: MT10, Fetch, the ablation, the one-task runs and their paired
+    differences, post-update statistics and the learning curves."""
+    groups = load_groups(out)
+    sections: list[str] = []
+    summary: dict = {}
+    for mode, name in (("deterministic", "greedy"), ("stochastic", "sampled")):
+        lines, summary[f"MT10 {name}"] = mt10_table(groups, mode)
+        sections += [f"## MT10, {name} decoding (success, 50 evaluation episodes per task)", "", *lines, ""]
+    lines, summary["Fetch"] = single_table(groups, with_sampled_rows(fetch_rows()))
+    sections += ["## Fetch", "", *lines, ""]
+    lines, summary["ablation"] = single_table(groups, with_sampled_rows(ablation_rows()))
+    sections += ["## Trajectory vs final-step log-prob (one seed)", "", *lines, ""]
+    lines, summary["MT1"] = single_table(groups, list(MT1_ROWS))
+    title = "## One task (MetaWorld-push-v3 from its own 10-demo SFT; MT10 pinned with fixed_task: push = 1, reach = 0)"
+    sections += [title, "", *lines, ""]
+    paired = [(label, group) for label, group, sft, task, _ in MT1_ROWS if task == PUSH_TASK and sft is None]
+    lines, summary["MT1_paired"] = paired_table(groups, "MetaWorld-push-v3-10demos", PUSH_TASK, 2, paired)
+    title = "### MetaWorld-push-v3: RL - SFT on the same 200 evaluation episodes (runs with per-episode outcomes)"
+    sections += [title, "", *lines, ""]
+    sections += update_stats_section(out, groups, summary)
+    sections += figure_links(out, groups)
     (out / "results.md").write_text("\n".join(["# RL results (benchmarks/rl_results.py)", "", *sections, ""]))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     print((out / "results.md").read_text())
