@@ -25,6 +25,7 @@ import math
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from stable_baselines3 import PPO
 
@@ -128,51 +129,51 @@ def main() -> None:
         if args.only and args.only not in env_id.lower():
             continue
         for demos in args.demos:
-            name = f"{env_id.split('/')[1]}-{demos}demos"
-            epochs = max(8, 400 // demos)  # about the same number of updates for 10 and 50 demos (MT10)
-            if args.min_updates:
-                n_samples = len(load_chunk_samples(ids, 8, root=root, max_episodes=demos).chunks)
-                epochs = max(epochs, math.ceil(args.min_updates * 256 / n_samples))
-            config = SFTConfig(
-                epochs=epochs,
-                learning_rate=1e-3,
-                max_episodes=demos,
-                progress_bar=False,
-                checkpoint_every=max(1, epochs // 10),
-            )
-            start = time.perf_counter()
-            sft = train_sft(ids, out / f"{name}.zip", root=root, config=config, tensorboard_log=out / "tb" / name)
-            sft_s = time.perf_counter() - start
-            print(f"{name}: SFT {sft_s:.0f} s, last {sft.history[-1]}", flush=True)
-            model = PPO.load(out / f"{name}.zip")
-            start = time.perf_counter()
-            rows = evaluate_model(model, [env_id], [1, 2, 4], args.episodes, n_envs=10, seed=0)
-            eval_s = time.perf_counter() - start
-            records, mapping = write_model_results(rows, out, name, env_id)
-            summary = [e for e in summary if e["name"] != name]
-            summary.append(
-                dict(
-                    name=name,
-                    env_id=env_id,
-                    demos_per_task=demos,
-                    sft_config=asdict(config),
-                    min_updates=args.min_updates,
-                    n_train=sft.n_train,
-                    n_val=sft.n_val,
-                    sft_seconds=round(sft_s, 1),
-                    sft_samples_per_second=round(
-                        sum(h["samples_per_second"] for h in sft.history) / len(sft.history), 1
-                    ),
-                    sft_seconds_per_epoch=round(sft_s / epochs, 2),
-                    last_epoch=sft.history[-1],
-                    eval_seconds=round(eval_s, 1),
-                    rows=records,
-                    hybrid=mapping,
-                )
-            )
+            entry = train_and_evaluate(env_id, ids, demos, args, out, root)
+            summary = [e for e in summary if e["name"] != entry["name"]] + [entry]
             (out / "summary.json").write_text(json.dumps(summary, indent=2))
-            for r in rows:
-                print(f"  {r.task:<32} K={r.denoising_steps} {r.mode:<13} {r.success_rate:.2f}", flush=True)
+
+
+def train_and_evaluate(
+    env_id: str, ids: list[str], demos: int, args: argparse.Namespace, out: Path, root: Path
+) -> dict[str, Any]:
+    """SFT on ``demos`` episodes per dataset, then the harness at K = 1, 2, 4; returns the summary entry."""
+    name = f"{env_id.split('/')[1]}-{demos}demos"
+    epochs = max(8, 400 // demos)  # about the same number of updates for 10 and 50 demos (MT10)
+    if args.min_updates:
+        n_samples = len(load_chunk_samples(ids, 8, root=root, max_episodes=demos).chunks)
+        epochs = max(epochs, math.ceil(args.min_updates * 256 / n_samples))
+    config = SFTConfig(
+        epochs=epochs, learning_rate=1e-3, max_episodes=demos, progress_bar=False, checkpoint_every=max(1, epochs // 10)
+    )
+    start = time.perf_counter()
+    sft = train_sft(ids, out / f"{name}.zip", root=root, config=config, tensorboard_log=out / "tb" / name)
+    sft_s = time.perf_counter() - start
+    print(f"{name}: SFT {sft_s:.0f} s, last {sft.history[-1]}", flush=True)
+    model = PPO.load(out / f"{name}.zip")
+    start = time.perf_counter()
+    rows = evaluate_model(model, [env_id], [1, 2, 4], args.episodes, n_envs=10, seed=0)
+    eval_s = time.perf_counter() - start
+    records, mapping = write_model_results(rows, out, name, env_id)
+    for r in rows:
+        print(f"  {r.task:<32} K={r.denoising_steps} {r.mode:<13} {r.success_rate:.2f}", flush=True)
+    samples_per_s = sum(h["samples_per_second"] for h in sft.history) / len(sft.history)
+    return dict(
+        name=name,
+        env_id=env_id,
+        demos_per_task=demos,
+        sft_config=asdict(config),
+        min_updates=args.min_updates,
+        n_train=sft.n_train,
+        n_val=sft.n_val,
+        sft_seconds=round(sft_s, 1),
+        sft_samples_per_second=round(samples_per_s, 1),
+        sft_seconds_per_epoch=round(sft_s / epochs, 2),
+        last_epoch=sft.history[-1],
+        eval_seconds=round(eval_s, 1),
+        rows=records,
+        hybrid=mapping,
+    )
 
 
 if __name__ == "__main__":
