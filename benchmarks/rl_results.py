@@ -168,7 +168,8 @@ def main() -> None:
 
         with ThreadPoolExecutor(args.workers) as pool:
             list(pool.map(launch, todo))
-    from report_rl import write_report, write_scale_report  # benchmarks/report_rl.py
+    from report_rl import write_report  # benchmarks/report_rl.py
+    from report_scale import write_scale_report  # benchmarks/report_scale.py
 
     write_scale_report(OUT) if set(args.only.split(",")) <= {"scale", "continue"} else write_report(OUT)
 

@@ -1,0 +1,168 @@
+"""``scale.md`` / ``summary_scale.json``: the paper-scale runs (``rl_results.py --only scale,continue``) with their
+continuations, curves against simulator steps and wall time, post-update statistics and evaluation variations.
+
+    python benchmarks/report_rl.py --only scale
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+from pathlib import Path
+
+import numpy as np
+from report_tables import (  # benchmarks/report_tables.py
+    CURVES,
+    RESUMABLE_FIGURES,
+    EvalRow,
+    load_groups,
+    paired_difference,
+    paired_table,
+    single_table,
+    update_stats,
+)
+
+from sb3_dvla.evaluation import MODES
+
+CONTINUED = "-then-T"  # a continuation's group: <start group>-then-T<rollout temperature> (rl_results.continuation)
+UPDATE_KEYS = ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std")
+
+
+def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """The paper-scale one-task tables: success (greedy, sampled) and RL - SFT paired on the same episodes."""
+    sections: list[str] = []
+    push = "MetaWorld-push-v3"
+    reach = "MetaWorld-reach-v3"
+    paper = "paper-scale updates (16,384 decisions, 1 epoch of 512-minibatches)"
+    scale_rows: list[tuple[str, str, str | None, str, int]] = [
+        ("SFT K=2 (50 demos)", "", "MetaWorld-reach-v3-50demos", reach, 2),
+        (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
+        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
+        *continuation_rows(groups, "mt1-reach-sft50-k2-paper-group", reach),
+    ]
+    push_scale = [
+        ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
+        (f"SFT → RL K=2, {paper}, critic", "mt1-push-sft10-k2-paper", None, push, 2),
+        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-push-sft10-k2-paper-group", None, push, 2),
+        *continuation_rows(groups, "mt1-push-sft10-k2-paper-group", push),
+    ]
+    lines, summary["MT1_scale"] = single_table(groups, scale_rows + push_scale)
+    sections += ["## Paper-scale updates on one Meta-World task (reach-v3: 50-demo SFT, push-v3: 10-demo SFT)", ""]
+    sections += [*lines, ""]
+    for rows, sft_model, task in ((scale_rows, "MetaWorld-reach-v3-50demos", reach),
+                                  (push_scale, "MetaWorld-push-v3-10demos", push)):  # fmt: skip
+        paired = [(label, group) for label, group, sft, _, _ in rows if sft is None]
+        lines, summary[f"MT1_scale_paired {task}"] = paired_table(groups, sft_model, task, 2, paired)
+        sections += [f"### {task}: RL - SFT on the same 200 evaluation episodes", "", *lines, ""]
+    lines, summary["MT1_scale_continue"] = continuation_table(groups)
+    if len(lines) > 2:
+        sections += ["### 16 more updates of a finished run at rollout T, continued - started, same 200 episodes", ""]
+        sections += [*lines, ""]
+    lines = ["| run | decisions | simulator steps | training episodes | train wall (min) | eval episodes |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for _, group, sft, _, _ in scale_rows + push_scale:
+        for r in sorted(groups.get(group, []) if sft is None else [], key=lambda r: r["run"]["seed"]):
+            lines.append(f"| {r['run']['name']} | {r['decisions']} | {r['sim_steps']} | {r['train_episodes']} | "
+                         f"{r['train_seconds'] / 60:.0f} | {r['run']['eval_episodes']} |")  # fmt: skip
+    sections += ["### Budgets (wall time on the 2-core machine, one torch thread, two runs at a time)", "", *lines, ""]
+    return sections
+
+
+def continuation_rows(groups: dict[str, list[dict]], base: str, task: str) -> list[tuple[str, str, None, str, int]]:
+    """Table rows of every continuation of ``base`` (chains included: ``base-then-T0.5-then-T0.5``), shortest first."""
+    found = sorted((g for g in groups if g.startswith(base + CONTINUED)), key=lambda g: (g.count(CONTINUED), g))
+    rows = []
+    for group in found:
+        temperatures = [t for t in group.removeprefix(base).split(CONTINUED) if t]  # 16 updates at each
+        label = f"the group run + {16 * len(temperatures)} updates at rollout T = {' then '.join(temperatures)}"
+        rows.append((label, group, None, task, 2))
+    return rows
+
+
+def continuation_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
+    """Each continuation run (``rl_results.py --only continue``; group ``<start>-then-T<T>``) against the run it
+    started from, per seed, on the same evaluation episodes (paired)."""
+    lines = ["| continuation | seed | greedy: start → end (Δ ± paired s.e.) | sampled: start → end (Δ ± s.e.) |",
+             "|---|---|---|---|"]  # fmt: skip
+    summary: dict = {}
+    for group in sorted((g for g in groups if CONTINUED in g), key=lambda g: (g.count(CONTINUED), g)):
+        start_group, _, t = group.rpartition(CONTINUED)
+        start = {r["run"]["seed"]: r for r in groups.get(start_group, [])}
+        for record in sorted(groups[group], key=lambda r: r["run"]["seed"]):
+            seed = record["run"]["seed"]
+            if seed not in start:
+                continue
+            cells = []
+            for mode in MODES:
+                a = next(EvalRow(**r) for r in start[seed]["rows"] if r["mode"] == mode)
+                b = next(EvalRow(**r) for r in record["rows"] if r["mode"] == mode)
+                diff, se = paired_difference(a, b)
+                cells.append(f"{a.success_rate:.3f} → {b.success_rate:.3f} ({diff:+.3f} ± {se:.3f})")
+                summary.setdefault(group, {})[f"s{seed} {mode}"] = [a.success_rate, b.success_rate, diff, se]
+            lines.append(f"| {start_group} → T = {t} | {seed} | " + " | ".join(cells) + " |")
+    return lines, summary
+
+
+def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """Never / sometimes / always solved evaluation variations before (SFT) and after RL, from the
+    ``benchmarks/variation_outcomes.py --pool eval`` records ``<SFT zip name>-eval.json`` and ``<run>-eval.json``."""
+    folder = out.parent / "variation_outcomes"
+    names = ["MetaWorld-reach-v3-50demos", "MetaWorld-push-v3-10demos"]
+    names += [r["run"]["name"] for f in RESUMABLE_FIGURES for g in CURVES[f] for r in groups.get(g, [])]
+    lines = ["| model | variations x sampled episodes | success | never | sometimes | always |", "|---" * 6 + "|"]
+    for name in names:
+        path = folder / f"{name}-eval.json"
+        if path.exists():
+            rec = json.loads(path.read_text())
+            count = f"{len(rec['outcomes'])} x {rec['episodes_per_variation']}"
+            cells = [f"{rec['success']:.3f}", str(rec["never"]), str(rec["sometimes"]), str(rec["always"])]
+            lines.append(f"| {name} | {count} | " + " | ".join(cells) + " |")
+            counts = {k: rec[k] for k in ("success", "never", "sometimes", "always")}
+            summary.setdefault("variations", {})[name] = counts
+    if len(lines) == 2:
+        return []
+    title = "## Evaluation variations never / sometimes / always solved (sampled decoding), before and after RL"
+    return [title, "", *lines, ""]
+
+
+def write_scale_report(out: Path) -> None:
+    """``scale.md`` / ``summary_scale.json``: the paper-scale runs (``rl_results.py --only scale``) with their
+    curves (against simulator steps and wall time) and post-update statistics."""
+    from sb3_dvla.curves import plot_learning_curves
+
+    groups = load_groups(out)
+    summary: dict = {}
+    sections = scale_sections(groups, summary)
+    lines = ["| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for figure in RESUMABLE_FIGURES:
+        for group in CURVES[figure]:
+            for record in groups.get(group, []):  # keep each run's statistics in its committed record
+                if "update_stats" not in record and (stats := update_stats(out, [record])):
+                    record["update_stats"] = stats
+                    path = out / "runs" / f"{record['run']['name']}.json"
+                    path.write_text(json.dumps(record, indent=1))
+            per_run = [r["update_stats"] for r in groups.get(group, []) if r.get("update_stats")]
+            keys = sorted({k for run in per_run for k in run})
+            stats = {k: round(float(np.mean([run[k] for run in per_run if k in run])), 4) for k in keys}
+            if stats:
+                summary.setdefault("update_stats", {})[group] = stats
+                cells = [f"{stats.get(k, float('nan')):.4f}" for k in UPDATE_KEYS]
+                lines.append(f"| {group} | {len(groups[group])} | " + " | ".join(cells) + " |")
+        present = [g for g in CURVES[figure] if g in groups]
+        # the finished runs only (a run in progress has logs but no record); a resumed run's folders are joined
+        specs = [f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/ppo" for r in groups[g]) for g in present]
+        if specs and all(glob.glob(p) for spec in specs for p in spec.partition("=")[2].split(",")):
+            # thousands of episodes per run: a 500-episode window (≈ one update) instead of 50
+            plot_learning_curves(specs, out / "curves" / f"{figure}.png", title=figure, window=500)
+            plot_learning_curves(specs, out / "curves" / f"{figure}-wall.png", title=f"{figure} (wall time)", x="t",
+                                 window=500)  # fmt: skip
+        for name in (figure, f"{figure}-wall"):
+            if specs and (out / "curves" / f"{name}.png").exists():
+                sections.append(f"![{name}](curves/{name}.png)")
+    sections += ["", "## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
+    sections += variation_section(out, groups, summary)
+    title = "# RL at paper scale (benchmarks/rl_results.py --only scale; report: benchmarks/report_rl.py --only scale)"
+    (out / "scale.md").write_text("\n".join([title, "", *sections, ""]))
+    (out / "summary_scale.json").write_text(json.dumps(summary, indent=1))
+    print((out / "scale.md").read_text())

@@ -1,0 +1,177 @@
+"""The tables shared by the RL report pages (``report_rl.py``: results.md; ``report_scale.py``: scale.md).
+
+A group's cell is the mean ± std over its seeds of the greedy success on the evaluation seed pool. SFT rows come
+from benchmarks/results/sft/<model>/eval.json (the same harness and protocol), at the K the RL run decodes with.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from common import SFT_RESULTS  # benchmarks/common.py
+
+from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
+
+SFT = SFT_RESULTS
+Row = tuple[str, str, str | None, str, int]  # label, group ('' for an SFT row), SFT model or None, task, K
+REACH_SWEEP = ("big", "big-detach", "huge-lr1e-4", "detach")  # rl_results.MT1_SWEEP labels
+CURVES = {  # figure -> its groups (label = group)
+    "mt10": (
+        "mt10-hybrid",
+        "mt10-k1",
+        "mt10-k2",
+        "mt10-hybrid-b2048",
+        "mt10-hybrid-detach",
+        "mt10-hybrid-lr1e-5",
+        "mt10-hybrid-warmup20",
+        "mt10-hybrid-critic",
+        "gauss-mt10-dense",
+        "gauss-mt10-sparse",
+    ),
+    "mt1-push": tuple(f"mt1-push-sft10-k2{v}" for v in ("", "-big", "-critic", "-dense")),
+    "mt1-push-critic": tuple(
+        f"mt1-push-sft10-k2{v}" for v in ("-critic", "-critic-lam1", "-critic-kl", "-critic-kl-replay")
+    ),
+    "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
+    "mt1-reach-scale": tuple(f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group")),
+    "mt1-reach-continue": tuple(f"mt1-reach-sft50-k2-paper-group-then-T{t}" for t in ("1.0", "0.5", "0.5-then-T0.5")),
+    "mt1-push-continue": tuple(f"mt1-push-sft10-k2-paper-group-then-T{t}" for t in ("0.5", "0.5-then-T0.5")),
+    "mt1-push-scale": tuple(f"mt1-push-sft10-k2{v}" for v in ("-paper", "-paper-group")),
+    "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
+    "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
+    "fetchpickandplace": ("fetchpickandplace-k2", "gauss-fetchpickandplace-dense", "gauss-fetchpickandplace-sparse"),
+    "ablation-push": (
+        *(f"abl-push-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
+        "abl-push-k4-trajectory-lr1e-5",
+    ),
+    "ablation-pick-place": tuple(f"abl-pick-place-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
+}
+RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale", "mt1-reach-continue", "mt1-push-continue")
+SAMPLED = "-sampledconf"  # groups run before the position-choice fix (rl_results.with_sampled_confidence)
+SAMPLED_LABEL = " [old choice: confidence='sampled']"
+
+
+@lru_cache
+def sft_rows(model: str) -> tuple[dict, ...]:
+    """The rows of an SFT model's eval.json (read once), or none if it was not evaluated."""
+    path = SFT / model / "eval.json"
+    return tuple(json.loads(path.read_text())["rows"]) if path.exists() else ()
+
+
+def sft_success(model: str, task: str, k: int, mode: str = "deterministic") -> float | None:
+    """Success of an SFT model's eval.json row for ``task`` at ``K = k`` in decoding ``mode``."""
+    for row in sft_rows(model):
+        if row["task"] == task and row["denoising_steps"] == k and row["mode"] == mode:
+            return float(row["success_rate"])
+    return None
+
+
+def load_groups(out: Path) -> dict[str, list[dict]]:
+    groups: dict[str, list[dict]] = defaultdict(list)
+    for path in sorted((out / "runs").glob("*.json")):
+        record = json.loads(path.read_text())
+        groups[record["run"]["group"]].append(record)
+    return groups
+
+
+def per_task(records: list[dict], mode: str = "deterministic") -> dict[str, tuple[float, float, int]]:
+    """task -> (mean, std, seeds) of the success in decoding ``mode``."""
+    by_task: dict[str, list[float]] = defaultdict(list)
+    for record in records:
+        for row in record["rows"]:
+            if row["mode"] == mode:
+                by_task[row["task"]].append(row["success_rate"])
+    return {t: (float(np.mean(v)), float(np.std(v)), len(v)) for t, v in by_task.items()}
+
+
+def _cell(mean: float, std: float, n: int) -> str:
+    return f"{mean:.2f} ± {std:.2f}" if n > 1 else f"{mean:.2f}"
+
+
+def _budget(records: list[dict]) -> str:
+    steps = np.mean([r["sim_steps"] for r in records])
+    return f"{steps / 1e3:.0f}k"
+
+
+def single_table(
+    groups: dict[str, list[dict]], rows: list[tuple[str, str, str | None, str, int]]
+) -> tuple[list[str], dict]:
+    """rows: (label, group or '', sft model or None, task name, K) -> a task-per-row table, greedy and sampled."""
+    lines = ["| task | method | seeds | sim steps | greedy | sampled |", "|---|---|---|---|---|---|"]
+    summary: dict = {}
+    for label, group, sft_model, task, k in rows:
+        if sft_model is not None:
+            values = [sft_success(sft_model, task, k, mode) for mode in ("deterministic", "stochastic")]
+            if values[0] is not None:
+                shown = " | ".join("-" if v is None else f"{v:.2f}" for v in values)
+                lines.append(f"| {task} | {label} | - | 0 | {shown} |")
+                summary[f"{task} | {label}"] = dict(greedy=values[0], sampled=values[1])
+            continue
+        records = groups.get(group)
+        if not records:
+            continue
+        cells = [per_task(records, mode).get(task) for mode in ("deterministic", "stochastic")]
+        shown = " | ".join("-" if c is None else _cell(*c) for c in cells)
+        lines.append(f"| {task} | {label} | {len(records)} | {_budget(records)} | {shown} |")
+        summary[f"{task} | {label}"] = dict(
+            greedy=cells[0] and cells[0][:2], sampled=cells[1] and cells[1][:2], seeds=len(records)
+        )
+    return lines, summary
+
+
+def paired_table(
+    groups: dict[str, list[dict]], sft_model: str, task: str, k: int, rows: list[tuple[str, str]]
+) -> tuple[list[str], dict]:
+    """RL − SFT on the *same* evaluation episodes (``EvalRow.outcomes``; :func:`sb3_dvla.evaluation.paired_difference`)
+    per seed, for the groups in ``rows`` (label, group) whose runs stored per-episode outcomes."""
+    sft = {
+        r["mode"]: EvalRow(**r)
+        for r in sft_rows(sft_model)
+        if r["task"] == task and r["denoising_steps"] == k and r.get("outcomes")
+    }
+    lines = [
+        "| method | seeds | greedy Δ per seed (± paired s.e.) | greedy mean Δ | sampled Δ per seed | sampled mean Δ |",
+        "|---|---|---|---|---|---|",
+    ]
+    summary: dict = {}
+    for label, group in rows:
+        cells, entry = [], {}
+        records = sorted(groups.get(group, []), key=lambda r: r["run"]["seed"])
+        for mode in MODES:
+            if mode not in sft:
+                break
+            diffs = [
+                (record["run"]["seed"], *paired_difference(sft[mode], EvalRow(**row)))
+                for record in records
+                for row in record["rows"]
+                if row["mode"] == mode and row.get("outcomes")
+            ]
+            if not diffs:
+                break
+            per_seed = ", ".join(f"s{seed} {d:+.3f} ± {se:.3f}" for seed, d, se in diffs)
+            deltas = [d for _, d, _ in diffs]
+            spread = f" ± {np.std(deltas):.3f}" if len(deltas) > 1 else ""
+            cells += [per_seed, f"{np.mean(deltas):+.3f}{spread}"]
+            entry[mode] = dict(per_seed={f"s{s}": [d, se] for s, d, se in diffs}, mean=float(np.mean(deltas)))
+        if len(cells) == 2 * len(MODES):
+            lines.append(f"| {label} | {len(diffs)} | " + " | ".join(cells) + " |")
+            summary[group] = entry
+    return lines, summary
+
+
+def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
+    """Mean of the post-update statistics DVLAMetrics printed in the runs' logs (empty for Gaussian runs)."""
+    values: dict[str, list[float]] = defaultdict(list)
+    for record in records:
+        log = out / "logs" / record["run"]["name"] / "job.log"
+        if not log.exists():
+            continue
+        for line in log.read_text().splitlines():
+            parts = [p.strip() for p in line.strip().strip("|").split("|")]
+            if len(parts) == 2 and parts[0] in ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std"):
+                values[parts[0]].append(float(parts[1]))
+    return {k: round(float(np.mean(v)), 4) for k, v in values.items()}
