@@ -295,7 +295,8 @@ SAMPLED_GROUPS = (
 def with_sampled_confidence(run: Run) -> Run:
     """The same run with ``confidence='sampled'`` (positions ranked by the drawn token's probability).
 
-    That was the sampler's only behaviour before 2026-12-13; these runs reproduce the results made with it.
+    That was the sampler's only position choice before the fix (docs/changelog.md); these runs reproduce the
+    results made with it.
     """
     group = run.group + SAMPLED
     kwargs = run.policy_kwargs or "dict()"

@@ -20,7 +20,7 @@ Protocol:
 - Gaussian baseline: ``zoo_configs/ppo_gaussian.yml`` (``MlpPolicy`` / ``MultiInputPolicy``, unchunked env, from
   scratch) with ``reward`` dense or sparse, for about the simulator steps the DVLA runs used.
 - Position choice: the default ``confidence="max"``; the ``*-sampledconf`` groups (``--only sampledconf``) are the
-  runs made before 2026-12-13 with the biased ``confidence="sampled"`` (see sb3_dvla/diffusion/sampler.py).
+  runs with the biased ``confidence="sampled"`` (see sb3_dvla/diffusion/sampler.py and docs/changelog.md).
 - Evaluation: ``sb3_dvla.evaluation`` on the evaluation seed pool (held out from training's pool), ``--episodes``
   per task (a run's ``eval_episodes`` where set), 10 parallel envs, seed 0, each model's own K per task; success =
   first success within the 500 (Meta-World) / 50 (Fetch) step episode. Both greedy (deterministic) and sampled

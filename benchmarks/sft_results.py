@@ -14,7 +14,7 @@ Protocol:
 
 ``--eval-only`` re-evaluates the committed zips (no demos, no SFT) at the given K and modes and replaces just those
 rows in each ``eval.json`` / ``summary.json``; the hybrid mapping is recomputed from the merged rows. It was used
-when the sampler's position choice changed (2026-12-13): sampled rows at K > 1 changed, greedy rows cannot.
+after the sampler's position choice was fixed (docs/changelog.md): sampled rows at K > 1 change, greedy rows cannot.
 """
 
 from __future__ import annotations
