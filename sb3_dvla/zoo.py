@@ -76,7 +76,11 @@ def recipe_params(config: str | Path, name: str) -> dict[str, str]:
 
 
 def _split_params(args: Sequence[str]) -> tuple[list[str], dict[str, str]]:
-    """Take ``-params k:v ...`` out of ``args``: the other arguments and the ``{k: "v"}`` overrides (unevaluated)."""
+    """Take ``-params k:v ...`` out of ``args``: the other arguments and the ``{k: "v"}`` overrides (unevaluated).
+
+    Not rl-zoo's ``StoreDict``: that one evaluates each value, while these must stay the user's strings, to be
+    merged with the YAML's and handed back to rl-zoo, which then evaluates them once.
+    """
     rest: list[str] = []
     params: dict[str, str] = {}
     taking = False

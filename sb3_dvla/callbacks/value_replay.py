@@ -42,7 +42,11 @@ Obs = np.ndarray | dict[str, np.ndarray]
 
 
 def _flatten(obs: Obs) -> Obs:
-    """``(T, E, *shape)`` buffer observations (or a dict of them) -> ``(T·E, *shape)``."""
+    """``(T, E, *shape)`` buffer observations (or a dict of them) -> ``(T·E, *shape)``, time-major.
+
+    The same order as ``buffer.returns.reshape(-1)``, which it is paired with. (``DVLAMetrics`` uses SB3's
+    env-major ``swap_and_flatten`` on all the arrays it pairs; neither mixes the two orders.)
+    """
     if isinstance(obs, dict):
         return {k: v.reshape(-1, *v.shape[2:]) for k, v in obs.items()}
     return obs.reshape(-1, *obs.shape[2:])
