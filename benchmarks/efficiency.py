@@ -167,6 +167,22 @@ def update_row(model: Any) -> dict[str, Any]:
     )
 
 
+def inference_mode_row(model: Any, obs: np.ndarray, calls: int) -> dict[str, Any]:
+    """Candidate optimisation: the rollout's policy call under ``torch.inference_mode`` instead of SB3's
+    ``no_grad``, timed in the same process on the same observations (``forward`` as ``collect_rollouts`` calls it)."""
+    obs_t, _ = model.policy.obs_to_tensor(obs)
+    timings = {}
+    for name, context in (("no_grad", th.no_grad), ("inference_mode", th.inference_mode)):
+
+        def call(context: Any = context) -> None:
+            with context():
+                model.policy(obs_t)
+
+        timings[name] = percentiles(call, calls)
+    ratio = timings["inference_mode"]["median_ms"] / timings["no_grad"]["median_ms"]
+    return dict(**timings, ratio=round(ratio, 3))
+
+
 def run_config(policy: str, arch: str, steps: str, args: argparse.Namespace) -> dict[str, Any]:
     th.set_num_threads(1)
     th.manual_seed(0)
@@ -175,6 +191,7 @@ def run_config(policy: str, arch: str, steps: str, args: argparse.Namespace) -> 
     obs = model.get_env().reset()
     row: dict[str, Any] = dict(policy=policy, arch=arch, steps=steps, matmul_flops_per_s=round(matmul))
     row.update(latency_rows(model, obs, args.calls))
+    row["rollout_forward"] = inference_mode_row(model, obs, args.calls)
     row["update"] = update_row(model)  # also fills the rollout buffer replay_row reads
     row["replay"] = replay_row(model, args, matmul)
     row["peak_rss_mib"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
@@ -223,6 +240,12 @@ def markdown(result: dict[str, Any]) -> str:
             f"| {u['replay_forward_s']:.1f} | {u['train_rest_s']:.1f} | {rp['median_ms']:.1f} "
             f"| {rp['flops_per_s'] / 1e9:.2f} | {rp['share_of_matmul']:.3f} | {r['peak_rss_mib']:.0f} |"
         )
+    lines += ["", f"Candidate: the rollout's policy call (batch {result['protocol']['n_envs']}) under "
+              "`torch.inference_mode` instead of SB3's `no_grad`, median ms (ratio < 1: faster):", ""]  # fmt: skip
+    for r in rows:
+        f = r["rollout_forward"]
+        lines.append(f"- {r['policy']} {r['arch']} {r['steps']}: {f['no_grad']['median_ms']:.3f} -> "
+                     f"{f['inference_mode']['median_ms']:.3f} (x{f['ratio']:.3f})")  # fmt: skip
     lines += ["", "Latency at batch 1 against K (least squares over K = 1, 2, 4):", ""]
     for arch, fit in result["latency_fit"].items():
         lines.append(f"- {arch}: {fit['overhead_ms']:.3f} ms per call + {fit['per_step_ms']:.3f} ms per step")
