@@ -15,9 +15,9 @@ from pathlib import Path
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_dvla.envs.target_chunk import PPO_KWARGS
 from sb3_dvla.envs.wrappers import ActionChunkWrapper
 from sb3_dvla.evaluation import success_rate
+from sb3_dvla.zoo import ppo_kwargs
 
 
 @dataclass
@@ -56,7 +56,7 @@ def run_quickstart(args: QuickstartArgs) -> dict:
     model = PPO(
         "DVLAPolicy",
         env,
-        **PPO_KWARGS,
+        **ppo_kwargs("sb3_dvla/TargetChunk-v0"),  # the tuned settings of zoo_configs/ppo.yml
         seed=args.seed,
         policy_kwargs=dict(n_bins=args.n_bins, denoising_steps=args.denoising_steps),
         tensorboard_log=str(out / "tb"),

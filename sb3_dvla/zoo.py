@@ -29,6 +29,25 @@ from typing import Any
 import yaml
 
 PARAMS_FLAGS = ("-params", "--hyperparams")
+#: the repository's rl-zoo YAML (an editable install, as the README sets up, has it beside the package)
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "zoo_configs" / "ppo.yml"
+
+
+def ppo_kwargs(env_id: str, config: str | Path = DEFAULT_CONFIG) -> dict[str, Any]:
+    """The ``PPO(...)`` constructor arguments of ``env_id``'s YAML entry (``n_steps``, ``learning_rate``, ...): what
+    ``PPO("DVLAPolicy", env, **ppo_kwargs(env_id))`` needs to train as rl-zoo would, without the rl-zoo-only keys
+    (``n_envs``, ``n_timesteps``, wrappers, callbacks) and without ``policy`` / ``policy_kwargs``.
+
+    :raises FileNotFoundError: if ``config`` does not exist (a non-editable install has no ``zoo_configs/``).
+    """
+    import inspect
+
+    from stable_baselines3 import PPO
+
+    if not Path(config).exists():
+        raise FileNotFoundError(f"{config} not found: pass config=... (the repository's zoo_configs/ppo.yml)")
+    accepted = set(inspect.signature(PPO.__init__).parameters) - {"self", "policy", "env", "policy_kwargs"}
+    return {k: v for k, v in zoo_entry(config, env_id).items() if k in accepted}
 
 
 def zoo_entry(config: str | Path, env_id: str) -> dict[str, Any]:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from stable_baselines3 import PPO
 
-from sb3_dvla.envs.target_chunk import PPO_KWARGS
 from sb3_dvla.evaluation import success_rate
+from sb3_dvla.zoo import ppo_kwargs
 
 
 @pytest.mark.parametrize("k", [1, 2, 4])
@@ -17,7 +17,7 @@ def test_ppo_learns_target_chunks(make_target_env, k):
     model = PPO(
         "DVLAPolicy",
         env,
-        **PPO_KWARGS,
+        **ppo_kwargs("sb3_dvla/TargetChunk-v0"),
         seed=0,
         policy_kwargs=dict(n_bins=8, denoising_steps=k),
     )

@@ -96,3 +96,14 @@ def test_zoo_trains_on_sharded_envs(tmp_path):
                       "--gym-packages", "sb3_dvla", "sb3_dvla.envs.zoo_sharded")  # fmt: skip
     assert isinstance(model.policy, DVLAPolicy) and model.num_timesteps == 64
     assert "rl-zoo envs are ShardedVecEnv(n_workers=2)" in model.zoo_stdout
+
+
+def test_ppo_kwargs_are_the_yaml_entry_s_ppo_arguments(tmp_path):
+    from sb3_dvla.zoo import ppo_kwargs
+
+    kwargs = ppo_kwargs("sb3_dvla/TargetChunk-v0")  # the tuned settings quickstart and the learning test use
+    assert kwargs == dict(n_steps=32, batch_size=64, n_epochs=4, learning_rate=3e-4, gamma=0.0, target_kl=0.03)
+    robot = ppo_kwargs("sb3_dvla/MetaWorld-reach-v3")
+    assert "n_envs" not in robot and "policy_kwargs" not in robot and "n_steps" in robot
+    with pytest.raises(FileNotFoundError, match="zoo_configs"):
+        ppo_kwargs("sb3_dvla/TargetChunk-v0", config=tmp_path / "none.yml")

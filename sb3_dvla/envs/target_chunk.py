@@ -24,10 +24,6 @@ from gymnasium import spaces
 
 from sb3_dvla.diffusion.tokenizer import ActionTokenizer
 
-#: PPO settings tuned for this env (a contextual bandit: ``gamma = 0``). ``target_kl`` matters: without it the
-#: summed chunk log-prob lets late updates overshoot (approx_kl > 1) once the task is solved.
-PPO_KWARGS: dict[str, Any] = dict(n_steps=32, batch_size=64, n_epochs=4, learning_rate=3e-4, gamma=0.0, target_kl=0.03)
-
 
 class TargetChunkEnv(gym.Env):
     """Copy the target chunk named by the observation.
