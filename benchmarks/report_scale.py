@@ -62,9 +62,12 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
              "|---|---|---|---|---|---|"]  # fmt: skip
     for _, group, sft, _, _ in scale_rows + push_scale:
         for r in sorted(groups.get(group, []) if sft is None else [], key=lambda r: r["run"]["seed"]):
+            wall = r.get("train_wall_seconds", r["train_seconds"])  # older records: the last process's time only
             lines.append(f"| {r['run']['name']} | {r['decisions']} | {r['sim_steps']} | {r['train_episodes']} | "
-                         f"{r['train_seconds'] / 60:.0f} | {r['run']['eval_episodes']} |")  # fmt: skip
-    sections += ["### Budgets (wall time on the 2-core machine, one torch thread, two runs at a time)", "", *lines, ""]
+                         f"{wall / 60:.0f} | {r['run']['eval_episodes']} |")  # fmt: skip
+    title = ("### Budgets (training wall time summed over a resumed run's processes, from its monitor files; "
+             "the 2-core machine, one torch thread, two runs at a time)")  # fmt: skip
+    sections += [title, "", *lines, ""]
     return sections
 
 
@@ -125,6 +128,17 @@ def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -
     return [title, "", *lines, ""]
 
 
+def train_wall_seconds(out: Path, record: dict) -> float | None:
+    """Training wall time of a run from its monitor files, summed over the folders of a resumed run (the gaps
+    between processes excluded); None when its logs are not on disk."""
+    from sb3_dvla.curves import load_resumed_episodes
+
+    folders = sorted((out / "logs" / record["run"]["name"] / "ppo").glob("*_[0-9]*"),
+                     key=lambda f: int(f.name.rpartition("_")[2]))  # fmt: skip
+    folders = [f for f in folders if any(f.glob("*.monitor.csv"))]
+    return round(float(load_resumed_episodes(folders)["t"].iloc[-1]), 1) if folders else None
+
+
 def write_scale_report(out: Path) -> None:
     """``scale.md`` / ``summary_scale.json``: the paper-scale runs (``rl_results.py --only scale``) with their
     curves (against simulator steps and wall time) and post-update statistics."""
@@ -138,9 +152,12 @@ def write_scale_report(out: Path) -> None:
     for figure in RESUMABLE_FIGURES:
         for group in CURVES[figure]:
             for record in groups.get(group, []):  # keep each run's statistics in its committed record
+                path = out / "runs" / f"{record['run']['name']}.json"
                 if "update_stats" not in record and (stats := update_stats(out, [record])):
                     record["update_stats"] = stats
-                    path = out / "runs" / f"{record['run']['name']}.json"
+                    path.write_text(json.dumps(record, indent=1))
+                if "train_wall_seconds" not in record and (wall := train_wall_seconds(out, record)) is not None:
+                    record["train_wall_seconds"] = wall
                     path.write_text(json.dumps(record, indent=1))
             per_run = [r["update_stats"] for r in groups.get(group, []) if r.get("update_stats")]
             keys = sorted({k for run in per_run for k in run})

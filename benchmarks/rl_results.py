@@ -99,7 +99,8 @@ def execute(run: Run, episodes: int) -> dict:
     episodes_frame = load_resumed_episodes(folders[: folders.index(folder) + 1])
     return dict(
         run=asdict(run),
-        train_seconds=round(train_s, 1),
+        train_seconds=round(train_s, 1),  # this process only; a resumed run's sum is train_wall_seconds
+        train_wall_seconds=round(float(episodes_frame["t"].iloc[-1]), 1),
         eval_seconds=round(eval_s, 1),
         decisions=run.timesteps,
         sim_steps=int(episodes_frame["env_steps"].iloc[-1]),
