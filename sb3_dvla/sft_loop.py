@@ -30,11 +30,13 @@ from sb3_dvla.policy import DVLAPolicy
 
 def mask_counts(n_tokens: int, train_steps: Sequence[int], size: int, rng: np.random.Generator) -> np.ndarray:
     """``(size,)`` masked counts ``m`` drawn as in the module docstring (each in ``[1, L]``)."""
-    tables = [np.concatenate([[0], np.cumsum(reveal_counts(n_tokens, k))[:-1]]) for k in train_steps]
+    # table[j, k]: tokens revealed before step k of a train_steps[j]-step schedule (zero-padded past its K)
+    table = np.zeros((len(train_steps), max(train_steps)), dtype=np.int64)
+    for j, k in enumerate(train_steps):
+        table[j, :k] = np.concatenate([[0], np.cumsum(reveal_counts(n_tokens, k))[:-1]])
     ks = rng.integers(len(train_steps), size=size)
     steps = rng.integers(0, np.asarray(train_steps)[ks])
-    revealed_before = np.array([tables[i][s] for i, s in zip(ks, steps, strict=True)])
-    return n_tokens - revealed_before
+    return n_tokens - table[ks, steps]
 
 
 def masked_token_loss(
