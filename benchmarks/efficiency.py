@@ -198,13 +198,47 @@ def run_config(policy: str, arch: str, steps: str, args: argparse.Namespace) -> 
     return row
 
 
-def linear_fit(rows: list[dict[str, Any]], arch: str, key: str) -> dict[str, float]:
-    """Least squares ``latency = overhead + per_step · K`` over the fixed-K rows of one architecture."""
-    fixed = [r for r in rows if r["policy"] == "DVLAPolicy" and r["arch"] == arch and r["steps"].startswith("K=")]
-    k = np.array([r["mean_k"] for r in fixed])
-    ms = np.array([r[key]["median_ms"] for r in fixed])
+def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
+    """``predict`` latency at batch 1 of every K (and MlpPolicy) measured in one process, round-robin: call ``i``
+    of each model runs back to back, so a slow spell of the machine hits every model alike. Median and p95 ms."""
+    from stable_baselines3 import PPO
+
+    from sb3_dvla.envs.metaworld import make_metaworld_vec_env
+
+    th.set_num_threads(1)
+    th.manual_seed(0)
+    tasks = [i % 10 for i in range(args.n_envs)]
+    chunked = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=8)
+    plain = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=None)
+    models: dict[str, tuple[Any, np.ndarray]] = {"MlpPolicy": (PPO("MlpPolicy", plain, seed=0), plain.reset())}
+    for arch in args.archs.split(","):
+        for steps, spec in STEPS.items():
+            kwargs = dict(denoising_steps=spec, task_slice=(39, 49), **ARCHS[arch])
+            models[f"{arch} {steps}"] = (PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=kwargs), chunked.reset())
+    times: dict[str, list[float]] = {name: [] for name in models}
+    for i in range(args.calls + 20):
+        for name, (model, obs) in models.items():
+            x = obs[i % len(obs)][None]
+            start = time.perf_counter()
+            model.predict(x, deterministic=True)
+            if i >= 20:  # warm-up calls are not counted
+                times[name].append((time.perf_counter() - start) * 1e3)
+    return {name: dict(median_ms=round(float(np.median(t)), 4), p95_ms=round(float(np.percentile(t, 95)), 4))
+            for name, t in times.items()}  # fmt: skip
+
+
+def linear_fit(latency: dict[str, dict[str, float]], arch: str) -> dict[str, float]:
+    """Least squares ``latency = overhead + per_step · K`` over one architecture's fixed-K interleaved medians."""
+    k = np.array([1, 2, 4])
+    ms = np.array([latency[f"{arch} K={j}"]["median_ms"] for j in k])
     per_step, overhead = np.polyfit(k, ms, 1)
     return dict(overhead_ms=round(float(overhead), 4), per_step_ms=round(float(per_step), 4))
+
+
+def add_latency(result: dict[str, Any], args: argparse.Namespace) -> None:
+    """The interleaved batch-1 latencies and their fit in ``K``, into ``result``."""
+    result["latency_interleaved"] = interleaved_latency(args)
+    result["latency_fit"] = {a: linear_fit(result["latency_interleaved"], a) for a in args.archs.split(",")}
 
 
 def markdown(result: dict[str, Any]) -> str:
@@ -246,7 +280,15 @@ def markdown(result: dict[str, Any]) -> str:
         f = r["rollout_forward"]
         lines.append(f"- {r['policy']} {r['arch']} {r['steps']}: {f['no_grad']['median_ms']:.3f} -> "
                      f"{f['inference_mode']['median_ms']:.3f} (x{f['ratio']:.3f})")  # fmt: skip
-    lines += ["", "Latency at batch 1 against K (least squares over K = 1, 2, 4):", ""]
+    interleaved = result["latency_interleaved"]
+    lines += ["", "`predict` at batch 1, all models in one process, called round-robin (so a slow spell of the machine "
+              "hits every model alike; the table's batch-1 column ran each model alone):", "",
+              "| model | median ms (p95) | per simulator step vs MlpPolicy |", "|---|---|---|"]  # fmt: skip
+    base = interleaved["MlpPolicy"]["median_ms"]
+    for name, t in interleaved.items():
+        chunk = 1 if name == "MlpPolicy" else 8
+        lines.append(f"| {name} | {t['median_ms']:.3f} ({t['p95_ms']:.3f}) | {t['median_ms'] / chunk / base:.2f}x |")
+    lines += ["", "Interleaved latency at batch 1 against K (least squares over K = 1, 2, 4):", ""]
     for arch, fit in result["latency_fit"].items():
         lines.append(f"- {arch}: {fit['overhead_ms']:.3f} ms per call + {fit['per_step_ms']:.3f} ms per step")
     lines += ["", f"Dense float32 matmul on this machine (1024², one thread): "
@@ -262,7 +304,16 @@ def main() -> None:
     parser.add_argument("--archs", default="default,large")
     parser.add_argument("--out", default=str(RESULTS / "efficiency"))
     parser.add_argument("--config", default=None, help=argparse.SUPPRESS)  # internal: policy:arch:steps
+    parser.add_argument("--latency-only", action="store_true", help="rerun the interleaved latency into --out's JSON")
     args = parser.parse_args()
+    out = Path(args.out)
+    if args.latency_only:  # redo the interleaved latency of an existing record
+        result = json.loads(out.with_suffix(".json").read_text())
+        add_latency(result, args)
+        out.with_suffix(".json").write_text(json.dumps(result, indent=1))
+        out.with_suffix(".md").write_text(markdown(result))
+        print(markdown(result))
+        return
     if args.config:  # one config, in its own process: print its row as JSON
         print(json.dumps(run_config(*args.config.split(":"), args)))
         return
@@ -281,10 +332,9 @@ def main() -> None:
         protocol=dict(env=ENV_ID, n_envs=args.n_envs, n_steps=args.n_steps, minibatch=MINIBATCH, calls=args.calls,
                       hybrid=HYBRID, archs=ARCHS, threads=1),
         machine=dict(platform=platform.platform(), torch=th.__version__, processor=platform.processor()),
-        latency_fit={a: linear_fit(rows, a, "predict_batch1") for a in args.archs.split(",")},
         rows=rows,
     )  # fmt: skip
-    out = Path(args.out)
+    add_latency(result, args)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(result, indent=1))
     out.with_suffix(".md").write_text(markdown(result))
