@@ -45,6 +45,13 @@ HYBRID = {0: 1, 1: 1, 2: 2, 3: 2, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1}  # zoo_con
 ARCHS = {"default": {}, "large": dict(embed_dim=256, n_layers=4, n_heads=8)}
 STEPS: dict[str, Any] = {"K=1": 1, "K=2": 2, "K=4": 4, "hybrid": HYBRID}
 MINIBATCH = 512
+CHUNK = 8  #: simulator steps per DVLA decision (the MT10 id's chunk size)
+TASK_SLICE = (39, 49)  #: the one-hot task id in MT10's observation, which the hybrid map reads
+
+
+def dvla_kwargs(steps: Any, arch: dict[str, Any]) -> dict[str, Any]:
+    """``DVLAPolicy`` kwargs of one config: its K (an int or the hybrid map) and architecture."""
+    return dict(denoising_steps=steps, task_slice=TASK_SLICE, **arch)
 
 
 def percentiles(fn: Callable[[], object], calls: int) -> dict[str, float]:
@@ -95,12 +102,12 @@ def make_model(policy: str, steps: Any, arch: dict[str, Any], args: argparse.Nam
 
     from sb3_dvla.envs.metaworld import make_metaworld_vec_env
 
-    chunk = 8 if policy == "DVLAPolicy" else None
+    chunk = CHUNK if policy == "DVLAPolicy" else None
     tasks = [i % 10 for i in range(args.n_envs)]
     env = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=chunk)
     kwargs: dict[str, Any] = {}
     if policy == "DVLAPolicy":
-        kwargs = dict(denoising_steps=steps, task_slice=(39, 49), **arch)
+        kwargs = dvla_kwargs(steps, arch)
     ppo = dict(n_steps=args.n_steps, batch_size=MINIBATCH, n_epochs=1, learning_rate=3e-5)
     return PPO(policy, env, seed=0, policy_kwargs=kwargs or None, **ppo)
 
@@ -154,7 +161,7 @@ def update_row(model: Any) -> dict[str, Any]:
     start = time.perf_counter()
     model.learn(model.n_steps * model.n_envs, reset_num_timesteps=False)
     total = time.perf_counter() - start
-    sim_steps = model.n_steps * model.n_envs * (8 if model.policy.__class__.__name__ == "DVLAPolicy" else 1)
+    sim_steps = model.n_steps * model.n_envs * (CHUNK if model.policy.__class__.__name__ == "DVLAPolicy" else 1)
     return dict(
         total_s=round(total, 3),
         simulator_s=round(env_step.seconds, 3),
@@ -208,13 +215,13 @@ def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
     th.set_num_threads(1)
     th.manual_seed(0)
     tasks = [i % 10 for i in range(args.n_envs)]
-    chunked = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=8)
+    chunked = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=CHUNK)
     plain = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=None)
     models: dict[str, tuple[Any, np.ndarray]] = {"MlpPolicy": (PPO("MlpPolicy", plain, seed=0), plain.reset())}
     for arch in args.archs.split(","):
         for steps, spec in STEPS.items():
-            kwargs = dict(denoising_steps=spec, task_slice=(39, 49), **ARCHS[arch])
-            models[f"{arch} {steps}"] = (PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=kwargs), chunked.reset())
+            model = PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=dvla_kwargs(spec, ARCHS[arch]))
+            models[f"{arch} {steps}"] = (model, chunked.reset())
     times: dict[str, list[float]] = {name: [] for name in models}
     for i in range(args.calls + 20):
         for name, (model, obs) in models.items():
@@ -260,7 +267,7 @@ def markdown(result: dict[str, Any]) -> str:
         "|---" * 16 + "|",
     ]
     for r in rows:
-        chunk = 8 if r["policy"] == "DVLAPolicy" else 1
+        chunk = CHUNK if r["policy"] == "DVLAPolicy" else 1
         b1 = r["predict_batch1"]
         per_step = b1["median_ms"] / chunk / mlp["predict_batch1"]["median_ms"]
         analytic = r.get("flops_per_chunk_analytic")
@@ -286,7 +293,7 @@ def markdown(result: dict[str, Any]) -> str:
               "| model | median ms (p95) | per simulator step vs MlpPolicy |", "|---|---|---|"]  # fmt: skip
     base = interleaved["MlpPolicy"]["median_ms"]
     for name, t in interleaved.items():
-        chunk = 1 if name == "MlpPolicy" else 8
+        chunk = 1 if name == "MlpPolicy" else CHUNK
         lines.append(f"| {name} | {t['median_ms']:.3f} ({t['p95_ms']:.3f}) | {t['median_ms'] / chunk / base:.2f}x |")
     lines += ["", "Interleaved latency at batch 1 against K (least squares over K = 1, 2, 4):", ""]
     for arch, fit in result["latency_fit"].items():
