@@ -11,6 +11,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from experiments import run_folders  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
     CURVES,
     RESUMABLE_FIGURES,
@@ -133,9 +134,7 @@ def train_wall_seconds(out: Path, record: dict) -> float | None:
     between processes excluded); None when its logs are not on disk."""
     from sb3_dvla.curves import load_resumed_episodes
 
-    folders = sorted((out / "logs" / record["run"]["name"] / "ppo").glob("*_[0-9]*"),
-                     key=lambda f: int(f.name.rpartition("_")[2]))  # fmt: skip
-    folders = [f for f in folders if any(f.glob("*.monitor.csv"))]
+    folders = [f for f in run_folders(record["run"]["name"], out) if any(f.glob("*.monitor.csv"))]
     return round(float(load_resumed_episodes(folders)["t"].iloc[-1]), 1) if folders else None
 
 
