@@ -1,17 +1,21 @@
 """Single-task SFT settings on Meta-World tasks, against the continuous BC anchor on the same demos and episodes.
 
-For each task: 50 scripted-expert demos (``collect_demos``, reset seeds 0..49, training pool, kept on success),
-then for each SFT setting one ``train_sft`` run (chunk 8, masks for K in {1, 2, 4}, seed 0) and the continuous
-BC anchor (``sb3_dvla.bc``, defaults, seed 0) on the same demos. Evaluation: the shared harness, evaluation
-pool, ``--episodes`` per task, 10 envs, seed 0 (so every model sees the same variations), K = 2 greedy and
-sampled for DVLA, greedy for the anchor (it is deterministic). Cells already in the result file are skipped, so
-the script resumes.
+For each task (a Meta-World task name such as ``reach-v3``, or a Fetch id such as ``FetchPickAndPlace-v4``) and
+each ``--demos`` count ``n``: the first ``n`` scripted-expert demos (``collect_demos``, reset seeds 0..n-1,
+training pool, kept on success), then for each SFT setting one ``train_sft`` run (chunk 8, masks for K in
+{1, 2, 4}, seed 0) and the continuous BC anchor (``sb3_dvla.bc``, defaults, seed 0) on the same demos.
+Evaluation: the shared harness, evaluation pool, ``--episodes`` per task, 10 envs, seed 0 (so every model sees
+the same variations), K = 2 greedy and sampled for DVLA, greedy for the anchor (it is deterministic). Cells
+already in the result file are skipped, so the script resumes.
 
     python benchmarks/sft_sweep.py [--tasks reach-v3,push-v3,assembly-v3,basketball-v3,plate-slide-v3]
-        [--settings default,lr1e-3-e40,...] [--episodes 50] [--out benchmarks/results/sft_sweep]
+        [--settings default,lr1e-3-e40,...] [--demos 50] [--episodes 50] [--out benchmarks/results/sft_sweep]
+    python benchmarks/sft_sweep.py --tasks FetchPickAndPlace-v4,FetchPush-v4 --settings default --out ...
+    python benchmarks/sft_sweep.py --tasks reach-v3,push-v3 --settings default --demos 10,50,200   # demo curve
 
-Writes ``<out>/cells.json`` (every cell: task, setting, greedy, sampled, train / val loss, seconds) and
-``<out>/results.md`` (setting x task table with the average, the anchor row first).
+Writes ``<out>/cells.json`` (every cell: task, demos, setting, greedy, sampled, train / val loss, seconds) and
+``<out>/results.md`` (per demo count: setting x task table with the average, the anchor row first; with
+several counts, a demos x task table of the anchor and each setting).
 """
 
 from __future__ import annotations
@@ -56,56 +60,81 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
         learning_rate=1e-3, epochs=200, patience=10, policy_kwargs=norm_floor(0.05)
     ),
     "lr1e-3-e200-es10": dict(learning_rate=1e-3, epochs=200, patience=10, normalize_observations=False),
+    # candidates on top of the defaults: noise on the standardised observation (augmentation), more conditioning
+    # tokens, a wider and deeper transformer, stronger weight decay
+    "obs-noise0.1": dict(obs_noise=0.1),
+    "obs-noise0.3": dict(obs_noise=0.3),
+    "cond4": dict(policy_kwargs=dict(n_cond_tokens=4)),
+    "e128-l4": dict(policy_kwargs=dict(embed_dim=128, n_layers=4)),
+    "wd0.1": dict(weight_decay=0.1),
 }
 ANCHOR = "continuous BC anchor"
 
 
-def sft_config(setting: str) -> Any:
-    """The ``SFTConfig`` of a setting: chunk 8, masks for K in {1, 2, 4}, seed 0, no progress bar, its overrides."""
+SWEEP_DEMOS = 50  #: the demo count of the original sweep (its cells and model files carry no count)
+
+
+def sft_config(setting: str, demos: int | None = None) -> Any:
+    """The ``SFTConfig`` of a setting: chunk 8, masks for K in {1, 2, 4}, seed 0, no progress bar, its overrides;
+    the first ``demos`` episodes of the dataset (all when None)."""
     from sb3_dvla.sft import SFTConfig
 
-    return SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, **SETTINGS[setting])
+    return SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, max_episodes=demos,
+                     **SETTINGS[setting])  # fmt: skip
+
+
+def env_id_of(task: str) -> str:
+    """``reach-v3`` -> ``sb3_dvla/MetaWorld-reach-v3``; ``FetchPush-v4`` -> ``sb3_dvla/FetchPush-v4``."""
+    return f"sb3_dvla/{task}" if task.startswith("Fetch") else f"sb3_dvla/MetaWorld-{task}"
 
 
 def demos(task: str, root: Path, n: int) -> str:
-    """The task's demo dataset id, collected once."""
+    """A dataset id holding at least the task's first ``n`` demos, collected once: the original 50-demo sweep
+    dataset for ``n <= 50``, else one of ``n`` demos."""
     from sb3_dvla.data import collect_demos
     from sb3_dvla.data.collect import require_dataset
 
-    dataset_id = f"sb3_dvla/metaworld-{task}/sweep-expert-v0"
+    size = max(n, SWEEP_DEMOS)
+    suffix = "" if size == SWEEP_DEMOS else f"{size}-"
+    dataset_id = f"sb3_dvla/{env_id_of(task).split('/')[1].lower()}/sweep-{suffix}expert-v0"
     try:
         require_dataset(root, dataset_id)
     except FileNotFoundError:
-        result = collect_demos(f"sb3_dvla/MetaWorld-{task}", n, seeds=range(n), root=root, dataset_id=dataset_id,
+        result = collect_demos(env_id_of(task), size, seeds=range(size), root=root, dataset_id=dataset_id,
                                progress_bar=False)  # fmt: skip
         print(f"{task}: kept {result.kept}/{result.attempted} expert demos", flush=True)
     return dataset_id
 
 
-def cell(task: str, setting: str, dataset_id: str, root: Path, out: Path, episodes: int) -> dict[str, Any]:
+def cell(
+    task: str, setting: str, n_demos: int, dataset_id: str, root: Path, out: Path, episodes: int
+) -> dict[str, Any]:
     from stable_baselines3 import PPO
 
-    from sb3_dvla.bc import train_bc
+    from sb3_dvla.bc import BCConfig, train_bc
     from sb3_dvla.evaluation import evaluate_model, evaluate_units, task_units
     from sb3_dvla.sft import train_sft
 
-    env_id = f"sb3_dvla/MetaWorld-{task}"
+    env_id = env_id_of(task)
     start = time.perf_counter()
     kwargs = dict(n_envs=10, seed=0)
+    stem = task if n_demos == SWEEP_DEMOS else f"{task}-{n_demos}demos"
     if setting == ANCHOR:
-        agent = train_bc([dataset_id], out / "models" / f"{task}-bc.pt", root=root)
+        agent = train_bc([dataset_id], out / "models" / f"{stem}-bc.pt", root=root,
+                         config=BCConfig(max_episodes=n_demos))  # fmt: skip
         rows = evaluate_units(lambda _k: agent, task_units([env_id]), [0], episodes, modes=["deterministic"],
                               chunk_size=8, **kwargs)  # fmt: skip
-        return dict(task=task, setting=setting, greedy=rows[0].success_rate, sampled=None,
+        return dict(task=task, demos=n_demos, setting=setting, greedy=rows[0].success_rate, sampled=None,
                     seconds=round(time.perf_counter() - start, 1), outcomes=rows[0].outcomes)  # fmt: skip
     overrides = dict(SETTINGS[setting])
-    path = out / "models" / f"{task}-{setting}.zip"
-    result = train_sft([dataset_id], path, root=root, config=sft_config(setting))
+    path = out / "models" / f"{stem}-{setting}.zip"
+    result = train_sft([dataset_id], path, root=root, config=sft_config(setting, n_demos))
     model = PPO.load(path, device="cpu")
     rows = {r.mode: r for r in evaluate_model(model, [env_id], [2], episodes, **kwargs)}
     last = result.kept  # the saved epoch's row (the best validation epoch with early stopping)
     return dict(
         task=task,
+        demos=n_demos,
         setting=setting,
         config={k: v for k, v in overrides.items()},
         greedy=rows["deterministic"].success_rate,
@@ -119,17 +148,37 @@ def cell(task: str, setting: str, dataset_id: str, root: Path, out: Path, episod
     )
 
 
-def table(cells: list[dict[str, Any]], tasks: list[str], settings: list[str]) -> str:
+def demos_of(c: dict[str, Any]) -> int:
+    return int(c.get("demos", SWEEP_DEMOS))
+
+
+def greedy(cells: list[dict[str, Any]], task: str, setting: str, n_demos: int) -> float | None:
+    found = [c for c in cells if c["task"] == task and c["setting"] == setting and demos_of(c) == n_demos]
+    return found[0]["greedy"] if found else None
+
+
+def row(label: str, values: list[float | None]) -> str:
+    """One markdown row with the average (only once every value is there)."""
+    shown = ["-" if v is None else f"{v:.2f}" for v in values]
+    done = [v for v in values if v is not None]
+    avg = f"**{np.mean(done):.2f}**" if done and len(done) == len(values) else "-"
+    return f"| {label} | " + " | ".join(shown) + f" | {avg} |"
+
+
+def table(cells: list[dict[str, Any]], tasks: list[str], settings: list[str], n_demos: int) -> str:
+    """Setting x task greedy success at one demo count, the anchor first."""
     lines = ["| setting | " + " | ".join(tasks) + " | **avg** |", "|---" * (len(tasks) + 2) + "|"]
     for setting in [ANCHOR, *settings]:
-        values = []
-        for task in tasks:
-            found = [c for c in cells if c["task"] == task and c["setting"] == setting]
-            values.append(found[0]["greedy"] if found else None)
-        shown = ["-" if v is None else f"{v:.2f}" for v in values]
-        done = [v for v in values if v is not None]
-        avg = f"**{np.mean(done):.2f}**" if len(done) == len(values) else "-"
-        lines.append(f"| {setting} | " + " | ".join(shown) + f" | {avg} |")
+        lines.append(row(setting, [greedy(cells, t, setting, n_demos) for t in tasks]))
+    return "\n".join(lines)
+
+
+def demo_curve(cells: list[dict[str, Any]], tasks: list[str], settings: list[str], counts: list[int]) -> str:
+    """(setting, demos) x task greedy success: how each model grows with the demos."""
+    lines = ["| model | demos | " + " | ".join(tasks) + " | **avg** |", "|---" * (len(tasks) + 3) + "|"]
+    for setting in [ANCHOR, *settings]:
+        for n in counts:
+            lines.append(row(f"{setting} | {n}", [greedy(cells, t, setting, n) for t in tasks]))
     return "\n".join(lines)
 
 
@@ -137,7 +186,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", default=",".join(TASKS))
     parser.add_argument("--settings", default=",".join(SETTINGS))
-    parser.add_argument("--demos", type=int, default=50)
+    parser.add_argument("--demos", default=str(SWEEP_DEMOS), help="demo counts, comma separated: 10,50,200")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
     args = parser.parse_args()
@@ -148,19 +197,26 @@ def main() -> None:
     store = out / "cells.json"
     cells: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
     tasks, settings = args.tasks.split(","), args.settings.split(",")
+    counts = [int(n) for n in args.demos.split(",")]
     for task in tasks:
-        dataset_id = demos(task, root, args.demos)
-        for setting in [ANCHOR, *settings]:
-            if any(c["task"] == task and c["setting"] == setting for c in cells):
-                continue
-            cells.append(cell(task, setting, dataset_id, root, out, args.episodes))
-            print({k: v for k, v in cells[-1].items() if k != "outcomes"}, flush=True)
-            store.write_text(json.dumps(cells, indent=1))
-    header = (
-        f"# SFT settings vs the continuous BC anchor ({args.demos} demos per task, {args.episodes} evaluation "
-        "episodes, K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n"
-    )
-    (out / "results.md").write_text(header + table(cells, tasks, settings) + "\n")
+        dataset_id = demos(task, root, max(counts))
+        for n_demos in counts:
+            for setting in [ANCHOR, *settings]:
+                if greedy(cells, task, setting, n_demos) is not None:
+                    continue
+                cells.append(cell(task, setting, n_demos, dataset_id, root, out, args.episodes))
+                print({k: v for k, v in cells[-1].items() if k != "outcomes"}, flush=True)
+                store.write_text(json.dumps(cells, indent=1))
+    parts = []
+    for n_demos in counts:
+        parts.append(
+            f"# SFT settings vs the continuous BC anchor ({n_demos} demos per task, {args.episodes} evaluation "
+            f"episodes, K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n" + table(cells, tasks, settings, n_demos)
+        )
+    if len(counts) > 1:
+        parts.append(f"# Success against the number of demos ({args.episodes} evaluation episodes, K = 2 greedy, "
+                     f"seed 0)\n\n" + demo_curve(cells, tasks, settings, counts))  # fmt: skip
+    (out / "results.md").write_text("\n\n".join(parts) + "\n")
     print((out / "results.md").read_text())
 
 

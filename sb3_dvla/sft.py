@@ -50,6 +50,9 @@ class SFTConfig:
     #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
     normalize_observations: bool = True
     obs_min_std: float = 0.05  #: ... with ``σ`` floored at this (observation units); see ObsStandardizer.min_std
+    #: augmentation: std of Gaussian noise added to the policy's observation features on training minibatches
+    #: (standardised units when the policy standardises; validation and the saved policy see no noise)
+    obs_noise: float = 0.0
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
@@ -195,6 +198,7 @@ def train_sft(
         learning_rate=config.learning_rate,
         betas=config.betas,
         weight_decay=config.weight_decay,
+        obs_noise=config.obs_noise,
     )
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None
     checkpoints = Path(f"{Path(out).with_suffix('')}.checkpoints")

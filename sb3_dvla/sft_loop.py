@@ -40,14 +40,23 @@ def mask_counts(n_tokens: int, train_steps: Sequence[int], size: int, rng: np.ra
 
 
 def masked_token_loss(
-    policy: DVLAPolicy, obs: Any, tokens: th.Tensor, n_masked: th.Tensor, valid: th.Tensor
+    policy: DVLAPolicy,
+    obs: Any,
+    tokens: th.Tensor,
+    n_masked: th.Tensor,
+    valid: th.Tensor,
+    obs_noise: float = 0.0,
 ) -> tuple[th.Tensor, th.Tensor]:
     """Cross-entropy on ``n_masked`` random positions per row, and the argmax accuracy there.
+
+    With ``obs_noise = s > 0`` the observation features ``f`` are replaced by ``f + s ε``, ``ε ~ N(0, I)``
+    (augmentation; ``f`` is standardised when the policy standardises its observations).
 
     :param obs: observation batch (tensor or dict of tensors), as the policy takes it.
     :param tokens: ``(B, L)`` int64 demonstrated tokens ``x_0``.
     :param n_masked: ``(B,)`` masked counts.
     :param valid: ``(B, L)`` bool, false on padding past the episode end (no loss there).
+    :param obs_noise: ``s``, the augmentation noise's std (0: none).
     """
     b, n_tokens = tokens.shape
     rank = th.rand(b, n_tokens, device=tokens.device).argsort(dim=1).argsort(dim=1)  # random position ranks
@@ -55,6 +64,8 @@ def masked_token_loss(
     x = th.where(masked, th.full_like(tokens, policy.denoiser.mask_id), tokens)
     features = policy.extract_features(obs)
     assert isinstance(features, th.Tensor)
+    if obs_noise > 0:
+        features = features + obs_noise * th.randn_like(features)  # (B, F)
     logits, _ = policy.denoiser(policy.denoiser.condition(features), x)  # (B, L, V)
     nll = th.nn.functional.cross_entropy(logits.transpose(1, 2), tokens, reduction="none")  # (B, L)
     scored = masked & valid
@@ -81,8 +92,10 @@ class SFTEpochs:
         learning_rate: float,
         betas: tuple[float, float] = (0.9, 0.999),
         weight_decay: float = 0.0,
+        obs_noise: float = 0.0,
     ) -> None:
         self.policy, self.samples, self.rng = policy, samples, rng
+        self.obs_noise = obs_noise  #: augmentation noise on training minibatches only
         self.batch_size, self.train_steps = batch_size, tuple(train_steps)
         self.tokens = policy.tokenizer.encode(samples.chunks)  # (N, L)
         self.valid = np.repeat(samples.valid, policy.tokenizer.action_dim, axis=1)  # (N, H) -> (N, L)
@@ -115,6 +128,7 @@ class SFTEpochs:
                     th.as_tensor(self.tokens[batch]),
                     n_masked,
                     th.as_tensor(self.valid[batch]),
+                    obs_noise=self.obs_noise if train else 0.0,
                 )
             if train:
                 self.optimizer.zero_grad()

@@ -28,7 +28,8 @@ from sb3_dvla.evaluation import (
 from sb3_dvla.experts import ExpertAgent, make_expert
 from sb3_dvla.select_k import hybrid_mapping, select_steps
 from sb3_dvla.sft import SFTConfig, train_sft
-from sb3_dvla.sft_loop import mask_counts
+from sb3_dvla.data.samples import batch_obs, load_chunk_samples
+from sb3_dvla.sft_loop import SFTEpochs, mask_counts
 
 
 @pytest.fixture(scope="module")
@@ -111,6 +112,27 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
         r = train_sft([dataset_id], tmp_path / "y.zip", root=root, config=SFTConfig(epochs=2, chunk_size=2,
                       patience=1, val_fraction=0.0, progress_bar=False))  # fmt: skip
     assert r.best_epoch == len(r.history) == 2
+
+
+def test_obs_noise_reaches_training_minibatches_only(target_data):
+    root, dataset_id = target_data
+    samples = load_chunk_samples([dataset_id], 2, root=root)
+    model = PPO("DVLAPolicy", gym.make("sb3_dvla/TargetChunk-v0", chunk_size=2), policy_kwargs=dict(n_bins=8))
+    policy = model.policy
+    seen: list[th.Tensor] = []
+    policy.denoiser.cond_proj.register_forward_pre_hook(lambda _m, args: seen.append(args[0].detach().clone()))
+    index = np.arange(len(samples.chunks))
+    clean = policy.extract_features(batch_obs(samples.observations, index, policy.device)).detach()  # (N, F)
+    epochs = SFTEpochs(policy, samples, np.random.default_rng(0), batch_size=len(index), train_steps=(1, 2),
+                       learning_rate=0.0, obs_noise=0.5)  # fmt: skip
+    epochs.run(index, train=True)
+    noise = seen[-1] - clean
+    assert abs(noise.std().item() - 0.5) < 0.05 and abs(noise.mean().item()) < 0.05
+    epochs.run(index, train=False)  # validation: the clean features
+    assert th.equal(seen[-1], clean)
+    SFTEpochs(policy, samples, np.random.default_rng(0), batch_size=len(index), train_steps=(1, 2),
+              learning_rate=0.0).run(index, train=True)  # fmt: skip
+    assert th.equal(seen[-1], clean)  # no noise by default
 
 
 def test_sft_cli_and_bad_input(target_data, tmp_path, capsys):
