@@ -207,17 +207,27 @@ def main() -> None:
                 cells.append(cell(task, setting, n_demos, dataset_id, root, out, args.episodes))
                 print({k: v for k, v in cells[-1].items() if k != "outcomes"}, flush=True)
                 store.write_text(json.dumps(cells, indent=1))
-    parts = []
-    for n_demos in counts:
-        parts.append(
-            f"# SFT settings vs the continuous BC anchor ({n_demos} demos per task, {args.episodes} evaluation "
-            f"episodes, K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n" + table(cells, tasks, settings, n_demos)
-        )
-    if len(counts) > 1:
-        parts.append(f"# Success against the number of demos ({args.episodes} evaluation episodes, K = 2 greedy, "
-                     f"seed 0)\n\n" + demo_curve(cells, tasks, settings, counts))  # fmt: skip
-    (out / "results.md").write_text("\n\n".join(parts) + "\n")
+    (out / "results.md").write_text(page(cells, args.episodes))
     print((out / "results.md").read_text())
+
+
+def page(cells: list[dict[str, Any]], episodes: int) -> str:
+    """``results.md`` from every cell of the store (whatever the command line asked for this time): the
+    setting x task table at the sweep's demo count, then the demo curve of the tasks run at several counts."""
+    tasks = list(dict.fromkeys(c["task"] for c in cells))
+    settings = [s for s in SETTINGS if any(c["setting"] == s for c in cells)]
+    counts = sorted({demos_of(c) for c in cells})
+    main_count = SWEEP_DEMOS if SWEEP_DEMOS in counts else counts[0]
+    parts = [
+        f"# SFT settings vs the continuous BC anchor ({main_count} demos per task, {episodes} evaluation episodes, "
+        f"K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n" + table(cells, tasks, settings, main_count)
+    ]
+    curve_tasks = [t for t in tasks if len({demos_of(c) for c in cells if c["task"] == t}) > 1]
+    if curve_tasks:
+        curve_settings = [s for s in settings if any(demos_of(c) != main_count for c in cells if c["setting"] == s)]
+        parts.append(f"# Success against the number of demos ({episodes} evaluation episodes, K = 2 greedy, seed 0)"
+                     "\n\n" + demo_curve(cells, curve_tasks, curve_settings, counts))  # fmt: skip
+    return "\n\n".join(parts) + "\n"
 
 
 if __name__ == "__main__":
