@@ -215,6 +215,19 @@ class DVLAPolicy(ActorCriticPolicy):
         )
         return data
 
+    def load_state_dict(self, state_dict: Mapping[str, Any], strict: bool = True, assign: bool = False) -> Any:
+        """``nn.Module.load_state_dict``; weights of another layout (e.g. a zip written by an older sb3_dvla)
+        fail with a ``RuntimeError`` that says how to retrain rather than a bare list of keys."""
+        try:
+            return super().load_state_dict(state_dict, strict=strict, assign=assign)
+        except RuntimeError as error:
+            raise RuntimeError(
+                f"these weights do not fit this DVLAPolicy: {str(error).strip()}\nThey were saved by another "
+                "architecture or another sb3_dvla version. Load them with the version that wrote them, or retrain "
+                "with this one: `sb3-dvla sft --data <datasets> --out <zip>` (an SFT zip's datasets and settings "
+                "are in the `sft_info` entry of its `data` file)"
+            ) from error
+
     def set_denoising_steps(self, denoising_steps: StepsSpec) -> None:
         """Decode with another ``K`` (an int or a per-task mapping) from now on, e.g. for evaluation or hybrid RL.
 

@@ -93,3 +93,22 @@ def test_zips_from_before_the_layout_change_find_the_optimizer():
     from sb3_dvla import ScaledLRAdamW
 
     assert pickle.loads(b"csb3_dvla.training\nScaledLRAdamW\n.") is ScaledLRAdamW
+
+
+def test_weights_of_another_layout_fail_with_how_to_retrain(make_target_env, tmp_path):
+    """A zip whose tensors do not fit (e.g. written by another version) says how to retrain, not just the keys."""
+    import shutil
+    import zipfile
+
+    import pytest
+
+    model = PPO("DVLAPolicy", make_target_env(), policy_kwargs=dict(n_bins=8))
+    model.save(tmp_path / "ok.zip")
+    with zipfile.ZipFile(tmp_path / "ok.zip") as archive:
+        archive.extractall(tmp_path / "ok")
+    state = th.load(tmp_path / "ok" / "policy.pth", weights_only=True)
+    state["denoiser.renamed_layer.weight"] = state.pop("denoiser.cond_proj.weight")
+    th.save(state, tmp_path / "ok" / "policy.pth")
+    shutil.make_archive(str(tmp_path / "other"), "zip", tmp_path / "ok")
+    with pytest.raises(RuntimeError, match=r"(?s)denoiser.cond_proj.weight.*retrain.*sb3-dvla sft"):
+        PPO.load(tmp_path / "other.zip")
