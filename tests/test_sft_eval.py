@@ -14,6 +14,7 @@ from stable_baselines3 import PPO
 
 from sb3_dvla.cli import main
 from sb3_dvla.data import collect_demos
+from sb3_dvla.data.samples import batch_obs, load_chunk_samples
 from sb3_dvla.diffusion.schedule import reveal_counts
 from sb3_dvla.evaluation import (
     EvalRow,
@@ -28,7 +29,6 @@ from sb3_dvla.evaluation import (
 from sb3_dvla.experts import ExpertAgent, make_expert
 from sb3_dvla.select_k import hybrid_mapping, select_steps
 from sb3_dvla.sft import SFTConfig, train_sft
-from sb3_dvla.data.samples import batch_obs, load_chunk_samples
 from sb3_dvla.sft_loop import SFTEpochs, mask_counts
 
 
