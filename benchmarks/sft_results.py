@@ -1,179 +1,161 @@
-"""SFT results: MT10 (all ten tasks, joint multi-task SFT) and FetchPickAndPlace, from 10 and 50 demos per task,
-evaluated at K = 1, 2, 4 with greedy and sampled decoding, plus the hybrid-K mapping. Also SFT throughput.
+"""The SFT zips that RL starts from, made with the ``sb3-dvla sft`` defaults, evaluated at K = 1, 2, 4.
 
-Protocol:
-- demos: ``collect_demos`` with the scripted expert, sparse reward, training seed pool, reset seeds 0..49 per task
-  (MT10: ``sb3_dvla/MetaWorld-MT10-v3`` pinned to each task with ``fixed_task``, so observations carry the
-  one-hot task id); "10 demos" uses the first 10 kept episodes of each task, "50" all 50;
-- SFT: ``SFTConfig`` below (chunk 8, V = 64, masks covering K in {1, 2, 4}, AdamW lr 1e-3), seed 0;
-- evaluation: the shared harness (``sb3_dvla.evaluation``), evaluation seed pool, ``--episodes`` per task and
-  (K, mode), 10 parallel envs, seed 0, success = first success within the episode (sparse reward).
+Each published model is the ``default``-setting model that an anchor script trained and scored next to its
+anchors on the same demos and evaluation episodes (so no second training run can differ from the scored one):
 
-    python benchmarks/sft_results.py [--episodes 50] [--out benchmarks/results/sft]
-    python benchmarks/sft_results.py --eval-only --denoising-steps 2,4 --modes stochastic   # re-evaluate the zips
+- MT10 joint models from 10 and 50 demos per task: ``benchmarks/mt10_sft.py --demos N --settings default``;
+- single-task reach-v3 (50 demos), push-v3 (10 demos): ``benchmarks/sft_sweep.py`` (``--demos 10,50,200``);
+- FetchPickAndPlace and FetchPush (50 demos): ``benchmarks/sft_sweep.py --tasks FetchPickAndPlace-v4,FetchPush-v4
+  --settings default --out benchmarks/results/sft_fetch``.
 
-``--eval-only`` re-evaluates the committed zips (no demos, no SFT) at the given K and modes and replaces just those
-rows in each ``eval.json`` / ``summary.json``; the hybrid mapping is recomputed from the merged rows. It was used
-after the sampler's position choice was fixed (docs/changelog.md): sampled rows at K > 1 change, greedy rows cannot.
+This script copies each into ``benchmarks/results/sft/defaults/<name>.zip`` and runs the shared harness at
+K = 1, 2, 4, greedy and sampled (evaluation pool, ``--episodes`` per task and (K, mode), 10 envs, seed 0: the
+anchor scripts' episodes), writing ``<name>/eval.{json,csv,png}``, the hybrid mapping for MT10
+(``hybrid_steps.json``, ``sb3-dvla select-k``'s rule) and ``summary.json``: per model and task the success at each
+(K, mode), the continuous BC anchor's greedy success on the same demos and episodes (from the anchor script's
+record), the SFT epochs, and a check that the K = 2 greedy rate equals the one the anchor script recorded.
+Models whose source is missing are listed and skipped; ones already in ``summary.json`` are skipped too.
+
+    python benchmarks/sft_results.py [--episodes 50] [--names MetaWorld-MT10-v3-50demos,...]
+
+The zips in ``benchmarks/results/sft/`` itself are the earlier recipe's (lr 1e-3 for a fixed epoch count on raw
+observations); the RL records under ``benchmarks/results/rl/`` started from them, so they stay as they are.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
+import shutil
 import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from stable_baselines3 import PPO
-
-from sb3_dvla.data import collect_demos, load_chunk_samples
-from sb3_dvla.evaluation import EvalRow, evaluate_model, write_results
-from sb3_dvla.select_k import write_mapping
-from sb3_dvla.sft import SFTConfig, train_sft
+from common import RESULTS  # benchmarks/common.py
 
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
-FETCH = "sb3_dvla/FetchPickAndPlace-v4"
+ANCHOR = "continuous BC anchor"  # the anchor scripts' name for the BC rows
+OUT = RESULTS / "sft" / "defaults"
 
 
-def collect(root: Path, demos: int) -> dict[str, list[str]]:
-    datasets: dict[str, list[str]] = {MT10: [], FETCH: []}
-    for task in range(10):
-        r = collect_demos(
-            MT10,
-            demos,
-            root=root,
-            dataset_id=f"sb3_dvla/metaworld-mt10-v3/task{task}-expert-v0",
-            env_kwargs=dict(fixed_task=task),
-            progress_bar=False,
-        )
-        print(f"MT10 task {task}: kept {r.kept}/{r.attempted}", flush=True)
-        datasets[MT10].append(r.dataset_id)
-    r = collect_demos(FETCH, demos, root=root, progress_bar=False)
-    print(f"FetchPickAndPlace: kept {r.kept}/{r.attempted}", flush=True)
-    datasets[FETCH].append(r.dataset_id)
-    return datasets
+def mt10_source(demos: int) -> dict[str, Any]:
+    cells = RESULTS / "mt10_sft" / f"{demos}demos" / "cells.json"
+    return dict(env_id=MT10, zip=cells.parent / "models" / "joint-default.zip", cells=cells, demos=demos)
 
 
-def write_model_results(rows: list[EvalRow], out: Path, name: str, env_id: str) -> tuple[list[dict], dict | None]:
-    """eval.json/csv/png under ``out/name`` (and hybrid_steps.json for MT10); returns the row dicts and mapping."""
-    write_results(rows, out / name, title=name)
+def sweep_source(env_id: str, task: str, demos: int, folder: str = "sft_sweep") -> dict[str, Any]:
+    stem = task if demos == 50 else f"{task}-{demos}demos"  # sft_sweep.py's model names
+    cells = RESULTS / folder / "cells.json"
+    return dict(env_id=env_id, zip=cells.parent / "models" / f"{stem}-default.zip", cells=cells, demos=demos,
+                task=task)  # fmt: skip
+
+
+SOURCES: dict[str, dict[str, Any]] = {
+    "MetaWorld-MT10-v3-50demos": mt10_source(50),
+    "MetaWorld-MT10-v3-10demos": mt10_source(10),
+    "MetaWorld-reach-v3-50demos": sweep_source("sb3_dvla/MetaWorld-reach-v3", "reach-v3", 50),
+    "MetaWorld-push-v3-10demos": sweep_source("sb3_dvla/MetaWorld-push-v3", "push-v3", 10),
+    "FetchPickAndPlace-v4-50demos": sweep_source(
+        "sb3_dvla/FetchPickAndPlace-v4", "FetchPickAndPlace-v4", 50, "sft_fetch"
+    ),
+    "FetchPush-v4-50demos": sweep_source("sb3_dvla/FetchPush-v4", "FetchPush-v4", 50, "sft_fetch"),
+}
+
+
+def recorded(source: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Per task label: the anchor script's K = 2 greedy rate of the default model and the BC anchor's rate."""
+    cells = json.loads(Path(source["cells"]).read_text())
+    out: dict[str, dict[str, float]] = {}
+    if source["env_id"] == MT10:
+        from sb3_dvla.envs.metaworld import benchmark_tasks
+
+        names = [str(n) for n in (benchmark_tasks(MT10) or [])]
+        for c in cells:
+            key = {"joint": "sft", "bc": "bc"}.get(c["kind"])
+            if key and c["setting"] in ("default", ANCHOR):
+                out.setdefault(f"MT10/{names[c['task']]}", {})[key] = c["greedy"]
+        return out
+    for c in cells:
+        if c["task"] == source["task"] and int(c.get("demos", 50)) == source["demos"]:
+            key = {"default": "sft", ANCHOR: "bc"}.get(c["setting"])
+            if key:
+                out.setdefault(source["task"], {})[key] = c["greedy"]
+    return out
+
+
+def publish(name: str, source: dict[str, Any], episodes: int) -> dict[str, Any]:
+    from stable_baselines3 import PPO
+
+    from sb3_dvla.evaluation import evaluate_model, write_results
+    from sb3_dvla.select_k import write_mapping
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    path = OUT / f"{name}.zip"
+    shutil.copyfile(source["zip"], path)
+    model = PPO.load(path, device="cpu")
+    start = time.perf_counter()
+    rows = evaluate_model(model, [source["env_id"]], [1, 2, 4], episodes, n_envs=10, seed=0)
+    eval_s = time.perf_counter() - start
+    write_results(rows, OUT / name, title=f"{name} (sb3-dvla sft defaults)")
     records = [asdict(r) for r in rows]
-    mapping = write_mapping(records, out / name / "hybrid_steps.json") if env_id == MT10 else None
-    return records, mapping
+    mapping = write_mapping(records, OUT / name / "hybrid_steps.json") if source["env_id"] == MT10 else None
+    anchors = recorded(source)
+    by_task: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        label = r.task if source["env_id"] == MT10 else source["task"]
+        mode = "greedy" if r.mode == "deterministic" else "sampled"
+        by_task.setdefault(label, dict(anchors.get(label, {})))[f"K{r.denoising_steps}_{mode}"] = r.success_rate
+    for entry in by_task.values():  # the harness is deterministic given the seed: the same rate again
+        entry["k2_greedy_matches_record"] = entry.get("sft") == entry["K2_greedy"]
+    info = getattr(model, "sft_info", {}) or {}
+    return dict(name=name, env_id=source["env_id"], demos_per_task=source["demos"], source=str(source["zip"]),
+                best_epoch=info.get("best_epoch"), epochs_run=info.get("epochs_run"), eval_seconds=round(eval_s, 1),
+                by_task=by_task, hybrid=mapping, rows=records)  # fmt: skip
 
 
-def reevaluate(out: Path, steps: list[int], modes: tuple[str, ...], episodes: int, names: list[str] | None) -> None:
-    """Re-run the harness on each ``<out>/<name>.zip`` that has an ``eval.json`` and merge the new rows in."""
-    summary_path = out / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
-    for zip_path in sorted(out.glob("*.zip")):
-        name = zip_path.stem
-        eval_path = out / name / "eval.json"
-        if not eval_path.exists() or (names and name not in names):
-            continue
-        old = [EvalRow(**r) for r in json.loads(eval_path.read_text())["rows"]]
-        env_id = old[0].env_id
-        start = time.perf_counter()
-        new = evaluate_model(PPO.load(zip_path), [env_id], steps, episodes, n_envs=10, seed=0, modes=modes)
-        eval_s = time.perf_counter() - start
-        fresh = {(r.task, r.denoising_steps, r.mode): r for r in new}
-        rows = [fresh.pop((r.task, r.denoising_steps, r.mode), r) for r in old] + list(fresh.values())
-        records, mapping = write_model_results(rows, out, name, env_id)
-        for entry in summary:
-            if entry["name"] == name:
-                entry.update(rows=records, hybrid=mapping, reeval_seconds=round(eval_s, 1))
-        summary_path.write_text(json.dumps(summary, indent=2))
-        for r in new:
-            print(f"{name}  {r.task:<32} K={r.denoising_steps} {r.mode:<13} {r.success_rate:.2f}", flush=True)
+def table(summary: list[dict[str, Any]]) -> str:
+    lines = [
+        "| model | task | K=1 | K=2 | K=4 | K=2 sampled | BC anchor | epochs (kept / run) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for entry in summary:
+        for label, e in entry["by_task"].items():
+            bc = "-" if e.get("bc") is None else f"{e['bc']:.2f}"
+            lines.append(
+                f"| {entry['name']} | {label} | {e['K1_greedy']:.2f} | {e['K2_greedy']:.2f} | {e['K4_greedy']:.2f} "
+                f"| {e['K2_sampled']:.2f} | {bc} | {entry['best_epoch']} / {entry['epochs_run']} |"
+            )
+    return "\n".join(lines)
 
 
 def main() -> None:
+    import torch as th
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--demos", type=int, nargs="*", default=[10, 50])
-    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "sft"))
-    parser.add_argument("--data-root", default="datasets")
-    parser.add_argument("--only", choices=("mt10", "fetch"), default=None, help="run one suite only")
-    parser.add_argument(
-        "--min-updates",
-        type=int,
-        default=0,
-        help="raise the epoch count so SFT makes at least this many gradient updates",
-    )
-    parser.add_argument("--eval-only", action="store_true", help="re-evaluate the existing zips, replacing rows")
-    parser.add_argument("--denoising-steps", default="1,2,4", help="with --eval-only: the K values to redo")
-    parser.add_argument("--modes", default="deterministic,stochastic", help="with --eval-only: the modes to redo")
-    parser.add_argument("--names", default=None, help="with --eval-only: these models only (comma separated)")
+    parser.add_argument("--names", default=",".join(SOURCES), help="models to publish, comma separated")
     args = parser.parse_args()
-    out, root = Path(args.out), Path(args.data_root)
-    if args.eval_only:
-        steps = [int(k) for k in args.denoising_steps.split(",")]
-        names = args.names.split(",") if args.names else None
-        reevaluate(out, steps, tuple(args.modes.split(",")), args.episodes, names)
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    datasets = (
-        collect(root, max(args.demos))
-        if not (root / "sb3_dvla").exists()
-        else {
-            MT10: [f"sb3_dvla/metaworld-mt10-v3/task{t}-expert-v0" for t in range(10)],
-            FETCH: ["sb3_dvla/fetchpickandplace-v4/expert-v0"],
-        }
-    )
-    summary_path = out / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else []
-    for env_id, ids in datasets.items():
-        if args.only and args.only not in env_id.lower():
+    th.set_num_threads(1)
+    store = OUT / "summary.json"
+    summary: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
+    for name in args.names.split(","):
+        source = SOURCES[name]
+        if any(e["name"] == name for e in summary):
             continue
-        for demos in args.demos:
-            entry = train_and_evaluate(env_id, ids, demos, args, out, root)
-            summary = [e for e in summary if e["name"] != entry["name"]] + [entry]
-            (out / "summary.json").write_text(json.dumps(summary, indent=2))
-
-
-def train_and_evaluate(
-    env_id: str, ids: list[str], demos: int, args: argparse.Namespace, out: Path, root: Path
-) -> dict[str, Any]:
-    """SFT on ``demos`` episodes per dataset, then the harness at K = 1, 2, 4; returns the summary entry."""
-    name = f"{env_id.split('/')[1]}-{demos}demos"
-    epochs = max(8, 400 // demos)  # about the same number of updates for 10 and 50 demos (MT10)
-    if args.min_updates:
-        n_samples = len(load_chunk_samples(ids, 8, root=root, max_episodes=demos).chunks)
-        epochs = max(epochs, math.ceil(args.min_updates * 256 / n_samples))
-    config = SFTConfig(
-        epochs=epochs, learning_rate=1e-3, max_episodes=demos, progress_bar=False, checkpoint_every=max(1, epochs // 10)
+        if not Path(source["zip"]).exists():
+            print(f"{name}: no {source['zip']} yet (run the anchor script named in this file's docstring)")
+            continue
+        summary.append(publish(name, source, args.episodes))
+        summary.sort(key=lambda e: list(SOURCES).index(e["name"]))
+        store.write_text(json.dumps(summary, indent=1))
+        print(f"{name}: published, {summary[-1]['eval_seconds']} s of evaluation", flush=True)
+    header = (
+        f"# The SFT zips RL starts from (`sb3-dvla sft` defaults; greedy unless marked; {args.episodes} evaluation "
+        "episodes per task and K, seed 0; benchmarks/sft_results.py)\n\n"
     )
-    start = time.perf_counter()
-    sft = train_sft(ids, out / f"{name}.zip", root=root, config=config, tensorboard_log=out / "tb" / name)
-    sft_s = time.perf_counter() - start
-    print(f"{name}: SFT {sft_s:.0f} s, last {sft.history[-1]}", flush=True)
-    model = PPO.load(out / f"{name}.zip")
-    start = time.perf_counter()
-    rows = evaluate_model(model, [env_id], [1, 2, 4], args.episodes, n_envs=10, seed=0)
-    eval_s = time.perf_counter() - start
-    records, mapping = write_model_results(rows, out, name, env_id)
-    for r in rows:
-        print(f"  {r.task:<32} K={r.denoising_steps} {r.mode:<13} {r.success_rate:.2f}", flush=True)
-    samples_per_s = sum(h["samples_per_second"] for h in sft.history) / len(sft.history)
-    return dict(
-        name=name,
-        env_id=env_id,
-        demos_per_task=demos,
-        sft_config=asdict(config),
-        min_updates=args.min_updates,
-        n_train=sft.n_train,
-        n_val=sft.n_val,
-        sft_seconds=round(sft_s, 1),
-        sft_samples_per_second=round(samples_per_s, 1),
-        sft_seconds_per_epoch=round(sft_s / epochs, 2),
-        last_epoch=sft.history[-1],
-        eval_seconds=round(eval_s, 1),
-        rows=records,
-        hybrid=mapping,
-    )
+    (OUT / "results.md").write_text(header + table(summary) + "\n")
+    print((OUT / "results.md").read_text())
 
 
 if __name__ == "__main__":
