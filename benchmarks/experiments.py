@@ -65,6 +65,7 @@ CONTINUATIONS: tuple[tuple[str, float], ...] = (
     ("mt1-push-sft10-k2-paper-group", 0.5),
     ("mt1-reach-sft50-k2-paper-group-then-T0.5", 0.5),
     ("mt1-push-sft10-k2-paper-group-then-T0.5", 0.5),
+    ("mt1-reach-sft50-k2-paper-group-then-T0.5-then-T0.5", 0.25),  # greedy lags T = 0.5 sampling on seed 1
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
