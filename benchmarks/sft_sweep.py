@@ -67,6 +67,12 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "cond4": dict(policy_kwargs=dict(n_cond_tokens=4)),
     "e128-l4": dict(policy_kwargs=dict(embed_dim=128, n_layers=4)),
     "wd0.1": dict(weight_decay=0.1),
+    # early stopping on the validation token accuracy: on FetchPickAndPlace the validation loss is lowest at
+    # epoch 55-69 while greedy success still rises to epoch 200-300 (0.26 at 50, 0.52 at 200)
+    "es-acc20": dict(early_stopping_monitor="val_accuracy", patience=20),
+    "es-acc20-e128-l4": dict(
+        early_stopping_monitor="val_accuracy", patience=20, policy_kwargs=dict(embed_dim=128, n_layers=4)
+    ),
 }
 ANCHOR = "continuous BC anchor"
 

@@ -47,6 +47,9 @@ class SFTConfig:
     #: early stopping: stop once the validation loss has not improved for this many epochs and keep the weights
     #: of the best epoch (None or 0: train all ``epochs`` and keep the last; needs ``val_fraction > 0``)
     patience: int | None = 10
+    #: what early stopping watches: ``"val_loss"`` (lower is better) or ``"val_accuracy"`` (the masked tokens'
+    #: argmax accuracy, higher is better)
+    early_stopping_monitor: str = "val_loss"
     #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
     normalize_observations: bool = True
     obs_min_std: float = 0.05  #: ... with ``σ`` floored at this (observation units); see ObsStandardizer.min_std
@@ -205,7 +208,7 @@ def train_sft(
     checkpoints.mkdir(parents=True, exist_ok=True)
     history: list[dict[str, float]] = []
     why = f" (val_fraction={config.val_fraction}, {len(np.unique(samples.episode))} episodes)"
-    stopping = EarlyStopping.for_run(config.patience, len(val_idx), why)
+    stopping = EarlyStopping.for_run(config.patience, len(val_idx), why, config.early_stopping_monitor)
     for epoch in tqdm(range(1, config.epochs + 1), desc="sft", disable=not config.progress_bar):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)
@@ -216,7 +219,7 @@ def train_sft(
             logger.dump(step=epoch)
         if epoch % config.checkpoint_every == 0:
             model.save(checkpoints / f"epoch_{epoch}.zip")
-        if stopping is not None and stopping.should_stop(epoch, row["val_loss"], policy):
+        if stopping is not None and stopping.should_stop(epoch, row, policy):
             break
     best_epoch = stopping.restore(policy) if stopping is not None else len(history)
     policy.set_training_mode(False)

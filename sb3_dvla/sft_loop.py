@@ -141,15 +141,24 @@ class SFTEpochs:
         return float(np.average(losses, weights=weights)), float(np.average(accs, weights=weights))
 
 
-class EarlyStopping:
-    """Stop after ``patience`` epochs without a lower validation loss; :meth:`restore` loads the best epoch."""
+#: what early stopping may watch: the validation row's key and whether lower is better
+MONITORS = {"val_loss": True, "val_accuracy": False}
 
-    def __init__(self, patience: int) -> None:
-        self.patience = patience
-        self.best: tuple[float, int, dict[str, th.Tensor]] | None = None  # (val loss, epoch, weights)
+
+class EarlyStopping:
+    """Stop after ``patience`` epochs without a better ``monitor`` value (a lower validation loss, or a higher
+    validation token accuracy on the masked positions); :meth:`restore` loads the best epoch."""
+
+    def __init__(self, patience: int, monitor: str = "val_loss") -> None:
+        if monitor not in MONITORS:
+            raise ValueError(f"monitor must be one of {sorted(MONITORS)}, got {monitor!r}")
+        self.patience, self.monitor = patience, monitor
+        self.best: tuple[float, int, dict[str, th.Tensor]] | None = None  # (score, epoch, weights); lower is better
 
     @classmethod
-    def for_run(cls, patience: int | None, n_val: int, why_no_val: str = "") -> EarlyStopping | None:
+    def for_run(
+        cls, patience: int | None, n_val: int, why_no_val: str = "", monitor: str = "val_loss"
+    ) -> EarlyStopping | None:
         """``None`` when ``patience`` is 0 / None, or (with a warning) when there are no validation samples."""
         patience = patience or None
         if patience is not None and patience < 0:
@@ -160,11 +169,13 @@ class EarlyStopping:
                 stacklevel=3,
             )
             return None
-        return None if patience is None else cls(patience)
+        return None if patience is None else cls(patience, monitor)
 
-    def should_stop(self, epoch: int, val_loss: float, policy: DVLAPolicy) -> bool:
-        if self.best is None or val_loss < self.best[0]:
-            self.best = (val_loss, epoch, {k: v.detach().clone() for k, v in policy.state_dict().items()})
+    def should_stop(self, epoch: int, row: dict[str, float], policy: DVLAPolicy) -> bool:
+        """Record epoch ``epoch``'s validation ``row``; true once ``patience`` epochs passed without a better one."""
+        score = row[self.monitor] if MONITORS[self.monitor] else -row[self.monitor]
+        if self.best is None or score < self.best[0]:
+            self.best = (score, epoch, {k: v.detach().clone() for k, v in policy.state_dict().items()})
             return False
         return epoch - self.best[1] >= self.patience
 

@@ -105,6 +105,15 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
         assert th.equal(a, b), name
     assert any(not th.equal(b, c) for b, c in zip(best.policy.parameters(), last.policy.parameters(), strict=True))
     assert saved.sft_info["best_epoch"] == result.best_epoch and saved.sft_info["epochs_run"] == len(val)
+    config = SFTConfig(epochs=40, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
+                       early_stopping_monitor="val_accuracy", policy_kwargs=dict(n_bins=8),
+                       progress_bar=False)  # fmt: skip
+    by_acc = train_sft([dataset_id], tmp_path / "acc.zip", root=root, config=config)
+    acc = [row["val_accuracy"] for row in by_acc.history]
+    assert by_acc.best_epoch == int(np.argmax(acc)) + 1 and len(acc) == by_acc.best_epoch + 1
+    with pytest.raises(ValueError, match="monitor must be one of"):
+        train_sft([dataset_id], tmp_path / "m.zip", root=root, config=SFTConfig(epochs=1, chunk_size=2,
+                  early_stopping_monitor="val_acc", progress_bar=False))  # fmt: skip
     with pytest.raises(ValueError, match="patience must be >= 1"):
         train_sft([dataset_id], tmp_path / "x.zip", root=root, config=SFTConfig(epochs=1, chunk_size=2, patience=-1,
                   progress_bar=False))  # fmt: skip
