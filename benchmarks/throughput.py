@@ -4,7 +4,8 @@ Protocol: one process, the same MuJoCo env (Meta-World ``reach-v3`` via ``Meta-W
 for every policy, SB3's default PPO hyperparameters for both (n_steps 2048, batch 64, 10 epochs, ...).
 Each policy learns for ``--rollouts`` full rollout + update cycles. Throughput counts *inner* simulator
 steps (a counting wrapper sits under the chunk wrapper), not chunk decisions. Ratios are against the
-MlpPolicy run of the same script. Results go to ``benchmarks/results/throughput.json``.
+MlpPolicy run of the same script. The ``std-obs`` rows add the in-policy observation standardisation that
+``sb3-dvla sft`` zips carry by default. Results go to ``benchmarks/results/throughput.json``.
 
     python benchmarks/throughput.py [--rollouts 2] [--n-envs 4] [--task reach-v3]
 """
@@ -88,6 +89,9 @@ def main() -> None:
     rows = [run("MlpPolicy", "MlpPolicy", None, {}, args)]
     for k in (1, 2, 4):
         rows.append(run(f"DVLAPolicy K={k}", "DVLAPolicy", args.chunk, dict(denoising_steps=k), args))
+    for k in (2, 4):  # the policy an `sb3-dvla sft` zip holds by default: observations standardised inside it
+        kwargs = dict(denoising_steps=k, normalize_observations=True)
+        rows.append(run(f"DVLAPolicy K={k} std-obs", "DVLAPolicy", args.chunk, kwargs, args))
     base = rows[0]["sim_steps_per_s"]
     for row in rows:
         row["ratio_vs_mlp"] = round(row["sim_steps_per_s"] / base, 3)
@@ -102,14 +106,14 @@ def main() -> None:
             counted="inner simulator steps",
         ),
         machine=dict(platform=platform.platform(), torch=th.__version__, threads=th.get_num_threads()),
-        targets={"DVLAPolicy K=2": ">= 1.0", "DVLAPolicy K=4": ">= 0.7"},
+        targets={f"DVLAPolicy K={k}{obs}": t for k, t in ((2, ">= 1.0"), (4, ">= 0.7")) for obs in ("", " std-obs")},
         rows=rows,
     )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2))
-    print(f"\n{'policy':<18}{'sim steps/s':>12}{'ratio':>8}")
+    print(f"\n{'policy':<26}{'sim steps/s':>12}{'ratio':>8}")
     for row in rows:
-        print(f"{row['label']:<18}{row['sim_steps_per_s']:>12.1f}{row['ratio_vs_mlp']:>8.3f}")
+        print(f"{row['label']:<26}{row['sim_steps_per_s']:>12.1f}{row['ratio_vs_mlp']:>8.3f}")
 
 
 if __name__ == "__main__":
