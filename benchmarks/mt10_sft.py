@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from sft_sweep import ANCHOR, SETTINGS, sft_config  # benchmarks/sft_sweep.py
+from sft_sweep import ANCHOR, DEFAULT_SETTING, SETTINGS, check_defaults, label, sft_config  # benchmarks/sft_sweep.py
 
 ROOT = Path(__file__).resolve().parents[1]
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
@@ -121,8 +121,8 @@ def table(cells: list[dict[str, Any]], settings: list[str]) -> str:
 
     bc = row(ANCHOR, "bc", ANCHOR)
     for setting in settings:
-        single = row(f"single-task SFT, {setting}", "single", setting)
-        joint = row(f"**joint SFT, {setting}**", "joint", setting)
+        single = row(f"single-task SFT, {label(setting)}", "single", setting)
+        joint = row(f"**joint SFT, {label(setting)}**", "joint", setting)
         marks = []
         for t in range(10):
             anchors = [v for v in (bc[t], single[t]) if v is not None]
@@ -140,11 +140,12 @@ def table(cells: list[dict[str, Any]], settings: list[str]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--demos", type=int, default=50)
-    parser.add_argument("--settings", default="default")
+    parser.add_argument("--settings", default=DEFAULT_SETTING)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--skip-single", action="store_true", help="no single-task DVLA anchors (joint and BC only)")
     args = parser.parse_args()
     th.set_num_threads(1)
+    check_defaults()
     out = ROOT / "benchmarks" / "results" / "mt10_sft" / f"{args.demos}demos"
     (out / "models").mkdir(parents=True, exist_ok=True)
     root = ROOT / "benchmarks" / "results" / "mt10_sft" / "datasets"

@@ -1,12 +1,13 @@
 """The SFT zips that RL starts from, made with the ``sb3-dvla sft`` defaults, evaluated at K = 1, 2, 4.
 
-Each published model is the ``default``-setting model that an anchor script trained and scored next to its
-anchors on the same demos and evaluation episodes (so no second training run can differ from the scored one):
+Each published model is the model of the defaults' setting (``sft_sweep.DEFAULT_SETTING``) that an anchor script
+trained and scored next to its anchors on the same demos and evaluation episodes (so no second training run can
+differ from the scored one):
 
-- MT10 joint models from 10 and 50 demos per task: ``benchmarks/mt10_sft.py --demos N --settings default``;
+- MT10 joint models from 10 and 50 demos per task: ``benchmarks/mt10_sft.py --demos N``;
 - single-task reach-v3 (50 demos), push-v3 (10 demos): ``benchmarks/sft_sweep.py`` (``--demos 10,50,200``);
 - FetchPickAndPlace and FetchPush (50 demos): ``benchmarks/sft_sweep.py --tasks FetchPickAndPlace-v4,FetchPush-v4
-  --settings default --out benchmarks/results/sft_fetch``.
+  --out benchmarks/results/sft_fetch``.
 
 This script copies each into ``benchmarks/results/sft/defaults/<name>.zip`` and runs the shared harness at
 K = 1, 2, 4, greedy and sampled (evaluation pool, ``--episodes`` per task and (K, mode), 10 envs, seed 0: the
@@ -33,21 +34,21 @@ from pathlib import Path
 from typing import Any
 
 from common import RESULTS  # benchmarks/common.py
+from sft_sweep import ANCHOR, DEFAULT_SETTING, check_defaults  # benchmarks/sft_sweep.py
 
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
-ANCHOR = "continuous BC anchor"  # the anchor scripts' name for the BC rows
 OUT = RESULTS / "sft" / "defaults"
 
 
 def mt10_source(demos: int) -> dict[str, Any]:
     cells = RESULTS / "mt10_sft" / f"{demos}demos" / "cells.json"
-    return dict(env_id=MT10, zip=cells.parent / "models" / "joint-default.zip", cells=cells, demos=demos)
+    return dict(env_id=MT10, zip=cells.parent / "models" / f"joint-{DEFAULT_SETTING}.zip", cells=cells, demos=demos)
 
 
 def sweep_source(env_id: str, task: str, demos: int, folder: str = "sft_sweep") -> dict[str, Any]:
     stem = task if demos == 50 else f"{task}-{demos}demos"  # sft_sweep.py's model names
     cells = RESULTS / folder / "cells.json"
-    return dict(env_id=env_id, zip=cells.parent / "models" / f"{stem}-default.zip", cells=cells, demos=demos,
+    return dict(env_id=env_id, zip=cells.parent / "models" / f"{stem}-{DEFAULT_SETTING}.zip", cells=cells, demos=demos,
                 task=task)  # fmt: skip
 
 
@@ -73,12 +74,12 @@ def recorded(source: dict[str, Any]) -> dict[str, dict[str, float]]:
         names = [str(n) for n in (benchmark_tasks(MT10) or [])]
         for c in cells:
             key = {"joint": "sft", "bc": "bc"}.get(c["kind"])
-            if key and c["setting"] in ("default", ANCHOR):
+            if key and c["setting"] in (DEFAULT_SETTING, ANCHOR):
                 out.setdefault(f"MT10/{names[c['task']]}", {})[key] = c["greedy"]
         return out
     for c in cells:
         if c["task"] == source["task"] and int(c.get("demos", 50)) == source["demos"]:
-            key = {"default": "sft", ANCHOR: "bc"}.get(c["setting"])
+            key = {DEFAULT_SETTING: "sft", ANCHOR: "bc"}.get(c["setting"])
             if key:
                 out.setdefault(source["task"], {})[key] = c["greedy"]
     return out
@@ -137,6 +138,7 @@ def main() -> None:
     parser.add_argument("--names", default=",".join(SOURCES), help="models to publish, comma separated")
     args = parser.parse_args()
     th.set_num_threads(1)
+    check_defaults()
     store = OUT / "summary.json"
     summary: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
     for name in args.names.split(","):

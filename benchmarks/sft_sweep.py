@@ -41,7 +41,6 @@ TASKS = ("reach-v3", "push-v3", "assembly-v3", "basketball-v3", "plate-slide-v3"
 # the settings before early stopping and in-policy standardisation became the defaults state both switches off
 OFF = dict(patience=None, normalize_observations=False)
 SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs for DVLAPolicy
-    "default": {},  # what `sb3-dvla sft` does with no options
     "lr3e-4-e20-old-default": dict(learning_rate=3e-4, epochs=20, **OFF),
     "lr1e-3-e40": dict(learning_rate=1e-3, epochs=40, **OFF),
     "lr1e-3-e100": dict(learning_rate=1e-3, epochs=100, **OFF),
@@ -80,18 +79,38 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "es-acc20-e400": dict(early_stopping_monitor="val_accuracy", patience=20, epochs=400),
 }
 ANCHOR = "continuous BC anchor"
+#: the setting that the ``sb3-dvla sft`` defaults (``SFTConfig()``) reproduce; :func:`check_defaults` holds it
+DEFAULT_SETTING = "es-acc20"
 
 
 SWEEP_DEMOS = 50  #: the demo count of the original sweep (its cells and model files carry no count)
 
 
-def sft_config(setting: str, demos: int | None = None) -> Any:
-    """The ``SFTConfig`` of a setting: chunk 8, masks for K in {1, 2, 4}, seed 0, no progress bar, its overrides;
-    the first ``demos`` episodes of the dataset (all when None)."""
+def sft_config(setting: str | None, demos: int | None = None) -> Any:
+    """The ``SFTConfig`` of a setting (None: no overrides): chunk 8, masks for K in {1, 2, 4}, seed 0, no progress
+    bar, its overrides; the first ``demos`` episodes of the dataset (all when None)."""
     from sb3_dvla.sft import SFTConfig
 
+    overrides = SETTINGS[setting] if setting is not None else {}
     return SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, max_episodes=demos,
-                     **SETTINGS[setting])  # fmt: skip
+                     **overrides)  # fmt: skip
+
+
+def check_defaults() -> None:
+    """Fail when ``SFTConfig``'s defaults moved away from :data:`DEFAULT_SETTING` (its overrides must change
+    nothing on a config without overrides)."""
+    from dataclasses import replace
+
+    base = sft_config(None)
+    if replace(base, **SETTINGS[DEFAULT_SETTING]) != base:
+        raise RuntimeError(
+            f"SFTConfig's defaults are no longer the {DEFAULT_SETTING!r} setting: update DEFAULT_SETTING"
+        )
+
+
+def label(setting: str) -> str:
+    """A table row's name: the setting, marked when it is what ``sb3-dvla sft`` does by default."""
+    return f"{setting} (the `sb3-dvla sft` defaults)" if setting == DEFAULT_SETTING else setting
 
 
 def env_id_of(task: str) -> str:
@@ -168,19 +187,19 @@ def greedy(cells: list[dict[str, Any]], task: str, setting: str, n_demos: int) -
     return found[0]["greedy"] if found else None
 
 
-def row(label: str, values: list[float | None]) -> str:
+def row(name: str, values: list[float | None]) -> str:
     """One markdown row with the average (only once every value is there)."""
     shown = ["-" if v is None else f"{v:.2f}" for v in values]
     done = [v for v in values if v is not None]
     avg = f"**{np.mean(done):.2f}**" if done and len(done) == len(values) else "-"
-    return f"| {label} | " + " | ".join(shown) + f" | {avg} |"
+    return f"| {name} | " + " | ".join(shown) + f" | {avg} |"
 
 
 def table(cells: list[dict[str, Any]], tasks: list[str], settings: list[str], n_demos: int) -> str:
     """Setting x task greedy success at one demo count, the anchor first."""
     lines = ["| setting | " + " | ".join(tasks) + " | **avg** |", "|---" * (len(tasks) + 2) + "|"]
     for setting in [ANCHOR, *settings]:
-        lines.append(row(setting, [greedy(cells, t, setting, n_demos) for t in tasks]))
+        lines.append(row(label(setting), [greedy(cells, t, setting, n_demos) for t in tasks]))
     return "\n".join(lines)
 
 
@@ -189,7 +208,7 @@ def demo_curve(cells: list[dict[str, Any]], tasks: list[str], settings: list[str
     lines = ["| model | demos | " + " | ".join(tasks) + " | **avg** |", "|---" * (len(tasks) + 3) + "|"]
     for setting in [ANCHOR, *settings]:
         for n in counts:
-            lines.append(row(f"{setting} | {n}", [greedy(cells, t, setting, n) for t in tasks]))
+            lines.append(row(f"{label(setting)} | {n}", [greedy(cells, t, setting, n) for t in tasks]))
     return "\n".join(lines)
 
 
@@ -202,6 +221,7 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
     args = parser.parse_args()
     th.set_num_threads(1)
+    check_defaults()
     out = Path(args.out)
     (out / "models").mkdir(parents=True, exist_ok=True)
     root = out / "datasets"

@@ -46,10 +46,10 @@ class SFTConfig:
     checkpoint_every: int = 1  #: epochs between checkpoints
     #: early stopping: stop once the validation loss has not improved for this many epochs and keep the weights
     #: of the best epoch (None or 0: train all ``epochs`` and keep the last; needs ``val_fraction > 0``)
-    patience: int | None = 10
-    #: what early stopping watches: ``"val_loss"`` (lower is better) or ``"val_accuracy"`` (the masked tokens'
-    #: argmax accuracy, higher is better)
-    early_stopping_monitor: str = "val_loss"
+    patience: int | None = 20
+    #: what early stopping watches: ``"val_accuracy"`` (the masked tokens' argmax accuracy, higher is better) or
+    #: ``"val_loss"`` (lower is better; on small datasets it bottoms out long before greedy success peaks)
+    early_stopping_monitor: str = "val_accuracy"
     #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
     normalize_observations: bool = True
     obs_min_std: float = 0.05  #: ... with ``σ`` floored at this (observation units); see ObsStandardizer.min_std

@@ -93,7 +93,7 @@ def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path):
 def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
     root, dataset_id = target_data
     config = SFTConfig(epochs=40, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
-                       policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
+                       early_stopping_monitor="val_loss", policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
     result = train_sft([dataset_id], tmp_path / "es.zip", root=root, config=config)
     val = [row["val_loss"] for row in result.history]
     assert len(val) < 40  # it stopped (seeded: the validation loss rises at some epoch within 40)
