@@ -77,6 +77,8 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "es-acc20-v65": dict(early_stopping_monitor="val_accuracy", patience=20, policy_kwargs=dict(n_bins=65)),
     # FetchPickAndPlace's 1,153 training chunks make 5 minibatches an epoch: es-acc20 ran into the 200-epoch cap
     "es-acc20-e400": dict(early_stopping_monitor="val_accuracy", patience=20, epochs=400),
+    # no stop before 2,000 gradient steps: push-v3 from 10 demos stopped at epoch 42 (4 minibatches an epoch)
+    "es-acc20-min2000": dict(early_stopping_monitor="val_accuracy", patience=20, min_updates=2000),
 }
 ANCHOR = "continuous BC anchor"
 #: the setting that the ``sb3-dvla sft`` defaults (``SFTConfig()``) reproduce; :func:`check_defaults` holds it

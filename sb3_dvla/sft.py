@@ -9,6 +9,7 @@ observation statistics are fitted on the training demos' observations first (:cl
 from __future__ import annotations
 
 import json
+import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -50,6 +51,10 @@ class SFTConfig:
     #: what early stopping watches: ``"val_accuracy"`` (the masked tokens' argmax accuracy, higher is better) or
     #: ``"val_loss"`` (lower is better; on small datasets it bottoms out long before greedy success peaks)
     early_stopping_monitor: str = "val_accuracy"
+    #: early stopping watches (and may end the run, keeping its best epoch) only from this many gradient steps on;
+    #: ``epochs`` is raised to reach them (on a few demos an epoch is a handful of minibatches and the validation
+    #: set one or two episodes)
+    min_updates: int = 0
     #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
     normalize_observations: bool = True
     obs_min_std: float = 0.05  #: ... with ``σ`` floored at this (observation units); see ObsStandardizer.min_std
@@ -209,7 +214,9 @@ def train_sft(
     history: list[dict[str, float]] = []
     why = f" (val_fraction={config.val_fraction}, {len(np.unique(samples.episode))} episodes)"
     stopping = EarlyStopping.for_run(config.patience, len(val_idx), why, config.early_stopping_monitor)
-    for epoch in tqdm(range(1, config.epochs + 1), desc="sft", disable=not config.progress_bar):
+    batches = max(1, math.ceil(len(train_idx) / config.batch_size))  # gradient steps per epoch
+    n_epochs = max(config.epochs, math.ceil(config.min_updates / batches))
+    for epoch in tqdm(range(1, n_epochs + 1), desc="sft", disable=not config.progress_bar):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)
         if logger is not None:
@@ -219,7 +226,8 @@ def train_sft(
             logger.dump(step=epoch)
         if epoch % config.checkpoint_every == 0:
             model.save(checkpoints / f"epoch_{epoch}.zip")
-        if stopping is not None and stopping.should_stop(epoch, row, policy):
+        watched = epoch * batches >= config.min_updates  # early stopping watches from min_updates on
+        if stopping is not None and watched and stopping.should_stop(epoch, row, policy):
             break
     best_epoch = stopping.restore(policy) if stopping is not None else len(history)
     policy.set_training_mode(False)

@@ -111,6 +111,13 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
     by_acc = train_sft([dataset_id], tmp_path / "acc.zip", root=root, config=config)
     acc = [row["val_accuracy"] for row in by_acc.history]
     assert by_acc.best_epoch == int(np.argmax(acc)) + 1 and len(acc) == by_acc.best_epoch + 1
+    config = SFTConfig(epochs=2, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
+                       min_updates=200, policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
+    late = train_sft([dataset_id], tmp_path / "late.zip", root=root, config=config)
+    batches = -(-late.n_train // 32)
+    first_watched = -(-200 // batches)  # the epoch whose end passes 200 gradient steps
+    assert len(late.history) >= first_watched > 2  # the 2-epoch cap was raised
+    assert late.best_epoch >= first_watched  # nothing before min_updates is kept
     with pytest.raises(ValueError, match="monitor must be one of"):
         train_sft([dataset_id], tmp_path / "m.zip", root=root, config=SFTConfig(epochs=1, chunk_size=2,
                   early_stopping_monitor="val_acc", progress_bar=False))  # fmt: skip
