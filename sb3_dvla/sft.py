@@ -52,8 +52,8 @@ class SFTConfig:
     #: ``"val_loss"`` (lower is better; on small datasets it bottoms out long before greedy success peaks)
     early_stopping_monitor: str = "val_accuracy"
     #: early stopping watches (and may end the run, keeping its best epoch) only from this many gradient steps on;
-    #: ``epochs`` is raised to reach them (on a few demos an epoch is a handful of minibatches and the validation
-    #: set one or two episodes)
+    #: ``epochs`` is raised to reach them plus ``patience`` epochs (on a few demos an epoch is a handful of
+    #: minibatches and the validation set one or two episodes)
     min_updates: int = 0
     #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
     normalize_observations: bool = True
@@ -215,7 +215,8 @@ def train_sft(
     why = f" (val_fraction={config.val_fraction}, {len(np.unique(samples.episode))} episodes)"
     stopping = EarlyStopping.for_run(config.patience, len(val_idx), why, config.early_stopping_monitor)
     batches = max(1, math.ceil(len(train_idx) / config.batch_size))  # gradient steps per epoch
-    n_epochs = max(config.epochs, math.ceil(config.min_updates / batches))
+    first_watched = math.ceil(config.min_updates / batches)  # the first epoch early stopping sees
+    n_epochs = max(config.epochs, first_watched + (config.patience or 0) if config.min_updates else 0)
     for epoch in tqdm(range(1, n_epochs + 1), desc="sft", disable=not config.progress_bar):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)
