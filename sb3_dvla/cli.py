@@ -14,16 +14,41 @@ if TYPE_CHECKING:
     SubParsers = argparse._SubParsersAction[argparse.ArgumentParser]
 
 
+def _field_docs(cls: type) -> dict[str, str]:
+    """The ``#:`` comments of a dataclass's fields (Sphinx attribute docs: on the lines above or at the end of the
+    field's line), by field name."""
+    import inspect
+    import re
+
+    docs: dict[str, str] = {}
+    pending: list[str] = []
+    for line in inspect.getsource(cls).splitlines():
+        text = line.strip()
+        if text.startswith("#:"):
+            pending.append(text[2:].strip())
+            continue
+        field = re.match(r"(\w+)\s*:[^=]*=", text)
+        if field:
+            inline = text.split("#:", 1)[1].strip() if "#:" in text else ""
+            docs[field.group(1)] = " ".join([*pending, inline]).strip()
+        pending = []
+    return docs
+
+
 def _add_dataclass_args(parser: argparse.ArgumentParser, cls: type, skip: set[str] = frozenset()) -> None:  # type: ignore[assignment]
+    """One ``--flag`` per dataclass field, its ``#:`` comment as the help text."""
+    docs = _field_docs(cls)
     for field in dataclasses.fields(cls):
         if field.name in skip:
             continue
         flag = "--" + field.name.replace("_", "-")
+        text = docs.get(field.name, "").replace("``", "").replace("%", "%%")
+        help_text = f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
         if field.type in (bool, "bool"):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=field.default)
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=field.default, help=text or None)
         else:
             kind = {"int": int, "int | None": int, "str": str, "float": float}.get(str(field.type), str)
-            parser.add_argument(flag, type=kind, default=field.default)
+            parser.add_argument(flag, type=kind, default=field.default, help=help_text)
 
 
 def _parse_seeds(text: str) -> list[int]:

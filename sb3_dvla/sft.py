@@ -45,8 +45,8 @@ class SFTConfig:
     drop_partial_chunks: bool = False  #: train only on chunks that lie inside their episode
     max_episodes: int | None = None  #: demos used per dataset (the first ones); None = all
     checkpoint_every: int = 1  #: epochs between checkpoints
-    #: early stopping: stop once the validation loss has not improved for this many epochs and keep the weights
-    #: of the best epoch (None or 0: train all ``epochs`` and keep the last; needs ``val_fraction > 0``)
+    #: early stopping: stop once the watched validation value has not improved for this many epochs and keep the
+    #: weights of the best epoch (None or 0: train all ``epochs`` and keep the last; needs ``val_fraction > 0``)
     patience: int | None = 20
     #: what early stopping watches: ``"val_accuracy"`` (the masked tokens' argmax accuracy, higher is better) or
     #: ``"val_loss"`` (lower is better; on small datasets it bottoms out long before greedy success peaks)

@@ -44,3 +44,13 @@ def test_collect_relative_root_then_sft_with_the_folder_by_mistake(tmp_path, mon
     with pytest.raises(FileNotFoundError, match="ids there: sb3_dvla/targetchunk-v0/expert-v0"):
         main([*sft, "--root", "datasets", "--data", "sb3_dvla/nothing/expert-v0"])
     assert main([*sft, "--root", "datasets", "--data", "sb3_dvla/targetchunk-v0/expert-v0"]) == 0
+
+
+def test_sft_help_states_each_setting_and_its_default(capsys):
+    """The dataclass flags carry their field's ``#:`` comment and default (a flag without them says nothing)."""
+    with pytest.raises(SystemExit):
+        main(["sft", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--early-stopping-monitor EARLY_STOPPING_MONITOR what early stopping watches" in text
+    assert "(default: val_accuracy)" in text and "(default: 20)" in text
+    assert "std of Gaussian noise added to the policy's observation features" in text
