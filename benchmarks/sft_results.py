@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from common import RESULTS  # benchmarks/common.py
-from sft_sweep import ANCHOR, DEFAULT_SETTING, check_defaults  # benchmarks/sft_sweep.py
+from sft_sweep import ANCHOR, DEFAULT_SETTING, check_defaults, greedy, model_stem  # benchmarks/sft_sweep.py
 
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
 OUT = RESULTS / "sft" / "defaults"
@@ -46,10 +46,9 @@ def mt10_source(demos: int) -> dict[str, Any]:
 
 
 def sweep_source(env_id: str, task: str, demos: int, folder: str = "sft_sweep") -> dict[str, Any]:
-    stem = task if demos == 50 else f"{task}-{demos}demos"  # sft_sweep.py's model names
     cells = RESULTS / folder / "cells.json"
-    return dict(env_id=env_id, zip=cells.parent / "models" / f"{stem}-{DEFAULT_SETTING}.zip", cells=cells, demos=demos,
-                task=task)  # fmt: skip
+    zip_path = cells.parent / "models" / f"{model_stem(task, demos)}-{DEFAULT_SETTING}.zip"
+    return dict(env_id=env_id, zip=zip_path, cells=cells, demos=demos, task=task)
 
 
 SOURCES: dict[str, dict[str, Any]] = {
@@ -77,12 +76,9 @@ def recorded(source: dict[str, Any]) -> dict[str, dict[str, float]]:
             if key and c["setting"] in (DEFAULT_SETTING, ANCHOR):
                 out.setdefault(f"MT10/{names[c['task']]}", {})[key] = c["greedy"]
         return out
-    for c in cells:
-        if c["task"] == source["task"] and int(c.get("demos", 50)) == source["demos"]:
-            key = {DEFAULT_SETTING: "sft", ANCHOR: "bc"}.get(c["setting"])
-            if key:
-                out.setdefault(source["task"], {})[key] = c["greedy"]
-    return out
+    rates = {key: greedy(cells, source["task"], setting, source["demos"])
+             for key, setting in (("sft", DEFAULT_SETTING), ("bc", ANCHOR))}  # fmt: skip
+    return {source["task"]: {key: rate for key, rate in rates.items() if rate is not None}}
 
 
 def publish(name: str, source: dict[str, Any], episodes: int) -> dict[str, Any]:

@@ -138,6 +138,11 @@ def demos(task: str, root: Path, n: int) -> str:
     return dataset_id
 
 
+def model_stem(task: str, n_demos: int) -> str:
+    """The start of a cell's model file name under ``<out>/models`` (the original sweep's carry no count)."""
+    return task if n_demos == SWEEP_DEMOS else f"{task}-{n_demos}demos"
+
+
 def cell(
     task: str, setting: str, n_demos: int, dataset_id: str, root: Path, out: Path, episodes: int
 ) -> dict[str, Any]:
@@ -150,7 +155,7 @@ def cell(
     env_id = env_id_of(task)
     start = time.perf_counter()
     kwargs = dict(n_envs=10, seed=0)
-    stem = task if n_demos == SWEEP_DEMOS else f"{task}-{n_demos}demos"
+    stem = model_stem(task, n_demos)
     if setting == ANCHOR:
         agent = train_bc([dataset_id], out / "models" / f"{stem}-bc.pt", root=root,
                          config=BCConfig(max_episodes=n_demos))  # fmt: skip

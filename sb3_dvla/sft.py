@@ -215,8 +215,8 @@ def train_sft(
     why = f" (val_fraction={config.val_fraction}, {len(np.unique(samples.episode))} episodes)"
     stopping = EarlyStopping.for_run(config.patience, len(val_idx), why, config.early_stopping_monitor)
     batches = max(1, math.ceil(len(train_idx) / config.batch_size))  # gradient steps per epoch
-    first_watched = math.ceil(config.min_updates / batches)  # the first epoch early stopping sees
-    n_epochs = max(config.epochs, first_watched + (config.patience or 0) if config.min_updates else 0)
+    first_watched = math.ceil(config.min_updates / batches)  # the first epoch early stopping sees (0: all)
+    n_epochs = max(config.epochs, (first_watched + (config.patience or 0)) if config.min_updates else 0)
     for epoch in tqdm(range(1, n_epochs + 1), desc="sft", disable=not config.progress_bar):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)
@@ -227,8 +227,7 @@ def train_sft(
             logger.dump(step=epoch)
         if epoch % config.checkpoint_every == 0:
             model.save(checkpoints / f"epoch_{epoch}.zip")
-        watched = epoch * batches >= config.min_updates  # early stopping watches from min_updates on
-        if stopping is not None and watched and stopping.should_stop(epoch, row, policy):
+        if stopping is not None and epoch >= first_watched and stopping.should_stop(epoch, row, policy):
             break
     best_epoch = stopping.restore(policy) if stopping is not None else len(history)
     policy.set_training_mode(False)
