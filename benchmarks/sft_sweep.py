@@ -67,13 +67,13 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "e128-l4": dict(policy_kwargs=dict(embed_dim=128, n_layers=4)),
     "wd0.1": dict(weight_decay=0.1),
     # early stopping on the validation token accuracy: on FetchPickAndPlace the validation loss is lowest at
-    # epoch 55-69 while greedy success still rises to epoch 200-300 (0.26 at 50, 0.52 at 200)
+    # epoch 69 while greedy success still rises to epoch 200-300 (0.26 at 50, 0.52 at 200; sft_epoch_probe.py)
     "es-acc20": dict(early_stopping_monitor="val_accuracy", patience=20),
     "es-acc20-e128-l4": dict(
         early_stopping_monitor="val_accuracy", patience=20, policy_kwargs=dict(embed_dim=128, n_layers=4)
     ),
     # an odd bin count puts a bin centre at 0: with 64 bins "hold still" decodes to +-1/64 of the action range
-    # (about 30 % of FetchPickAndPlace's expert x / y actions lie within that of 0)
+    # (29 % / 32 % of FetchPickAndPlace's expert x / y actions lie within that of 0; sft_epoch_probe.py)
     "es-acc20-v65": dict(early_stopping_monitor="val_accuracy", patience=20, policy_kwargs=dict(n_bins=65)),
     # FetchPickAndPlace's 1,153 training chunks make 5 minibatches an epoch: es-acc20 ran into the 200-epoch cap
     "es-acc20-e400": dict(early_stopping_monitor="val_accuracy", patience=20, epochs=400),
