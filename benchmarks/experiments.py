@@ -66,6 +66,7 @@ CONTINUATIONS: tuple[tuple[str, float], ...] = (
     ("mt1-reach-sft50-k2-paper-group-then-T0.5", 0.5),
     ("mt1-push-sft10-k2-paper-group-then-T0.5", 0.5),
     ("mt1-reach-sft50-k2-paper-group-then-T0.5-then-T0.5", 0.25),  # greedy lags T = 0.5 sampling on seed 1
+    ("mt1-reach-sft50-k2-paper-group", 1.6),  # SimpleVLA-RL's rollout temperature: exploration vs sharpening
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
@@ -156,7 +157,8 @@ def push(only: str, label: str, decisions: int = MT1_DECISIONS, **kwargs: Any) -
 def reach(only: str, name: str, decisions: int, hyperparams: dict[str, str], **kwargs: Any) -> Group:
     """MetaWorld-reach-v3 from its 50-demo SFT zip, K = 2, 200 evaluation episodes, resumable."""
     kwargs.setdefault("resumable_from", 0)
-    return Group(only, name, REACH_MT1, decisions, REACH_MT1_SFT, K2, hyperparams=hyperparams,
+    kwargs.setdefault("policy_kwargs", K2)
+    return Group(only, name, REACH_MT1, decisions, REACH_MT1_SFT, hyperparams=hyperparams,
                  eval_episodes=MT1_EPISODES, **kwargs)  # fmt: skip
 
 
@@ -214,6 +216,17 @@ GROUPS: tuple[Group, ...] = (
     *(
         push("scale", label, SCALE_DECISIONS, hyperparams=hp, eval_episodes=MT1_EPISODES, resumable_from=0)
         for label, hp in SCALE_GROUPS
+    ),
+    # the issue's comparison cells on reach-v3 at the paper-group budget (48 updates' decisions): the suite's
+    # YAML recipe (8 envs x 64 decisions, one gradient step per update); the length-normalised (GSPO-style) path
+    # log-prob at its own best probed learning rate (1e-5: +0.065 at 12 updates, 3e-5: -0.005, docs/rl_at_scale.md)
+    reach("compare", "mt1-reach-sft50-k2-yaml", SCALE_DECISIONS, {}),
+    reach(
+        "compare",
+        "mt1-reach-sft50-k2-paper-group-mean",
+        SCALE_DECISIONS,
+        {**GROUP, "learning_rate": "1e-5"},
+        policy_kwargs="dict(denoising_steps=2, log_prob_reduction='mean')",
     ),
     # diagnostic: the same start with the suite's dense reward (normalised)
     push(

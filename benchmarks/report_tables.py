@@ -37,8 +37,13 @@ CURVES = {  # figure -> its groups (label = group)
         f"mt1-push-sft10-k2{v}" for v in ("-critic", "-critic-lam1", "-critic-kl", "-critic-kl-replay")
     ),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
-    "mt1-reach-scale": tuple(f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group")),
-    "mt1-reach-continue": tuple(f"mt1-reach-sft50-k2-paper-group-then-T{t}" for t in ("1.0", "0.5", "0.5-then-T0.5")),
+    "mt1-reach-scale": tuple(
+        f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group", "-paper-group-mean", "-yaml")
+    ),
+    "mt1-reach-continue": tuple(
+        f"mt1-reach-sft50-k2-paper-group-then-T{t}"
+        for t in ("1.6", "1.0", "0.5", "0.5-then-T0.5", "0.5-then-T0.5-then-T0.25")
+    ),
     "mt1-push-continue": tuple(f"mt1-push-sft10-k2-paper-group-then-T{t}" for t in ("0.5", "0.5-then-T0.5")),
     "mt1-push-scale": tuple(f"mt1-push-sft10-k2{v}" for v in ("-paper", "-paper-group")),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),

@@ -28,7 +28,7 @@ Protocol:
   from benchmarks/results/sft (same harness and protocol).
 
     python benchmarks/rl_results.py [--workers 2]
-        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,sampledconf,scale,continue]
+        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,sampledconf,scale,continue,compare]
         [--seeds 0,1,2] [--names RUN,...]
     python benchmarks/rl_results.py --report          # tables + curves from what has run
     python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
@@ -172,7 +172,7 @@ def main() -> None:
     from report_rl import write_report  # benchmarks/report_rl.py
     from report_scale import write_scale_report  # benchmarks/report_scale.py
 
-    write_scale_report(OUT) if set(args.only.split(",")) <= {"scale", "continue"} else write_report(OUT)
+    write_scale_report(OUT) if set(args.only.split(",")) <= {"scale", "continue", "compare"} else write_report(OUT)
 
 
 if __name__ == "__main__":
