@@ -39,10 +39,20 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         ("SFT K=2 (50 demos)", "", "MetaWorld-reach-v3-50demos", reach, 2),
         (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
         (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
-        (f"SFT → RL K=2, {paper}, group baseline, mean path log-prob, lr 1e-5", "mt1-reach-sft50-k2-paper-group-mean",
-         None, reach, 2),
-        ("SFT → RL K=2, the suite's YAML recipe (512 decisions per update), same decisions",
-         "mt1-reach-sft50-k2-yaml", None, reach, 2),
+        (
+            f"SFT → RL K=2, {paper}, group baseline, mean path log-prob, lr 1e-5",
+            "mt1-reach-sft50-k2-paper-group-mean",
+            None,
+            reach,
+            2,
+        ),
+        (
+            "SFT → RL K=2, the suite's YAML recipe (512 decisions per update), same decisions",
+            "mt1-reach-sft50-k2-yaml",
+            None,
+            reach,
+            2,
+        ),
         *continuation_rows(groups, "mt1-reach-sft50-k2-paper-group", reach),
     ]
     push_scale = [
@@ -130,8 +140,10 @@ def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -
     if len(lines) == 2:
         return []
     title = "## Evaluation variations never / sometimes / always solved (sampled decoding), before and after RL"
-    note = ("Each model samples at its own rollout temperature (stored in its zip): T = 1 for the SFT zips and the "
-            "runs from SFT, a continuation's last T for a continuation (`-then-T0.25`: T = 0.25).")
+    note = (
+        "Each model samples at its own rollout temperature (stored in its zip): T = 1 for the SFT zips and the "
+        "runs from SFT, a continuation's last T for a continuation (`-then-T0.25`: T = 0.25)."
+    )
     return [title, "", note, "", *lines, ""]
 
 
