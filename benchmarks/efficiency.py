@@ -175,17 +175,28 @@ def update_row(model: Any) -> dict[str, Any]:
 
 
 def inference_mode_row(model: Any, obs: np.ndarray, calls: int) -> dict[str, Any]:
-    """Candidate optimisation: the rollout's policy call under ``torch.inference_mode`` instead of SB3's
-    ``no_grad``, timed in the same process on the same observations (``forward`` as ``collect_rollouts`` calls it)."""
-    obs_t, _ = model.policy.obs_to_tensor(obs)
-    timings = {}
-    for name, context in (("no_grad", th.no_grad), ("inference_mode", th.inference_mode)):
+    """The rollout's policy call (``forward`` under ``no_grad``, as ``collect_rollouts`` calls it) with and without
+    ``torch.inference_mode`` inside (``DVLAPolicy.inference_mode``, the default on; MlpPolicy: an outer
+    ``inference_mode`` instead of ``no_grad``), alternating call by call on the same observations."""
+    from sb3_dvla import DVLAPolicy
 
-        def call(context: Any = context) -> None:
-            with context():
-                model.policy(obs_t)
-
-        timings[name] = percentiles(call, calls)
+    policy = model.policy
+    obs_t, _ = policy.obs_to_tensor(obs)
+    times: dict[str, list[float]] = {"no_grad": [], "inference_mode": []}
+    for i in range(2 * (calls + 20)):
+        on = i % 2 == 1
+        context = th.no_grad if isinstance(policy, DVLAPolicy) or not on else th.inference_mode
+        if isinstance(policy, DVLAPolicy):
+            policy.inference_mode = on
+        start = time.perf_counter()
+        with context():
+            policy(obs_t)
+        if i >= 40:  # 20 warm-up calls of each
+            times["inference_mode" if on else "no_grad"].append((time.perf_counter() - start) * 1e3)
+    if isinstance(policy, DVLAPolicy):
+        policy.inference_mode = True
+    timings = {name: dict(median_ms=round(float(np.median(t)), 4), p95_ms=round(float(np.percentile(t, 95)), 4))
+               for name, t in times.items()}  # fmt: skip
     ratio = timings["inference_mode"]["median_ms"] / timings["no_grad"]["median_ms"]
     return dict(**timings, ratio=round(ratio, 3))
 
@@ -205,6 +216,9 @@ def run_config(policy: str, arch: str, steps: str, args: argparse.Namespace) -> 
     return row
 
 
+NO_INFERENCE_MODE = " (inference_mode off)"  #: interleaved-latency name suffix: the model with the flag off
+
+
 def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
     """``predict`` latency at batch 1 of every K (and MlpPolicy) measured in one process, round-robin: call ``i``
     of each model runs back to back, so a slow spell of the machine hits every model alike. Median and p95 ms."""
@@ -221,11 +235,13 @@ def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
     for arch in args.archs.split(","):
         for steps, spec in STEPS.items():
             model = PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=dvla_kwargs(spec, ARCHS[arch]))
-            models[f"{arch} {steps}"] = (model, chunked.reset())
+            models[f"{arch} {steps}"] = models[f"{arch} {steps}{NO_INFERENCE_MODE}"] = (model, chunked.reset())
     times: dict[str, list[float]] = {name: [] for name in models}
     for i in range(args.calls + 20):
         for name, (model, obs) in models.items():
             x = obs[i % len(obs)][None]
+            if name != "MlpPolicy":
+                model.policy.inference_mode = not name.endswith(NO_INFERENCE_MODE)
             start = time.perf_counter()
             model.predict(x, deterministic=True)
             if i >= 20:  # warm-up calls are not counted
@@ -281,8 +297,10 @@ def markdown(result: dict[str, Any]) -> str:
             f"| {u['replay_forward_s']:.1f} | {u['train_rest_s']:.1f} | {rp['median_ms']:.1f} "
             f"| {rp['flops_per_s'] / 1e9:.2f} | {rp['share_of_matmul']:.3f} | {r['peak_rss_mib']:.0f} |"
         )
-    lines += ["", f"Candidate: the rollout's policy call (batch {result['protocol']['n_envs']}) under "
-              "`torch.inference_mode` instead of SB3's `no_grad`, median ms (ratio < 1: faster):", ""]  # fmt: skip
+    lines += ["", f"Optimisation: the rollout's policy call (batch {result['protocol']['n_envs']}, under SB3's "
+              "`no_grad`) without -> with `torch.inference_mode` inside (`DVLAPolicy.inference_mode`, on by default; "
+              "MlpPolicy: an outer `inference_mode`), alternating call by call, median ms (ratio < 1: faster):",
+              ""]  # fmt: skip
     for r in rows:
         f = r["rollout_forward"]
         lines.append(f"- {r['policy']} {r['arch']} {r['steps']}: {f['no_grad']['median_ms']:.3f} -> "

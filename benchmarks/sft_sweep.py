@@ -79,6 +79,10 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "es-acc20-e400": dict(early_stopping_monitor="val_accuracy", patience=20, epochs=400),
     # no stop before 2,000 gradient steps: push-v3 from 10 demos stopped at epoch 42 (4 minibatches an epoch)
     "es-acc20-min2000": dict(early_stopping_monitor="val_accuracy", patience=20, min_updates=2000),
+    # ordinal soft targets (a Gaussian over neighbouring bins, σ in bins): a near miss costs less than a far one,
+    # as in the continuous BC anchor's MSE, which beats the one-hot loss on FetchPickAndPlace from 50 demos
+    "soft1": dict(target_sigma=1.0),
+    "soft2": dict(target_sigma=2.0),
 }
 ANCHOR = "continuous BC anchor"
 #: the setting that the ``sb3-dvla sft`` defaults (``SFTConfig()``) reproduce; :func:`check_defaults` holds it

@@ -10,11 +10,15 @@ How it plugs into stock SB3 PPO (no PPO subclass, no buffer subclass):
 - ``squash_output`` is ``True``, so ``collect_rollouts`` and ``predict`` send ``unscale_action(codes)``
   to the env: the decoded ``(B, H, D)`` continuous chunk.
 - Values come from ``h⁽⁰⁾``, the conditioning hidden state of the fully masked first pass.
+- Calls made without gradients (SB3 wraps rollouts, ``predict`` and bootstrap values in ``th.no_grad``) run under
+  ``th.inference_mode``, which also skips autograd's version and view bookkeeping: the same kernels, so the same
+  numbers (``benchmarks/efficiency.py`` measures the gain, interleaved).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from typing import Any
 
 import numpy as np
@@ -248,6 +252,13 @@ class DVLAPolicy(ActorCriticPolicy):
         return True
 
     # ------------------------------------------------------------------ acting
+    #: run gradient-free calls (rollouts, ``predict``, bootstrap values) under ``th.inference_mode``
+    inference_mode: bool = True
+
+    def _no_grad_fast(self) -> AbstractContextManager[Any]:
+        """``th.inference_mode()`` when gradients are off already (and :attr:`inference_mode`), else nothing."""
+        return th.inference_mode() if self.inference_mode and not th.is_grad_enabled() else nullcontext()
+
     def _condition(self, obs: PyTorchObs) -> th.Tensor:
         features = self.extract_features(obs)
         assert isinstance(features, th.Tensor)
@@ -282,11 +293,13 @@ class DVLAPolicy(ActorCriticPolicy):
 
         :return: ``(B, L)`` packed path codes (the buffer's "actions"), ``(B, 1)`` values and ``(B,)`` path log-probs.
         """
-        out = self._sample(obs, deterministic)
-        return self.codec.encode(out.path), self._value(out.h0), out.log_prob
+        with self._no_grad_fast():
+            out = self._sample(obs, deterministic)
+            return self.codec.encode(out.path), self._value(out.h0), out.log_prob
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        return self.codec.encode(self._sample(observation, deterministic).path)
+        with self._no_grad_fast():
+            return self.codec.encode(self._sample(observation, deterministic).path)
 
     def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """Replay stored paths: values, ``log π(τ | s)`` and the per-step entropy (:mod:`sb3_dvla.diffusion.replay`).
@@ -315,7 +328,8 @@ class DVLAPolicy(ActorCriticPolicy):
 
     def predict_values(self, obs: PyTorchObs) -> th.Tensor:
         """``V(s)`` from the fully masked first pass only."""
-        return self._value(self.first_pass(obs))
+        with self._no_grad_fast():
+            return self._value(self.first_pass(obs))
 
     # ------------------------------------------------------------------ action codec
     def decode_path(self, codes: np.ndarray | th.Tensor) -> DenoisingPath:

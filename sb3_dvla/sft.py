@@ -61,6 +61,9 @@ class SFTConfig:
     #: augmentation: std of Gaussian noise added to the policy's observation features on training minibatches
     #: (standardised units when the policy standardises; validation and the saved policy see no noise)
     obs_noise: float = 0.0
+    #: ordinal soft targets: σ (in bins) of the Gaussian over neighbouring bins that replaces each one-hot target
+    #: on training minibatches (0: plain cross-entropy; validation always scores the one-hot loss)
+    target_sigma: float = 0.0
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
@@ -207,6 +210,7 @@ def train_sft(
         betas=config.betas,
         weight_decay=config.weight_decay,
         obs_noise=config.obs_noise,
+        target_sigma=config.target_sigma,
     )
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None
     checkpoints = Path(f"{Path(out).with_suffix('')}.checkpoints")

@@ -11,6 +11,11 @@ Mask counts follow the states the sampler visits: draw ``K`` uniformly from ``tr
 step ``k`` uniformly in ``[0, K)``, and mask ``m = L - Σ_{j<k} n_j`` positions, the count still masked when step
 ``k`` of a ``K``-step schedule runs. Every K-step decoding state count is thus covered, the fully masked first pass
 included. Padded positions (past an episode's end) are masked and predicted like the others but carry no loss.
+
+Ordinal soft targets (``target_sigma = σ > 0``, training minibatches only): a token is a bin of an ordered action
+axis, so the one-hot target of bin ``x_0^i`` is replaced by ``q(v) ∝ exp(-(v - x_0^i)² / (2σ²))`` over the ``V``
+bins, and ``ℓ = -(1 / m) Σ_{i masked} Σ_v q(v) log p_θ(v | x̃, s)``. A prediction one bin off then costs less than
+one far off, as in an MSE regression (HL-Gauss-style label smoothing). Validation scores the one-hot loss.
 """
 
 from __future__ import annotations
@@ -39,6 +44,13 @@ def mask_counts(n_tokens: int, train_steps: Sequence[int], size: int, rng: np.ra
     return n_tokens - table[ks, steps]
 
 
+def ordinal_targets(tokens: th.Tensor, n_bins: int, sigma: float) -> th.Tensor:
+    """``(B, L, V)`` soft targets ``q(v) ∝ exp(-(v - x_0)² / (2σ²))`` of the ``(B, L)`` bins ``x_0`` (rows sum to 1)."""
+    bins = th.arange(n_bins, device=tokens.device, dtype=th.float32)  # (V,)
+    distance = bins - tokens.unsqueeze(-1).to(th.float32)  # (B, L, V)
+    return (-0.5 * (distance / sigma) ** 2).softmax(-1)
+
+
 def masked_token_loss(
     policy: DVLAPolicy,
     obs: Any,
@@ -46,17 +58,20 @@ def masked_token_loss(
     n_masked: th.Tensor,
     valid: th.Tensor,
     obs_noise: float = 0.0,
+    target_sigma: float = 0.0,
 ) -> tuple[th.Tensor, th.Tensor]:
     """Cross-entropy on ``n_masked`` random positions per row, and the argmax accuracy there.
 
     With ``obs_noise = s > 0`` the observation features ``f`` are replaced by ``f + s ε``, ``ε ~ N(0, I)``
-    (augmentation; ``f`` is standardised when the policy standardises its observations).
+    (augmentation; ``f`` is standardised when the policy standardises its observations). With
+    ``target_sigma = σ > 0`` the targets are the ordinal soft targets ``q`` of the module docstring.
 
     :param obs: observation batch (tensor or dict of tensors), as the policy takes it.
     :param tokens: ``(B, L)`` int64 demonstrated tokens ``x_0``.
     :param n_masked: ``(B,)`` masked counts.
     :param valid: ``(B, L)`` bool, false on padding past the episode end (no loss there).
     :param obs_noise: ``s``, the augmentation noise's std (0: none).
+    :param target_sigma: ``σ`` in bins (0: one-hot targets).
     """
     b, n_tokens = tokens.shape
     rank = th.rand(b, n_tokens, device=tokens.device).argsort(dim=1).argsort(dim=1)  # random position ranks
@@ -67,7 +82,10 @@ def masked_token_loss(
     if obs_noise > 0:
         features = features + obs_noise * th.randn_like(features)  # (B, F)
     logits, _ = policy.denoiser(policy.denoiser.condition(features), x)  # (B, L, V)
-    nll = th.nn.functional.cross_entropy(logits.transpose(1, 2), tokens, reduction="none")  # (B, L)
+    if target_sigma > 0:
+        nll = -(ordinal_targets(tokens, logits.shape[-1], target_sigma) * logits.log_softmax(-1)).sum(-1)  # (B, L)
+    else:
+        nll = th.nn.functional.cross_entropy(logits.transpose(1, 2), tokens, reduction="none")  # (B, L)
     scored = masked & valid
     loss = ((nll * scored).sum(1) / scored.sum(1).clamp(min=1)).mean()
     accuracy = ((logits.argmax(-1) == tokens) & scored).sum() / scored.sum().clamp(min=1)
@@ -93,9 +111,11 @@ class SFTEpochs:
         betas: tuple[float, float] = (0.9, 0.999),
         weight_decay: float = 0.0,
         obs_noise: float = 0.0,
+        target_sigma: float = 0.0,
     ) -> None:
         self.policy, self.samples, self.rng = policy, samples, rng
         self.obs_noise = obs_noise  #: augmentation noise on training minibatches only
+        self.target_sigma = target_sigma  #: ordinal soft targets' σ in bins, training minibatches only
         self.batch_size, self.train_steps = batch_size, tuple(train_steps)
         self.tokens = policy.tokenizer.encode(samples.chunks)  # (N, L)
         self.valid = np.repeat(samples.valid, policy.tokenizer.action_dim, axis=1)  # (N, H) -> (N, L)
@@ -129,6 +149,7 @@ class SFTEpochs:
                     n_masked,
                     th.as_tensor(self.valid[batch]),
                     obs_noise=self.obs_noise if train else 0.0,
+                    target_sigma=self.target_sigma if train else 0.0,
                 )
             if train:
                 self.optimizer.zero_grad()

@@ -29,7 +29,7 @@ from sb3_dvla.evaluation import (
 from sb3_dvla.experts import ExpertAgent, make_expert
 from sb3_dvla.select_k import hybrid_mapping, select_steps
 from sb3_dvla.sft import SFTConfig, train_sft
-from sb3_dvla.sft_loop import SFTEpochs, mask_counts
+from sb3_dvla.sft_loop import SFTEpochs, mask_counts, masked_token_loss, ordinal_targets
 
 
 @pytest.fixture(scope="module")
@@ -149,6 +149,39 @@ def test_obs_noise_reaches_training_minibatches_only(target_data):
     SFTEpochs(policy, samples, np.random.default_rng(0), batch_size=len(index), train_steps=(1, 2),
               learning_rate=0.0).run(index, train=True)  # fmt: skip
     assert th.equal(seen[-1], clean)  # no noise by default
+
+
+def test_ordinal_soft_targets_match_a_hand_computation(target_data):
+    # q(v) ∝ exp(-(v - x0)² / 2σ²): bin 2 of 5 at σ = 1 gives weights e^-2, e^-0.5, 1, e^-0.5, e^-2 (normalised)
+    q = ordinal_targets(th.tensor([[2, 0]]), 5, 1.0)  # (1, 2, 5)
+    w = th.exp(-0.5 * th.tensor([4.0, 1.0, 0.0, 1.0, 4.0]))
+    assert th.allclose(q[0, 0], w / w.sum()) and th.allclose(q.sum(-1), th.ones(1, 2))
+    assert q[0, 1].argmax() == 0 and q[0, 1, 0] > q[0, 1, 1] > q[0, 1, 2]
+    assert th.allclose(ordinal_targets(th.tensor([[3]]), 5, 1e-3)[0, 0], th.eye(5)[3])  # σ -> 0: one-hot
+    # the loss is -Σ_v q(v) log p(v) on the masked valid positions; σ -> 0 gives the cross-entropy
+    root, dataset_id = target_data
+    samples = load_chunk_samples([dataset_id], 2, root=root)
+    policy = PPO("DVLAPolicy", gym.make("sb3_dvla/TargetChunk-v0", chunk_size=2), policy_kwargs=dict(n_bins=8)).policy
+    policy.set_training_mode(False)
+    index = np.arange(len(samples.chunks))
+    obs, tokens = batch_obs(samples.observations, index, policy.device), policy.tokenizer.encode(samples.chunks)
+    tokens = th.as_tensor(tokens)
+    valid, n = th.ones_like(tokens, dtype=th.bool), th.full((len(index),), tokens.shape[1])  # every position masked
+    th.manual_seed(0)
+    hard, _ = masked_token_loss(policy, obs, tokens, n, valid)
+    th.manual_seed(0)
+    near, _ = masked_token_loss(policy, obs, tokens, n, valid, target_sigma=1e-3)
+    th.manual_seed(0)
+    soft, _ = masked_token_loss(policy, obs, tokens, n, valid, target_sigma=1.5)
+    x = th.where(valid, th.full_like(tokens, policy.denoiser.mask_id), tokens)
+    logits, _ = policy.denoiser(policy.denoiser.condition(policy.extract_features(obs)), x)
+    by_hand = -(ordinal_targets(tokens, 8, 1.5) * logits.log_softmax(-1)).sum(-1).mean()
+    assert th.allclose(near, hard, atol=1e-5) and th.allclose(soft, by_hand, atol=1e-5)
+    # validation (train=False) scores the one-hot loss whatever σ is
+    kw = dict(batch_size=len(index), train_steps=(1,), learning_rate=0.0)
+    plain = SFTEpochs(policy, samples, np.random.default_rng(0), **kw).run(index, train=False)
+    smoothed = SFTEpochs(policy, samples, np.random.default_rng(0), target_sigma=1.5, **kw).run(index, train=False)
+    assert plain == smoothed
 
 
 def test_sft_cli_and_bad_input(target_data, tmp_path, capsys):
