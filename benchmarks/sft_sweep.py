@@ -83,6 +83,10 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # as in the continuous BC anchor's MSE, which beats the one-hot loss on FetchPickAndPlace from 50 demos
     "soft1": dict(target_sigma=1.0),
     "soft2": dict(target_sigma=2.0),
+    "soft4": dict(target_sigma=4.0),
+    # a ReLU MLP between the standardised observation and the conditioning map (the BC anchor's 256 x 256 trunk)
+    "mlp256": dict(policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
+    "soft2-mlp256": dict(target_sigma=2.0, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
 }
 ANCHOR = "continuous BC anchor"
 #: the setting that the ``sb3-dvla sft`` defaults (``SFTConfig()``) reproduce; :func:`check_defaults` holds it

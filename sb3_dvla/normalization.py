@@ -3,7 +3,8 @@
 Shape legend: ``B`` batch, ``F`` flattened observation features (all keys of a Dict observation, concatenated in
 the space's key order, as SB3's ``CombinedExtractor`` does).
 
-    features = clip((flatten(obs) − μ) / σ, −c, c)
+    features = clip((flatten(obs) − μ) / σ, −c, c)                 (hidden = ())
+    features = MLP_ReLU(clip((flatten(obs) − μ) / σ, −c, c))       (hidden = (W_1, ..., W_n): F -> W_n)
 
 ``μ`` and ``σ`` are buffers of the policy, so they are saved in the model zip, loaded with it and applied
 identically in SFT, RL rollouts, replay and ``predict``; nothing depends on ``VecNormalize``. Until
@@ -27,6 +28,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
 
 
 class ObsStandardizer(BaseFeaturesExtractor):
@@ -36,6 +38,8 @@ class ObsStandardizer(BaseFeaturesExtractor):
     :param clip: ``c``, the bound of the standardised features.
     :param eps: features with ``σ < eps`` in the fitted batch count as constant (``σ = 1``).
     :param min_std: the floor of every other feature's ``σ``.
+    :param hidden: widths of an optional ReLU MLP on the standardised features (its output, ReLU included, is the
+        features); ``()`` = none, the features are the standardised observation.
     :raises ValueError: for image or other non-Box observations.
     """
 
@@ -44,14 +48,24 @@ class ObsStandardizer(BaseFeaturesExtractor):
     fitted: th.Tensor  #: whether :meth:`fit` has run (a buffer, so it travels in the zip)
 
     def __init__(
-        self, observation_space: spaces.Space, clip: float = 10.0, eps: float = 1e-6, min_std: float = 0.0
+        self,
+        observation_space: spaces.Space,
+        clip: float = 10.0,
+        eps: float = 1e-6,
+        min_std: float = 0.0,
+        hidden: tuple[int, ...] = (),
     ) -> None:
         parts = observation_space.spaces if isinstance(observation_space, spaces.Dict) else {None: observation_space}
         for key, space in parts.items():
             if not isinstance(space, spaces.Box) or is_image_space(space, check_channels=False):
                 raise ValueError(f"ObsStandardizer needs flat Box observations, got {space!r} for key {key!r}")
         dim = sum(get_flattened_obs_dim(space) for space in parts.values())
-        super().__init__(observation_space, dim)
+        widths = (dim, *hidden)
+        super().__init__(observation_space, widths[-1])
+        layers: list[nn.Module] = []
+        for a, b in zip(widths[:-1], widths[1:], strict=True):
+            layers += [nn.Linear(a, b), nn.ReLU()]
+        self.encoder = nn.Sequential(*layers)  #: ``()``: no layers, the identity
         self.keys = list(parts)
         self.clip, self.eps, self.min_std = float(clip), float(eps), float(min_std)
         if self.min_std < 0:
@@ -86,4 +100,5 @@ class ObsStandardizer(BaseFeaturesExtractor):
             self.fitted.fill_(True)
 
     def forward(self, observations: Any) -> th.Tensor:
-        return ((self._flatten(observations) - self.mean) / self.std).clamp(-self.clip, self.clip)
+        standardised = ((self._flatten(observations) - self.mean) / self.std).clamp(-self.clip, self.clip)  # (B, F)
+        return self.encoder(standardised)

@@ -54,10 +54,39 @@ def test_min_std_reaches_the_extractor_through_policy_kwargs(make_target_env):
     assert model.policy.features_extractor.min_std == 0.5
 
 
+def test_hidden_mlp_encodes_the_standardised_features_and_sft_trains_it(tmp_path):
+    space = spaces.Box(-5, 5, (3,))
+    extractor = ObsStandardizer(space, hidden=(16, 8))
+    assert extractor.features_dim == 8 and len(extractor.encoder) == 4  # Linear, ReLU, Linear, ReLU
+    x = th.randn(5, 3)
+    by_hand = th.relu(extractor.encoder[2](th.relu(extractor.encoder[0](x.clamp(-10, 10)))))
+    assert th.equal(extractor(x), by_hand)
+    assert ObsStandardizer(space).features_dim == 3 and len(ObsStandardizer(space).encoder) == 0
+    # through SFT: the encoder is an actor parameter (trained), and the zip keeps it
+    root = tmp_path / "datasets"
+    dataset_id = collect_demos("sb3_dvla/TargetChunk-v0", 12, root=root, progress_bar=False).dataset_id
+    kwargs = dict(n_bins=8, features_extractor_kwargs=dict(hidden=(16,)))
+    config = SFTConfig(epochs=2, chunk_size=2, val_fraction=0.25, progress_bar=False, policy_kwargs=kwargs)
+    train_sft([dataset_id], tmp_path / "sft.zip", root=root, config=config)
+    model = PPO.load(tmp_path / "sft.zip")
+    encoder = model.policy.features_extractor.encoder
+    assert encoder[0].out_features == 16 and model.policy.denoiser.cond_proj.in_features == 16
+    assert any(p is encoder[0].weight for p in model.policy.actor_parameters())  # what SFT's optimizer steps
+    obs = th.eye(4)[:2]
+    x = th.full((2, model.policy.tokenizer.n_tokens), model.policy.denoiser.mask_id)
+    logits, _ = model.policy.denoiser(model.policy._condition(obs), x)
+    logits.sum().backward()
+    assert encoder[0].weight.grad is not None and encoder[0].weight.grad.abs().sum() > 0  # the loss reaches it
+    again = PPO.load(tmp_path / "sft.zip").policy.features_extractor.encoder
+    assert th.equal(again[0].weight, encoder[0].weight)  # the zip keeps it
+
+
+@pytest.mark.parametrize("hidden", [(), (32,)], ids=["linear", "mlp"])
 @pytest.mark.parametrize("dict_obs", [False, True], ids=["box", "dict"])
-def test_replay_is_exact_with_fitted_statistics(make_target_env, dict_obs):
+def test_replay_is_exact_with_fitted_statistics(make_target_env, dict_obs, hidden):
     env = make_target_env(n_envs=2, dict_obs=dict_obs, horizon=4, n_bins=16)
-    model = PPO("DVLAPolicy", env, n_steps=16, seed=0, policy_kwargs=dict(n_bins=16, normalize_observations=True))
+    kwargs = dict(n_bins=16, normalize_observations=True, features_extractor_kwargs=dict(hidden=hidden))
+    model = PPO("DVLAPolicy", env, n_steps=16, seed=0, policy_kwargs=kwargs)
     extractor = model.policy.features_extractor
     assert isinstance(extractor, ObsStandardizer)
     rng = np.random.default_rng(0)
