@@ -59,7 +59,19 @@ SCALE_GROUPS: tuple[tuple[str, dict[str, str]], ...] = (("-paper", PAPER), ("-pa
 # temperature T: does sharpening the sampled policy (T < 1) carry RL's gain over to greedy decoding?
 # (start group, T); a start may itself be a continuation (``...-then-T0.5``: 32 updates at T = 0.5 in all)
 CONTINUE_DECISIONS = 16 * 16 * 1024
-CONTINUATIONS: tuple[tuple[str, float], ...] = (
+# variants of a continuation (group suffix ``-<variant>``): run settings on top of the paper-group recipe.
+# dense: Meta-World's shaped reward (a signal in the variations the sparse reward never rewards: push-v3 plateaus
+# at 0.55 with 6 of 20 evaluation variations never solved), group advantages divided by the group's return std
+# (returns of hundreds), and the value loss kept out of the denoiser (its advantages are unused; fallback zero)
+DENSE_CALLBACK = "[{'sb3_dvla.GroupAdvantage': {'scale': 'std'}}, {'sb3_dvla.DVLAMetrics': {'window': 100}}]"
+VARIANTS: dict[str, dict[str, Any]] = {
+    "dense": dict(
+        env_kwargs={"reward": "'dense'"},
+        hyperparams={"callback": DENSE_CALLBACK},
+        policy_kwargs="detach_value_input=True",
+    ),
+}
+CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-reach-sft50-k2-paper-group", 1.0),
     ("mt1-reach-sft50-k2-paper-group", 0.5),
     ("mt1-push-sft10-k2-paper-group", 0.5),
@@ -67,6 +79,7 @@ CONTINUATIONS: tuple[tuple[str, float], ...] = (
     ("mt1-push-sft10-k2-paper-group-then-T0.5", 0.5),
     ("mt1-reach-sft50-k2-paper-group-then-T0.5-then-T0.5", 0.25),  # greedy lags T = 0.5 sampling on seed 1
     ("mt1-reach-sft50-k2-paper-group", 1.6),  # SimpleVLA-RL's rollout temperature: exploration vs sharpening
+    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5", 1.0, "dense"),  # the second T = 0.5 round: +0.005
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
@@ -318,18 +331,27 @@ def with_sampled_confidence(run: Run) -> Run:
     return replace(run, name=f"{group}-s{run.seed}", group=group, policy_kwargs=policy_kwargs)
 
 
-def continuation(start_group: str, temperature: float, seed: int, out: Path = RL_RESULTS) -> Run | None:
-    """16 more paper-group updates (group ``<start_group>-then-T<temperature>``) from the final model of the
-    finished run ``<start_group>-s<seed>``, on its task, at rollout temperature T; None while it has not finished."""
+def continuation(
+    start_group: str, temperature: float, seed: int, out: Path = RL_RESULTS, variant: str = ""
+) -> Run | None:
+    """16 more paper-group updates (group ``<start_group>-then-T<temperature>[-<variant>]``) from the final model
+    of the finished run ``<start_group>-s<seed>``, on its task, at rollout temperature T, with a
+    :data:`VARIANTS` entry's settings on top; None while the start has not finished."""
     start = f"{start_group}-s{seed}"
     record = out / "runs" / f"{start}.json"
     if not record.exists():
         return None
-    group, env_id = f"{start_group}-then-T{temperature}", json.loads(record.read_text())["run"]["env_id"]
+    extra = VARIANTS[variant] if variant else {}
+    group = f"{start_group}-then-T{temperature}" + (f"-{variant}" if variant else "")
+    env_id = json.loads(record.read_text())["run"]["env_id"]
     sft = str(final_model(start, out).relative_to(ROOT))
+    policy_kwargs = ", ".join(
+        ["denoising_steps=2", f"temperature={temperature}", *filter(None, [extra.get("policy_kwargs")])]
+    )
     return Run(f"{group}-s{seed}", group, env_id, seed, CONTINUE_DECISIONS, sft=sft,
-               policy_kwargs=f"dict(denoising_steps=2, temperature={temperature})", hyperparams=GROUP,
-               eval_episodes=MT1_EPISODES, resumable=True)  # fmt: skip
+               policy_kwargs=f"dict({policy_kwargs})", env_kwargs=dict(extra.get("env_kwargs", {})),
+               hyperparams={**GROUP, **extra.get("hyperparams", {})}, eval_episodes=MT1_EPISODES,
+               resumable=True)  # fmt: skip
 
 
 def runs(seeds: list[int], only: set[str], out: Path = RL_RESULTS) -> list[Run]:
@@ -343,7 +365,7 @@ def runs(seeds: list[int], only: set[str], out: Path = RL_RESULTS) -> list[Run]:
     for seed in seeds:
         table += [g.run(seed) for g in GROUPS if g.only in only and (g.max_seed is None or seed < g.max_seed)]
         if "continue" in only:
-            table += [run for start, t in CONTINUATIONS if (run := continuation(start, t, seed, out))]
+            table += [run for start, t, *v in CONTINUATIONS if (run := continuation(start, t, seed, out, *v))]
     return table
 
 
