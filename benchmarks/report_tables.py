@@ -44,7 +44,9 @@ CURVES = {  # figure -> its groups (label = group)
         f"mt1-reach-sft50-k2-paper-group-then-T{t}"
         for t in ("1.6", "1.0", "0.5", "0.5-then-T0.5", "0.5-then-T0.5-then-T0.25")
     ),
-    "mt1-push-continue": tuple(f"mt1-push-sft10-k2-paper-group-then-T{t}" for t in ("0.5", "0.5-then-T0.5")),
+    "mt1-push-continue": tuple(
+        f"mt1-push-sft10-k2-paper-group-then-T{t}" for t in ("0.5", "0.5-then-T0.5", "0.5-then-T0.5-then-T1.0-dense")
+    ),
     "mt1-push-scale": tuple(f"mt1-push-sft10-k2{v}" for v in ("-paper", "-paper-group")),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
