@@ -12,6 +12,11 @@ already in the result file are skipped, so the script resumes.
         [--settings default,lr1e-3-e40,...] [--demos 50] [--episodes 50] [--out benchmarks/results/sft_sweep]
     python benchmarks/sft_sweep.py --tasks FetchPickAndPlace-v4,FetchPush-v4 --settings default --out ...
     python benchmarks/sft_sweep.py --tasks reach-v3,push-v3 --settings default --demos 10,50,200   # demo curve
+    python benchmarks/sft_sweep.py --tasks basketball-v3 --settings es-acc20,soft2 --seeds 1,2   # SFT seeds
+
+``--seeds``: SFT seeds (default 0); seed ``s > 0`` of a setting is stored as setting ``<name>@s<s>`` (the anchor
+runs at seed 0 only; the evaluation episodes are the same for every seed), and the page adds a per-setting mean
+over the seeds run.
 
 Writes ``<out>/cells.json`` (every cell: task, demos, setting, greedy, sampled, train / val loss, seconds) and
 ``<out>/results.md`` (per demo count: setting x task table with the average, the anchor row first; with
@@ -96,13 +101,29 @@ DEFAULT_SETTING = "es-acc20"
 SWEEP_DEMOS = 50  #: the demo count of the original sweep (its cells and model files carry no count)
 
 
+SEED = "@s"  #: ``<setting>@s<seed>``: a setting trained with SFT seed ``seed > 0``
+
+
+def seeded(setting: str, seed: int) -> str:
+    """The cell name of ``setting`` at SFT seed ``seed`` (seed 0: the setting's own name)."""
+    return setting if seed == 0 else f"{setting}{SEED}{seed}"
+
+
+def split_seed(name: str) -> tuple[str, int]:
+    """``(setting, seed)`` of a cell name (:func:`seeded`'s inverse)."""
+    setting, _, seed = name.partition(SEED)
+    return setting, int(seed or 0)
+
+
 def sft_config(setting: str | None, demos: int | None = None) -> Any:
-    """The ``SFTConfig`` of a setting (None: no overrides): chunk 8, masks for K in {1, 2, 4}, seed 0, no progress
-    bar, its overrides; the first ``demos`` episodes of the dataset (all when None)."""
+    """The ``SFTConfig`` of a (possibly seeded, :func:`seeded`) setting (None: no overrides): chunk 8, masks for K
+    in {1, 2, 4}, its seed (0 unless named), no progress bar, its overrides; the first ``demos`` episodes of the
+    dataset (all when None)."""
     from sb3_dvla.sft import SFTConfig
 
-    overrides = SETTINGS[setting] if setting is not None else {}
-    return SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=0, progress_bar=False, max_episodes=demos,
+    base, seed = split_seed(setting) if setting is not None else (None, 0)
+    overrides = SETTINGS[base] if base is not None else {}
+    return SFTConfig(chunk_size=8, train_steps=(1, 2, 4), seed=seed, progress_bar=False, max_episodes=demos,
                      **overrides)  # fmt: skip
 
 
@@ -171,7 +192,7 @@ def cell(
                               chunk_size=8, **kwargs)  # fmt: skip
         return dict(task=task, demos=n_demos, setting=setting, greedy=rows[0].success_rate, sampled=None,
                     seconds=round(time.perf_counter() - start, 1), outcomes=rows[0].outcomes)  # fmt: skip
-    overrides = dict(SETTINGS[setting])
+    overrides = dict(SETTINGS[split_seed(setting)[0]])
     path = out / "models" / f"{stem}-{setting}.zip"
     result = train_sft([dataset_id], path, root=root, config=sft_config(setting, n_demos))
     model = PPO.load(path, device="cpu")
@@ -218,6 +239,25 @@ def table(cells: list[dict[str, Any]], tasks: list[str], settings: list[str], n_
     return "\n".join(lines)
 
 
+def seeds_section(cells: list[dict[str, Any]], named: list[str], n_demos: int) -> str:
+    """Greedy success per SFT seed of the settings run at several seeds, and their mean over seeds, on the tasks
+    each was run on (the same evaluation episodes for every seed)."""
+    bases = list(dict.fromkeys(split_seed(n)[0] for n in named))
+    lines = []
+    for base in bases:
+        runs = [base, *(n for n in named if split_seed(n)[0] == base)]
+        tasks = [t for t in dict.fromkeys(c["task"] for c in cells)
+                 if all(greedy(cells, t, r, n_demos) is not None for r in runs)]  # fmt: skip
+        if not tasks:
+            continue
+        lines += [f"**{label(base)}**, seeds {', '.join(str(split_seed(r)[1]) for r in runs)}:", "",
+                  "| seed | " + " | ".join(tasks) + " | **avg** |", "|---" * (len(tasks) + 2) + "|"]  # fmt: skip
+        values = [[greedy(cells, t, r, n_demos) for t in tasks] for r in runs]
+        lines += [row(str(split_seed(r)[1]), v) for r, v in zip(runs, values, strict=True)]
+        lines += [row("mean", [float(np.mean(col)) for col in zip(*values, strict=True)]), ""]  # type: ignore[arg-type]
+    return f"# SFT seeds ({n_demos} demos, the same evaluation episodes)\n\n" + "\n".join(lines)
+
+
 def demo_curve(cells: list[dict[str, Any]], tasks: list[str], settings: list[str], counts: list[int]) -> str:
     """(setting, demos) x task greedy success: how each model grows with the demos."""
     lines = ["| model | demos | " + " | ".join(tasks) + " | **avg** |", "|---" * (len(tasks) + 3) + "|"]
@@ -233,6 +273,7 @@ def main() -> None:
     parser.add_argument("--settings", default=",".join(SETTINGS))
     parser.add_argument("--demos", default=str(SWEEP_DEMOS), help="demo counts, comma separated: 10,50,200")
     parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--seeds", default="0", help="SFT seeds, comma separated (seed > 0: cells <setting>@s<seed>)")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
     args = parser.parse_args()
     th.set_num_threads(1)
@@ -244,10 +285,12 @@ def main() -> None:
     cells: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
     tasks, settings = args.tasks.split(","), args.settings.split(",")
     counts = [int(n) for n in args.demos.split(",")]
+    seeds = [int(s) for s in args.seeds.split(",")]
+    names = [ANCHOR] * (0 in seeds) + [seeded(setting, seed) for seed in seeds for setting in settings]
     for task in tasks:
         dataset_id = demos(task, root, max(counts))
         for n_demos in counts:
-            for setting in [ANCHOR, *settings]:
+            for setting in names:
                 if greedy(cells, task, setting, n_demos) is not None:
                     continue
                 cells.append(cell(task, setting, n_demos, dataset_id, root, out, args.episodes))
@@ -262,12 +305,15 @@ def page(cells: list[dict[str, Any]], episodes: int) -> str:
     setting x task table at the sweep's demo count, then the demo curve of the tasks run at several counts."""
     tasks = list(dict.fromkeys(c["task"] for c in cells))
     settings = [s for s in SETTINGS if any(c["setting"] == s for c in cells)]
+    named = sorted({c["setting"] for c in cells if SEED in c["setting"]}, key=split_seed)
     counts = sorted({demos_of(c) for c in cells})
     main_count = SWEEP_DEMOS if SWEEP_DEMOS in counts else counts[0]
     parts = [
         f"# SFT settings vs the continuous BC anchor ({main_count} demos per task, {episodes} evaluation episodes, "
         f"K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n" + table(cells, tasks, settings, main_count)
     ]
+    if named:
+        parts.append(seeds_section(cells, named, main_count))
     curve_tasks = [t for t in tasks if len({demos_of(c) for c in cells if c["task"] == t}) > 1]
     if curve_tasks:
         curve_settings = [s for s in settings if any(demos_of(c) != main_count for c in cells if c["setting"] == s)]
