@@ -65,6 +65,9 @@ CONTINUE_DECISIONS = 16 * 16 * 1024
 # (returns of hundreds), and the value loss kept out of the denoiser (its advantages are unused; fallback zero)
 DENSE_CALLBACK = "[{'sb3_dvla.GroupAdvantage': {'scale': 'std'}}, {'sb3_dvla.DVLAMetrics': {'window': 100}}]"
 VARIANTS: dict[str, dict[str, Any]] = {
+    # a 3x smaller actor step: push-v3's updates move the policy far more than reach-v3's (post-update clip
+    # fraction 0.45-0.55 against 0.21) and its second T = 0.5 round gained +0.005
+    "lr1e-5": dict(hyperparams={"learning_rate": "1e-5"}),
     "dense": dict(
         env_kwargs={"reward": "'dense'"},
         hyperparams={"callback": DENSE_CALLBACK},
@@ -80,6 +83,7 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-reach-sft50-k2-paper-group-then-T0.5-then-T0.5", 0.25),  # greedy lags T = 0.5 sampling on seed 1
     ("mt1-reach-sft50-k2-paper-group", 1.6),  # SimpleVLA-RL's rollout temperature: exploration vs sharpening
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5", 1.0, "dense"),  # the second T = 0.5 round: +0.005
+    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5", 0.5, "lr1e-5"),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),

@@ -92,7 +92,9 @@ def continuation_rows(groups: dict[str, list[dict]], base: str, task: str) -> li
     rows = []
     for group in found:
         temperatures = [t for t in group.removeprefix(base).split(CONTINUED) if t]  # 16 updates at each
-        shown = [t.replace("-dense", " (dense reward)") for t in temperatures]  # experiments.VARIANTS
+        shown = [
+            t.replace("-dense", " (dense reward)").replace("-lr", " (lr ") + ")" * ("-lr" in t) for t in temperatures
+        ]  # the suffixes of experiments.VARIANTS
         label = f"the group run + {16 * len(temperatures)} updates at rollout T = {' then '.join(shown)}"
         rows.append((label, group, None, task, 2))
     return rows
