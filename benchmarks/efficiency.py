@@ -307,9 +307,9 @@ def markdown(result: dict[str, Any]) -> str:
                      f"{f['inference_mode']['median_ms']:.3f} (x{f['ratio']:.3f})")  # fmt: skip
     interleaved = result["latency_interleaved"]
     lines += ["", "`predict` at batch 1, all models in one process, called round-robin (so a slow spell of the machine "
-              "hits every model alike; the table's batch-1 column ran each model alone). `(inference_mode off)`: the same "
-              "model with `DVLAPolicy.inference_mode = False` (SB3's `no_grad` only), its calls interleaved with the "
-              "default's:", "",
+              "hits every model alike; the table's batch-1 column ran each model alone). `(inference_mode off)`: the "
+              "same model with `DVLAPolicy.inference_mode = False` (SB3's `no_grad` only), its calls interleaved "
+              "with the default's:", "",
               "| model | median ms (p95) | per simulator step vs MlpPolicy |", "|---|---|---|"]  # fmt: skip
     base = interleaved["MlpPolicy"]["median_ms"]
     for name, t in interleaved.items():
