@@ -89,6 +89,9 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "soft1": dict(target_sigma=1.0),
     "soft2": dict(target_sigma=2.0),
     "soft4": dict(target_sigma=4.0),
+    # soft2 kept epoch 2 on reach-v3 / FetchPickAndPlace from 10 demos (a 1-episode validation set): watch from
+    # 2,000 gradient steps on
+    "soft2-min2000": dict(target_sigma=2.0, min_updates=2000),
     # a ReLU MLP between the standardised observation and the conditioning map (the BC anchor's 256 x 256 trunk)
     "mlp256": dict(policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
     "soft2-mlp256": dict(target_sigma=2.0, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
