@@ -5,7 +5,8 @@ for every policy, SB3's default PPO hyperparameters for both (n_steps 2048, batc
 Each policy learns for ``--rollouts`` full rollout + update cycles. Throughput counts *inner* simulator
 steps (a counting wrapper sits under the chunk wrapper), not chunk decisions. Ratios are against the
 MlpPolicy run of the same script. The ``std-obs`` rows add the in-policy observation standardisation that
-``sb3-dvla sft`` zips carry by default. Results go to ``benchmarks/results/throughput.json``.
+``sb3-dvla sft`` zips carry by default. Results go to ``benchmarks/results/throughput.json`` and, as a table with
+the targets checked, ``throughput.md`` beside it.
 
     python benchmarks/throughput.py [--rollouts 2] [--n-envs 4] [--task reach-v3]
 """
@@ -77,6 +78,28 @@ def run(label: str, policy: str, chunk: int | None, kwargs: dict[str, Any], args
     return row
 
 
+def markdown(result: dict[str, Any]) -> str:
+    """The throughput table: simulator steps/s per policy, its ratio to MlpPolicy and the target, checked."""
+    p = result["protocol"]
+    lines = [
+        "# Whole-`learn()` throughput (benchmarks/throughput.py)",
+        "",
+        f"{p['task']}, {p['n_envs']} envs (`DummyVecEnv`), SB3's default PPO settings, {p['rollouts']} rollout + "
+        f"update cycles per policy, chunk {p['chunk']}, seed {p['seed']}, {result['machine']['threads']} torch "
+        f"thread(s), torch {result['machine']['torch']}, {result['machine'].get('date', 'date not recorded')}. "
+        "One run per row, in this order.",
+        "",
+        "| policy | sim steps | wall (s) | sim steps/s | x MlpPolicy | target |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in result["rows"]:
+        target = result["targets"].get(row["label"], "")
+        met = "" if not target else (" ✓" if row["ratio_vs_mlp"] >= float(target.split()[-1]) else " ✗")
+        lines.append(f"| {row['label']} | {row['sim_steps']} | {row['wall_s']:.2f} | {row['sim_steps_per_s']:.1f} | "
+                     f"{row['ratio_vs_mlp']:.3f} | {target}{met} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="reach-v3")
@@ -105,12 +128,18 @@ def main() -> None:
             ppo="SB3 defaults",
             counted="inner simulator steps",
         ),
-        machine=dict(platform=platform.platform(), torch=th.__version__, threads=th.get_num_threads()),
+        machine=dict(
+            platform=platform.platform(),
+            torch=th.__version__,
+            threads=th.get_num_threads(),
+            date=time.strftime("%Y-%m-%d"),
+        ),
         targets={f"DVLAPolicy K={k}{obs}": t for k, t in ((2, ">= 1.0"), (4, ">= 0.7")) for obs in ("", " std-obs")},
         rows=rows,
     )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2))
+    Path(args.out).with_suffix(".md").write_text(markdown(result))
     print(f"\n{'policy':<26}{'sim steps/s':>12}{'ratio':>8}")
     for row in rows:
         print(f"{row['label']:<26}{row['sim_steps_per_s']:>12.1f}{row['ratio_vs_mlp']:>8.3f}")
