@@ -217,6 +217,7 @@ def run_config(policy: str, arch: str, steps: str, args: argparse.Namespace) -> 
 
 
 NO_INFERENCE_MODE = " (inference_mode off)"  #: interleaved-latency name suffix: the model with the flag off
+COMPILED = " (compile_predict)"  #: interleaved-latency name suffix: a twin whose predict runs torch.compile
 
 
 def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
@@ -236,11 +237,15 @@ def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
         for steps, spec in STEPS.items():
             model = PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=dvla_kwargs(spec, ARCHS[arch]))
             models[f"{arch} {steps}"] = models[f"{arch} {steps}{NO_INFERENCE_MODE}"] = (model, chunked.reset())
+            twin = PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=dvla_kwargs(spec, ARCHS[arch]))
+            twin.policy.load_state_dict(model.policy.state_dict())
+            twin.policy.compile_predict()  # the same weights, predict through torch.compile (compiles on warm-up)
+            models[f"{arch} {steps}{COMPILED}"] = (twin, chunked.reset())
     times: dict[str, list[float]] = {name: [] for name in models}
     for i in range(args.calls + 20):
         for name, (model, obs) in models.items():
             x = obs[i % len(obs)][None]
-            if name != "MlpPolicy":
+            if name != "MlpPolicy" and not name.endswith(COMPILED):
                 model.policy.inference_mode = not name.endswith(NO_INFERENCE_MODE)
             start = time.perf_counter()
             model.predict(x, deterministic=True)
@@ -250,10 +255,11 @@ def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
             for name, t in times.items()}  # fmt: skip
 
 
-def linear_fit(latency: dict[str, dict[str, float]], arch: str) -> dict[str, float]:
-    """Least squares ``latency = overhead + per_step · K`` over one architecture's fixed-K interleaved medians."""
+def linear_fit(latency: dict[str, dict[str, float]], arch: str, suffix: str = "") -> dict[str, float]:
+    """Least squares ``latency = overhead + per_step · K`` over one architecture's fixed-K interleaved medians
+    (of the model variant named by ``suffix``)."""
     k = np.array([1, 2, 4])
-    ms = np.array([latency[f"{arch} K={j}"]["median_ms"] for j in k])
+    ms = np.array([latency[f"{arch} K={j}{suffix}"]["median_ms"] for j in k])
     per_step, overhead = np.polyfit(k, ms, 1)
     return dict(overhead_ms=round(float(overhead), 4), per_step_ms=round(float(per_step), 4))
 
@@ -261,7 +267,11 @@ def linear_fit(latency: dict[str, dict[str, float]], arch: str) -> dict[str, flo
 def add_latency(result: dict[str, Any], args: argparse.Namespace) -> None:
     """The interleaved batch-1 latencies and their fit in ``K``, into ``result``."""
     result["latency_interleaved"] = interleaved_latency(args)
-    result["latency_fit"] = {a: linear_fit(result["latency_interleaved"], a) for a in args.archs.split(",")}
+    result["latency_fit"] = {
+        f"{a}{suffix}": linear_fit(result["latency_interleaved"], a, suffix)
+        for a in args.archs.split(",")
+        for suffix in ("", COMPILED)
+    }
 
 
 def markdown(result: dict[str, Any]) -> str:
@@ -309,7 +319,9 @@ def markdown(result: dict[str, Any]) -> str:
     lines += ["", "`predict` at batch 1, all models in one process, called round-robin (so a slow spell of the machine "
               "hits every model alike; the table's batch-1 column ran each model alone). `(inference_mode off)`: the "
               "same model with `DVLAPolicy.inference_mode = False` (SB3's `no_grad` only), its calls interleaved "
-              "with the default's:", "",
+              "with the default's; `(compile_predict)`: a twin with the same weights after "
+              "`policy.compile_predict()` (torch.compile, default inductor backend; compiled during the warm-up "
+              "calls):", "",
               "| model | median ms (p95) | per simulator step vs MlpPolicy |", "|---|---|---|"]  # fmt: skip
     base = interleaved["MlpPolicy"]["median_ms"]
     for name, t in interleaved.items():

@@ -21,6 +21,7 @@ When the env is also wrapped in ``VecNormalize(norm_obs=True)`` the observations
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
@@ -63,7 +64,7 @@ class ObsStandardizer(BaseFeaturesExtractor):
         widths = (dim, *hidden)
         super().__init__(observation_space, widths[-1])
         layers: list[nn.Module] = []
-        for a, b in zip(widths[:-1], widths[1:], strict=True):
+        for a, b in itertools.pairwise(widths):
             layers += [nn.Linear(a, b), nn.ReLU()]
         self.encoder = nn.Sequential(*layers)  #: ``()``: no layers, the identity
         self.keys = list(parts)

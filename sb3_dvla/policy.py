@@ -267,9 +267,11 @@ class DVLAPolicy(ActorCriticPolicy):
     def _value(self, h0: th.Tensor) -> th.Tensor:
         return self.value_net(h0.detach() if self.detach_value_input else h0)
 
-    def _distribution(self, cond: th.Tensor, counts: th.Tensor | None = None) -> DenoisingPathDistribution:
+    def _distribution(
+        self, cond: th.Tensor, counts: th.Tensor | None = None, denoiser: nn.Module | None = None
+    ) -> DenoisingPathDistribution:
         return DenoisingPathDistribution(
-            self.denoiser,
+            self.denoiser if denoiser is None else denoiser,  # type: ignore[arg-type]  # a compiled Denoiser proxies its attributes
             cond,
             counts,
             temperature=self.temperature,
@@ -279,14 +281,30 @@ class DVLAPolicy(ActorCriticPolicy):
             log_prob_reduction=self.log_prob_reduction,
         )
 
-    def get_distribution(self, obs: PyTorchObs) -> DenoisingPathDistribution:  # type: ignore[override]
-        """``π(· | s)`` for a batch of observations, with each row's ``K`` (its task's, for a per-task map)."""
+    def get_distribution(  # type: ignore[override]
+        self, obs: PyTorchObs, denoiser: nn.Module | None = None
+    ) -> DenoisingPathDistribution:
+        """``π(· | s)`` for a batch of observations, with each row's ``K`` (its task's, for a per-task map);
+        ``denoiser`` replaces the network's forward pass (the compiled one of :meth:`compile_predict`)."""
         cond = self._condition(obs)
         n_steps = self.steps.for_obs(obs, cond.shape[0], cond.device)  # type: ignore[arg-type]
-        return self._distribution(cond, self.steps.counts(n_steps))
+        return self._distribution(cond, self.steps.counts(n_steps), denoiser)
 
-    def _sample(self, obs: PyTorchObs, deterministic: bool) -> SampleOutput:
-        return self.get_distribution(obs).sample(deterministic)
+    def _sample(self, obs: PyTorchObs, deterministic: bool, denoiser: nn.Module | None = None) -> SampleOutput:
+        return self.get_distribution(obs, denoiser).sample(deterministic)
+
+    def compile_predict(self, **compile_kwargs: Any) -> DVLAPolicy:
+        """Make :meth:`predict` (deployment, evaluation) run the denoiser through ``torch.compile(denoiser,
+        **compile_kwargs)``; rollouts (:meth:`forward`) and replay keep the eager network.
+
+        Compiled kernels may round differently from the eager ones in the last bits, and PPO's first-epoch ratio
+        is exactly 1 only when rollout and replay compute the same function, so only ``predict`` uses it. The
+        compiled module wraps the same parameters (training or loading weights updates it too) and is not part
+        of the state dict. The first calls compile (seconds to a minute; again for each new batch shape).
+        Returns the policy.
+        """
+        self.__dict__["_predict_denoiser"] = th.compile(self.denoiser, **compile_kwargs)  # not a submodule
+        return self
 
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """Sample paths for a batch of observations.
@@ -299,7 +317,8 @@ class DVLAPolicy(ActorCriticPolicy):
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         with self._no_grad_fast():
-            return self.codec.encode(self._sample(observation, deterministic).path)
+            compiled = self.__dict__.get("_predict_denoiser")
+            return self.codec.encode(self._sample(observation, deterministic, compiled).path)
 
     def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """Replay stored paths: values, ``log π(τ | s)`` and the per-step entropy (:mod:`sb3_dvla.diffusion.replay`).

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch as th
 from stable_baselines3 import PPO
 
@@ -112,3 +113,31 @@ def test_weights_of_another_layout_fail_with_how_to_retrain(make_target_env, tmp
     shutil.make_archive(str(tmp_path / "other"), "zip", tmp_path / "ok")
     with pytest.raises(RuntimeError, match=r"(?s)denoiser.cond_proj.weight.*retrain.*sb3-dvla sft"):
         PPO.load(tmp_path / "other.zip")
+
+
+def _compiled_predict_matches_eager(make_target_env, tmp_path, **compile_kwargs) -> None:
+    env = make_target_env(n_envs=2, horizon=4, n_bins=16)
+    model = PPO("DVLAPolicy", env, n_steps=8, seed=0, policy_kwargs=dict(n_bins=16, denoising_steps=2))
+    obs = env.reset()
+    keys = set(model.policy.state_dict())
+    eager = model.predict(obs, deterministic=True)[0]
+    calls: list[int] = []
+    model.policy.denoiser.register_forward_hook(lambda _m, _i, _o: calls.append(1))
+    assert model.policy.compile_predict(**compile_kwargs) is model.policy
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], eager)
+    assert set(model.policy.state_dict()) == keys  # the compiled module is not a submodule
+    with th.no_grad():
+        model.policy(th.as_tensor(obs))  # rollouts stay on the eager network (its hook fires)
+    assert calls
+    model.save(tmp_path / "m.zip")
+    assert np.array_equal(PPO.load(tmp_path / "m.zip").predict(obs, deterministic=True)[0], eager)
+
+
+def test_compile_predict_is_wired_to_predict_only(make_target_env, tmp_path):
+    # backend "eager": dynamo traces the denoiser but runs torch's own kernels (fast; checks the wiring)
+    _compiled_predict_matches_eager(make_target_env, tmp_path, backend="eager")
+
+
+@pytest.mark.slow
+def test_compile_predict_with_inductor_gives_the_same_greedy_actions(make_target_env, tmp_path):
+    _compiled_predict_matches_eager(make_target_env, tmp_path)
