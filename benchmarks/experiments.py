@@ -59,7 +59,8 @@ SCALE_GROUPS: tuple[tuple[str, dict[str, str]], ...] = (("-paper", PAPER), ("-pa
 # temperature T: does sharpening the sampled policy (T < 1) carry RL's gain over to greedy decoding?
 # (start group, T); a start may itself be a continuation (``...-then-T0.5``: 32 updates at T = 0.5 in all)
 CONTINUE_DECISIONS = 16 * 16 * 1024
-# variants of a continuation (group suffix ``-<variant>``): run settings on top of the paper-group recipe.
+# variants of a continuation (group suffix ``-<variant>``): run settings on top of the paper-group recipe, and the
+# label report_scale.py shows for it.
 # dense: Meta-World's shaped reward (a signal in the variations the sparse reward never rewards: push-v3 plateaus
 # at 0.55 with 6 of 20 evaluation variations never solved), group advantages divided by the group's return std
 # (returns of hundreds), and the value loss kept out of the denoiser (its advantages are unused; fallback zero)
@@ -67,8 +68,9 @@ DENSE_CALLBACK = "[{'sb3_dvla.GroupAdvantage': {'scale': 'std'}}, {'sb3_dvla.DVL
 VARIANTS: dict[str, dict[str, Any]] = {
     # a 3x smaller actor step: push-v3's updates move the policy far more than reach-v3's (post-update clip
     # fraction 0.45-0.55 against 0.21) and its second T = 0.5 round gained +0.005
-    "lr1e-5": dict(hyperparams={"learning_rate": "1e-5"}),
+    "lr1e-5": dict(label="lr 1e-5", hyperparams={"learning_rate": "1e-5"}),
     "dense": dict(
+        label="dense reward",
         env_kwargs={"reward": "'dense'"},
         hyperparams={"callback": DENSE_CALLBACK},
         policy_kwargs="detach_value_input=True",
@@ -349,9 +351,8 @@ def continuation(
     group = f"{start_group}-then-T{temperature}" + (f"-{variant}" if variant else "")
     env_id = json.loads(record.read_text())["run"]["env_id"]
     sft = str(final_model(start, out).relative_to(ROOT))
-    policy_kwargs = ", ".join(
-        ["denoising_steps=2", f"temperature={temperature}", *filter(None, [extra.get("policy_kwargs")])]
-    )
+    policy_kwargs = ", ".join(["denoising_steps=2", f"temperature={temperature}"] + (
+        [extra["policy_kwargs"]] if "policy_kwargs" in extra else []))  # fmt: skip
     return Run(f"{group}-s{seed}", group, env_id, seed, CONTINUE_DECISIONS, sft=sft,
                policy_kwargs=f"dict({policy_kwargs})", env_kwargs=dict(extra.get("env_kwargs", {})),
                hyperparams={**GROUP, **extra.get("hyperparams", {})}, eval_episodes=MT1_EPISODES,

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from experiments import run_folders  # benchmarks/experiments.py
+from experiments import VARIANTS, run_folders  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
     CURVES,
     RESUMABLE_FIGURES,
@@ -92,12 +92,17 @@ def continuation_rows(groups: dict[str, list[dict]], base: str, task: str) -> li
     rows = []
     for group in found:
         temperatures = [t for t in group.removeprefix(base).split(CONTINUED) if t]  # 16 updates at each
-        shown = [
-            t.replace("-dense", " (dense reward)").replace("-lr", " (lr ") + ")" * ("-lr" in t) for t in temperatures
-        ]  # the suffixes of experiments.VARIANTS
-        label = f"the group run + {16 * len(temperatures)} updates at rollout T = {' then '.join(shown)}"
+        label = f"the group run + {16 * len(temperatures)} updates at rollout T = " + " then ".join(
+            map(temperature_label, temperatures))  # fmt: skip
         rows.append((label, group, None, task, 2))
     return rows
+
+
+def temperature_label(piece: str) -> str:
+    """``"0.5"`` -> ``"0.5"``; ``"1.0-dense"`` -> ``"1.0 (dense reward)"`` (a continuation's T and its
+    ``experiments.VARIANTS`` suffix, shown by the variant's label)."""
+    temperature, _, variant = piece.partition("-")
+    return f"{temperature} ({VARIANTS[variant]['label']})" if variant else temperature
 
 
 def continuation_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
