@@ -181,19 +181,19 @@ def inference_mode_row(model: Any, obs: np.ndarray, calls: int) -> dict[str, Any
     from sb3_dvla import DVLAPolicy
 
     policy = model.policy
+    dvla = isinstance(policy, DVLAPolicy)
     obs_t, _ = policy.obs_to_tensor(obs)
     times: dict[str, list[float]] = {"no_grad": [], "inference_mode": []}
     for i in range(2 * (calls + 20)):
         on = i % 2 == 1
-        context = th.no_grad if isinstance(policy, DVLAPolicy) or not on else th.inference_mode
-        if isinstance(policy, DVLAPolicy):
+        if dvla:
             policy.inference_mode = on
         start = time.perf_counter()
-        with context():
+        with th.inference_mode() if on and not dvla else th.no_grad():
             policy(obs_t)
         if i >= 40:  # 20 warm-up calls of each
             times["inference_mode" if on else "no_grad"].append((time.perf_counter() - start) * 1e3)
-    if isinstance(policy, DVLAPolicy):
+    if dvla:
         policy.inference_mode = True
     timings = {name: dict(median_ms=round(float(np.median(t)), 4), p95_ms=round(float(np.percentile(t, 95)), 4))
                for name, t in times.items()}  # fmt: skip

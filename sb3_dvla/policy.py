@@ -254,6 +254,9 @@ class DVLAPolicy(ActorCriticPolicy):
     # ------------------------------------------------------------------ acting
     #: run gradient-free calls (rollouts, ``predict``, bootstrap values) under ``th.inference_mode``
     inference_mode: bool = True
+    #: the compiled denoiser :meth:`predict` uses (:meth:`compile_predict`; set through ``__dict__``, so that
+    #: ``nn.Module`` does not register it as a submodule and save it)
+    _predict_denoiser: nn.Module | None = None
 
     def _no_grad_fast(self) -> AbstractContextManager[Any]:
         """``th.inference_mode()`` when gradients are off already (and :attr:`inference_mode`), else nothing."""
@@ -317,8 +320,7 @@ class DVLAPolicy(ActorCriticPolicy):
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         with self._no_grad_fast():
-            compiled = self.__dict__.get("_predict_denoiser")
-            return self.codec.encode(self._sample(observation, deterministic, compiled).path)
+            return self.codec.encode(self._sample(observation, deterministic, self._predict_denoiser).path)
 
     def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """Replay stored paths: values, ``log π(τ | s)`` and the per-step entropy (:mod:`sb3_dvla.diffusion.replay`).
