@@ -86,6 +86,8 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-reach-sft50-k2-paper-group", 1.6),  # SimpleVLA-RL's rollout temperature: exploration vs sharpening
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5", 1.0, "dense"),  # the second T = 0.5 round: +0.005
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5", 0.5, "lr1e-5"),
+    # the lr 1e-5 round lifted push-v3 0.550 -> 0.590 (+0.040 +- 0.030): a second one from its final model
+    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5", 0.5, "lr1e-5"),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),

@@ -125,7 +125,7 @@ def continuation_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
                 diff, se = paired_difference(a, b)
                 cells.append(f"{a.success_rate:.3f} → {b.success_rate:.3f} ({diff:+.3f} ± {se:.3f})")
                 summary.setdefault(group, {})[f"s{seed} {mode}"] = [a.success_rate, b.success_rate, diff, se]
-            lines.append(f"| {start_group} → T = {t} | {seed} | " + " | ".join(cells) + " |")
+            lines.append(f"| {start_group} → T = {temperature_label(t)} | {seed} | " + " | ".join(cells) + " |")
     return lines, summary
 
 
