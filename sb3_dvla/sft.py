@@ -29,12 +29,16 @@ from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.policy import DVLAPolicy
 from sb3_dvla.sft_loop import EarlyStopping, SFTEpochs
 
+DEFAULT_EPOCHS = 200  #: the epoch cap of ``SFTConfig(epochs=None)`` before ``min_updates`` raises it
+
 
 @dataclass
 class SFTConfig:
     """SFT settings."""
 
-    epochs: int = 200  #: the most passes over the training samples (early stopping usually ends sooner)
+    #: the most passes over the training samples (early stopping usually ends sooner); None: DEFAULT_EPOCHS, raised
+    #: to cover ``min_updates`` plus ``patience`` epochs. A number is a hard cap, even below ``min_updates``
+    epochs: int | None = None
     batch_size: int = 256
     learning_rate: float = 1e-3  #: AdamW
     weight_decay: float = 0.01
@@ -52,7 +56,7 @@ class SFTConfig:
     #: ``"val_loss"`` (lower is better; on small datasets it bottoms out long before greedy success peaks)
     early_stopping_monitor: str = "val_accuracy"
     #: early stopping watches (and may end the run, keeping its best epoch) only from this many gradient steps on;
-    #: ``epochs`` is raised to reach them plus ``patience`` epochs (on a few demos an epoch is a handful of
+    #: ``epochs=None`` is raised to reach them plus ``patience`` epochs (on a few demos an epoch is a handful of
     #: minibatches and the validation set one or two episodes)
     min_updates: int = 0
     #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
@@ -67,6 +71,23 @@ class SFTConfig:
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
+
+
+def epoch_budget(config: SFTConfig, batches: int) -> tuple[int, int]:
+    """``(epochs to train, the first epoch early stopping watches)`` at ``batches`` gradient steps per epoch.
+
+    Early stopping watches from epoch ``w = ceil(min_updates / batches)`` on. ``epochs=None`` trains
+    ``max(DEFAULT_EPOCHS, w + patience)`` epochs (``DEFAULT_EPOCHS`` when ``min_updates`` is 0); an explicit
+    ``epochs = E`` trains at most ``E`` and watches from ``min(w, E)``, so the last epoch is always watched.
+    """
+    if config.epochs is not None and config.epochs < 1:
+        raise ValueError(f"epochs must be >= 1 (or None: the default budget), got {config.epochs}")
+    if config.min_updates < 0:
+        raise ValueError(f"min_updates must be >= 0, got {config.min_updates}")
+    watched = math.ceil(config.min_updates / batches)
+    if config.epochs is not None:
+        return config.epochs, min(watched, config.epochs)
+    return max(DEFAULT_EPOCHS, (watched + (config.patience or 0)) if config.min_updates else 0), watched
 
 
 @dataclass
@@ -219,8 +240,7 @@ def train_sft(
     why = f" (val_fraction={config.val_fraction}, {len(np.unique(samples.episode))} episodes)"
     stopping = EarlyStopping.for_run(config.patience, len(val_idx), why, config.early_stopping_monitor)
     batches = max(1, math.ceil(len(train_idx) / config.batch_size))  # gradient steps per epoch
-    first_watched = math.ceil(config.min_updates / batches)  # the first epoch early stopping sees (0: all)
-    n_epochs = max(config.epochs, (first_watched + (config.patience or 0)) if config.min_updates else 0)
+    n_epochs, first_watched = epoch_budget(config, batches)
     for epoch in tqdm(range(1, n_epochs + 1), desc="sft", disable=not config.progress_bar):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)

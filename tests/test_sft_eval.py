@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -12,6 +12,7 @@ import pytest
 import torch as th
 from stable_baselines3 import PPO
 
+import sb3_dvla.sft as sft_module
 from sb3_dvla.cli import main
 from sb3_dvla.data import collect_demos
 from sb3_dvla.data.samples import batch_obs, load_chunk_samples
@@ -28,7 +29,7 @@ from sb3_dvla.evaluation import (
 )
 from sb3_dvla.experts import ExpertAgent, make_expert
 from sb3_dvla.select_k import hybrid_mapping, select_steps
-from sb3_dvla.sft import SFTConfig, train_sft
+from sb3_dvla.sft import DEFAULT_EPOCHS, SFTConfig, epoch_budget, train_sft
 from sb3_dvla.sft_loop import SFTEpochs, mask_counts, masked_token_loss, ordinal_targets
 
 
@@ -90,7 +91,7 @@ def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path):
     assert model.num_timesteps == 32
 
 
-def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
+def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path, monkeypatch):
     root, dataset_id = target_data
     config = SFTConfig(epochs=40, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
                        early_stopping_monitor="val_loss", policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
@@ -111,13 +112,16 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
     by_acc = train_sft([dataset_id], tmp_path / "acc.zip", root=root, config=config)
     acc = [row["val_accuracy"] for row in by_acc.history]
     assert by_acc.best_epoch == int(np.argmax(acc)) + 1 and len(acc) == by_acc.best_epoch + 1
-    config = SFTConfig(epochs=2, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
+    monkeypatch.setattr(sft_module, "DEFAULT_EPOCHS", 2)  # epochs=None: 2 epochs unless min_updates raises them
+    config = SFTConfig(batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
                        min_updates=200, policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
     late = train_sft([dataset_id], tmp_path / "late.zip", root=root, config=config)
     batches = -(-late.n_train // 32)
     first_watched = -(-200 // batches)  # the epoch whose end passes 200 gradient steps
-    assert len(late.history) >= first_watched > 2  # the 2-epoch cap was raised
+    assert len(late.history) >= first_watched > 2  # the 2-epoch default was raised
     assert late.best_epoch >= first_watched  # nothing before min_updates is kept
+    capped = train_sft([dataset_id], tmp_path / "cap.zip", root=root, config=replace(config, epochs=3))
+    assert len(capped.history) == capped.best_epoch == 3  # an explicit count is a hard cap; its last epoch is kept
     with pytest.raises(ValueError, match="monitor must be one of"):
         train_sft([dataset_id], tmp_path / "m.zip", root=root, config=SFTConfig(epochs=1, chunk_size=2,
                   early_stopping_monitor="val_acc", progress_bar=False))  # fmt: skip
@@ -128,6 +132,19 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path):
         r = train_sft([dataset_id], tmp_path / "y.zip", root=root, config=SFTConfig(epochs=2, chunk_size=2,
                       patience=1, val_fraction=0.0, progress_bar=False))  # fmt: skip
     assert r.best_epoch == len(r.history) == 2
+
+
+def test_epoch_budget_raises_only_the_default_cap():
+    # 9 gradient steps an epoch: min_updates=2000 is first watched at epoch ceil(2000 / 9) = 223
+    assert epoch_budget(SFTConfig(), 9) == (DEFAULT_EPOCHS, 0)
+    assert epoch_budget(SFTConfig(min_updates=2000, patience=20), 9) == (223 + 20, 223)
+    assert epoch_budget(SFTConfig(min_updates=900, patience=20), 9) == (DEFAULT_EPOCHS, 100)  # 120 < 200
+    assert epoch_budget(SFTConfig(min_updates=2000, epochs=5), 9) == (5, 5)  # a hard cap: its last epoch watched
+    assert epoch_budget(SFTConfig(min_updates=2000, epochs=300), 9) == (300, 223)
+    with pytest.raises(ValueError, match="epochs must be >= 1"):
+        epoch_budget(SFTConfig(epochs=0), 9)
+    with pytest.raises(ValueError, match="min_updates must be >= 0"):
+        epoch_budget(SFTConfig(min_updates=-1), 9)
 
 
 def test_obs_noise_reaches_training_minibatches_only(target_data):
