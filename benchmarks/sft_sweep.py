@@ -14,9 +14,9 @@ already in the result file are skipped, so the script resumes.
     python benchmarks/sft_sweep.py --tasks reach-v3,push-v3 --settings default --demos 10,50,200   # demo curve
     python benchmarks/sft_sweep.py --tasks basketball-v3 --settings es-acc20,soft2 --seeds 1,2   # SFT seeds
 
-``--seeds``: SFT seeds (default 0); seed ``s > 0`` of a setting is stored as setting ``<name>@s<s>`` (the anchor
-runs at seed 0 only; the evaluation episodes are the same for every seed), and the page adds a per-setting mean
-over the seeds run.
+``--seeds``: training seeds (default 0) of the settings and of the BC anchor (``BCConfig.seed``); seed ``s > 0``
+of a setting is stored as setting ``<name>@s<s>`` (the evaluation episodes are the same for every seed), and the
+page adds a per-setting mean over the seeds run.
 
 Writes ``<out>/cells.json`` (every cell: task, demos, setting, greedy, sampled, train / val loss, seconds) and
 ``<out>/results.md`` (per demo count: setting x task table with the average, the anchor row first; with
@@ -188,14 +188,15 @@ def cell(
     start = time.perf_counter()
     kwargs = dict(n_envs=10, seed=0)
     stem = model_stem(task, n_demos)
-    if setting == ANCHOR:
-        agent = train_bc([dataset_id], out / "models" / f"{stem}-bc.pt", root=root,
-                         config=BCConfig(max_episodes=n_demos))  # fmt: skip
+    base, seed = split_seed(setting)
+    if base == ANCHOR:
+        agent = train_bc([dataset_id], out / "models" / f"{stem}-bc{setting[len(ANCHOR):]}.pt", root=root,
+                         config=BCConfig(max_episodes=n_demos, seed=seed))  # fmt: skip
         rows = evaluate_units(lambda _k: agent, task_units([env_id]), [0], episodes, modes=["deterministic"],
                               chunk_size=8, **kwargs)  # fmt: skip
         return dict(task=task, demos=n_demos, setting=setting, greedy=rows[0].success_rate, sampled=None,
                     seconds=round(time.perf_counter() - start, 1), outcomes=rows[0].outcomes)  # fmt: skip
-    overrides = dict(SETTINGS[split_seed(setting)[0]])
+    overrides = dict(SETTINGS[base])
     path = out / "models" / f"{stem}-{setting}.zip"
     result = train_sft([dataset_id], path, root=root, config=sft_config(setting, n_demos))
     model = PPO.load(path, device="cpu")
@@ -276,7 +277,8 @@ def main() -> None:
     parser.add_argument("--settings", default=",".join(SETTINGS))
     parser.add_argument("--demos", default=str(SWEEP_DEMOS), help="demo counts, comma separated: 10,50,200")
     parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--seeds", default="0", help="SFT seeds, comma separated (seed > 0: cells <setting>@s<seed>)")
+    parser.add_argument("--seeds", default="0", help="SFT and BC-anchor seeds, comma separated (seed > 0: cells "
+                        "<setting>@s<seed>)")  # fmt: skip
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
     args = parser.parse_args()
     th.set_num_threads(1)
@@ -289,7 +291,7 @@ def main() -> None:
     tasks, settings = args.tasks.split(","), args.settings.split(",")
     counts = [int(n) for n in args.demos.split(",")]
     seeds = [int(s) for s in args.seeds.split(",")]
-    names = [ANCHOR] * (0 in seeds) + [seeded(setting, seed) for seed in seeds for setting in settings]
+    names = [seeded(setting, seed) for seed in seeds for setting in [ANCHOR, *settings]]
     for task in tasks:
         dataset_id = demos(task, root, max(counts))
         for n_demos in counts:
