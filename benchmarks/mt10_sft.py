@@ -165,14 +165,19 @@ def main() -> None:
         cells += new
         print([{k: v for k, v in c.items() if k != "outcomes"} for c in new], flush=True)
         store.write_text(json.dumps(cells, indent=1))
+    (out / "results.md").write_text(page(cells, args.demos, args.episodes))
+    print((out / "results.md").read_text())
+
+
+def page(cells: list[dict[str, Any]], demos: int, episodes: int) -> str:
+    """``results.md`` from every cell of the store: the anchors and each setting run, in ``SETTINGS`` order."""
     done = [s for s in SETTINGS if any(c["setting"] == s for c in cells)]
     header = (
-        f"# MT10 joint SFT vs per-task anchors ({args.demos} demos per task, {args.episodes} evaluation episodes per "
+        f"# MT10 joint SFT vs per-task anchors ({demos} demos per task, {episodes} evaluation episodes per "
         "task, K = 2 greedy, seed 0; benchmarks/mt10_sft.py)\n\n"
         '"ok": the joint model is within 5 points of the better anchor, or inside its 95 % Wilson interval.\n\n'
     )
-    (out / "results.md").write_text(header + table(cells, done) + "\n")
-    print((out / "results.md").read_text())
+    return header + table(cells, done) + "\n"
 
 
 if __name__ == "__main__":

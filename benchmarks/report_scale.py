@@ -167,6 +167,19 @@ def train_wall_seconds(out: Path, record: dict) -> float | None:
 def write_scale_report(out: Path) -> None:
     """``scale.md`` / ``summary_scale.json``: the paper-scale runs (``rl_results.py --only scale``) with their
     curves (against simulator steps and wall time) and post-update statistics."""
+    text, summary = scale_page(out, update=True)
+    (out / "scale.md").write_text(text)
+    (out / "summary_scale.json").write_text(json.dumps(summary, indent=1))
+    print(text)
+
+
+def scale_page(out: Path, update: bool = False) -> tuple[str, dict]:
+    """The text of ``scale.md`` and its summary from the committed run records, variation records and figures.
+
+    ``update``: first store each finished run's post-update statistics and training wall time in its record
+    (read from its logs, when on disk) and redraw the curves from the logs; without it nothing is written, so a
+    clean clone rebuilds the committed page from the committed files alone.
+    """
     from sb3_dvla.curves import plot_learning_curves
 
     groups = load_groups(out)
@@ -176,7 +189,7 @@ def write_scale_report(out: Path) -> None:
              "|---|---|---|---|---|"]  # fmt: skip
     for figure in RESUMABLE_FIGURES:
         for group in CURVES[figure]:
-            for record in groups.get(group, []):  # keep each run's statistics in its committed record
+            for record in groups.get(group, []) if update else []:  # keep each run's statistics in its record
                 path = out / "runs" / f"{record['run']['name']}.json"
                 if "update_stats" not in record and (stats := update_stats(out, [record])):
                     record["update_stats"] = stats
@@ -194,7 +207,7 @@ def write_scale_report(out: Path) -> None:
         present = [g for g in CURVES[figure] if g in groups]
         # the finished runs only (a run in progress has logs but no record); a resumed run's folders are joined
         specs = [f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/ppo" for r in groups[g]) for g in present]
-        if specs and all(glob.glob(p) for spec in specs for p in spec.partition("=")[2].split(",")):
+        if update and specs and all(glob.glob(p) for spec in specs for p in spec.partition("=")[2].split(",")):
             # thousands of episodes per run: a 500-episode window (≈ one update) instead of 50
             plot_learning_curves(specs, out / "curves" / f"{figure}.png", title=figure, window=500)
             plot_learning_curves(specs, out / "curves" / f"{figure}-wall.png", title=f"{figure} (wall time)", x="t",
@@ -205,6 +218,4 @@ def write_scale_report(out: Path) -> None:
     sections += ["", "## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
     sections += variation_section(out, groups, summary)
     title = "# RL at paper scale (benchmarks/rl_results.py --only scale; report: benchmarks/report_rl.py --only scale)"
-    (out / "scale.md").write_text("\n".join([title, "", *sections, ""]))
-    (out / "summary_scale.json").write_text(json.dumps(summary, indent=1))
-    print((out / "scale.md").read_text())
+    return "\n".join([title, "", *sections, ""]), summary

@@ -92,6 +92,9 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # soft2 kept epoch 2 on reach-v3 / FetchPickAndPlace from 10 demos (a 1-episode validation set): watch from
     # 2,000 gradient steps on
     "soft2-min2000": dict(target_sigma=2.0, min_updates=2000),
+    # soft2-min2000 kept the last or nearly last epoch on Fetch (FetchPickAndPlace 420 of 420, 408 / 411 of 420 at
+    # seeds 1 / 2): its validation accuracy was still rising when early stopping first looked
+    "soft2-min4000": dict(target_sigma=2.0, min_updates=4000),
     # a ReLU MLP between the standardised observation and the conditioning map (the BC anchor's 256 x 256 trunk)
     "mlp256": dict(policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
     "soft2-mlp256": dict(target_sigma=2.0, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),

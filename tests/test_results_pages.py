@@ -1,0 +1,52 @@
+"""Every generated results page rebuilds, byte for byte, from the committed records by its own script's code.
+
+A page that a script writes from records must not drift from them: a record lost, edited by hand or committed
+without its page shows up here.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+RESULTS = BENCHMARKS / "results"
+EPISODES = 50  # the SFT scripts' evaluation episodes per task (their --episodes default, used for every page)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def benchmarks_on_path():
+    sys.path.insert(0, str(BENCHMARKS))
+    yield
+    sys.path.remove(str(BENCHMARKS))
+
+
+def cells(folder: Path) -> list[dict]:
+    return json.loads((folder / "cells.json").read_text())
+
+
+@pytest.mark.parametrize("folder", ["sft_sweep", "sft_fetch"])
+def test_sft_sweep_pages_rebuild(folder):
+    from sft_sweep import page
+
+    assert page(cells(RESULTS / folder), EPISODES) == (RESULTS / folder / "results.md").read_text()
+
+
+@pytest.mark.parametrize("demos", [10, 50])
+def test_mt10_sft_pages_rebuild(demos):
+    from mt10_sft import page
+
+    folder = RESULTS / "mt10_sft" / f"{demos}demos"
+    assert page(cells(folder), demos, EPISODES) == (folder / "results.md").read_text()
+
+
+def test_rl_scale_page_rebuilds():
+    from report_scale import scale_page
+
+    out = RESULTS / "rl"
+    text, summary = scale_page(out)  # reads the committed records only, writes nothing
+    assert text == (out / "scale.md").read_text()
+    assert json.dumps(summary, indent=1) == (out / "summary_scale.json").read_text()
