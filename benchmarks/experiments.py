@@ -69,6 +69,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # a 3x smaller actor step: push-v3's updates move the policy far more than reach-v3's (post-update clip
     # fraction 0.45-0.55 against 0.21) and its second T = 0.5 round gained +0.005
     "lr1e-5": dict(label="lr 1e-5", hyperparams={"learning_rate": "1e-5"}),
+    # an entropy bonus on the exact per-step entropy (replay's Σ_k Σ_{i ∈ M_k} H(p_k^i), about 44 nats over the
+    # 32 tokens of a reach-v3 path at T = 1): exploration by the loss, beside exploration by the rollout T
+    "ent0.01": dict(label="entropy bonus 0.01", hyperparams={"ent_coef": "0.01"}),
     "dense": dict(
         label="dense reward",
         env_kwargs={"reward": "'dense'"},
@@ -88,6 +91,7 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5", 0.5, "lr1e-5"),
     # the lr 1e-5 round lifted push-v3 0.550 -> 0.590 (+0.040 +- 0.030): a second one from its final model
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5", 0.5, "lr1e-5"),
+    ("mt1-reach-sft50-k2-paper-group", 1.0, "ent0.01"),  # against the T = 1.0 and T = 1.6 rounds
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
@@ -339,6 +343,17 @@ def with_sampled_confidence(run: Run) -> Run:
     return replace(run, name=f"{group}-s{run.seed}", group=group, policy_kwargs=policy_kwargs)
 
 
+def continuation_group(start_group: str, temperature: float, variant: str = "") -> str:
+    """The group of a :data:`CONTINUATIONS` entry: ``<start group>-then-T<temperature>[-<variant>]``."""
+    return f"{start_group}-then-T{temperature}" + (f"-{variant}" if variant else "")
+
+
+def continuation_groups(task_prefix: str) -> tuple[str, ...]:
+    """The continuation groups whose start group begins with ``task_prefix`` (``"mt1-reach"``), in
+    :data:`CONTINUATIONS` order."""
+    return tuple(continuation_group(start, t, *v) for start, t, *v in CONTINUATIONS if start.startswith(task_prefix))
+
+
 def continuation(
     start_group: str, temperature: float, seed: int, out: Path = RL_RESULTS, variant: str = ""
 ) -> Run | None:
@@ -350,7 +365,7 @@ def continuation(
     if not record.exists():
         return None
     extra = VARIANTS[variant] if variant else {}
-    group = f"{start_group}-then-T{temperature}" + (f"-{variant}" if variant else "")
+    group = continuation_group(start_group, temperature, variant)
     env_id = json.loads(record.read_text())["run"]["env_id"]
     sft = str(final_model(start, out).relative_to(ROOT))
     policy_kwargs = ", ".join(["denoising_steps=2", f"temperature={temperature}"] + (

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 from common import SFT_RESULTS  # benchmarks/common.py
+from experiments import continuation_groups  # benchmarks/experiments.py
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
 
@@ -40,13 +41,8 @@ CURVES = {  # figure -> its groups (label = group)
     "mt1-reach-scale": tuple(
         f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group", "-paper-group-mean", "-yaml")
     ),
-    "mt1-reach-continue": tuple(
-        f"mt1-reach-sft50-k2-paper-group-then-T{t}"
-        for t in ("1.6", "1.0", "0.5", "0.5-then-T0.5", "0.5-then-T0.5-then-T0.25")
-    ),
-    "mt1-push-continue": tuple(
-        f"mt1-push-sft10-k2-paper-group-then-T{t}" for t in ("0.5", "0.5-then-T0.5", "0.5-then-T0.5-then-T1.0-dense")
-    ),
+    "mt1-reach-continue": continuation_groups("mt1-reach"),
+    "mt1-push-continue": continuation_groups("mt1-push"),
     "mt1-push-scale": tuple(f"mt1-push-sft10-k2{v}" for v in ("-paper", "-paper-group")),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
