@@ -17,9 +17,10 @@ How it plugs into stock SB3 PPO (no PPO subclass, no buffer subclass):
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from contextlib import AbstractContextManager, nullcontext
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
@@ -39,6 +40,8 @@ from sb3_dvla.diffusion.tokenizer import ActionTokenizer
 from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.optim import ScaledLRAdamW
 
+#: what ``evaluate_actions`` returns as the entropy (``DVLAPolicy(entropy_term=...)``)
+ENTROPY_TERMS = ("entropy", "reference_kl")
 #: the kwargs that shape the actor's tensors: weights copied between two policies need the same values
 ARCH_KWARGS = ("n_bins", "embed_dim", "n_layers", "n_heads", "n_cond_tokens", "token_grouping",
                "normalize_observations", "features_extractor_kwargs")  # fmt: skip
@@ -74,6 +77,13 @@ class DVLAPolicy(ActorCriticPolicy):
     :param token_grouping: ``"step"`` (default) puts the ``D`` tokens of each chunk step into one transformer
         slot (sequence length ``H``); ``"token"`` gives each of the ``L`` tokens its own slot (see
         :mod:`sb3_dvla.diffusion.denoiser`). Masking and log-probs are per token either way.
+    :param entropy_term: what :meth:`evaluate_actions` returns as the entropy, the term SB3's ``ent_coef``
+        weighs (PPO minimises ``... − ent_coef · mean(entropy)``): ``"entropy"`` (default), the exact per-step
+        entropy of the replayed token choices; ``"reference_kl"``, minus the KL of those choices to a frozen
+        reference copy of the actor (:attr:`reference`, :mod:`sb3_dvla.diffusion.replay`), so ``ent_coef = β``
+        adds ``β · KL(π_θ ‖ π_ref)`` to the loss: an anchor to the SFT policy that stock PPO can express.
+        :func:`sb3_dvla.load_policy_weights` (``InitFromModel``) sets the reference to the loaded actor, or to the
+        zip's own reference when it has one; it is saved with the policy.
     :param detach_value_input: stop the value loss's gradient at ``h⁽⁰⁾`` (keeps the critic from moving the
         denoiser; the value head still reads the same features).
     :param value_net_arch: hidden widths of the value head, an MLP (ReLU) on ``h⁽⁰⁾``; ``()`` (default) is one
@@ -110,6 +120,7 @@ class DVLAPolicy(ActorCriticPolicy):
         n_heads: int = 4,
         n_cond_tokens: int = 1,
         token_grouping: str = "step",
+        entropy_term: str = "entropy",
         detach_value_input: bool = False,
         value_net_arch: Sequence[int] = (),
         value_learning_rate: float | None = None,
@@ -137,6 +148,9 @@ class DVLAPolicy(ActorCriticPolicy):
         if token_grouping not in ("step", "token"):
             raise ValueError(f"token_grouping must be 'step' or 'token', got {token_grouping!r}")
         self.token_grouping = token_grouping
+        if entropy_term not in ENTROPY_TERMS:
+            raise ValueError(f"entropy_term must be one of {ENTROPY_TERMS}, got {entropy_term!r}")
+        self.entropy_term = entropy_term
         self.denoiser_kwargs = dict(
             embed_dim=embed_dim, n_layers=n_layers, n_heads=n_heads, n_cond_tokens=n_cond_tokens
         )
@@ -175,8 +189,12 @@ class DVLAPolicy(ActorCriticPolicy):
             self.features_dim, self.tokenizer.n_tokens, self.n_bins, group_size=group_size, **self.denoiser_kwargs
         )
         self.value_net = value_mlp(self.denoiser.embed_dim, self.value_net_arch)  # type: ignore[assignment]
+        self.reference: nn.ModuleDict | None = None
+        if self.entropy_term == "reference_kl":
+            actor = nn.ModuleDict(dict(features_extractor=self.features_extractor, denoiser=self.denoiser))
+            self.reference = copy.deepcopy(actor).requires_grad_(False)  # a frozen copy (reset_reference)
         base_lr = lr_schedule(1)
-        params: Any = self.parameters()
+        params: Any = self.trainable_parameters()
         if self.value_learning_rate is not None:
             # a policy loaded on its own has a dummy zero schedule: its optimizer is never used
             scale = self.value_learning_rate / base_lr if base_lr > 0 else 1.0
@@ -186,14 +204,25 @@ class DVLAPolicy(ActorCriticPolicy):
             ]
         self.optimizer = self.optimizer_class(params, lr=base_lr, **self.optimizer_kwargs)  # type: ignore[call-arg]
 
+    def trainable_parameters(self) -> list[nn.Parameter]:
+        """Every parameter the optimizer updates: all but the frozen :attr:`reference`."""
+        return [p for name, p in self.named_parameters() if not is_reference(name)]
+
     def actor_parameters(self) -> list[nn.Parameter]:
-        """The actor's parameters: features extractor and denoiser, everything but the value head (what SFT
-        trains and :class:`sb3_dvla.CriticWarmup` freezes)."""
-        return [p for name, p in self.named_parameters() if not is_value_head(name)]
+        """The actor's parameters: features extractor and denoiser, everything but the value head and the
+        reference (what SFT trains and :class:`sb3_dvla.CriticWarmup` freezes)."""
+        return [p for name, p in self.named_parameters() if not is_value_head(name) and not is_reference(name)]
 
     def value_parameters(self) -> list[nn.Parameter]:
         """The value head's parameters (``value_net``)."""
         return [p for name, p in self.named_parameters() if is_value_head(name)]
+
+    def reset_reference(self) -> None:
+        """Copy the actor's current weights (features extractor and denoiser) into :attr:`reference`."""
+        if self.reference is None:
+            raise ValueError("this policy has no reference: build it with entropy_term='reference_kl'")
+        self.reference["features_extractor"].load_state_dict(self.features_extractor.state_dict())
+        self.reference["denoiser"].load_state_dict(self.denoiser.state_dict())
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -209,6 +238,7 @@ class DVLAPolicy(ActorCriticPolicy):
             confidence=self.confidence,
             schedule=self.schedule,
             token_grouping=self.token_grouping,
+            entropy_term=self.entropy_term,
             detach_value_input=self.detach_value_input,
             value_net_arch=self.value_net_arch,
             value_learning_rate=self.value_learning_rate,
@@ -329,13 +359,23 @@ class DVLAPolicy(ActorCriticPolicy):
         :param actions: ``(B, L)`` packed path codes from the rollout buffer.
         """
         out = self.replay(obs, actions)
-        return self._value(out.h0), out.log_prob, out.entropy
+        entropy = out.entropy if out.kl is None else -out.kl  # entropy_term="reference_kl": ent_coef weighs KL
+        return self._value(out.h0), out.log_prob, entropy
 
     def replay(self, obs: PyTorchObs, actions: th.Tensor) -> ReplayOutput:
         """The full replay of stored paths for packed codes: log-prob and entropy (reduced by
-        ``log_prob_reduction``, as :meth:`forward` reduces the log-prob), per-step entropy (summed) and ``h⁽⁰⁾``."""
+        ``log_prob_reduction``, as :meth:`forward` reduces the log-prob), per-step entropy (summed), ``h⁽⁰⁾``
+        and, with a :attr:`reference`, the KL to it (reduced like the entropy)."""
         path = self.codec.decode(actions.reshape(actions.shape[0], -1).to(self.device))
-        return self._distribution(self._condition(obs)).replay(path)
+        reference = None
+        if self.reference is not None:
+            extractor = cast(BaseFeaturesExtractor, self.reference["features_extractor"])
+            denoiser = cast(Denoiser, self.reference["denoiser"])
+            with th.no_grad():
+                features = self.extract_features(obs, extractor)
+                assert isinstance(features, th.Tensor)
+                reference = (denoiser, denoiser.condition(features))
+        return self._distribution(self._condition(obs)).replay(path, reference)
 
     def value_of(self, h0: th.Tensor) -> th.Tensor:
         """``V`` from a first-pass hidden state ``(B, E)`` -> ``(B, 1)``."""
@@ -401,6 +441,11 @@ def _extractor_class(
     if given is not None:
         return given
     return CombinedExtractor if isinstance(observation_space, spaces.Dict) else FlattenExtractor
+
+
+def is_reference(name: str) -> bool:
+    """Whether a parameter / state-dict name belongs to the frozen :attr:`DVLAPolicy.reference`."""
+    return name.split(".", 1)[0] == "reference"
 
 
 def is_value_head(name: str) -> bool:

@@ -8,7 +8,7 @@ checkpoint's own policy kwargs).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +18,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from sb3_dvla.normalization import ObsStandardizer
-from sb3_dvla.policy import ARCH_KWARGS, is_value_head
+from sb3_dvla.policy import ARCH_KWARGS, is_reference, is_value_head
 
 
 def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
@@ -36,8 +36,8 @@ def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(f"no model zip at {path}: train one with `sb3-dvla sft --data ... --out {path}`")
     data, params, _ = load_from_zip_file(path, device=policy.device)
     assert data is not None
-    saved: dict[str, th.Tensor] = dict(params["policy"])
     own = policy.state_dict()
+    saved = with_reference(dict(params["policy"]), own)
 
     def differing(keep: Callable[[str], bool]) -> list[str]:
         a, b = {k for k in saved if keep(k)}, {k for k in own if keep(k)}
@@ -60,6 +60,20 @@ def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
         saved = {k: own[k] if is_value_head(k) else saved[k] for k in own}  # actor keys match: checked above
     policy.load_state_dict(saved)
     return data
+
+
+def with_reference(saved: dict[str, th.Tensor], own: Mapping[str, th.Tensor]) -> dict[str, th.Tensor]:
+    """``saved`` with the ``reference.*`` tensors that a policy with state ``own`` expects
+    (``DVLAPolicy(entropy_term="reference_kl")``): the zip's own reference when it has one, else its actor
+    (``features_extractor.*`` and ``denoiser.*``), so KL is measured to the loaded model; none for a policy
+    without a reference."""
+    kept = {k: v for k, v in saved.items() if not is_reference(k)}
+    if not any(is_reference(k) for k in own):
+        return kept
+    if any(is_reference(k) for k in saved):
+        return saved
+    actor = ("features_extractor.", "denoiser.")
+    return kept | {f"reference.{k}": v for k, v in kept.items() if k.startswith(actor)}
 
 
 class InitFromModel(BaseCallback):

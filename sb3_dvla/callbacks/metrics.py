@@ -16,7 +16,9 @@ Logged (through the model's SB3 logger, so rl-zoo's ``--tensorboard-log`` and ``
   PPO's own ``train/approx_kl`` is measured *before* each minibatch step and is exactly 0 with one epoch of
   one minibatch (the recipe), so it cannot show how far an update moved the policy; these can;
 - ``train/entropy_step_<k>``: mean per-decision entropy of the tokens revealed at denoising step ``k``
-  (replay's ``step_entropy``), and ``train/value_mean`` on the snapshot. SB3 logs ``train/value_loss``.
+  (replay's ``step_entropy``), and ``train/value_mean`` on the snapshot. SB3 logs ``train/value_loss``;
+- ``train/kl_to_reference`` on the snapshot, for ``DVLAPolicy(entropy_term="reference_kl")`` (whose SB3
+  ``train/entropy_loss`` is the mean KL of the minibatches, before each step).
 """
 
 from __future__ import annotations
@@ -120,6 +122,8 @@ class DVLAMetrics(BaseCallback):
         self.logger.record("train/ratio_clip_fraction", float(((ratio - 1).abs() > clip).float().mean()))
         self.logger.record("train/approx_kl_after_update", float(((ratio - 1) - log_ratio).mean()))
         self.logger.record("train/value_mean", float(values.mean()))
+        if out.kl is not None:  # entropy_term="reference_kl": the KL to the reference after the update
+            self.logger.record("train/kl_to_reference", float(out.kl.mean()))
         for k in range(out.step_entropy.shape[1]):
             has_step = n_steps > k
             if policy.log_prob_mode == "final_step":

@@ -104,14 +104,15 @@ class DenoisingPathDistribution:
         )
         return out._replace(log_prob=out.log_prob / self.n_counted(out.path))
 
-    def replay(self, path: DenoisingPath) -> ReplayOutput:
+    def replay(self, path: DenoisingPath, reference: tuple[Denoiser, th.Tensor] | None = None) -> ReplayOutput:
         """Replay stored paths in one batched call: ``log π(τ | s)`` and the entropy (both reduced), the per-step
-        entropy (summed, for logging) and ``h⁽⁰⁾`` (:mod:`sb3_dvla.diffusion.replay`)."""
-        out = replay_path(
-            self.denoiser, self.cond, path, temperature=self.temperature, log_prob_mode=self.log_prob_mode
-        )
+        entropy (summed, for logging) and ``h⁽⁰⁾`` (:mod:`sb3_dvla.diffusion.replay`); with ``reference``
+        (``(denoiser_ref, cond_ref)``) also the KL to that network, reduced like the entropy."""
+        out = replay_path(self.denoiser, self.cond, path, temperature=self.temperature,
+                          log_prob_mode=self.log_prob_mode, reference=reference)  # fmt: skip
         n = self.n_counted(path)
-        return out._replace(log_prob=out.log_prob / n, entropy=out.entropy / n)
+        kl = None if out.kl is None else out.kl / n
+        return out._replace(log_prob=out.log_prob / n, entropy=out.entropy / n, kl=kl)
 
     def log_prob(self, path: DenoisingPath) -> th.Tensor:
         """``(B,)`` ``log π(τ | s)`` of stored paths."""

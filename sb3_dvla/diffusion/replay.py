@@ -14,6 +14,11 @@ The entropy is that of the same factors, ``Σ_k Σ_{i ∈ M_k} H(p_k^i)`` over t
 entropy of the token choices given the reveal sets, which is what ``ent_coef`` should act on.
 ``step_entropy[b, k] = Σ_{i ∈ M_k} H(p_k^i)`` splits it by denoising step (for logging).
 ``h⁽⁰⁾`` for the value head is the conditioning hidden state of pair ``(b, 0)``.
+
+With a reference network (``reference=(denoiser_ref, cond_ref)``, e.g. the SFT policy, run without gradients on
+the same states), ``q_k = softmax(logits_ref(x_k, s) / T)`` and the KL of the same factors is
+``KL[b] = Σ_k Σ_{i ∈ M_k} Σ_v p_k^i(v) (log p_k^i(v) − log q_k^i(v))``: exact given the stored reveal sets,
+differentiable in θ, 0 when the two networks agree.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ class ReplayOutput(NamedTuple):
     entropy: th.Tensor  #: ``(B,)``
     h0: th.Tensor  #: ``(B, E)``
     step_entropy: th.Tensor  #: ``(B, K_max)``: the entropy term of each replayed step (0 where not replayed)
+    kl: th.Tensor | None = None  #: ``(B,)`` KL to the reference network (None without one)
 
 
 def replay_pairs(n_steps: th.Tensor, log_prob_mode: LogProbMode) -> tuple[th.Tensor, th.Tensor]:
@@ -59,6 +65,7 @@ def replay_path(
     *,
     temperature: float = 1.0,
     log_prob_mode: LogProbMode = "trajectory",
+    reference: tuple[Denoiser, th.Tensor] | None = None,
 ) -> ReplayOutput:
     """Recompute log π(τ | s), the per-step entropy and ``h⁽⁰⁾`` for stored paths.
 
@@ -67,6 +74,7 @@ def replay_path(
     :param path: the stored paths, ``(B, L)`` tokens and steps.
     :param temperature: the sampling temperature ``T`` used at rollout.
     :param log_prob_mode: ``"trajectory"`` or ``"final_step"``.
+    :param reference: ``(denoiser_ref, cond_ref)``, ``cond_ref`` ``(B, C, E)``: also the KL to this network.
     """
     n_steps = path.n_steps
     rows, steps = replay_pairs(n_steps, log_prob_mode)
@@ -92,4 +100,12 @@ def replay_path(
     )
     first = steps == 0
     h0 = th.zeros(b, h.shape[-1], device=cond.device, dtype=h.dtype).index_copy(0, rows[first], h[first])
-    return ReplayOutput(log_prob, entropy, h0, step_entropy)
+    kl = None
+    if reference is not None:
+        ref_denoiser, ref_cond = reference
+        with th.no_grad():
+            ref_logits = ref_denoiser(ref_cond[rows], x)[0]  # (P, L, V): the same states
+            ref_logq = th.log_softmax(ref_logits[pair, pos] / temperature, dim=-1)  # (N, V)
+        token_kl = (logp.exp() * (logp - ref_logq)).sum(dim=-1)  # (N,)
+        kl = th.zeros(b, device=cond.device).index_add(0, rows[pair], token_kl)
+    return ReplayOutput(log_prob, entropy, h0, step_entropy, kl)
