@@ -72,6 +72,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # an entropy bonus on the exact per-step entropy (replay's Σ_k Σ_{i ∈ M_k} H(p_k^i), about 44 nats over the
     # 32 tokens of a reach-v3 path at T = 1): exploration by the loss, beside exploration by the rollout T
     "ent0.01": dict(label="entropy bonus 0.01", hyperparams={"ent_coef": "0.01"}),
+    # KL to the task's SFT model (DVLAPolicy(entropy_term="reference_kl"), ent_coef = its weight) at lr 1e-5: RL
+    # trades push-v3's variations (five that SFT solves 6-8 / 8 times fall to 1-3), an anchor should keep them;
+    # the lr 1e-5 round's final model is 22-25 nats per path (32 tokens, T = 0.5) from the push SFT
+    "kl0.05": dict(
+        label="KL 0.05 to the SFT, lr 1e-5",
+        hyperparams={"ent_coef": "0.05", "learning_rate": "1e-5"},
+        policy_kwargs="entropy_term='reference_kl'",
+        reference="sft",
+    ),
     "dense": dict(
         label="dense reward",
         env_kwargs={"reward": "'dense'"},
@@ -92,6 +101,8 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     # the lr 1e-5 round lifted push-v3 0.550 -> 0.590 (+0.040 +- 0.030): a second one from its final model
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5", 0.5, "lr1e-5"),
     ("mt1-reach-sft50-k2-paper-group", 1.0, "ent0.01"),  # against the T = 1.0 and T = 1.6 rounds
+    # from the lr 1e-5 round's final model, beside a second plain lr 1e-5 round from the same start
+    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5", 0.5, "kl0.05"),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
@@ -117,6 +128,7 @@ class Run:
     config: str = "zoo_configs/ppo.yml"
     sft: str | None = None
     policy_kwargs: str | None = None
+    reference: str | None = None  # sb3-dvla train --reference: the KL reference of entropy_term="reference_kl"
     env_kwargs: dict[str, str] = field(default_factory=dict)
     hyperparams: dict[str, str] = field(default_factory=dict)  # rl-zoo -params overrides of the YAML entry
     eval_episodes: int | None = None  # per task; None: the script's --episodes
@@ -128,6 +140,8 @@ class Run:
             args += ["--sft", self.sft]
         if self.policy_kwargs:
             args += ["--policy-kwargs", self.policy_kwargs]
+        if self.reference:
+            args += ["--reference", self.reference]
         args += ["-n", str(self.timesteps), "--seed", str(self.seed), "-f", str(log_dir), "--eval-freq", "-1"]
         args += ["--num-threads", "1", "--log-interval", "10", "--tensorboard-log", str(log_dir / "tb")]
         if self.resumable:  # checkpoint after every update; launching the run again resumes it
@@ -368,9 +382,12 @@ def continuation(
     group = continuation_group(start_group, temperature, variant)
     env_id = json.loads(record.read_text())["run"]["env_id"]
     sft = str(final_model(start, out).relative_to(ROOT))
+    # reference "sft": the SFT zip the chain's first run started from (the KL anchor of entropy_term="reference_kl")
+    root = out / "runs" / f"{start_group.split('-then-T')[0]}-s{seed}.json"
+    reference = json.loads(root.read_text())["run"]["sft"] if extra.get("reference") == "sft" else None
     policy_kwargs = ", ".join(["denoising_steps=2", f"temperature={temperature}"] + (
         [extra["policy_kwargs"]] if "policy_kwargs" in extra else []))  # fmt: skip
-    return Run(f"{group}-s{seed}", group, env_id, seed, CONTINUE_DECISIONS, sft=sft,
+    return Run(f"{group}-s{seed}", group, env_id, seed, CONTINUE_DECISIONS, sft=sft, reference=reference,
                policy_kwargs=f"dict({policy_kwargs})", env_kwargs=dict(extra.get("env_kwargs", {})),
                hyperparams={**GROUP, **extra.get("hyperparams", {})}, eval_episodes=MT1_EPISODES,
                resumable=True)  # fmt: skip

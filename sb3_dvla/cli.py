@@ -207,6 +207,7 @@ def _train(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
         checkpoint=args.checkpoint,
         recipe=args.recipe,
         vec_env=args.vec_env,
+        reference=args.reference,
     )
     run_zoo_train(argv)
 
@@ -306,6 +307,8 @@ def _zoo_parsers(sub: SubParsers) -> None:
     train.add_argument("--env", required=True, help="env id with an entry in the YAML")
     train.add_argument("--sft", default=None, help="model zip whose policy weights start the run (sb3-dvla sft)")
     train.add_argument("--policy-kwargs", default=None, help='merged over the YAML\'s, e.g. "dict(denoising_steps=1)"')
+    train.add_argument("--reference", default=None, help="with --sft and entropy_term='reference_kl': the zip whose "
+                       "actor is the KL reference (default: the --sft zip's)")  # fmt: skip
     train.add_argument("--recipe", default=None, help="the YAML's recipe/NAME over the entry: paper, paper-group")
     train.add_argument(
         "--vec-env",

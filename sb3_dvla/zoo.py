@@ -8,6 +8,8 @@ seeding). What it adds to the arguments it is given:
 - ``--sft Z.zip``: appends ``sb3_dvla.InitFromModel: {path: Z.zip}`` to the YAML entry's ``callback`` list, so
   the YAML's hyperparameters, optimizer, ``K`` and log-prob mode train the SFT weights (rl-zoo's ``-i`` would
   keep the zip's own policy kwargs instead);
+- ``--reference R.zip`` (with ``--sft``, for ``entropy_term="reference_kl"``): the KL reference is ``R.zip``'s
+  actor (``InitFromModel(path, reference=R.zip)``), e.g. the SFT model while the run starts from a later one;
 - ``--recipe NAME``: the YAML's ``recipe/NAME`` overrides (e.g. ``paper``, ``paper-group``) over the entry;
 - ``--policy-kwargs "dict(...)"``: merged over the entry's ``policy_kwargs`` (e.g. another ``denoising_steps`` or
   ``log_prob_mode``);
@@ -139,6 +141,7 @@ def zoo_train_argv(
     checkpoint: str | None = None,
     recipe: str | None = None,
     vec_env: str | None = None,
+    reference: str | None = None,
 ) -> list[str]:
     """The ``rl_zoo3.train`` arguments of one ``sb3-dvla train`` call.
 
@@ -149,6 +152,7 @@ def zoo_train_argv(
         ``normalize_observations`` of the SFT defaults) are merged over the entry's ``policy_kwargs``, so the
         weights fit, and ``policy_kwargs`` can still override them.
     :param policy_kwargs: a ``dict(...)`` string merged over the entry's ``policy_kwargs``.
+    :param reference: with ``sft``: the zip whose actor is the KL reference of ``entropy_term="reference_kl"``.
     :param recipe: a ``recipe/<name>`` of the YAML (:func:`recipe_params`) applied over the env's entry; explicit
         ``-params`` override it.
     :param vec_env: ``"sharded"``: rl-zoo builds the envs as ``sb3_dvla.ShardedVecEnv`` (the module
@@ -159,6 +163,8 @@ def zoo_train_argv(
     :raises ValueError: if ``policy_kwargs`` is given both ways.
     """
     rest, params = _split_params(zoo_args)
+    if reference is not None and sft is None:
+        raise ValueError("--reference sets InitFromModel's KL reference: give the start model with --sft as well")
     entry = zoo_entry(config, env_id)
     if recipe is not None:
         params = {**recipe_params(config, recipe), **params}
@@ -176,7 +182,8 @@ def zoo_train_argv(
         if sft is not None:
             if not Path(sft).is_file():
                 raise FileNotFoundError(f"no SFT model at {sft}: make one with `sb3-dvla sft --data ... --out {sft}`")
-            callbacks.append({"sb3_dvla.InitFromModel": {"path": str(sft)}})
+            init = {"path": str(sft), **({"reference": str(reference)} if reference is not None else {})}
+            callbacks.append({"sb3_dvla.InitFromModel": init})
         if checkpoint is not None:
             callbacks = [{"sb3_dvla.Resumable": {"path": str(checkpoint), "callbacks": callbacks}}]
         params["callback"] = repr(callbacks)

@@ -11,7 +11,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.logger import configure
 from test_exactness import collect
 
-from sb3_dvla import DVLAMetrics, DVLAPolicy, load_policy_weights
+from sb3_dvla import DVLAMetrics, DVLAPolicy, InitFromModel, load_policy_weights, load_reference_weights
 from sb3_dvla.diffusion.path import DenoisingPath
 
 KWARGS = dict(n_bins=16, denoising_steps=4, temperature=0.8, entropy_term="reference_kl")
@@ -118,6 +118,17 @@ def test_loading_weights_sets_or_keeps_the_reference(make_target_env, tmp_path):
     plain = PPO("DVLAPolicy", env, seed=5, policy_kwargs=dict(n_bins=16, denoising_steps=4))
     load_policy_weights(plain.policy, tmp_path / "rl.zip")  # a policy without the option ignores it
     assert not any(k.startswith("reference.") for k in plain.policy.state_dict())
+    plain.save(tmp_path / "later.zip")  # a later model without a reference (e.g. a finished RL run)
+    # continue from the later model, anchored to the SFT: InitFromModel(path, reference=...)
+    cont = PPO("DVLAPolicy", env, n_steps=32, batch_size=64, seed=6, policy_kwargs=KWARGS)
+    cont.learn(64, callback=InitFromModel(str(tmp_path / "later.zip"), reference=str(tmp_path / "sft.zip")))
+    ref = cont.policy.state_dict()["reference.denoiser.logits.weight"]
+    assert th.equal(ref, sft_state["denoiser.logits.weight"])
+    with pytest.raises(ValueError, match="entropy_term='reference_kl'"):
+        load_reference_weights(plain.policy, tmp_path / "sft.zip")
+    small = PPO("DVLAPolicy", env, seed=5, policy_kwargs={**KWARGS, "embed_dim": 32})
+    with pytest.raises(ValueError, match="does not fit this policy's reference"):
+        load_reference_weights(small.policy, tmp_path / "sft.zip")
 
 
 def test_bad_entropy_term_says_what_to_pass(make_target_env):

@@ -62,6 +62,9 @@ def test_sft_start_is_added_to_callbacks_given_in_params(tmp_path):
     argv = zoo_train_argv(CONFIG, REACH, ["-params", given], sft=str(sft))
     callbacks = eval(next(a for a in argv if a.startswith("callback:")).partition(":")[2])
     assert callbacks == [{"sb3_dvla.CriticWarmup": {"n_updates": 2}}, {"sb3_dvla.InitFromModel": {"path": str(sft)}}]
+    argv = zoo_train_argv(CONFIG, REACH, ["-params", given], sft=str(sft), reference="ref.zip")
+    callbacks = eval(next(a for a in argv if a.startswith("callback:")).partition(":")[2])
+    assert callbacks[-1] == {"sb3_dvla.InitFromModel": {"path": str(sft), "reference": "ref.zip"}}
 
 
 def test_errors_name_what_to_change(tmp_path):
@@ -69,6 +72,8 @@ def test_errors_name_what_to_change(tmp_path):
         zoo_train_argv(CONFIG, "sb3_dvla/NoSuchEnv-v0")
     with pytest.raises(FileNotFoundError, match="sb3-dvla sft"):
         zoo_train_argv(CONFIG, REACH, sft=str(tmp_path / "missing.zip"))
+    with pytest.raises(ValueError, match="give the start model with --sft"):
+        zoo_train_argv(CONFIG, REACH, reference=str(tmp_path / "ref.zip"))
     with pytest.raises(ValueError, match="not both"):
         zoo_train_argv(CONFIG, REACH, ["-params", "policy_kwargs:dict()"], policy_kwargs="dict(n_bins=8)")
 

@@ -76,6 +76,30 @@ def with_reference(saved: dict[str, th.Tensor], own: Mapping[str, th.Tensor]) ->
     return kept | {f"reference.{k}": v for k, v in kept.items() if k.startswith(actor)}
 
 
+def load_reference_weights(policy: BasePolicy, path: str | Path) -> None:
+    """Copy the actor of the SB3 zip ``path`` (its own ``reference.*`` when it has one) into the frozen reference
+    of ``policy`` (``DVLAPolicy(entropy_term="reference_kl")``), e.g. to measure KL to the SFT model while training
+    continues from a later one.
+
+    :raises ValueError: if ``policy`` has no reference or the zip's actor does not fit it.
+    """
+    reference = getattr(policy, "reference", None)
+    if reference is None:
+        raise ValueError("this policy has no reference to load: build it with entropy_term='reference_kl'")
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"no model zip at {path}")
+    _, params, _ = load_from_zip_file(path, device=policy.device)
+    saved: dict[str, th.Tensor] = dict(params["policy"])
+    if any(is_reference(k) for k in saved):
+        saved = {k.split(".", 1)[1]: v for k, v in saved.items() if is_reference(k)}
+    for part in ("features_extractor", "denoiser"):
+        state = {k.split(".", 1)[1]: v for k, v in saved.items() if k.split(".", 1)[0] == part}
+        try:
+            reference[part].load_state_dict(state)
+        except RuntimeError as error:
+            raise ValueError(f"the {part} of {path} does not fit this policy's reference: {error}") from error
+
+
 class InitFromModel(BaseCallback):
     """Start training from the policy weights of a saved model (e.g. ``sb3-dvla sft`` output).
 
@@ -84,11 +108,15 @@ class InitFromModel(BaseCallback):
     model as ``init_from`` / ``init_sft_info`` and so saved with it.
 
     :param path: the model zip.
+    :param reference: for ``DVLAPolicy(entropy_term="reference_kl")``: the zip whose actor becomes the KL
+        reference (:func:`load_reference_weights`; default: the reference :func:`load_policy_weights` sets, i.e.
+        ``path``'s own reference or its actor).
     """
 
-    def __init__(self, path: str, verbose: int = 0) -> None:
+    def __init__(self, path: str, reference: str | None = None, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.path = str(path)
+        self.reference = None if reference is None else str(reference)
 
     def _on_training_start(self) -> None:
         normalize = self.model.get_vec_normalize_env()
@@ -101,6 +129,8 @@ class InitFromModel(BaseCallback):
         if getattr(self.model, "init_from", None) == self.path:
             return  # a second learn() call continues from where the first stopped
         data = load_policy_weights(self.model.policy, self.path)
+        if self.reference is not None:
+            load_reference_weights(self.model.policy, self.reference)
         self.model.init_from = self.path  # type: ignore[attr-defined]
         self.model.init_sft_info = data.get("sft_info")  # type: ignore[attr-defined]
         if self.verbose:
