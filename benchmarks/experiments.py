@@ -128,11 +128,11 @@ class Run:
     config: str = "zoo_configs/ppo.yml"
     sft: str | None = None
     policy_kwargs: str | None = None
-    reference: str | None = None  # sb3-dvla train --reference: the KL reference of entropy_term="reference_kl"
     env_kwargs: dict[str, str] = field(default_factory=dict)
     hyperparams: dict[str, str] = field(default_factory=dict)  # rl-zoo -params overrides of the YAML entry
     eval_episodes: int | None = None  # per task; None: the script's --episodes
     resumable: bool = False  # sb3-dvla train --checkpoint (runs started before it existed have no checkpoint)
+    reference: str | None = None  # sb3-dvla train --reference: the KL reference of entropy_term="reference_kl"
 
     def train_args(self, log_dir: Path) -> list[str]:
         args = ["--config", self.config, "--env", self.env_id]
