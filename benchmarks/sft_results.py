@@ -15,7 +15,8 @@ anchor scripts' episodes), writing ``<name>/eval.{json,csv,png}``, the hybrid ma
 (``hybrid_steps.json``, ``sb3-dvla select-k``'s rule) and ``summary.json``: per model and task the success at each
 (K, mode), the continuous BC anchor's greedy success on the same demos and episodes (from the anchor script's
 record), the SFT epochs, and a check that the K = 2 greedy rate equals the one the anchor script recorded.
-Models whose source is missing are listed and skipped; ones already in ``summary.json`` are skipped too.
+Models whose source is missing are listed and skipped; ones already in ``summary.json`` from the same source zip
+are skipped too (a model from an earlier defaults' source is replaced).
 
     python benchmarks/sft_results.py [--episodes 50] [--names MetaWorld-MT10-v3-50demos,...]
 
@@ -139,15 +140,17 @@ def main() -> None:
     summary: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
     for name in args.names.split(","):
         source = SOURCES[name]
-        if any(e["name"] == name for e in summary):
-            continue
+        if any(e["name"] == name and e["source"] == str(source["zip"]) for e in summary):
+            continue  # published from this source already (a new defaults' setting has another source)
         if not Path(source["zip"]).exists():
             print(f"{name}: no {source['zip']} yet (run the anchor script named in this file's docstring)")
             continue
-        summary.append(publish(name, source, args.episodes))
-        summary.sort(key=lambda e: list(SOURCES).index(e["name"]))
+        entry = publish(name, source, args.episodes)
+        summary = sorted(
+            [e for e in summary if e["name"] != name] + [entry], key=lambda e: list(SOURCES).index(e["name"])
+        )
         store.write_text(json.dumps(summary, indent=1))
-        print(f"{name}: published, {summary[-1]['eval_seconds']} s of evaluation", flush=True)
+        print(f"{name}: published, {entry['eval_seconds']} s of evaluation", flush=True)
     header = (
         f"# The SFT zips RL starts from (`sb3-dvla sft` defaults; greedy unless marked; {args.episodes} evaluation "
         "episodes per task and K, seed 0; benchmarks/sft_results.py)\n\n"

@@ -61,9 +61,11 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     },
     # early stopping on the validation loss (10 epochs' patience, best epoch kept) inside a 200-epoch budget
     "lr1e-3-e200-es10-norm-floor0.05": dict(
-        learning_rate=1e-3, epochs=200, patience=10, policy_kwargs=norm_floor(0.05)
+        learning_rate=1e-3, epochs=200, patience=10, early_stopping_monitor="val_loss", policy_kwargs=norm_floor(0.05)
     ),
-    "lr1e-3-e200-es10": dict(learning_rate=1e-3, epochs=200, patience=10, normalize_observations=False),
+    "lr1e-3-e200-es10": dict(
+        learning_rate=1e-3, epochs=200, patience=10, early_stopping_monitor="val_loss", normalize_observations=False
+    ),
     # candidates on top of the defaults: noise on the standardised observation (augmentation), more conditioning
     # tokens, a wider and deeper transformer, stronger weight decay
     "obs-noise0.1": dict(obs_noise=0.1),
@@ -99,9 +101,13 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "mlp256": dict(policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
     "soft2-mlp256": dict(target_sigma=2.0, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
 }
+# the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
+# gradient-step floor: each states both, unless it sets them itself
+ONE_HOT = dict(target_sigma=0.0, min_updates=0)
+SETTINGS = {name: {**ONE_HOT, **overrides} for name, overrides in SETTINGS.items()}
 ANCHOR = "continuous BC anchor"
 #: the setting that the ``sb3-dvla sft`` defaults (``SFTConfig()``) reproduce; :func:`check_defaults` holds it
-DEFAULT_SETTING = "es-acc20"
+DEFAULT_SETTING = "soft2-min2000"
 
 
 SWEEP_DEMOS = 50  #: the demo count of the original sweep (its cells and model files carry no count)

@@ -57,8 +57,8 @@ class SFTConfig:
     early_stopping_monitor: str = "val_accuracy"
     #: early stopping watches (and may end the run, keeping its best epoch) only from this many gradient steps on;
     #: ``epochs=None`` is raised to reach them plus ``patience`` epochs (on a few demos an epoch is a handful of
-    #: minibatches and the validation set one or two episodes)
-    min_updates: int = 0
+    #: minibatches and the validation set one or two episodes; 0: watch from the first epoch)
+    min_updates: int = 2000
     #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
     normalize_observations: bool = True
     obs_min_std: float = 0.05  #: ... with ``σ`` floored at this (observation units); see ObsStandardizer.min_std
@@ -67,7 +67,7 @@ class SFTConfig:
     obs_noise: float = 0.0
     #: ordinal soft targets: σ (in bins) of the Gaussian over neighbouring bins that replaces each one-hot target
     #: on training minibatches (0: plain cross-entropy; validation always scores the one-hot loss)
-    target_sigma: float = 0.0
+    target_sigma: float = 2.0
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True

@@ -51,7 +51,8 @@ def test_mask_counts_cover_the_sampler_states():
     assert set(counts.tolist()) == expected and counts.min() >= 1
 
 
-def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path):
+@pytest.mark.parametrize("target_sigma", [2.0, 0.0], ids=["soft targets (default)", "one-hot"])
+def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path, target_sigma):
     root, dataset_id = target_data
     # TargetChunk's observation does not show the time step, so the step-1 samples (same observation, other
     # chunk) would contradict the step-0 ones: train on the full chunks only
@@ -62,13 +63,15 @@ def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path):
         chunk_size=2,
         train_steps=(1, 2),
         drop_partial_chunks=True,
+        target_sigma=target_sigma,
         policy_kwargs=dict(n_bins=8),
         progress_bar=False,
     )
     result = train_sft([dataset_id], tmp_path / "sft.zip", root=root, config=config, tensorboard_log=tmp_path / "tb")
     first, last = result.history[0], result.history[-1]
-    assert last["train_loss"] < 0.3 * first["train_loss"]
-    assert last["val_accuracy"] > 0.95
+    if target_sigma == 0:  # σ = 2 over 8 bins keeps the one-hot loss high while the argmax is right
+        assert last["train_loss"] < 0.3 * first["train_loss"]
+    assert first["val_accuracy"] < last["val_accuracy"] and last["val_accuracy"] > 0.95
     assert list((tmp_path / "tb").glob("events.out.tfevents.*"))
     assert (tmp_path / "sft.checkpoints" / "epoch_30.zip").exists()
     # greedy decoding reproduces the demonstrated chunk of every task
@@ -94,7 +97,8 @@ def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path):
 def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path, monkeypatch):
     root, dataset_id = target_data
     config = SFTConfig(epochs=40, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
-                       early_stopping_monitor="val_loss", policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
+                       min_updates=0, early_stopping_monitor="val_loss", policy_kwargs=dict(n_bins=8),
+                       progress_bar=False)  # fmt: skip
     result = train_sft([dataset_id], tmp_path / "es.zip", root=root, config=config)
     val = [row["val_loss"] for row in result.history]
     assert len(val) < 40  # it stopped (seeded: the validation loss rises at some epoch within 40)
@@ -107,7 +111,7 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path, m
     assert any(not th.equal(b, c) for b, c in zip(best.policy.parameters(), last.policy.parameters(), strict=True))
     assert saved.sft_info["best_epoch"] == result.best_epoch and saved.sft_info["epochs_run"] == len(val)
     config = SFTConfig(epochs=40, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
-                       early_stopping_monitor="val_accuracy", policy_kwargs=dict(n_bins=8),
+                       min_updates=0, early_stopping_monitor="val_accuracy", policy_kwargs=dict(n_bins=8),
                        progress_bar=False)  # fmt: skip
     by_acc = train_sft([dataset_id], tmp_path / "acc.zip", root=root, config=config)
     acc = [row["val_accuracy"] for row in by_acc.history]
@@ -136,8 +140,8 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path, m
 
 def test_epoch_budget_raises_only_the_default_cap():
     # 9 gradient steps an epoch: min_updates=2000 is first watched at epoch ceil(2000 / 9) = 223
-    assert epoch_budget(SFTConfig(), 9) == (DEFAULT_EPOCHS, 0)
-    assert epoch_budget(SFTConfig(min_updates=2000, patience=20), 9) == (223 + 20, 223)
+    assert epoch_budget(SFTConfig(min_updates=0), 9) == (DEFAULT_EPOCHS, 0)
+    assert epoch_budget(SFTConfig(), 9) == (223 + 20, 223)  # the defaults: min_updates 2000, patience 20
     assert epoch_budget(SFTConfig(min_updates=900, patience=20), 9) == (DEFAULT_EPOCHS, 100)  # 120 < 200
     assert epoch_budget(SFTConfig(min_updates=2000, epochs=5), 9) == (5, 5)  # a hard cap: its last epoch watched
     assert epoch_budget(SFTConfig(min_updates=2000, epochs=300), 9) == (300, 223)
