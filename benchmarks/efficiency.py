@@ -221,8 +221,9 @@ COMPILED = " (compile_predict)"  #: interleaved-latency name suffix: a twin whos
 
 
 def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
-    """``predict`` latency at batch 1 of every K (and MlpPolicy) measured in one process, round-robin: call ``i``
-    of each model runs back to back, so a slow spell of the machine hits every model alike. Median and p95 ms."""
+    """``predict`` latency at batch 1 of every K (and MlpPolicy) measured in one process (:func:`alternating_latency`):
+    ``round_robin`` (call ``i`` of each model back to back) for every model, ``warm`` (blocks of :data:`BLOCK`)
+    for MlpPolicy and the default architecture. Median and p95 ms."""
     from stable_baselines3 import PPO
 
     from sb3_dvla.envs.metaworld import make_metaworld_vec_env
@@ -241,16 +242,34 @@ def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
             twin.policy.load_state_dict(model.policy.state_dict())
             twin.policy.compile_predict()  # the same weights, predict through torch.compile (compiles on warm-up)
             models[f"{arch} {steps}{COMPILED}"] = (twin, chunked.reset())
+    round_robin = alternating_latency(models, args.calls, block=1)
+    # warm caches: BLOCK calls of one model in a row (the first of each block not counted), the blocks alternating
+    # between the models, for MlpPolicy and the default architecture's eager and compiled models
+    warm = {n: m for n, m in models.items() if n == "MlpPolicy" or (n.startswith("default ") and NO_INFERENCE_MODE
+                                                                       not in n)}  # fmt: skip
+    return dict(round_robin=round_robin, warm=alternating_latency(warm, args.calls, block=BLOCK))
+
+
+BLOCK = 25  #: calls per block of the warm-cache latency (``alternating_latency``)
+
+
+def alternating_latency(models: dict[str, tuple[Any, np.ndarray]], calls: int, block: int) -> dict[str, Any]:
+    """Batch-1 ``predict`` latency of each model, median and p95 ms over ``calls`` counted calls: rounds in which
+    every model runs ``block`` calls in a row, so a slow spell of the machine hits every model alike. With
+    ``block = 1`` (round-robin) each call finds the caches full of the other models; with a longer block all but
+    the first call of a block (not counted) run warm, as a deployed policy does. 20 uncounted warm-up rounds."""
+    counted = max(1, block - 1)
     times: dict[str, list[float]] = {name: [] for name in models}
-    for i in range(args.calls + 20):
+    for i in range(-(-calls // counted) + 20):
         for name, (model, obs) in models.items():
-            x = obs[i % len(obs)][None]
             if name != "MlpPolicy" and not name.endswith(COMPILED):
                 model.policy.inference_mode = not name.endswith(NO_INFERENCE_MODE)
-            start = time.perf_counter()
-            model.predict(x, deterministic=True)
-            if i >= 20:  # warm-up calls are not counted
-                times[name].append((time.perf_counter() - start) * 1e3)
+            for j in range(block):
+                x = obs[(i * block + j) % len(obs)][None]
+                start = time.perf_counter()
+                model.predict(x, deterministic=True)
+                if i >= 20 and (block == 1 or j > 0):  # warm-up rounds and each block's first call not counted
+                    times[name].append((time.perf_counter() - start) * 1e3)
     return {name: dict(median_ms=round(float(np.median(t)), 4), p95_ms=round(float(np.percentile(t, 95)), 4))
             for name, t in times.items()}  # fmt: skip
 
@@ -266,12 +285,15 @@ def linear_fit(latency: dict[str, dict[str, float]], arch: str, suffix: str = ""
 
 def add_latency(result: dict[str, Any], args: argparse.Namespace) -> None:
     """The interleaved batch-1 latencies and their fit in ``K``, into ``result``."""
-    result["latency_interleaved"] = interleaved_latency(args)
+    latency = interleaved_latency(args)
+    result["latency_interleaved"], result["latency_warm"] = latency["round_robin"], latency["warm"]
     result["latency_fit"] = {
         f"{a}{suffix}": linear_fit(result["latency_interleaved"], a, suffix)
         for a in args.archs.split(",")
         for suffix in ("", COMPILED)
     }
+    result["latency_fit_warm"] = {f"default{suffix}": linear_fit(latency["warm"], "default", suffix)
+                                  for suffix in ("", COMPILED)}  # fmt: skip
 
 
 def markdown(result: dict[str, Any]) -> str:
@@ -330,6 +352,18 @@ def markdown(result: dict[str, Any]) -> str:
     lines += ["", "Interleaved latency at batch 1 against K (least squares over K = 1, 2, 4):", ""]
     for arch, fit in result["latency_fit"].items():
         lines.append(f"- {arch}: {fit['overhead_ms']:.3f} ms per call + {fit['per_step_ms']:.3f} ms per step")
+    if "latency_warm" in result:
+        warm = result["latency_warm"]
+        lines += ["", f"Warm caches: the same models in blocks of {BLOCK} calls in a row (the first call of a block "
+                  "not counted), the blocks alternating between the models, as a deployed policy runs:", "",
+                  "| model | median ms (p95) | per simulator step vs MlpPolicy |", "|---|---|---|"]  # fmt: skip
+        for name, t in warm.items():
+            chunk = 1 if name == "MlpPolicy" else CHUNK
+            ratio = t["median_ms"] / chunk / warm["MlpPolicy"]["median_ms"]
+            lines.append(f"| {name} | {t['median_ms']:.3f} ({t['p95_ms']:.3f}) | {ratio:.2f}x |")
+        lines += ["", "Warm latency at batch 1 against K:", ""]
+        for arch, fit in result["latency_fit_warm"].items():
+            lines.append(f"- {arch}: {fit['overhead_ms']:.3f} ms per call + {fit['per_step_ms']:.3f} ms per step")
     lines += ["", f"Dense float32 matmul on this machine (1024², one thread): "
               f"{rows[0]['matmul_flops_per_s'] / 1e9:.1f} GFLOP/s.", ""]  # fmt: skip
     return "\n".join(lines)

@@ -296,7 +296,6 @@ def main() -> None:
     (out / "models").mkdir(parents=True, exist_ok=True)
     root = out / "datasets"
     store = out / "cells.json"
-    cells: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
     tasks, settings = args.tasks.split(","), args.settings.split(",")
     counts = [int(n) for n in args.demos.split(",")]
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -305,13 +304,31 @@ def main() -> None:
         dataset_id = demos(task, root, max(counts))
         for n_demos in counts:
             for setting in names:
-                if greedy(cells, task, setting, n_demos) is not None:
+                if greedy(read_cells(store), task, setting, n_demos) is not None:
                     continue
-                cells.append(cell(task, setting, n_demos, dataset_id, root, out, args.episodes))
-                print({k: v for k, v in cells[-1].items() if k != "outcomes"}, flush=True)
-                store.write_text(json.dumps(cells, indent=1))
-    (out / "results.md").write_text(page(cells, args.episodes))
+                new = cell(task, setting, n_demos, dataset_id, root, out, args.episodes)
+                add_cell(store, new)
+                print({k: v for k, v in new.items() if k != "outcomes"}, flush=True)
+    (out / "results.md").write_text(page(read_cells(store), args.episodes))  # another sweep's cells too
     print((out / "results.md").read_text())
+
+
+def read_cells(store: Path) -> list[dict[str, Any]]:
+    return json.loads(store.read_text()) if store.exists() else []
+
+
+def add_cell(store: Path, new: dict[str, Any]) -> None:
+    """Append ``new`` to the store. The store is re-read under a lock and replaced
+    atomically, so two sweeps on other tasks of the same ``--out`` (one per core) keep each other's cells."""
+    import fcntl
+    import os
+
+    with open(store.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        cells = [*read_cells(store), new]
+        tmp = store.with_suffix(".tmp")
+        tmp.write_text(json.dumps(cells, indent=1))
+        os.replace(tmp, store)
 
 
 def page(cells: list[dict[str, Any]], episodes: int) -> str:
