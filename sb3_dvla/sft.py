@@ -255,6 +255,8 @@ def train_sft(
             break
     best_epoch = stopping.restore(policy) if stopping is not None else len(history)
     policy.set_training_mode(False)
+    if policy.reference is not None:  # entropy_term="reference_kl": the SFT result is its own KL reference
+        policy.reset_reference()
     model.sft_info = sft_info(datasets, envs, config, len(history), best_epoch)  # type: ignore[attr-defined]
     model.save(out)  # SB3 saves every model attribute: sft_info travels in the zip
     return SFTResult(str(out), env_id, list(datasets), len(train_idx), len(val_idx), history, best_epoch)

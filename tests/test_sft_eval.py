@@ -151,6 +151,16 @@ def test_epoch_budget_raises_only_the_default_cap():
         epoch_budget(SFTConfig(min_updates=-1), 9)
 
 
+def test_sft_of_a_reference_kl_policy_is_its_own_reference(target_data, tmp_path):
+    root, dataset_id = target_data
+    config = SFTConfig(epochs=2, chunk_size=2, progress_bar=False,
+                       policy_kwargs=dict(n_bins=8, entropy_term="reference_kl"))  # fmt: skip
+    train_sft([dataset_id], tmp_path / "kl.zip", root=root, config=config)
+    state = PPO.load(tmp_path / "kl.zip").policy.state_dict()
+    moved = [k for k in state if k.startswith("denoiser.")]
+    assert moved and all(th.equal(state[k], state[f"reference.{k}"]) for k in moved)
+
+
 def test_obs_noise_reaches_training_minibatches_only(target_data):
     root, dataset_id = target_data
     samples = load_chunk_samples([dataset_id], 2, root=root)
