@@ -107,7 +107,7 @@ ONE_HOT = dict(target_sigma=0.0, min_updates=0)
 SETTINGS = {name: {**ONE_HOT, **overrides} for name, overrides in SETTINGS.items()}
 ANCHOR = "continuous BC anchor"
 #: the setting that the ``sb3-dvla sft`` defaults (``SFTConfig()``) reproduce; :func:`check_defaults` holds it
-DEFAULT_SETTING = "soft2-min2000"
+DEFAULT_SETTING = "soft2-min4000"
 
 
 SWEEP_DEMOS = 50  #: the demo count of the original sweep (its cells and model files carry no count)

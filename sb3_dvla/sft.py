@@ -58,7 +58,7 @@ class SFTConfig:
     #: early stopping watches (and may end the run, keeping its best epoch) only from this many gradient steps on;
     #: ``epochs=None`` is raised to reach them plus ``patience`` epochs (on a few demos an epoch is a handful of
     #: minibatches and the validation set one or two episodes; 0: watch from the first epoch)
-    min_updates: int = 2000
+    min_updates: int = 4000
     #: a fresh policy standardises its observations with the training demos' statistics (ObsStandardizer) ...
     normalize_observations: bool = True
     obs_min_std: float = 0.05  #: ... with ``σ`` floored at this (observation units); see ObsStandardizer.min_std

@@ -141,7 +141,7 @@ def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path, m
 def test_epoch_budget_raises_only_the_default_cap():
     # 9 gradient steps an epoch: min_updates=2000 is first watched at epoch ceil(2000 / 9) = 223
     assert epoch_budget(SFTConfig(min_updates=0), 9) == (DEFAULT_EPOCHS, 0)
-    assert epoch_budget(SFTConfig(), 9) == (223 + 20, 223)  # the defaults: min_updates 2000, patience 20
+    assert epoch_budget(SFTConfig(), 9) == (445 + 20, 445)  # the defaults: min_updates 4000, patience 20
     assert epoch_budget(SFTConfig(min_updates=900, patience=20), 9) == (DEFAULT_EPOCHS, 100)  # 120 < 200
     assert epoch_budget(SFTConfig(min_updates=2000, epochs=5), 9) == (5, 5)  # a hard cap: its last epoch watched
     assert epoch_budget(SFTConfig(min_updates=2000, epochs=300), 9) == (300, 223)
