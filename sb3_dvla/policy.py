@@ -42,6 +42,8 @@ from sb3_dvla.optim import ScaledLRAdamW
 
 #: what ``evaluate_actions`` returns as the entropy (``DVLAPolicy(entropy_term=...)``)
 ENTROPY_TERMS = ("entropy", "reference_kl")
+#: the actor's modules that ``DVLAPolicy.reference`` holds a frozen copy of (its ``ModuleDict`` keys)
+REFERENCE_PARTS = ("features_extractor", "denoiser")
 #: the kwargs that shape the actor's tensors: weights copied between two policies need the same values
 ARCH_KWARGS = ("n_bins", "embed_dim", "n_layers", "n_heads", "n_cond_tokens", "token_grouping",
                "normalize_observations", "features_extractor_kwargs")  # fmt: skip
@@ -191,7 +193,7 @@ class DVLAPolicy(ActorCriticPolicy):
         self.value_net = value_mlp(self.denoiser.embed_dim, self.value_net_arch)  # type: ignore[assignment]
         self.reference: nn.ModuleDict | None = None
         if self.entropy_term == "reference_kl":
-            actor = nn.ModuleDict(dict(features_extractor=self.features_extractor, denoiser=self.denoiser))
+            actor = nn.ModuleDict({part: getattr(self, part) for part in REFERENCE_PARTS})
             self.reference = copy.deepcopy(actor).requires_grad_(False)  # a frozen copy (reset_reference)
         base_lr = lr_schedule(1)
         params: Any = self.trainable_parameters()
@@ -221,8 +223,8 @@ class DVLAPolicy(ActorCriticPolicy):
         """Copy the actor's current weights (features extractor and denoiser) into :attr:`reference`."""
         if self.reference is None:
             raise ValueError("this policy has no reference: build it with entropy_term='reference_kl'")
-        self.reference["features_extractor"].load_state_dict(self.features_extractor.state_dict())
-        self.reference["denoiser"].load_state_dict(self.denoiser.state_dict())
+        for part in REFERENCE_PARTS:
+            self.reference[part].load_state_dict(getattr(self, part).state_dict())
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

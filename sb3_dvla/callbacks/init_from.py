@@ -18,7 +18,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from sb3_dvla.normalization import ObsStandardizer
-from sb3_dvla.policy import ARCH_KWARGS, is_reference, is_value_head
+from sb3_dvla.policy import ARCH_KWARGS, REFERENCE_PARTS, is_reference, is_value_head
 
 
 def load_policy_weights(policy: BasePolicy, path: str | Path) -> dict[str, Any]:
@@ -72,7 +72,7 @@ def with_reference(saved: dict[str, th.Tensor], own: Mapping[str, th.Tensor]) ->
         return kept
     if any(is_reference(k) for k in saved):
         return saved
-    actor = ("features_extractor.", "denoiser.")
+    actor = tuple(f"{part}." for part in REFERENCE_PARTS)
     return kept | {f"reference.{k}": v for k, v in kept.items() if k.startswith(actor)}
 
 
@@ -89,15 +89,12 @@ def load_reference_weights(policy: BasePolicy, path: str | Path) -> None:
     if not Path(path).is_file():
         raise FileNotFoundError(f"no model zip at {path}")
     _, params, _ = load_from_zip_file(path, device=policy.device)
-    saved: dict[str, th.Tensor] = dict(params["policy"])
-    if any(is_reference(k) for k in saved):
-        saved = {k.split(".", 1)[1]: v for k, v in saved.items() if is_reference(k)}
-    for part in ("features_extractor", "denoiser"):
-        state = {k.split(".", 1)[1]: v for k, v in saved.items() if k.split(".", 1)[0] == part}
-        try:
-            reference[part].load_state_dict(state)
-        except RuntimeError as error:
-            raise ValueError(f"the {part} of {path} does not fit this policy's reference: {error}") from error
+    saved = with_reference(dict(params["policy"]), policy.state_dict())  # the zip's reference, or its actor
+    state = {k.split(".", 1)[1]: v for k, v in saved.items() if is_reference(k)}
+    try:
+        reference.load_state_dict(state)
+    except RuntimeError as error:
+        raise ValueError(f"the actor of {path} does not fit this policy's reference: {error}") from error
 
 
 class InitFromModel(BaseCallback):
