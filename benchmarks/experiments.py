@@ -70,11 +70,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # fraction 0.45-0.55 against 0.21) and its second T = 0.5 round gained +0.005
     "lr1e-5": dict(label="lr 1e-5", hyperparams={"learning_rate": "1e-5"}),
     # an entropy bonus on the exact per-step entropy (replay's Σ_k Σ_{i ∈ M_k} H(p_k^i), about 44 nats over the
-    # 32 tokens of a reach-v3 path at T = 1): exploration by the loss, beside exploration by the rollout T
+    # 32 tokens of a reach-v3 path at T = 1 in the T = 1.0 continuation's log, not a committed record): exploration
+    # by the loss, beside exploration by the rollout T
     "ent0.01": dict(label="entropy bonus 0.01", hyperparams={"ent_coef": "0.01"}),
     # KL to the task's SFT model (DVLAPolicy(entropy_term="reference_kl"), ent_coef = its weight) at lr 1e-5: RL
     # trades push-v3's variations (five that SFT solves 6-8 / 8 times fall to 1-3), an anchor should keep them;
-    # the lr 1e-5 round's final model is 22-25 nats per path (32 tokens, T = 0.5) from the push SFT
+    # the lr 1e-5 round's final model is 22-25 nats per path (32 tokens, T = 0.5) from the push SFT (a 64-decision
+    # smoke run of sb3-dvla train --reference, not a committed record)
     "kl0.05": dict(
         label="KL 0.05 to the SFT, lr 1e-5",
         hyperparams={"ent_coef": "0.05", "learning_rate": "1e-5"},
