@@ -290,6 +290,18 @@ class DVLAPolicy(ActorCriticPolicy):
     #: ``nn.Module`` does not register it as a submodule and save it)
     _predict_denoiser: nn.Module | None = None
 
+    def set_training_mode(self, mode: bool) -> None:
+        """SB3's ``train(mode)`` on every submodule, skipped when the policy is in ``mode`` already.
+
+        ``predict`` calls this on every call, and the recursive ``nn.Module.train`` costs more than a
+        denoising step at batch 1. SB3 switches the whole policy at once (``PPO.train``, ``predict``), so the
+        policy's own flag tells the mode of all its modules; a submodule switched by hand
+        (``policy.features_extractor.train()``) keeps its mode until the policy's flag changes. The policy's own
+        modules hold no dropout or batch norm, so their mode does not change what they compute.
+        """
+        if self.training != mode:
+            super().set_training_mode(mode)
+
     def _no_grad_fast(self) -> AbstractContextManager[Any]:
         """``th.inference_mode()`` when gradients are off already (and :attr:`inference_mode`), else nothing."""
         return th.inference_mode() if self.inference_mode and not th.is_grad_enabled() else nullcontext()
@@ -405,7 +417,8 @@ class DVLAPolicy(ActorCriticPolicy):
 
         SB3 calls this on the raw output of ``forward`` / ``_predict`` before stepping the env.
         """
-        tokens = self.decode_path(scaled_action).tokens
+        codes = np.asarray(scaled_action, dtype=np.float32)
+        tokens = self.codec.tokens(codes.reshape(codes.shape[0], self.tokenizer.n_tokens))
         return self.tokenizer.decode(tokens)  # (B, H, D), the tokenizer's chunk layout
 
     def scale_action(self, action: np.ndarray) -> np.ndarray:

@@ -66,6 +66,9 @@ def test_bad_stored_actions_raise():
         policy.evaluate_actions(obs, th.full((3, 4), 16.0))  # step 2 with K_max = 2
     with pytest.raises(NotImplementedError, match="denoising paths"):
         policy.scale_action(np.zeros((1, 2, 2)))
+    for bad in (np.full((3, 4), 0.5), np.full((3, 4), 16.0), np.full((3, 4), np.nan)):  # acting checks them too
+        with pytest.raises(ValueError, match="not packed denoising paths"):
+            policy.unscale_action(bad)
 
 
 def test_per_task_steps_need_a_task_id():

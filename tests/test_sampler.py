@@ -3,7 +3,7 @@
 import pytest
 import torch as th
 
-from sb3_dvla.diffusion.denoiser import Denoiser
+from sb3_dvla.diffusion.denoiser import Denoiser, attention_softmax
 from sb3_dvla.diffusion.replay import replay_path
 from sb3_dvla.diffusion.sampler import gumbel_like, sample_path, top_n_mask
 from sb3_dvla.diffusion.schedule import reveal_counts
@@ -179,3 +179,34 @@ def test_greedy_decoding_is_the_same_for_both_confidences():
         b = sample_path(net, cond, counts, deterministic=True, confidence="sampled")
     assert th.equal(a.path.tokens, b.path.tokens) and th.equal(a.path.steps, b.path.steps)
     assert th.equal(a.log_prob, b.log_prob)
+
+
+def module_composed_pass(net: Denoiser, cond: th.Tensor, x: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """The denoising pass written with every submodule called as a module (the form before the functional
+    fast path): the published models' outputs depend on the two agreeing to the bit."""
+    b, g = x.shape[0], net.group_size
+    slots = net.token_embed(x.view(b, net.n_tokens // g, g) + net._member_offset).sum(dim=2)
+    h = th.cat([cond, slots + net.pos_embed], dim=1)
+    for blk in net.blocks:
+        _, s, e = h.shape
+        q, k, v = blk.qkv(blk.norm1(h)).view(b, s, 3, blk.n_heads, e // blk.n_heads).permute(2, 0, 3, 1, 4)
+        attn = attention_softmax(q @ k.transpose(-2, -1) * blk.scale) @ v
+        h = h + blk.proj(attn.transpose(1, 2).reshape(b, s, e))
+        h = h + blk.mlp(blk.norm2(h))
+    h = net.norm(h)
+    return net.logits(h[:, net.n_cond_tokens :]).view(b, net.n_tokens, net.n_bins), h[:, 0]
+
+
+@pytest.mark.parametrize("group_size", [1, 4])
+@pytest.mark.parametrize("inference", [False, True])
+def test_functional_pass_equals_the_module_composed_pass_bit_for_bit(group_size, inference):
+    th.manual_seed(3)
+    net = Denoiser(features_dim=5, n_tokens=L, n_bins=V, embed_dim=32, n_layers=2, n_heads=4, group_size=group_size)
+    with th.no_grad():
+        for p in net.parameters():
+            p.normal_()  # non-zero biases and norm affines, so that a dropped term would show
+    x = th.randint(0, V + 1, (6, L))  # V is [MASK]
+    with th.inference_mode(inference):
+        cond = net.condition(th.randn(6, 5))
+        for got, want in zip(net(cond, x), module_composed_pass(net, cond, x), strict=True):
+            assert th.equal(got, want)

@@ -25,6 +25,8 @@ otherwise the first-epoch PPO ratio is not exactly 1.
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch as th
 import torch.nn.functional as F
 from torch import nn
@@ -64,15 +66,27 @@ class TransformerBlock(nn.Module):
         )
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        """``(B, S, E) -> (B, S, E)``."""
+        """``(B, S, E) -> (B, S, E)``.
+
+        The submodules' own functions (``F.layer_norm``, ``F.linear``, ``F.relu``) are called on their
+        parameters directly, not through ``nn.Module.__call__``: the same kernels on the same tensors, so the
+        same bits, without the per-call hook and attribute machinery that costs more than the arithmetic at
+        batch 1 (measured by ``benchmarks/efficiency.py``). Module hooks on the submodules therefore do not fire;
+        hooks on the block itself do.
+        """
         b, s, e = x.shape
+        n1, n2 = self.norm1, self.norm2
+        fc1, fc2 = cast(nn.Linear, self.mlp[0]), cast(nn.Linear, self.mlp[2])
         # (B, S, 3E) -> 3 × (B, heads, S, E/heads)
-        q, k, v = self.qkv(self.norm1(x)).view(b, s, 3, self.n_heads, e // self.n_heads).permute(2, 0, 3, 1, 4)
+        qkv = F.linear(F.layer_norm(x, n1.normalized_shape, n1.weight, n1.bias, n1.eps), self.qkv.weight, self.qkv.bias)
+        q, k, v = qkv.view(b, s, 3, self.n_heads, e // self.n_heads).permute(2, 0, 3, 1, 4)
         # Explicit softmax(q kᵀ / √d) v: for the short sequences here (C + S ≈ 10) it is several times faster on
         # CPU than F.scaled_dot_product_attention's flash kernel, forward and backward.
         attn = attention_softmax(q @ k.transpose(-2, -1) * self.scale) @ v
-        x = x + self.proj(attn.transpose(1, 2).reshape(b, s, e))
-        return x + self.mlp(self.norm2(x))
+        x = x + F.linear(attn.transpose(1, 2).reshape(b, s, e), self.proj.weight, self.proj.bias)
+        normed = F.layer_norm(x, n2.normalized_shape, n2.weight, n2.bias, n2.eps)
+        hidden = F.relu(F.linear(normed, fc1.weight, fc1.bias))
+        return x + F.linear(hidden, fc2.weight, fc2.bias)
 
 
 class Denoiser(nn.Module):
@@ -158,11 +172,13 @@ class Denoiser(nn.Module):
         """
         b = x.shape[0]
         members = x.view(b, self.n_tokens // self.group_size, self.group_size) + self._member_offset  # (B, S, G)
-        slots = self.token_embed(members).sum(dim=2)  # (B, S, E)
+        slots = F.embedding(members, self.token_embed.weight).sum(dim=2)  # (B, S, E)
         h = th.cat([cond, slots + self.pos_embed], dim=1)  # (B, C + S, E)
         for block in self.blocks:
             h = block(h)
-        h = self.norm(h)
+        norm = self.norm  # called functionally, as in TransformerBlock.forward
+        h = F.layer_norm(h, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
         # (B, S, G·V) -> (B, L, V)
-        logits = self.logits(h[:, self.n_cond_tokens :]).view(b, self.n_tokens, self.n_bins)
+        logits = F.linear(h[:, self.n_cond_tokens :], self.logits.weight, self.logits.bias)
+        logits = logits.view(b, self.n_tokens, self.n_bins)
         return logits.float(), h[:, 0]

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import torch as th
 
 #: Largest integer up to which float32 represents every integer exactly.
@@ -72,10 +73,21 @@ class PathCodec:
         """
         ints = codes.round()
         if not th.equal(ints, codes) or bool((ints < 0).any()) or bool((ints >= self.n_bins * self.max_steps).any()):
-            raise ValueError(
-                "actions passed to DVLAPolicy.evaluate_actions are not packed denoising paths "
-                f"(integers token + {self.n_bins}·step in [0, {self.n_bins * self.max_steps})). Store the raw output "
-                "of policy.forward(), as SB3's collect_rollouts does, not env-scale actions."
-            )
+            raise self._invalid()
         packed = ints.long()
         return DenoisingPath(tokens=packed % self.n_bins, steps=packed // self.n_bins)
+
+    def tokens(self, codes: np.ndarray) -> np.ndarray:
+        """``(B, L)`` int64 final tokens ``x_0 = c mod V`` of packed codes, in numpy: what acting needs, without
+        the round trip through torch (checked as :meth:`decode` checks, with the same error)."""
+        ints = np.rint(codes)
+        if not np.array_equal(ints, codes) or (ints < 0).any() or (ints >= self.n_bins * self.max_steps).any():
+            raise self._invalid()
+        return ints.astype(np.int64) % self.n_bins
+
+    def _invalid(self) -> ValueError:
+        return ValueError(
+            "actions passed to DVLAPolicy.evaluate_actions are not packed denoising paths "
+            f"(integers token + {self.n_bins}·step in [0, {self.n_bins * self.max_steps})). Store the raw output "
+            "of policy.forward(), as SB3's collect_rollouts does, not env-scale actions."
+        )

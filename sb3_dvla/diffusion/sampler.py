@@ -114,11 +114,12 @@ def sample_path(
             break  # counts are zero only after a row's last step: no row goes further
         # Rows still denoising at step k; the common uniform-K case skips the gathers.
         rows = slice(None) if n_active == b else th.nonzero(active[:, k]).squeeze(-1)
-        x_k = tokens[rows]
-        logits, h = denoiser(cond[rows], x_k)
+        x_k = tokens if n_active == b else tokens[rows]
+        logits, h = denoiser(cond if n_active == b else cond[rows], x_k)
         if k == 0:
             h0 = h  # step 0 runs every row: K_b >= 1
-        logp = th.log_softmax(logits / temperature, dim=-1)  # (B', L, V)
+        # (x / 1.0 is x exactly, so T = 1 skips the division without changing a bit)
+        logp = th.log_softmax(logits if temperature == 1.0 else logits / temperature, dim=-1)  # (B', L, V)
         if deterministic:
             conf, proposal = logp.max(dim=-1)  # (B', L) each
             scores = conf
@@ -132,7 +133,11 @@ def sample_path(
         step_logp = (conf * reveal).sum(dim=-1)
         if log_prob_mode == "final_step":
             step_logp = th.where(last_step[rows] == k, step_logp, th.zeros_like(step_logp))
-        log_prob[rows] += step_logp
-        tokens[rows] = th.where(reveal, proposal, x_k)
-        steps[rows] = th.where(reveal, k, steps[rows])
+        new_tokens = th.where(reveal, proposal, x_k)
+        if n_active == b:  # every row: rebind instead of writing through an index (fewer ops at batch 1)
+            log_prob, tokens, steps = log_prob + step_logp, new_tokens, th.where(reveal, k, steps)
+        else:
+            log_prob[rows] += step_logp
+            tokens[rows] = new_tokens
+            steps[rows] = th.where(reveal, k, steps[rows])
     return SampleOutput(DenoisingPath(tokens=tokens, steps=steps), log_prob, h0)
