@@ -18,7 +18,7 @@ How it plugs into stock SB3 PPO (no PPO subclass, no buffer subclass):
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager, nullcontext
 from typing import Any, cast
 
@@ -286,9 +286,9 @@ class DVLAPolicy(ActorCriticPolicy):
     # ------------------------------------------------------------------ acting
     #: run gradient-free calls (rollouts, ``predict``, bootstrap values) under ``th.inference_mode``
     inference_mode: bool = True
-    #: the compiled denoiser :meth:`predict` uses (:meth:`compile_predict`; set through ``__dict__``, so that
-    #: ``nn.Module`` does not register it as a submodule and save it)
-    _predict_denoiser: nn.Module | None = None
+    #: the compiled decode :meth:`predict` uses (:meth:`compile_predict`; set through ``__dict__``, so that
+    #: ``nn.Module`` neither registers nor saves it)
+    _predict_sample: Callable[[PyTorchObs, bool], DenoisingPath] | None = None
 
     def set_training_mode(self, mode: bool) -> None:
         """SB3's ``train(mode)`` on every submodule, skipped when the policy is in ``mode`` already.
@@ -314,11 +314,9 @@ class DVLAPolicy(ActorCriticPolicy):
     def _value(self, h0: th.Tensor) -> th.Tensor:
         return self.value_net(h0.detach() if self.detach_value_input else h0)
 
-    def _distribution(
-        self, cond: th.Tensor, counts: th.Tensor | None = None, denoiser: nn.Module | None = None
-    ) -> DenoisingPathDistribution:
+    def _distribution(self, cond: th.Tensor, counts: th.Tensor | None = None) -> DenoisingPathDistribution:
         return DenoisingPathDistribution(
-            self.denoiser if denoiser is None else denoiser,  # type: ignore[arg-type]  # a compiled Denoiser proxies its attributes
+            self.denoiser,
             cond,
             counts,
             temperature=self.temperature,
@@ -328,29 +326,32 @@ class DVLAPolicy(ActorCriticPolicy):
             log_prob_reduction=self.log_prob_reduction,
         )
 
-    def get_distribution(  # type: ignore[override]
-        self, obs: PyTorchObs, denoiser: nn.Module | None = None
-    ) -> DenoisingPathDistribution:
-        """``π(· | s)`` for a batch of observations, with each row's ``K`` (its task's, for a per-task map);
-        ``denoiser`` replaces the network's forward pass (the compiled one of :meth:`compile_predict`)."""
+    def get_distribution(self, obs: PyTorchObs) -> DenoisingPathDistribution:  # type: ignore[override]
+        """``π(· | s)`` for a batch of observations, with each row's ``K`` (its task's, for a per-task map)."""
         cond = self._condition(obs)
         n_steps = self.steps.for_obs(obs, cond.shape[0], cond.device)  # type: ignore[arg-type]
-        return self._distribution(cond, self.steps.counts(n_steps), denoiser)
+        return self._distribution(cond, self.steps.counts(n_steps))
 
-    def _sample(self, obs: PyTorchObs, deterministic: bool, denoiser: nn.Module | None = None) -> SampleOutput:
-        return self.get_distribution(obs, denoiser).sample(deterministic)
+    def _sample(self, obs: PyTorchObs, deterministic: bool) -> SampleOutput:
+        return self.get_distribution(obs).sample(deterministic)
+
+    def _sample_path(self, obs: PyTorchObs, deterministic: bool) -> DenoisingPath:
+        return self._sample(obs, deterministic).path
 
     def compile_predict(self, **compile_kwargs: Any) -> DVLAPolicy:
-        """Make :meth:`predict` (deployment, evaluation) run the denoiser through ``torch.compile(denoiser,
-        **compile_kwargs)``; rollouts (:meth:`forward`) and replay keep the eager network.
+        """Make :meth:`predict` (deployment, evaluation) run its whole decode through ``torch.compile(...,
+        **compile_kwargs)``: the features extractor, the conditioning, the ``K`` denoising passes and the
+        sampler between them, one graph per ``K`` schedule and batch shape; rollouts (:meth:`forward`) and
+        replay stay eager.
 
         Compiled kernels may round differently from the eager ones in the last bits, and PPO's first-epoch ratio
         is exactly 1 only when rollout and replay compute the same function, so only ``predict`` uses it. The
-        compiled module wraps the same parameters (training or loading weights updates it too) and is not part
-        of the state dict. The first calls compile (seconds to a minute; again for each new batch shape).
-        Returns the policy.
+        compiled function reads the policy's own parameters (training or loading weights updates it too) and is
+        not part of the state dict. The first calls compile (seconds to a minute; again for each new batch
+        shape). At batch 1 it removes most of the per-operation dispatch that dominates an eager decode
+        (``benchmarks/efficiency.py``). Returns the policy.
         """
-        self.__dict__["_predict_denoiser"] = th.compile(self.denoiser, **compile_kwargs)  # not a submodule
+        self.__dict__["_predict_sample"] = th.compile(self._sample_path, **compile_kwargs)  # not a submodule
         return self
 
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
@@ -364,7 +365,8 @@ class DVLAPolicy(ActorCriticPolicy):
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         with self._no_grad_fast():
-            return self.codec.encode(self._sample(observation, deterministic, self._predict_denoiser).path)
+            sample = self._sample_path if self._predict_sample is None else self._predict_sample
+            return self.codec.encode(sample(observation, deterministic))
 
     def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """Replay stored paths: values, ``log π(τ | s)`` and the per-step entropy (:mod:`sb3_dvla.diffusion.replay`).

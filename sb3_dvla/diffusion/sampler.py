@@ -56,14 +56,15 @@ def gumbel_like(x: th.Tensor) -> th.Tensor:
     return -th.log(-th.log(u))
 
 
-def top_n_mask(scores: th.Tensor, n: th.Tensor) -> th.Tensor:
+def top_n_mask(scores: th.Tensor, n: th.Tensor, n_max: int | None = None) -> th.Tensor:
     """Boolean ``(B, L)`` mask of the ``n_b`` highest scores of each row (per-row counts).
 
     :param scores: ``(B, L)``; ``-inf`` entries are never chosen as long as ``n_b`` does not exceed the
         number of finite entries.
     :param n: ``(B,)`` int64 counts.
+    :param n_max: ``max_b n_b`` when the caller knows it (saves reading it back from the tensor).
     """
-    n_max = int(n.max())
+    n_max = int(n.max()) if n_max is None else n_max
     top = scores.topk(n_max, dim=-1).indices  # (B, n_max), best first
     keep = th.arange(n_max, device=scores.device) < n.unsqueeze(-1)  # (B, n_max): the first n_b of each row
     return th.zeros_like(scores, dtype=th.bool).scatter_(-1, top, keep)
@@ -109,7 +110,9 @@ def sample_path(
     h0 = cond.new_zeros(b, denoiser.embed_dim)
     active = counts > 0  # (B, K_max): row b runs step k
     last_step = active.sum(dim=1) - 1  # (B,) K_b - 1
-    for k, n_active in enumerate(active.sum(dim=0).tolist()):
+    # The loop's plan, read back once: rows running step k and the most positions any row reveals at k.
+    plan = th.stack([active.sum(dim=0), counts.amax(dim=0)]).tolist()
+    for k, (n_active, n_max) in enumerate(zip(*plan, strict=True)):
         if n_active == 0:
             break  # counts are zero only after a row's last step: no row goes further
         # Rows still denoising at step k; the common uniform-K case skips the gathers.
@@ -129,7 +132,7 @@ def sample_path(
             rank_by = logp.amax(dim=-1) if confidence == "max" else conf  # (B', L)
             scores = rank_by + choice_temperature * gumbel_like(conf)
         scores = scores.masked_fill(x_k != denoiser.mask_id, float("-inf"))  # revealed tokens stay fixed
-        reveal = top_n_mask(scores, counts[rows, k])  # (B', L): M_k
+        reveal = top_n_mask(scores, counts[:, k] if n_active == b else counts[rows, k], n_max)  # (B', L): M_k
         step_logp = (conf * reveal).sum(dim=-1)
         if log_prob_mode == "final_step":
             step_logp = th.where(last_step[rows] == k, step_logp, th.zeros_like(step_logp))

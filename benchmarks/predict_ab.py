@@ -1,0 +1,124 @@
+"""Before / after an optimisation of ``predict``: batch-1 latency of this tree against a git revision's.
+
+Each round runs one subprocess per tree (alternating, so a slow spell of the machine hits both), and each
+subprocess times ``PPO("MlpPolicy")`` and ``PPO("DVLAPolicy")`` at K = 1, 2, 4 on the same recorded MT10
+observations, in blocks of warm calls (the first call of each block is not counted), as
+``benchmarks/efficiency.py``'s warm-cache latency does. It also checks that both trees produce the same
+sampled actions from the same seed and weights (the optimisation must not change a bit).
+
+Reported per tree: the median over rounds of each round's median ms, and DVLA per simulator step (a chunk of 8)
+over MlpPolicy per step in the same process. One torch thread; run it on idle cores.
+
+    python benchmarks/predict_ab.py --before e298597~1    # writes benchmarks/results/predict_ab.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = Path(__file__).parent / "results"
+ENV_ID = "sb3_dvla/MetaWorld-MT10-v3"
+CHUNK = 8
+KS = (1, 2, 4)
+
+
+def measure(calls: int, block: int) -> dict[str, object]:
+    """In this process (the tree on ``sys.path[0]``): median ms per model and a checksum of sampled actions."""
+    import gymnasium as gym
+    import torch as th
+    from stable_baselines3 import PPO
+
+    import sb3_dvla  # registers the env ids
+
+    assert sb3_dvla.__file__ is not None and sb3_dvla.__file__.startswith(sys.path[0]), sb3_dvla.__file__
+
+    th.set_num_threads(1)
+    env = gym.make(ENV_ID)
+    obs = np.stack([env.reset(seed=i)[0] for i in range(50)])
+    models = {"MlpPolicy": PPO("MlpPolicy", env, n_steps=64, device="cpu", seed=0)}
+    for k in KS:
+        kwargs = dict(denoising_steps=k, task_slice=(39, 49))
+        models[f"K={k}"] = PPO("DVLAPolicy", env, policy_kwargs=kwargs, n_steps=64, device="cpu", seed=0)
+    th.manual_seed(1)
+    checksum = float(np.abs(models["K=2"].predict(obs, deterministic=False)[0]).sum())
+    times: dict[str, list[float]] = {name: [] for name in models}
+    for i in range(-(-calls // (block - 1)) + 5):
+        for name, model in models.items():
+            for j in range(block):
+                x = obs[(i * block + j) % len(obs)][None]
+                start = time.perf_counter()
+                model.predict(x, deterministic=True)
+                if i >= 5 and j > 0:  # 5 warm-up rounds; each block's first call is cold
+                    times[name].append((time.perf_counter() - start) * 1e3)
+    return dict(median_ms={name: float(np.median(t)) for name, t in times.items()}, checksum=checksum)
+
+
+def run_tree(tree: Path, calls: int, block: int) -> dict[str, object]:
+    cmd = [sys.executable, __file__, "--measure", str(tree), "--calls", str(calls), "--block", str(block)]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=tree)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--before", help="git revision of the 'before' tree (required)")
+    parser.add_argument("--rounds", type=int, default=6)
+    parser.add_argument("--calls", type=int, default=240, help="counted calls per model per round")
+    parser.add_argument("--block", type=int, default=25)
+    parser.add_argument("--out", default=str(RESULTS / "predict_ab.json"))
+    parser.add_argument("--measure", default=None, help=argparse.SUPPRESS)  # internal: the tree to time
+    args = parser.parse_args()
+    if args.measure:
+        sys.path.insert(0, args.measure)
+        print(json.dumps(measure(args.calls, args.block)))
+        return
+    if args.before is None:
+        parser.error("--before REV is required: the git revision to compare this tree against")
+    rev = subprocess.run(["git", "rev-parse", args.before], capture_output=True, text=True, check=True, cwd=ROOT)
+    with tempfile.TemporaryDirectory() as tmp:
+        before = Path(tmp) / "before"
+        subprocess.run(["git", "worktree", "add", "--detach", str(before), rev.stdout.strip()], check=True, cwd=ROOT,
+                       capture_output=True)  # fmt: skip
+        try:
+            trees = {"before": before, "after": ROOT}
+            rounds: dict[str, list[dict[str, object]]] = {name: [] for name in trees}
+            for r in range(args.rounds):
+                for name, tree in trees.items():
+                    rounds[name].append(run_tree(tree, args.calls, args.block))
+                print(f"round {r + 1}/{args.rounds}", flush=True)
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(before)], cwd=ROOT, check=False)
+    summary: dict[str, object] = {}
+    for name, rs in rounds.items():
+        models = list(rs[0]["median_ms"])  # type: ignore[arg-type]
+        ms = {m: float(np.median([r["median_ms"][m] for r in rs])) for m in models}  # type: ignore[index]
+        per_step = {m: ms[m] / CHUNK / ms["MlpPolicy"] for m in models if m != "MlpPolicy"}
+        summary[name] = dict(median_ms=ms, per_sim_step_vs_mlp=per_step, checksums=[r["checksum"] for r in rs])
+    same = len({c for s in summary.values() for c in s["checksums"]}) == 1  # type: ignore[index, attr-defined]
+    after, before_ms = summary["after"]["median_ms"], summary["before"]["median_ms"]  # type: ignore[index]
+    result = dict(
+        protocol=dict(env=ENV_ID, before=args.before, before_commit=rev.stdout.strip(), rounds=args.rounds,
+                      calls=args.calls, block=args.block, threads=1),
+        trees=summary,
+        after_over_before={m: after[m] / before_ms[m] for m in after},
+        same_sampled_actions=same,
+    )  # fmt: skip
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=1))
+    for name, s in summary.items():
+        print(name, {m: round(v, 4) for m, v in s["median_ms"].items()},  # type: ignore[index, union-attr]
+              "per sim step vs MlpPolicy", {m: round(v, 3) for m, v in s["per_sim_step_vs_mlp"].items()})  # type: ignore[index, union-attr]  # fmt: skip
+    print("after / before", {m: round(v, 3) for m, v in result["after_over_before"].items()}, "same actions", same)  # type: ignore[union-attr]
+
+
+if __name__ == "__main__":
+    main()
