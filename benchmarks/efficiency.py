@@ -283,10 +283,24 @@ def linear_fit(latency: dict[str, dict[str, float]], arch: str, suffix: str = ""
     return dict(overhead_ms=round(float(overhead), 4), per_step_ms=round(float(per_step), 4))
 
 
+def git_commit() -> str:
+    """The checked-out commit (with ``+dirty`` when the tree has uncommitted changes), or ``"unknown"``."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        git = ["git", "-C", str(root)]
+        head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, check=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head.stdout.strip() + ("+dirty" if dirty else "")
+
+
 def add_latency(result: dict[str, Any], args: argparse.Namespace) -> None:
     """The interleaved batch-1 latencies and their fit in ``K``, into ``result``."""
     latency = interleaved_latency(args)
     result["latency_interleaved"], result["latency_warm"] = latency["round_robin"], latency["warm"]
+    result["latency_measured_at"] = dict(commit=git_commit(), date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
     result["latency_fit"] = {
         f"{a}{suffix}": linear_fit(result["latency_interleaved"], a, suffix)
         for a in args.archs.split(",")
@@ -306,13 +320,16 @@ def markdown(result: dict[str, Any]) -> str:
         f"{result['machine']['torch']}. Latency: median (p95) of {result['protocol']['calls']} warm `predict` calls "
         f"per action chunk (8 simulator steps; MlpPolicy: one step). Update: one rollout of "
         f"{result['protocol']['n_envs']} x {result['protocol']['n_steps']} decisions and one epoch of "
-        f"{MINIBATCH}-decision minibatches. Replay: `evaluate_actions` forward + backward on one minibatch.",
+        f"{MINIBATCH}-decision minibatches; its `policy` part is everything outside `VecEnv.step` (rollout policy "
+        "calls, replay, the rest of `train()`), the part that depends on K; the simulator part is the same work for "
+        "every row and varies by about 10 % between rows run minutes apart. Replay: `evaluate_actions` forward + "
+        "backward on one minibatch.",
         "",
         "| policy | K | predict, batch 1 (ms) | per sim step vs MlpPolicy | predict, batch "
         f"{result['protocol']['n_envs']} (ms) | FLOPs / chunk (torch) | analytic / torch | update (s) | simulator "
-        "| rollout policy | replay fwd | rest of train | replay (ms) | replay GFLOP/s | share of matmul | peak RSS "
-        "(MiB) |",
-        "|---" * 16 + "|",
+        "| policy | rollout policy | replay fwd | rest of train | replay (ms) | replay GFLOP/s | share of matmul "
+        "| peak RSS (MiB) |",
+        "|---" * 17 + "|",
     ]
     for r in rows:
         chunk = CHUNK if r["policy"] == "DVLAPolicy" else 1
@@ -325,7 +342,8 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append(
             f"| {name} | {r['steps']} | {b1['median_ms']:.3f} "
             f"({b1['p95_ms']:.3f}) | {per_step:.2f}x | {r[batch]['median_ms']:.3f} | {r['flops_per_chunk_counted']:,} "
-            f"| {agree} | {u['total_s']:.1f} | {u['simulator_s']:.1f} | {u['rollout_policy_s']:.1f} "
+            f"| {agree} | {u['total_s']:.1f} | {u['simulator_s']:.1f} | {u['total_s'] - u['simulator_s']:.1f} "
+            f"| {u['rollout_policy_s']:.1f} "
             f"| {u['replay_forward_s']:.1f} | {u['train_rest_s']:.1f} | {rp['median_ms']:.1f} "
             f"| {rp['flops_per_s'] / 1e9:.2f} | {rp['share_of_matmul']:.3f} | {r['peak_rss_mib']:.0f} |"
         )
@@ -338,6 +356,13 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append(f"- {r['policy']} {r['arch']} {r['steps']}: {f['no_grad']['median_ms']:.3f} -> "
                      f"{f['inference_mode']['median_ms']:.3f} (x{f['ratio']:.3f})")  # fmt: skip
     interleaved = result["latency_interleaved"]
+    if "latency_measured_at" in result:
+        at = result["latency_measured_at"]
+        lines += [
+            "",
+            f"The latency sections below were measured at commit {at['commit']} ({at['date']}); a "
+            "`--latency-only` rerun replaces them and leaves the table above (the full run's) as it was.",
+        ]
     lines += ["", "`predict` at batch 1, all models in one process, called round-robin (so a slow spell of the machine "
               "hits every model alike; the table's batch-1 column ran each model alone). `(inference_mode off)`: the "
               "same model with `DVLAPolicy.inference_mode = False` (SB3's `no_grad` only), its calls interleaved "
