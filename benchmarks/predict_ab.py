@@ -68,6 +68,14 @@ def run_tree(tree: Path, calls: int, block: int) -> dict[str, object]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def git_commit() -> str:
+    """This tree's commit, with ``+dirty`` when tracked files have uncommitted changes."""
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=ROOT)
+    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
+                            check=True, cwd=ROOT)  # fmt: skip
+    return head.stdout.strip() + ("+dirty" if status.stdout.strip() else "")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--before", help="git revision of the 'before' tree (required)")
@@ -106,7 +114,8 @@ def main() -> None:
     same = len({c for s in summary.values() for c in s["checksums"]}) == 1  # type: ignore[index, attr-defined]
     after, before_ms = summary["after"]["median_ms"], summary["before"]["median_ms"]  # type: ignore[index]
     result = dict(
-        protocol=dict(env=ENV_ID, before=args.before, before_commit=rev.stdout.strip(), rounds=args.rounds,
+        protocol=dict(env=ENV_ID, before=args.before, before_commit=rev.stdout.strip(), after_commit=git_commit(),
+                      rounds=args.rounds,
                       calls=args.calls, block=args.block, threads=1),
         trees=summary,
         after_over_before={m: after[m] / before_ms[m] for m in after},
