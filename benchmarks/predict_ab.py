@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from efficiency import git_commit
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path(__file__).parent / "results"
@@ -66,14 +67,6 @@ def run_tree(tree: Path, calls: int, block: int) -> dict[str, object]:
     cmd = [sys.executable, __file__, "--measure", str(tree), "--calls", str(calls), "--block", str(block)]
     done = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=tree)
     return json.loads(done.stdout.strip().splitlines()[-1])
-
-
-def git_commit() -> str:
-    """This tree's commit, with ``+dirty`` when tracked files have uncommitted changes."""
-    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=ROOT)
-    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
-                            check=True, cwd=ROOT)  # fmt: skip
-    return head.stdout.strip() + ("+dirty" if status.stdout.strip() else "")
 
 
 def main() -> None:
