@@ -17,7 +17,7 @@ from sb3_dvla.cli import main as cli
 from sb3_dvla.curves import load_episodes, load_resumed_episodes, success_curve
 
 
-def train_logged(tmp_path, learning_rate: float, denoising_steps, updates: int = 3) -> pd.DataFrame:
+def train_logged(tmp_path, learning_rate: float, denoising_steps, updates: int = 3, **policy_kwargs) -> pd.DataFrame:
     venv = make_vec_env(
         "sb3_dvla/TargetChunkDict-v0",
         n_envs=4,
@@ -28,7 +28,7 @@ def train_logged(tmp_path, learning_rate: float, denoising_steps, updates: int =
     )
     model = PPO(
         "DVLAPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, learning_rate=learning_rate, seed=0,
-        policy_kwargs=dict(n_bins=8, denoising_steps=denoising_steps),
+        policy_kwargs=dict(n_bins=8, denoising_steps=denoising_steps, **policy_kwargs),
     )  # fmt: skip
     model.set_logger(configure(str(tmp_path / "log"), ["csv"]))
     model.learn(16 * 4 * updates, callback=DVLAMetrics(window=20))
@@ -50,6 +50,41 @@ def test_metrics_after_an_update_are_exact_and_move_with_the_policy(tmp_path):
     assert (moving["train/approx_kl"] == 0).all()  # PPO's own: one epoch of one minibatch measures before the step
     for k in (0, 1):
         assert (moving[f"train/entropy_step_{k}"] > 0).all()
+
+
+def test_mean_reduced_runs_also_log_the_path_scale_kl(tmp_path):
+    summed = train_logged(tmp_path / "sum", 3e-3, 2).dropna(subset=["train/ratio_mean"])
+    assert "train/path_approx_kl_after_update" not in summed  # with "sum" the ratio is the path's already
+    frozen = train_logged(tmp_path / "frozen", 0.0, 2, log_prob_reduction="mean").dropna(subset=["train/ratio_mean"])
+    assert np.allclose(frozen["train/path_approx_kl_after_update"], 0.0, atol=1e-5)
+    moving = train_logged(tmp_path / "mean", 3e-3, 2, log_prob_reduction="mean").dropna(subset=["train/ratio_mean"])
+    per_token, path = moving["train/approx_kl_after_update"], moving["train/path_approx_kl_after_update"]
+    # (e^x - 1) - x is convex with its minimum 0 at 0, so scaling each log-ratio by N = L = 4 tokens can only raise
+    # it; for small moves by about N² = 16
+    assert (per_token > 1e-6).all() and (path > 4 * per_token).all()
+
+
+@pytest.mark.parametrize("mode", ["trajectory", "final_step"])
+def test_n_counted_turns_the_mean_reduced_log_prob_back_into_the_path_log_prob(mode):
+    import torch as th
+
+    from sb3_dvla.diffusion.denoiser import Denoiser
+    from sb3_dvla.diffusion.distribution import DenoisingPathDistribution, n_counted
+    from sb3_dvla.diffusion.schedule import reveal_counts
+
+    th.manual_seed(0)
+    net = Denoiser(features_dim=3, n_tokens=8, n_bins=5, embed_dim=16, n_layers=1, n_heads=2)
+    cond = net.condition(th.randn(6, 3))
+    counts = th.tensor([reveal_counts(8, 3, "cosine")] * 6)
+    dists = {r: DenoisingPathDistribution(net, cond, counts, log_prob_mode=mode, log_prob_reduction=r)
+             for r in ("sum", "mean")}  # fmt: skip
+    path = dists["sum"].sample().path
+    with th.no_grad():
+        summed, mean = (dists[r].replay(path).log_prob for r in ("sum", "mean"))
+    n = n_counted(path, mode, "mean")
+    assert th.allclose(mean * n, summed, rtol=1e-6, atol=1e-6)
+    assert n_counted(path, mode, "sum") == 1.0
+    assert not th.allclose(mean, summed)  # the reduction really divides (3 steps reveal several tokens each)
 
 
 def test_per_task_success_k_per_task_and_env_steps(tmp_path):

@@ -13,6 +13,9 @@ Logged (through the model's SB3 logger, so rl-zoo's ``--tensorboard-log`` and ``
 - after each PPO update, on (up to ``n_snapshot``) decisions of the rollout it trained on, with
   ``r = exp(log π_new(τ|s) − log π_old(τ|s))``: ``train/ratio_mean``, ``_std``, ``_min``, ``_max``,
   ``train/ratio_clip_fraction`` (``|r − 1| > ε``) and ``train/approx_kl_after_update`` (``E[(r − 1) − log r]``).
+  With ``log_prob_reduction="mean"`` these read the per-token mean ratio that PPO clips, which understates how far
+  a path moved by about its token count, so ``train/path_approx_kl_after_update`` adds the same estimate on the
+  path's summed log-ratio ``N(τ) · log r``;
   PPO's own ``train/approx_kl`` is measured *before* each minibatch step and is exactly 0 with one epoch of
   one minibatch (the recipe), so it cannot show how far an update moved the policy; these can;
 - ``train/entropy_step_<k>``: mean per-decision entropy of the tokens revealed at denoising step ``k``
@@ -32,6 +35,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import obs_as_tensor
 
+from sb3_dvla.diffusion.distribution import n_counted
 from sb3_dvla.policy import DVLAPolicy
 
 
@@ -121,6 +125,10 @@ class DVLAMetrics(BaseCallback):
         self.logger.record("train/ratio_max", float(ratio.max()))
         self.logger.record("train/ratio_clip_fraction", float(((ratio - 1).abs() > clip).float().mean()))
         self.logger.record("train/approx_kl_after_update", float(((ratio - 1) - log_ratio).mean()))
+        if policy.log_prob_reduction != "sum":  # the ratio PPO clips is per token: also show the whole path's
+            path_log_ratio = log_ratio.double() * n_counted(policy.decode_path(actions), policy.log_prob_mode, "mean")
+            path_kl = (path_log_ratio.exp() - 1) - path_log_ratio
+            self.logger.record("train/path_approx_kl_after_update", float(path_kl.mean()))
         self.logger.record("train/value_mean", float(values.mean()))
         if out.kl is not None:  # entropy_term="reference_kl": the KL to the reference after the update
             self.logger.record("train/kl_to_reference", float(out.kl.mean()))

@@ -48,6 +48,16 @@ def check_decoding_options(
         raise ValueError(f"confidence must be one of {CONFIDENCES}, got {confidence!r}")
 
 
+def n_counted(path: DenoisingPath, log_prob_mode: str, log_prob_reduction: str) -> th.Tensor | float:
+    """``N(τ)``, the divisor of the log-prob: 1 for ``"sum"``; for ``"mean"``, the tokens ``ℓ(τ)`` counts (``L`` in
+    trajectory mode, ``|M_{K_b − 1}|`` in final-step mode), ``(B,)`` or a float."""
+    if log_prob_reduction == "sum":
+        return 1.0
+    if log_prob_mode == "trajectory":
+        return float(path.tokens.shape[-1])
+    return (path.steps == (path.n_steps - 1).unsqueeze(-1)).sum(dim=-1).to(th.float32)  # |M_{K_b - 1}|
+
+
 class DenoisingPathDistribution:
     """``π(· | s)`` for a batch of conditioning tokens.
 
@@ -81,12 +91,8 @@ class DenoisingPathDistribution:
         self.log_prob_reduction = log_prob_reduction
 
     def n_counted(self, path: DenoisingPath) -> th.Tensor | float:
-        """``N(τ)``, the divisor of the log-prob: 1 for ``"sum"``; for ``"mean"``, the tokens ``ℓ(τ)`` counts."""
-        if self.log_prob_reduction == "sum":
-            return 1.0
-        if self.log_prob_mode == "trajectory":
-            return float(self.denoiser.n_tokens)
-        return (path.steps == (path.n_steps - 1).unsqueeze(-1)).sum(dim=-1).to(th.float32)  # |M_{K_b - 1}|
+        """``N(τ)``, the divisor of the log-prob (:func:`n_counted`)."""
+        return n_counted(path, self.log_prob_mode, self.log_prob_reduction)
 
     def sample(self, deterministic: bool = False) -> SampleOutput:
         """Run the K-step denoising loop: the path, its ``log π(τ | s)`` ``(B,)`` and ``h⁽⁰⁾`` ``(B, E)``."""
