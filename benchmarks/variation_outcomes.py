@@ -43,7 +43,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--pool", default="train", choices=("train", "eval"), help="variations: the first of this pool")
-    parser.add_argument("--name", default=None, help="output name (default: the model file's name)")
+    parser.add_argument(
+        "--name", default=None, help="output name (default: the model file's name; the eval pool appends -eval once)"
+    )
     args = parser.parse_args()
     th.set_num_threads(1)
     th.manual_seed(args.seed)
@@ -72,8 +74,8 @@ def main() -> None:
         sometimes=int(((p > 0) & (p < 1)).sum()),
         between_variation_share=share,
     )
-    name = args.name or Path(args.model).stem
     suffix = "" if args.pool == "train" else "-eval"
+    name = (args.name or Path(args.model).stem).removesuffix(suffix)  # "--name run-eval" is "--name run"
     out = ROOT / "benchmarks" / "results" / "variation_outcomes" / f"{name}{suffix}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(record, indent=1))
