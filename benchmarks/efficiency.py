@@ -253,14 +253,16 @@ def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
 BLOCK = 25  #: calls per block of the warm-cache latency (``alternating_latency``)
 
 
-def alternating_latency(models: dict[str, tuple[Any, np.ndarray]], calls: int, block: int) -> dict[str, Any]:
+def alternating_latency(
+    models: dict[str, tuple[Any, np.ndarray]], calls: int, block: int, warmup: int = 20
+) -> dict[str, Any]:
     """Batch-1 ``predict`` latency of each model, median and p95 ms over ``calls`` counted calls: rounds in which
     every model runs ``block`` calls in a row, so a slow spell of the machine hits every model alike. With
     ``block = 1`` (round-robin) each call finds the caches full of the other models; with a longer block all but
-    the first call of a block (not counted) run warm, as a deployed policy does. 20 uncounted warm-up rounds."""
+    the first call of a block (not counted) run warm, as a deployed policy does. ``warmup`` uncounted rounds first."""
     counted = max(1, block - 1)
     times: dict[str, list[float]] = {name: [] for name in models}
-    for i in range(-(-calls // counted) + 20):
+    for i in range(-(-calls // counted) + warmup):
         for name, (model, obs) in models.items():
             if name != "MlpPolicy" and not name.endswith(COMPILED):
                 model.policy.inference_mode = not name.endswith(NO_INFERENCE_MODE)
@@ -268,7 +270,7 @@ def alternating_latency(models: dict[str, tuple[Any, np.ndarray]], calls: int, b
                 x = obs[(i * block + j) % len(obs)][None]
                 start = time.perf_counter()
                 model.predict(x, deterministic=True)
-                if i >= 20 and (block == 1 or j > 0):  # warm-up rounds and each block's first call not counted
+                if i >= warmup and (block == 1 or j > 0):  # warm-up rounds and each block's first call not counted
                     times[name].append((time.perf_counter() - start) * 1e3)
     return {name: dict(median_ms=round(float(np.median(t)), 4), p95_ms=round(float(np.percentile(t, 95)), 4))
             for name, t in times.items()}  # fmt: skip

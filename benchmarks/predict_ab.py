@@ -2,9 +2,10 @@
 
 Each round runs one subprocess per tree (alternating, so a slow spell of the machine hits both), and each
 subprocess times ``PPO("MlpPolicy")`` and ``PPO("DVLAPolicy")`` at K = 1, 2, 4 on the same recorded MT10
-observations, in blocks of warm calls (the first call of each block is not counted), as
-``benchmarks/efficiency.py``'s warm-cache latency does. It also checks that both trees produce the same
-sampled actions from the same seed and weights (the optimisation must not change a bit).
+observations, in blocks of warm calls (the first call of each block is not counted), with
+``benchmarks/efficiency.py``'s own ``alternating_latency`` (its warm-cache latency) after 5 warm-up rounds. It
+also checks that both trees produce the same sampled actions from the same seed and weights (the optimisation
+must not change a bit).
 
 Reported per tree: the median over rounds of each round's median ms, and DVLA per simulator step (a chunk of 8)
 over MlpPolicy per step in the same process. One torch thread; run it on idle cores.
@@ -19,17 +20,15 @@ import json
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
-from efficiency import git_commit
+from efficiency import CHUNK, ENV_ID, alternating_latency, git_commit
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path(__file__).parent / "results"
-ENV_ID = "sb3_dvla/MetaWorld-MT10-v3"
-CHUNK = 8
 KS = (1, 2, 4)
+WARMUP = 5  #: uncounted rounds before the counted ones (per subprocess)
 
 
 def measure(calls: int, block: int) -> dict[str, object]:
@@ -51,16 +50,8 @@ def measure(calls: int, block: int) -> dict[str, object]:
         models[f"K={k}"] = PPO("DVLAPolicy", env, policy_kwargs=kwargs, n_steps=64, device="cpu", seed=0)
     th.manual_seed(1)
     checksum = float(np.abs(models["K=2"].predict(obs, deterministic=False)[0]).sum())
-    times: dict[str, list[float]] = {name: [] for name in models}
-    for i in range(-(-calls // (block - 1)) + 5):
-        for name, model in models.items():
-            for j in range(block):
-                x = obs[(i * block + j) % len(obs)][None]
-                start = time.perf_counter()
-                model.predict(x, deterministic=True)
-                if i >= 5 and j > 0:  # 5 warm-up rounds; each block's first call is cold
-                    times[name].append((time.perf_counter() - start) * 1e3)
-    return dict(median_ms={name: float(np.median(t)) for name, t in times.items()}, checksum=checksum)
+    latency = alternating_latency({name: (model, obs) for name, model in models.items()}, calls, block, WARMUP)
+    return dict(median_ms={name: t["median_ms"] for name, t in latency.items()}, checksum=checksum)
 
 
 def run_tree(tree: Path, calls: int, block: int) -> dict[str, object]:
