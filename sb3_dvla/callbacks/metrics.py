@@ -126,7 +126,8 @@ class DVLAMetrics(BaseCallback):
         self.logger.record("train/ratio_clip_fraction", float(((ratio - 1).abs() > clip).float().mean()))
         self.logger.record("train/approx_kl_after_update", float(((ratio - 1) - log_ratio).mean()))
         if policy.log_prob_reduction != "sum":  # the ratio PPO clips is per token: also show the whole path's
-            path_log_ratio = log_ratio.double() * n_counted(policy.decode_path(actions), policy.log_prob_mode, "mean")
+            n = n_counted(policy.decode_path(actions), policy.log_prob_mode, policy.log_prob_reduction)
+            path_log_ratio = log_ratio.double() * n
             path_kl = (path_log_ratio.exp() - 1) - path_log_ratio
             self.logger.record("train/path_approx_kl_after_update", float(path_kl.mean()))
         self.logger.record("train/value_mean", float(values.mean()))

@@ -45,6 +45,16 @@ def attention_softmax(scores: th.Tensor) -> th.Tensor:
     return th.softmax(F.pad(scores, (0, 16 - length), value=float("-inf")), dim=-1)[..., :length]
 
 
+def layer_norm(norm: nn.LayerNorm, x: th.Tensor) -> th.Tensor:
+    """``norm(x)`` without ``nn.Module.__call__``: the same kernel on the same tensors, so the same bits."""
+    return F.layer_norm(x, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+
+
+def linear(layer: nn.Linear, x: th.Tensor) -> th.Tensor:
+    """``layer(x)`` without ``nn.Module.__call__`` (as :func:`layer_norm`)."""
+    return F.linear(x, layer.weight, layer.bias)
+
+
 class TransformerBlock(nn.Module):
     """Pre-LayerNorm block: ``x + Attn(LN(x))`` then ``x + MLP(LN(x))``, bidirectional (no mask).
 
@@ -68,25 +78,22 @@ class TransformerBlock(nn.Module):
     def forward(self, x: th.Tensor) -> th.Tensor:
         """``(B, S, E) -> (B, S, E)``.
 
-        The submodules' own functions (``F.layer_norm``, ``F.linear``, ``F.relu``) are called on their
-        parameters directly, not through ``nn.Module.__call__``: the same kernels on the same tensors, so the
-        same bits, without the per-call hook and attribute machinery that costs more than the arithmetic at
+        The submodules' own functions are called on their parameters directly (:func:`layer_norm`,
+        :func:`linear`, ``F.relu``), not through ``nn.Module.__call__``: the same kernels on the same tensors, so
+        the same bits, without the per-call hook and attribute machinery that costs more than the arithmetic at
         batch 1 (measured by ``benchmarks/efficiency.py``). Module hooks on the submodules therefore do not fire;
         hooks on the block itself do.
         """
         b, s, e = x.shape
-        n1, n2 = self.norm1, self.norm2
         fc1, fc2 = cast(nn.Linear, self.mlp[0]), cast(nn.Linear, self.mlp[2])
         # (B, S, 3E) -> 3 × (B, heads, S, E/heads)
-        qkv = F.linear(F.layer_norm(x, n1.normalized_shape, n1.weight, n1.bias, n1.eps), self.qkv.weight, self.qkv.bias)
+        qkv = linear(self.qkv, layer_norm(self.norm1, x))
         q, k, v = qkv.view(b, s, 3, self.n_heads, e // self.n_heads).permute(2, 0, 3, 1, 4)
         # Explicit softmax(q kᵀ / √d) v: for the short sequences here (C + S ≈ 10) it is several times faster on
         # CPU than F.scaled_dot_product_attention's flash kernel, forward and backward.
         attn = attention_softmax(q @ k.transpose(-2, -1) * self.scale) @ v
-        x = x + F.linear(attn.transpose(1, 2).reshape(b, s, e), self.proj.weight, self.proj.bias)
-        normed = F.layer_norm(x, n2.normalized_shape, n2.weight, n2.bias, n2.eps)
-        hidden = F.relu(F.linear(normed, fc1.weight, fc1.bias))
-        return x + F.linear(hidden, fc2.weight, fc2.bias)
+        x = x + linear(self.proj, attn.transpose(1, 2).reshape(b, s, e))
+        return x + linear(fc2, F.relu(linear(fc1, layer_norm(self.norm2, x))))
 
 
 class Denoiser(nn.Module):
@@ -176,9 +183,7 @@ class Denoiser(nn.Module):
         h = th.cat([cond, slots + self.pos_embed], dim=1)  # (B, C + S, E)
         for block in self.blocks:
             h = block(h)
-        norm = self.norm  # called functionally, as in TransformerBlock.forward
-        h = F.layer_norm(h, norm.normalized_shape, norm.weight, norm.bias, norm.eps)
+        h = layer_norm(self.norm, h)  # called functionally, as in TransformerBlock.forward
         # (B, S, G·V) -> (B, L, V)
-        logits = F.linear(h[:, self.n_cond_tokens :], self.logits.weight, self.logits.bias)
-        logits = logits.view(b, self.n_tokens, self.n_bins)
+        logits = linear(self.logits, h[:, self.n_cond_tokens :]).view(b, self.n_tokens, self.n_bins)
         return logits.float(), h[:, 0]

@@ -116,9 +116,10 @@ def sample_path(
         if n_active == 0:
             break  # counts are zero only after a row's last step: no row goes further
         # Rows still denoising at step k; the common uniform-K case skips the gathers.
-        rows = slice(None) if n_active == b else th.nonzero(active[:, k]).squeeze(-1)
-        x_k = tokens if n_active == b else tokens[rows]
-        logits, h = denoiser(cond if n_active == b else cond[rows], x_k)
+        every_row = n_active == b
+        rows = slice(None) if every_row else th.nonzero(active[:, k]).squeeze(-1)
+        x_k = tokens if every_row else tokens[rows]
+        logits, h = denoiser(cond if every_row else cond[rows], x_k)
         if k == 0:
             h0 = h  # step 0 runs every row: K_b >= 1
         # (x / 1.0 is x exactly, so T = 1 skips the division without changing a bit)
@@ -132,12 +133,12 @@ def sample_path(
             rank_by = logp.amax(dim=-1) if confidence == "max" else conf  # (B', L)
             scores = rank_by + choice_temperature * gumbel_like(conf)
         scores = scores.masked_fill(x_k != denoiser.mask_id, float("-inf"))  # revealed tokens stay fixed
-        reveal = top_n_mask(scores, counts[:, k] if n_active == b else counts[rows, k], n_max)  # (B', L): M_k
+        reveal = top_n_mask(scores, counts[rows, k], n_max)  # (B', L): M_k
         step_logp = (conf * reveal).sum(dim=-1)
         if log_prob_mode == "final_step":
             step_logp = th.where(last_step[rows] == k, step_logp, th.zeros_like(step_logp))
         new_tokens = th.where(reveal, proposal, x_k)
-        if n_active == b:  # every row: rebind instead of writing through an index (fewer ops at batch 1)
+        if every_row:  # rebind instead of writing through an index (fewer ops at batch 1)
             log_prob, tokens, steps = log_prob + step_logp, new_tokens, th.where(reveal, k, steps)
         else:
             log_prob[rows] += step_logp
