@@ -105,6 +105,8 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-reach-sft50-k2-paper-group", 1.0, "ent0.01"),  # against the T = 1.0 and T = 1.6 rounds
     # from the lr 1e-5 round's final model, beside a second plain lr 1e-5 round from the same start
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5", 0.5, "kl0.05"),
+    # push-v3's second lr 1e-5 round gained +0.010 at T = 0.5; a sharper rollout, as T = 0.25 did on reach seed 1
+    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.25, "lr1e-5"),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
