@@ -100,6 +100,15 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # a ReLU MLP between the standardised observation and the conditioning map (the BC anchor's 256 x 256 trunk)
     "mlp256": dict(policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
     "soft2-mlp256": dict(target_sigma=2.0, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
+    # MT10 only (its observations end with the 10-dim one-hot task id): explicit task conditioning, a per-task copy
+    # of the standardised observation (ObsStandardizer(task_dims=10)), so that the conditioning map is per task;
+    # and the MLP encoder, in which the one-hot and the state interact before the conditioning map
+    "soft2-min4000-task": dict(
+        target_sigma=2.0, min_updates=4000, policy_kwargs=dict(features_extractor_kwargs=dict(task_dims=10))
+    ),
+    "soft2-min4000-mlp256": dict(
+        target_sigma=2.0, min_updates=4000, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))
+    ),
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
 # gradient-step floor: each states both, unless it sets them itself

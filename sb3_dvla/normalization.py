@@ -3,8 +3,18 @@
 Shape legend: ``B`` batch, ``F`` flattened observation features (all keys of a Dict observation, concatenated in
 the space's key order, as SB3's ``CombinedExtractor`` does).
 
-    features = clip((flatten(obs) − μ) / σ, −c, c)                 (hidden = ())
-    features = MLP_ReLU(clip((flatten(obs) − μ) / σ, −c, c))       (hidden = (W_1, ..., W_n): F -> W_n)
+    z = clip((flatten(obs) − μ) / σ, −c, c)                        (B, F)
+    features = z                                                   (hidden = (), task_dims = 0)
+    features = MLP_ReLU(z)                                         (hidden = (W_1, ..., W_n): F -> W_n)
+
+Explicit task conditioning (``task_dims = N > 0``): the last ``N`` raw observation features are a one-hot task id
+``e`` (MT10 / MT50 observations end with one), and the features gain the per-task copy of ``z``::
+
+    features = [z ; e_1·z ; ... ; e_N·z]                           (B, F + N·F), then the MLP if any
+
+so the policy's linear conditioning map ``W·features`` becomes ``W_0·z + W_t·z`` for task ``t``: a shared and a
+per-task map of the observation, instead of a shared map plus the additive task embedding that the one-hot
+inside ``z`` alone gives.
 
 ``μ`` and ``σ`` are buffers of the policy, so they are saved in the model zip, loaded with it and applied
 identically in SFT, RL rollouts, replay and ``predict``; nothing depends on ``VecNormalize``. Until
@@ -41,7 +51,9 @@ class ObsStandardizer(BaseFeaturesExtractor):
     :param min_std: the floor of every other feature's ``σ``.
     :param hidden: widths of an optional ReLU MLP on the standardised features (its output, ReLU included, is the
         features); ``()`` = none, the features are the standardised observation.
-    :raises ValueError: for image or other non-Box observations.
+    :param task_dims: ``N``, the length of the one-hot task id that ends the flattened observation (0: none); see
+        the module docstring.
+    :raises ValueError: for image or other non-Box observations, or ``task_dims`` outside ``[0, F)``.
     """
 
     mean: th.Tensor  #: ``(F,)`` μ (a buffer)
@@ -55,13 +67,20 @@ class ObsStandardizer(BaseFeaturesExtractor):
         eps: float = 1e-6,
         min_std: float = 0.0,
         hidden: tuple[int, ...] = (),
+        task_dims: int = 0,
     ) -> None:
         parts = observation_space.spaces if isinstance(observation_space, spaces.Dict) else {None: observation_space}
         for key, space in parts.items():
             if not isinstance(space, spaces.Box) or is_image_space(space, check_channels=False):
                 raise ValueError(f"ObsStandardizer needs flat Box observations, got {space!r} for key {key!r}")
         dim = sum(get_flattened_obs_dim(space) for space in parts.values())
-        widths = (dim, *hidden)
+        if not 0 <= task_dims < dim:
+            raise ValueError(
+                f"task_dims={task_dims} must lie in [0, {dim}) for a {dim}-feature observation: pass the length of "
+                "the one-hot task id that ends the observation (10 for MT10), or 0 for none"
+            )
+        self.task_dims = int(task_dims)
+        widths = (dim * (1 + self.task_dims), *hidden)
         super().__init__(observation_space, widths[-1])
         layers: list[nn.Module] = []
         for a, b in itertools.pairwise(widths):
@@ -92,6 +111,14 @@ class ObsStandardizer(BaseFeaturesExtractor):
         flat = self._flatten(obs).double()
         if flat.shape[0] < 2:
             raise ValueError(f"fitting observation statistics needs at least 2 observations, got {flat.shape[0]}")
+        if self.task_dims:
+            ids = flat[:, -self.task_dims :]
+            if not (((ids == 0) | (ids == 1)).all() and (ids.sum(1) == 1).all()):
+                raise ValueError(
+                    f"task_dims={self.task_dims}: the observation's last {self.task_dims} features are not a one-hot "
+                    "task id in these observations; pass the one-hot's length (10 for sb3_dvla/MetaWorld-MT10-v3), "
+                    "or task_dims=0"
+                )
         mean, std = flat.mean(0), flat.std(0)
         # constant features pass through centred; the others are floored at min_std
         std = th.where(std < self.eps, th.ones_like(std), std.clamp(min=self.min_std))
@@ -101,5 +128,9 @@ class ObsStandardizer(BaseFeaturesExtractor):
             self.fitted.fill_(True)
 
     def forward(self, observations: Any) -> th.Tensor:
-        standardised = ((self._flatten(observations) - self.mean) / self.std).clamp(-self.clip, self.clip)  # (B, F)
-        return self.encoder(standardised)
+        flat = self._flatten(observations)  # (B, F)
+        z = ((flat - self.mean) / self.std).clamp(-self.clip, self.clip)  # (B, F)
+        if self.task_dims:
+            task = flat[:, -self.task_dims :]  # (B, N), the raw one-hot
+            z = th.cat([z, (task.unsqueeze(2) * z.unsqueeze(1)).flatten(1)], dim=1)  # (B, F + N·F): [z ; z·e_0 ; ...]
+        return self.encoder(z)

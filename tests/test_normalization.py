@@ -100,6 +100,47 @@ def test_replay_is_exact_with_fitted_statistics(make_target_env, dict_obs, hidde
     assert max_replay_error(model) < 1e-5
 
 
+def test_task_dims_adds_the_per_task_copy_of_the_standardised_observation():
+    space = spaces.Box(-5, 5, (4,))  # 2 state features, then a 2-task one-hot
+    extractor = ObsStandardizer(space, task_dims=2)
+    assert extractor.features_dim == 4 * 3 and ObsStandardizer(space, task_dims=2, hidden=(8,)).features_dim == 8
+    data = np.array([[1.0, 0.0, 1.0, 0.0], [3.0, 2.0, 0.0, 1.0], [5.0, 4.0, 1.0, 0.0], [7.0, 6.0, 0.0, 1.0]])
+    extractor.fit(data)
+    obs = th.as_tensor(data, dtype=th.float32)
+    z = (obs - obs.mean(0)) / obs.std(0)
+    by_hand = th.cat([z, z * obs[:, 2:3], z * obs[:, 3:4]], dim=1)  # [z ; z·e_0 ; z·e_1]
+    th.testing.assert_close(extractor(obs), by_hand)
+    assert th.equal(extractor(obs)[0, 8:], th.zeros(4))  # task 0's row: the task-1 block is zero
+    # the conditioning map W·features is then W_0 z + W_t z: a per-task map of the observation
+    cond = th.nn.Linear(12, 3, bias=False)
+    w0, w_task = cond.weight[:, :4], (cond.weight[:, 4:8], cond.weight[:, 8:])
+    th.testing.assert_close(cond(extractor(obs))[1], (w0 + w_task[1]) @ z[1])
+    with pytest.raises(ValueError, match="not a one-hot"):
+        extractor.fit(data + np.array([0, 0, 0.5, 0]))
+    for bad in (-1, 4):
+        with pytest.raises(ValueError, match="task_dims"):
+            ObsStandardizer(space, task_dims=bad)
+
+
+def test_replay_is_exact_and_save_load_keeps_actions_with_task_dims(make_target_env, tmp_path):
+    env = make_target_env(n_envs=2, dict_obs=True, horizon=4, n_bins=16)  # Dict keys noise, task_id (one-hot, last)
+    n_tasks = env.observation_space["task_id"].shape[0]
+    kwargs = dict(n_bins=16, normalize_observations=True, features_extractor_kwargs=dict(task_dims=n_tasks))
+    model = PPO("DVLAPolicy", env, n_steps=16, seed=0, policy_kwargs=kwargs)
+    extractor = model.policy.features_extractor
+    assert isinstance(extractor, ObsStandardizer) and extractor.task_dims == n_tasks
+    sample = [env.observation_space.sample() for _ in range(64)]
+    one_hot = np.eye(n_tasks, dtype=np.float32)[np.arange(64) % n_tasks]
+    extractor.fit({"noise": np.stack([s["noise"] for s in sample]) * 3 + 1, "task_id": one_hot})
+    collect(model)
+    assert max_replay_error(model) < 1e-5
+    model.save(tmp_path / "task.zip")
+    again = PPO.load(tmp_path / "task.zip")
+    assert again.policy.features_extractor.task_dims == n_tasks
+    obs = {"noise": np.array([0.3, -0.2, 0.9], dtype=np.float32), "task_id": one_hot[1]}
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], again.predict(obs, deterministic=True)[0])
+
+
 def test_sft_fits_the_demos_statistics_and_the_zip_keeps_them(tmp_path):
     root = tmp_path / "datasets"
     dataset_id = collect_demos("sb3_dvla/TargetChunk-v0", 12, root=root, progress_bar=False).dataset_id
