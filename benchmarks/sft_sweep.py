@@ -106,6 +106,8 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "soft2-min4000-task": dict(
         target_sigma=2.0, min_updates=4000, policy_kwargs=dict(features_extractor_kwargs=dict(task_dims=10))
     ),
+    # 10x the default AdamW weight decay (0.01), on top of the defaults: regularisation for 10 demos per task
+    "soft2-min4000-wd0.1": dict(target_sigma=2.0, min_updates=4000, weight_decay=0.1),
     "soft2-min4000-mlp256": dict(
         target_sigma=2.0, min_updates=4000, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))
     ),
