@@ -12,7 +12,11 @@ seed 0 everywhere. Evaluation: the shared harness on the evaluation pool, ``--ep
 seed 0 (every model sees the same variations), K = 2 greedy (and sampled for DVLA); the anchor is greedy.
 Cells already in ``cells.json`` are skipped, so the script resumes.
 
-    python benchmarks/mt10_sft.py [--demos 50] [--settings default,...] [--episodes 50]
+    python benchmarks/mt10_sft.py [--demos 50] [--settings default,...] [--episodes 50] [--seeds 0,1,2]
+
+``--seeds``: SFT seeds of the joint models (seed ``s > 0``: cell ``<setting>@s<s>``); the anchors stay at seed 0.
+A setting run at several seeds gets a section of its own: the joint model's average per seed, their mean and
+std, and the paired difference against the defaults' joint model of the same seed on the same 500 episodes.
 
 Writes ``benchmarks/results/mt10_sft/<demos>demos/{cells.json,results.md}``: per task and average, the joint
 model next to the better of its two anchors, and whether it is within 5 points (or inside the anchor's 95 %
@@ -29,7 +33,16 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from sft_sweep import ANCHOR, DEFAULT_SETTING, SETTINGS, check_defaults, label, sft_config  # benchmarks/sft_sweep.py
+from sft_sweep import (  # benchmarks/sft_sweep.py
+    ANCHOR,
+    DEFAULT_SETTING,
+    SETTINGS,
+    check_defaults,
+    label,
+    seeded,
+    sft_config,
+    split_seed,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
@@ -143,6 +156,7 @@ def main() -> None:
     parser.add_argument("--settings", default=DEFAULT_SETTING)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--skip-single", action="store_true", help="no single-task DVLA anchors (joint and BC only)")
+    parser.add_argument("--seeds", default="0", help="SFT seeds of the joint models, comma separated")
     args = parser.parse_args()
     th.set_num_threads(1)
     check_defaults()
@@ -155,7 +169,7 @@ def main() -> None:
     settings = args.settings.split(",")
     todo: list[tuple[str, str, int | None]] = [("bc", ANCHOR, t) for t in range(10)]
     for setting in settings:
-        todo.append(("joint", setting, None))
+        todo += [("joint", seeded(setting, int(seed)), None) for seed in args.seeds.split(",")]
         todo += [] if args.skip_single else [("single", setting, t) for t in range(10)]
     for kind, setting, task in todo:
         want = range(10) if task is None else [task]
@@ -177,7 +191,53 @@ def page(cells: list[dict[str, Any]], demos: int, episodes: int) -> str:
         "task, K = 2 greedy, seed 0; benchmarks/mt10_sft.py)\n\n"
         '"ok": the joint model is within 5 points of the better anchor, or inside its 95 % Wilson interval.\n\n'
     )
-    return header + table(cells, done) + "\n"
+    return header + table(cells, done) + "\n" + seeds_section(cells)
+
+
+def joint_outcomes(cells: list[dict[str, Any]], setting: str) -> str | None:
+    """The joint model's greedy outcomes on all ten tasks' episodes, task by task (None: not all run)."""
+    joint = [c for c in cells if c["kind"] == "joint" and c["setting"] == setting]
+    found = [[c for c in joint if c["task"] == t] for t in range(10)]
+    return "".join(f[0]["outcomes"] for f in found) if all(found) else None
+
+
+def seeds_section(cells: list[dict[str, Any]]) -> str:
+    """The settings whose joint model ran at several SFT seeds: average greedy success per seed, mean ± std over
+    seeds, and the paired difference (:func:`sb3_dvla.evaluation.paired_difference`) against the defaults' joint
+    model at the same seed, on the same ten tasks' episodes."""
+    from sb3_dvla.evaluation import EvalRow, paired_difference
+
+    def as_row(outcomes: str) -> EvalRow:
+        return EvalRow("MT10", MT10, None, 2, "deterministic", len(outcomes), outcomes.count("1"), 0.0, 0.0, 0.0,
+                       outcomes)  # fmt: skip
+
+    runs: dict[str, dict[int, str]] = {}
+    for c in cells:
+        if c["kind"] == "joint" and (outcomes := joint_outcomes(cells, c["setting"])) is not None:
+            base, seed = split_seed(c["setting"])
+            runs.setdefault(base, {})[seed] = outcomes
+    several = [s for s in SETTINGS if len(runs.get(s, {})) > 1]
+    if not several:
+        return ""
+    lines = ["", "## Joint model over SFT seeds (anchors at seed 0)", "",
+             f"Paired: against the joint `{DEFAULT_SETTING}` model of the same seed, on the same evaluation episodes "
+             "of all ten tasks.", "",
+             "| setting | seeds | avg per seed | mean ± std | paired Δ vs defaults per seed (± s.e.) |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for setting in several:
+        seeds = sorted(runs[setting])
+        avgs = [runs[setting][s].count("1") / len(runs[setting][s]) for s in seeds]
+        deltas = []
+        for s in seeds:
+            default = runs.get(DEFAULT_SETTING, {}).get(s)
+            if setting == DEFAULT_SETTING or default is None:
+                deltas.append("-")
+                continue
+            d, se = paired_difference(as_row(default), as_row(runs[setting][s]))
+            deltas.append(f"s{s} {d:+.3f} ± {se:.3f}")
+        lines.append(f"| {label(setting)} | {', '.join(map(str, seeds))} | {' / '.join(f'{a:.3f}' for a in avgs)} | "
+                     f"{np.mean(avgs):.3f} ± {np.std(avgs):.3f} | {', '.join(deltas)} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
