@@ -83,6 +83,14 @@ VARIANTS: dict[str, dict[str, Any]] = {
         policy_kwargs="entropy_term='reference_kl'",
         reference="sft",
     ),
+    # the same anchor 10x weaker: at 0.05 the KL term undid push-v3's gain (0.590 -> 0.380, KL 0.45 nats at update
+    # 13); RL also trades variations (SFT-solved ones lost while others are gained), which an anchor should limit
+    "kl0.005": dict(
+        label="KL 0.005 to the SFT, lr 1e-5",
+        hyperparams={"ent_coef": "0.005", "learning_rate": "1e-5"},
+        policy_kwargs="entropy_term='reference_kl'",
+        reference="sft",
+    ),
     "dense": dict(
         label="dense reward",
         env_kwargs={"reward": "'dense'"},
@@ -107,6 +115,7 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5", 0.5, "kl0.05"),
     # push-v3's second lr 1e-5 round gained +0.010 at T = 0.5; a sharper rollout, as T = 0.25 did on reach seed 1
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.25, "lr1e-5"),
+    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.5, "kl0.005"),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
