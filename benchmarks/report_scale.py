@@ -129,28 +129,46 @@ def continuation_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
     return lines, summary
 
 
+SFT_PREFIX = {"MetaWorld-reach-v3-50demos": "mt1-reach-", "MetaWorld-push-v3-10demos": "mt1-push-"}
+TRADE_MARGIN = 3  #: a variation counts as gained / lost when its successes (of 8) move by at least this much
+
+
+def traded(before: dict[str, str], after: dict[str, str], margin: int = TRADE_MARGIN) -> tuple[int, int]:
+    """``(gained, lost)``: the variations (keys of both records' per-variation outcome strings) whose success
+    count rose / fell by at least ``margin`` from ``before`` to ``after``."""
+    moves = [after[v].count("1") - before[v].count("1") for v in before if v in after]
+    return sum(m >= margin for m in moves), sum(m <= -margin for m in moves)
+
+
 def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -> list[str]:
     """Never / sometimes / always solved evaluation variations before (SFT) and after RL, from the
     ``benchmarks/variation_outcomes.py --pool eval`` records ``<SFT zip name>-eval.json`` and ``<run>-eval.json``."""
     folder = out.parent / "variation_outcomes"
     names = ["MetaWorld-reach-v3-50demos", "MetaWorld-push-v3-10demos"]
     names += [r["run"]["name"] for f in RESUMABLE_FIGURES for g in CURVES[f] for r in groups.get(g, [])]
-    lines = ["| model | variations x sampled episodes | success | never | sometimes | always |", "|---" * 6 + "|"]
-    for name in names:
-        path = folder / f"{name}-eval.json"
-        if path.exists():
-            rec = json.loads(path.read_text())
-            count = f"{len(rec['outcomes'])} x {rec['episodes_per_variation']}"
-            cells = [f"{rec['success']:.3f}", str(rec["never"]), str(rec["sometimes"]), str(rec["always"])]
-            lines.append(f"| {name} | {count} | " + " | ".join(cells) + " |")
-            counts = {k: rec[k] for k in ("success", "never", "sometimes", "always")}
-            summary.setdefault("variations", {})[name] = counts
+    header = "| model | variations x sampled episodes | success | never | sometimes | always | gained / lost vs SFT |"
+    lines = [header, "|---" * 7 + "|"]
+    records = {n: json.loads(p.read_text()) for n in names if (p := folder / f"{n}-eval.json").exists()}
+    for name, rec in records.items():
+        count = f"{len(rec['outcomes'])} x {rec['episodes_per_variation']}"
+        cells = [f"{rec['success']:.3f}", str(rec["never"]), str(rec["sometimes"]), str(rec["always"])]
+        counts = {k: rec[k] for k in ("success", "never", "sometimes", "always")}
+        sft = next((records[n] for n in names[:2] if n in records and name.startswith(SFT_PREFIX[n])), None)
+        if sft is not None and sft is not rec:
+            gained, lost = traded(sft["outcomes"], rec["outcomes"])
+            cells.append(f"+{gained} / -{lost}")
+            counts |= dict(gained=gained, lost=lost)
+        else:
+            cells.append("-")
+        lines.append(f"| {name} | {count} | " + " | ".join(cells) + " |")
+        summary.setdefault("variations", {})[name] = counts
     if len(lines) == 2:
         return []
     title = "## Evaluation variations never / sometimes / always solved (sampled decoding), before and after RL"
     note = (
         "Each model samples at its own rollout temperature (stored in its zip): T = 1 for the SFT zips and the "
-        "runs from SFT, a continuation's last T for a continuation (`-then-T0.25`: T = 0.25)."
+        "runs from SFT, a continuation's last T for a continuation (`-then-T0.25`: T = 0.25). Gained / lost: "
+        f"variations that the model solves at least {TRADE_MARGIN} times more / fewer (of 8) than the task's SFT zip."
     )
     return [title, "", note, "", *lines, ""]
 
