@@ -116,6 +116,9 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     # push-v3's second lr 1e-5 round gained +0.010 at T = 0.5; a sharper rollout, as T = 0.25 did on reach seed 1
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.25, "lr1e-5"),
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.5, "kl0.005"),
+    # the rollout-temperature cell on push-v3 (as on reach-v3: T = 1.0 vs SimpleVLA-RL's 1.6 from the group run)
+    ("mt1-push-sft10-k2-paper-group", 1.0),
+    ("mt1-push-sft10-k2-paper-group", 1.6),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
@@ -279,6 +282,17 @@ GROUPS: tuple[Group, ...] = (
         SCALE_DECISIONS,
         {**GROUP, "learning_rate": "1e-5"},
         policy_kwargs="dict(denoising_steps=2, log_prob_reduction='mean')",
+    ),
+    # the same two cells on push-v3 (from its 10-demo SFT, at the paper-group run's decisions)
+    push("compare", "-yaml", SCALE_DECISIONS, eval_episodes=MT1_EPISODES, resumable_from=0),
+    push(
+        "compare",
+        "-paper-group-mean",
+        SCALE_DECISIONS,
+        policy_kwargs="dict(denoising_steps=2, log_prob_reduction='mean')",
+        hyperparams={**GROUP, "learning_rate": "1e-5"},
+        eval_episodes=MT1_EPISODES,
+        resumable_from=0,
     ),
     # diagnostic: the same start with the suite's dense reward (normalised)
     push(

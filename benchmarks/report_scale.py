@@ -35,32 +35,23 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
     push = "MetaWorld-push-v3"
     reach = "MetaWorld-reach-v3"
     paper = "paper-scale updates (16,384 decisions, 1 epoch of 512-minibatches)"
-    scale_rows: list[tuple[str, str, str | None, str, int]] = [
-        ("SFT K=2 (50 demos)", "", "MetaWorld-reach-v3-50demos", reach, 2),
-        (f"SFT → RL K=2, {paper}, critic", "mt1-reach-sft50-k2-paper", None, reach, 2),
-        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-reach-sft50-k2-paper-group", None, reach, 2),
-        (
-            f"SFT → RL K=2, {paper}, group baseline, mean path log-prob, lr 1e-5",
-            "mt1-reach-sft50-k2-paper-group-mean",
-            None,
-            reach,
-            2,
-        ),
-        (
-            "SFT → RL K=2, the suite's YAML recipe (512 decisions per update), same decisions",
-            "mt1-reach-sft50-k2-yaml",
-            None,
-            reach,
-            2,
-        ),
-        *continuation_rows(groups, "mt1-reach-sft50-k2-paper-group", reach),
-    ]
-    push_scale = [
-        ("SFT K=2 (10 demos)", "", "MetaWorld-push-v3-10demos", push, 2),
-        (f"SFT → RL K=2, {paper}, critic", "mt1-push-sft10-k2-paper", None, push, 2),
-        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "mt1-push-sft10-k2-paper-group", None, push, 2),
-        *continuation_rows(groups, "mt1-push-sft10-k2-paper-group", push),
-    ]
+    methods = (  # (label, group suffix): the same cells on both tasks
+        (f"SFT → RL K=2, {paper}, critic", "-paper"),
+        (f"SFT → RL K=2, {paper}, group baseline (G = 8, RLOO)", "-paper-group"),
+        (f"SFT → RL K=2, {paper}, group baseline, mean path log-prob, lr 1e-5", "-paper-group-mean"),
+        ("SFT → RL K=2, the suite's YAML recipe (512 decisions per update), same decisions", "-yaml"),
+    )
+
+    Row = tuple[str, str, str | None, str, int]  # label, group, SFT model, task, K
+
+    def task_rows(prefix: str, sft_label: str, sft_model: str, task: str) -> list[Row]:
+        """The SFT row, one row per method and the continuations of the task's group run."""
+        rows: list[Row] = [(sft_label, "", sft_model, task, 2)]
+        rows += [(label, prefix + suffix, None, task, 2) for label, suffix in methods]
+        return rows + continuation_rows(groups, f"{prefix}-paper-group", task)
+
+    scale_rows = task_rows("mt1-reach-sft50-k2", "SFT K=2 (50 demos)", "MetaWorld-reach-v3-50demos", reach)
+    push_scale = task_rows("mt1-push-sft10-k2", "SFT K=2 (10 demos)", "MetaWorld-push-v3-10demos", push)
     lines, summary["MT1_scale"] = single_table(groups, scale_rows + push_scale)
     sections += ["## Paper-scale updates on one Meta-World task (reach-v3: 50-demo SFT, push-v3: 10-demo SFT)", ""]
     sections += [*lines, ""]
