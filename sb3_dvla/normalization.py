@@ -80,6 +80,7 @@ class ObsStandardizer(BaseFeaturesExtractor):
                 "the one-hot task id that ends the observation (10 for MT10), or 0 for none"
             )
         self.task_dims = int(task_dims)
+        self._task_ids_checked = False  #: whether a batch has shown the one-hot layout (fit or the first forward)
         widths = (dim * (1 + self.task_dims), *hidden)
         super().__init__(observation_space, widths[-1])
         layers: list[nn.Module] = []
@@ -112,13 +113,7 @@ class ObsStandardizer(BaseFeaturesExtractor):
         if flat.shape[0] < 2:
             raise ValueError(f"fitting observation statistics needs at least 2 observations, got {flat.shape[0]}")
         if self.task_dims:
-            ids = flat[:, -self.task_dims :]
-            if not (((ids == 0) | (ids == 1)).all() and (ids.sum(1) == 1).all()):
-                raise ValueError(
-                    f"task_dims={self.task_dims}: the observation's last {self.task_dims} features are not a one-hot "
-                    "task id in these observations; pass the one-hot's length (10 for sb3_dvla/MetaWorld-MT10-v3), "
-                    "or task_dims=0"
-                )
+            self._check_task_ids(flat[:, -self.task_dims :])
         mean, std = flat.mean(0), flat.std(0)
         # constant features pass through centred; the others are floored at min_std
         std = th.where(std < self.eps, th.ones_like(std), std.clamp(min=self.min_std))
@@ -127,10 +122,22 @@ class ObsStandardizer(BaseFeaturesExtractor):
             self.std.copy_(std.float())
             self.fitted.fill_(True)
 
+    def _check_task_ids(self, ids: th.Tensor) -> None:
+        """Raise unless every row of ``ids`` ``(B, N)`` is one-hot (the layout ``task_dims`` promises)."""
+        if not (((ids == 0) | (ids == 1)).all() and (ids.sum(1) == 1).all()):
+            raise ValueError(
+                f"task_dims={self.task_dims}: the observation's last {self.task_dims} features are not a one-hot "
+                "task id in these observations; pass the one-hot's length (10 for sb3_dvla/MetaWorld-MT10-v3), "
+                "or task_dims=0"
+            )
+        self._task_ids_checked = True
+
     def forward(self, observations: Any) -> th.Tensor:
         flat = self._flatten(observations)  # (B, F)
         z = ((flat - self.mean) / self.std).clamp(-self.clip, self.clip)  # (B, F)
         if self.task_dims:
             task = flat[:, -self.task_dims :]  # (B, N), the raw one-hot
+            if not self._task_ids_checked:  # once: an unfitted extractor (RL without demos) checks its first batch
+                self._check_task_ids(task)
             z = th.cat([z, (task.unsqueeze(2) * z.unsqueeze(1)).flatten(1)], dim=1)  # (B, F + N·F): [z ; z·e_0 ; ...]
         return self.encoder(z)

@@ -117,6 +117,8 @@ def test_task_dims_adds_the_per_task_copy_of_the_standardised_observation():
     th.testing.assert_close(cond(extractor(obs))[1], (w0 + w_task[1]) @ z[1])
     with pytest.raises(ValueError, match="not a one-hot"):
         extractor.fit(data + np.array([0, 0, 0.5, 0]))
+    with pytest.raises(ValueError, match="not a one-hot"):  # unfitted (RL without demos): its first batch is checked
+        ObsStandardizer(space, task_dims=2)(th.randn(3, 4))
     for bad in (-1, 4):
         with pytest.raises(ValueError, match="task_dims"):
             ObsStandardizer(space, task_dims=bad)
