@@ -91,6 +91,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
         policy_kwargs="entropy_term='reference_kl'",
         reference="sft",
     ),
+    # groups of 16 episodes per variation instead of 8 (same decisions, half as many variations per update): a
+    # variation that the policy solves 1 time in 20 gets a success in some group 1 - 0.95^16 = 56 % of the time
+    # (34 % at G = 8), so fewer of push-v3's hard variations sit in all-fail groups that carry no signal
+    "g16-lr1e-5": dict(
+        label="G = 16, lr 1e-5",
+        hyperparams={"vec_env_wrapper": "[{'sb3_dvla.VariationGroups': {'group_size': 16}}]", "learning_rate": "1e-5"},
+    ),
     "dense": dict(
         label="dense reward",
         env_kwargs={"reward": "'dense'"},
@@ -116,6 +123,7 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     # push-v3's second lr 1e-5 round gained +0.010 at T = 0.5; a sharper rollout, as T = 0.25 did on reach seed 1
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.25, "lr1e-5"),
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.5, "kl0.005"),
+    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.5, "g16-lr1e-5"),
     # the rollout-temperature cell on push-v3 (as on reach-v3: T = 1.0 vs SimpleVLA-RL's 1.6 from the group run)
     ("mt1-push-sft10-k2-paper-group", 1.0),
     ("mt1-push-sft10-k2-paper-group", 1.6),
