@@ -124,6 +124,9 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.25, "lr1e-5"),
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.5, "kl0.005"),
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.5, "g16-lr1e-5"),
+    # push-v3 seed 1's T = 0.5 round at lr 3e-5 lost 0.065 (seed 0's gained 0.060); the same round at lr 1e-5
+    # straight from each seed's group run
+    ("mt1-push-sft10-k2-paper-group", 0.5, "lr1e-5"),
     # the rollout-temperature cell on push-v3 (as on reach-v3: T = 1.0 vs SimpleVLA-RL's 1.6 from the group run)
     ("mt1-push-sft10-k2-paper-group", 1.0),
     ("mt1-push-sft10-k2-paper-group", 1.6),
