@@ -205,16 +205,16 @@ def seeds_section(cells: list[dict[str, Any]]) -> str:
     """The settings whose joint model ran at several SFT seeds: average greedy success per seed, mean ± std over
     seeds, and the paired difference (:func:`sb3_dvla.evaluation.paired_difference`) against the defaults' joint
     model at the same seed, on the same ten tasks' episodes."""
-    from sb3_dvla.evaluation import EvalRow, paired_difference
+    from sb3_dvla.evaluation import EvalRow, paired_difference, wilson_interval
 
-    def as_row(outcomes: str) -> EvalRow:
-        return EvalRow("MT10", MT10, None, 2, "deterministic", len(outcomes), outcomes.count("1"), 0.0, 0.0, 0.0,
-                       outcomes)  # fmt: skip
+    def as_row(outcomes: str) -> EvalRow:  # the ten tasks' greedy episodes as one row
+        n, k = len(outcomes), outcomes.count("1")
+        return EvalRow("MT10", MT10, None, 2, "deterministic", n, k, k / n, *wilson_interval(k, n), outcomes)
 
     runs: dict[str, dict[int, str]] = {}
-    for c in cells:
-        if c["kind"] == "joint" and (outcomes := joint_outcomes(cells, c["setting"])) is not None:
-            base, seed = split_seed(c["setting"])
+    for name in {c["setting"] for c in cells if c["kind"] == "joint"}:
+        if (outcomes := joint_outcomes(cells, name)) is not None:
+            base, seed = split_seed(name)
             runs.setdefault(base, {})[seed] = outcomes
     several = [s for s in SETTINGS if len(runs.get(s, {})) > 1]
     if not several:

@@ -120,6 +120,7 @@ def continuation_table(groups: dict[str, list[dict]]) -> tuple[list[str], dict]:
     return lines, summary
 
 
+#: the SFT zips of the variation table (its first rows) and the prefix of the runs that start from each
 SFT_PREFIX = {"MetaWorld-reach-v3-50demos": "mt1-reach-", "MetaWorld-push-v3-10demos": "mt1-push-"}
 TRADE_MARGIN = 3  #: a variation counts as gained / lost when its successes (of 8) move by at least this much
 
@@ -135,7 +136,7 @@ def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -
     """Never / sometimes / always solved evaluation variations before (SFT) and after RL, from the
     ``benchmarks/variation_outcomes.py --pool eval`` records ``<SFT zip name>-eval.json`` and ``<run>-eval.json``."""
     folder = out.parent / "variation_outcomes"
-    names = ["MetaWorld-reach-v3-50demos", "MetaWorld-push-v3-10demos"]
+    names = [*SFT_PREFIX]
     names += [r["run"]["name"] for f in RESUMABLE_FIGURES for g in CURVES[f] for r in groups.get(g, [])]
     header = "| model | variations x sampled episodes | success | never | sometimes | always | gained / lost vs SFT |"
     lines = [header, "|---" * 7 + "|"]
@@ -144,7 +145,7 @@ def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -
         count = f"{len(rec['outcomes'])} x {rec['episodes_per_variation']}"
         cells = [f"{rec['success']:.3f}", str(rec["never"]), str(rec["sometimes"]), str(rec["always"])]
         counts = {k: rec[k] for k in ("success", "never", "sometimes", "always")}
-        sft = next((records[n] for n in names[:2] if n in records and name.startswith(SFT_PREFIX[n])), None)
+        sft = next((records[n] for n, prefix in SFT_PREFIX.items() if n in records and name.startswith(prefix)), None)
         if sft is not None and sft is not rec:
             gained, lost = traded(sft["outcomes"], rec["outcomes"])
             cells.append(f"+{gained} / -{lost}")
