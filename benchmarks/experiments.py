@@ -105,6 +105,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
         policy_kwargs="detach_value_input=True",
     ),
 }
+#: push-v3 seed 0's 0.600 model (the group run and five rounds), the start of the plateau probes
+PUSH_PLATEAU = "mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5"
 CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-reach-sft50-k2-paper-group", 1.0),
     ("mt1-reach-sft50-k2-paper-group", 0.5),
@@ -121,9 +123,9 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     # from the lr 1e-5 round's final model, beside a second plain lr 1e-5 round from the same start
     ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5", 0.5, "kl0.05"),
     # push-v3's second lr 1e-5 round gained +0.010 at T = 0.5; a sharper rollout, as T = 0.25 did on reach seed 1
-    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.25, "lr1e-5"),
-    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.5, "kl0.005"),
-    ("mt1-push-sft10-k2-paper-group-then-T0.5-then-T0.5-then-T0.5-lr1e-5-then-T0.5-lr1e-5", 0.5, "g16-lr1e-5"),
+    (PUSH_PLATEAU, 0.25, "lr1e-5"),
+    (PUSH_PLATEAU, 0.5, "kl0.005"),
+    (PUSH_PLATEAU, 0.5, "g16-lr1e-5"),
     # push-v3 seed 1's T = 0.5 round at lr 3e-5 lost 0.065 (seed 0's gained 0.060); the same round at lr 1e-5
     # straight from each seed's group run
     ("mt1-push-sft10-k2-paper-group", 0.5, "lr1e-5"),
