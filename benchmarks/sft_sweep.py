@@ -111,6 +111,9 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "soft2-min4000-mlp256": dict(
         target_sigma=2.0, min_updates=4000, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))
     ),
+    # the ordinal output head (a discretised Gaussian over the ordered bins added to the free logits): reach-v3's
+    # DVLA fails on high goals, stalling 5-7 cm short and then pushing +y, where the regression reaches them
+    "soft2-min4000-ordinal": dict(target_sigma=2.0, min_updates=4000, policy_kwargs=dict(output_head="ordinal")),
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
 # gradient-step floor: each states both, unless it sets them itself

@@ -30,7 +30,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_dvla.diffusion.denoiser import Denoiser
+from sb3_dvla.diffusion.denoiser import OUTPUT_HEADS, Denoiser
 from sb3_dvla.diffusion.distribution import DenoisingPathDistribution, check_decoding_options
 from sb3_dvla.diffusion.path import DenoisingPath, PathCodec
 from sb3_dvla.diffusion.replay import ReplayOutput
@@ -46,7 +46,7 @@ ENTROPY_TERMS = ("entropy", "reference_kl")
 REFERENCE_PARTS = ("features_extractor", "denoiser")
 #: the kwargs that shape the actor's tensors: weights copied between two policies need the same values
 ARCH_KWARGS = ("n_bins", "embed_dim", "n_layers", "n_heads", "n_cond_tokens", "token_grouping",
-               "normalize_observations", "features_extractor_kwargs")  # fmt: skip
+               "normalize_observations", "features_extractor_kwargs", "output_head")  # fmt: skip
 
 
 class DVLAPolicy(ActorCriticPolicy):
@@ -76,6 +76,10 @@ class DVLAPolicy(ActorCriticPolicy):
     :param n_layers: transformer blocks.
     :param n_heads: attention heads.
     :param n_cond_tokens: conditioning tokens made from the observation features.
+    :param output_head: ``"categorical"`` (default): free logits per bin; ``"ordinal"``: the free logits plus a
+        discretised-Gaussian term ``−τ (v − m)² / 2`` over the ordered bins, with a centre ``m`` and precision ``τ``
+        read from the same hidden state (:mod:`sb3_dvla.diffusion.denoiser`). The policy is a softmax over bins
+        either way, so sampling, the path log-prob and its exact replay do not change.
     :param token_grouping: ``"step"`` (default) puts the ``D`` tokens of each chunk step into one transformer
         slot (sequence length ``H``); ``"token"`` gives each of the ``L`` tokens its own slot (see
         :mod:`sb3_dvla.diffusion.denoiser`). Masking and log-probs are per token either way.
@@ -121,6 +125,7 @@ class DVLAPolicy(ActorCriticPolicy):
         n_layers: int = 2,
         n_heads: int = 4,
         n_cond_tokens: int = 1,
+        output_head: str = "categorical",
         token_grouping: str = "step",
         entropy_term: str = "entropy",
         detach_value_input: bool = False,
@@ -153,8 +158,14 @@ class DVLAPolicy(ActorCriticPolicy):
         if entropy_term not in ENTROPY_TERMS:
             raise ValueError(f"entropy_term must be one of {ENTROPY_TERMS}, got {entropy_term!r}")
         self.entropy_term = entropy_term
-        self.denoiser_kwargs = dict(
-            embed_dim=embed_dim, n_layers=n_layers, n_heads=n_heads, n_cond_tokens=n_cond_tokens
+        if output_head not in OUTPUT_HEADS:
+            raise ValueError(f"output_head must be one of {OUTPUT_HEADS}, got {output_head!r}")
+        self.denoiser_kwargs: dict[str, Any] = dict(
+            embed_dim=embed_dim,
+            n_layers=n_layers,
+            n_heads=n_heads,
+            n_cond_tokens=n_cond_tokens,
+            output_head=output_head,
         )
         self.detach_value_input = detach_value_input
         self.value_net_arch = tuple(int(w) for w in value_net_arch)

@@ -41,6 +41,7 @@ def make(action_space=CHUNK, obs_space=OBS, **kwargs) -> DVLAPolicy:
         (dict(use_sde=True), "use_sde"),
         (dict(share_features_extractor=False), "share_features_extractor"),
         (dict(token_grouping="pairs"), "token_grouping"),
+        (dict(output_head="gaussian"), "output_head must be one of"),
     ],
 )
 def test_bad_settings_raise(kwargs, match):

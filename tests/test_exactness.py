@@ -49,6 +49,10 @@ CASES = {
     "K=4 T=0.6 linear per-token slots": dict(
         denoising_steps=4, temperature=0.6, schedule="linear", token_grouping="token"
     ),
+    "K=4 ordinal head": dict(denoising_steps=4, output_head="ordinal"),
+    "mixed K ordinal head per-token slots": dict(
+        denoising_steps={0: 1, 1: 2, "default": 4}, task_slice=(0, 4), output_head="ordinal", token_grouping="token"
+    ),
 }
 
 

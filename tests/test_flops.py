@@ -21,7 +21,12 @@ def counted(fn) -> int:  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize(
     "kwargs",
-    [dict(), dict(group_size=4, n_cond_tokens=2, embed_dim=32, n_layers=3), dict(group_size=8, n_heads=8)],
+    [
+        dict(),
+        dict(group_size=4, n_cond_tokens=2, embed_dim=32, n_layers=3),
+        dict(group_size=8, n_heads=8),
+        dict(group_size=4, output_head="ordinal"),
+    ],
 )
 def test_pass_and_condition_flops_match_torch_counter(kwargs):
     denoiser = Denoiser(features_dim=39, n_tokens=32, n_bins=16, **kwargs)

@@ -181,9 +181,8 @@ def test_greedy_decoding_is_the_same_for_both_confidences():
     assert th.equal(a.log_prob, b.log_prob)
 
 
-def module_composed_pass(net: Denoiser, cond: th.Tensor, x: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-    """The denoising pass written with every submodule called as a module (the form before the functional
-    fast path): the published models' outputs depend on the two agreeing to the bit."""
+def composed_hidden(net: Denoiser, cond: th.Tensor, x: th.Tensor) -> th.Tensor:
+    """The final (normed) hidden states ``(B, C + S, E)``, every submodule called as a module."""
     b, g = x.shape[0], net.group_size
     slots = net.token_embed(x.view(b, net.n_tokens // g, g) + net._member_offset).sum(dim=2)
     h = th.cat([cond, slots + net.pos_embed], dim=1)
@@ -193,7 +192,13 @@ def module_composed_pass(net: Denoiser, cond: th.Tensor, x: th.Tensor) -> tuple[
         attn = attention_softmax(q @ k.transpose(-2, -1) * blk.scale) @ v
         h = h + blk.proj(attn.transpose(1, 2).reshape(b, s, e))
         h = h + blk.mlp(blk.norm2(h))
-    h = net.norm(h)
+    return net.norm(h)
+
+
+def module_composed_pass(net: Denoiser, cond: th.Tensor, x: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """The denoising pass written with every submodule called as a module (the form before the functional
+    fast path): the published models' outputs depend on the two agreeing to the bit."""
+    b, h = x.shape[0], composed_hidden(net, cond, x)
     return net.logits(h[:, net.n_cond_tokens :]).view(b, net.n_tokens, net.n_bins), h[:, 0]
 
 
@@ -210,3 +215,48 @@ def test_functional_pass_equals_the_module_composed_pass_bit_for_bit(group_size,
         cond = net.condition(th.randn(6, 5))
         for got, want in zip(net(cond, x), module_composed_pass(net, cond, x), strict=True):
             assert th.equal(got, want)
+
+
+@pytest.mark.parametrize("group_size", [1, 4])
+def test_ordinal_head_adds_a_discretised_gaussian_over_the_bins(group_size):
+    """``z_{i,v} = free_{i,v} − softplus(β·h + c)·(v − m)²/2`` with ``m = (V−1)/2 + (V/2)(α·h + a)``, computed
+    token by token from the hidden states."""
+    th.manual_seed(5)
+    net = Denoiser(features_dim=5, n_tokens=L, n_bins=V, embed_dim=32, group_size=group_size, output_head="ordinal")
+    with th.no_grad():
+        for p in net.parameters():
+            p.normal_()
+    x = th.randint(0, V + 1, (3, L))
+    with th.no_grad():
+        cond = net.condition(th.randn(3, 5))
+        logits, h0 = net(cond, x)
+        hidden = composed_hidden(net, cond, x)
+        free = net.logits(hidden[:, net.n_cond_tokens :]).view(3, L, V)
+    assert net.ordinal is not None
+    expected = th.empty(3, L, V)
+    for b in range(3):
+        for i in range(L):
+            slot, member = divmod(i, group_size)
+            pre = net.ordinal.weight @ hidden[b, net.n_cond_tokens + slot] + net.ordinal.bias
+            centre = (V - 1) / 2 + V / 2 * pre[member]
+            precision = th.log1p(th.exp(pre[group_size + member]))
+            expected[b, i] = free[b, i] - precision / 2 * (th.arange(V) - centre) ** 2
+    assert th.allclose(logits, expected, rtol=1e-4, atol=1e-3)
+    assert th.equal(h0, hidden[:, 0])
+    assert not th.allclose(logits, free, atol=1.0)  # the term is really there
+
+
+def test_untrained_ordinal_head_is_the_categorical_one_plus_a_fixed_shallow_bowl():
+    th.manual_seed(6)
+    x, features = th.full((4, L), 64), th.randn(4, 5)
+    nets = {
+        head: Denoiser(features_dim=5, n_tokens=L, n_bins=64, output_head=head) for head in ("categorical", "ordinal")
+    }
+    shared = {k: v for k, v in nets["ordinal"].state_dict().items() if not k.startswith("ordinal.")}
+    nets["categorical"].load_state_dict(shared)  # the same weights but the ordinal layer
+    with th.no_grad():
+        free, _ = nets["categorical"](nets["categorical"].condition(features), x)
+        logits, _ = nets["ordinal"](nets["ordinal"].condition(features), x)
+    bowl = th.nn.functional.softplus(th.tensor(-6.0)) / 2 * (th.arange(64) - 31.5) ** 2
+    assert th.allclose(logits, free - bowl, atol=1e-5)
+    assert bowl.max() < 1.3  # nearly as flat as the categorical start

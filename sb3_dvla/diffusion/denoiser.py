@@ -19,6 +19,17 @@ Output: per-token logits ``(B, L, V)`` (slot ``j`` emits ``G·V`` logits) and ``
 hidden state of the first conditioning token; on the fully masked first pass this is the ``h⁽⁰⁾`` the
 value head reads.
 
+Output heads (``output_head``), on the final hidden state ``h_j`` of slot ``j``, for token ``i`` (member ``g``):
+
+- ``"categorical"``: free logits ``z_{i,v} = w_{g,v}·h_j + b_{g,v}``;
+- ``"ordinal"``: the same plus a discretised-Gaussian term over the ordered bins,
+  ``z_{i,v} = w_{g,v}·h_j + b_{g,v} − τ_i (v − m_i)² / 2`` with centre ``m_i = (V − 1)/2 + (V/2)·(α_g·h_j + a_g)``
+  (in bin units, unbounded, so an edge bin can win outright) and precision ``τ_i = softplus(β_g·h_j + c_g)``.
+  A centre that moves linearly with the features moves the mode across the bins, which the free logits can
+  only do through a place code; ``α, β`` start at zero and ``c_g`` at ``-6`` (``τ ≈ 0.0025``), so the untrained
+  head adds a fixed shallow bowl (``≤ 1.3`` nats at the edge bins for ``V = 64``) to the categorical logits. Either way the distribution is the softmax of ``z``: sampling, log-probs and
+  replay are unchanged.
+
 There is no dropout anywhere: rollout (eval mode) and replay (train mode) must compute the same function,
 otherwise the first-epoch PPO ratio is not exactly 1.
 """
@@ -30,6 +41,11 @@ from typing import cast
 import torch as th
 import torch.nn.functional as F
 from torch import nn
+
+#: the denoiser's output heads (:class:`Denoiser`'s ``output_head``)
+OUTPUT_HEADS = ("categorical", "ordinal")
+#: initial bias of the ordinal head's precision pre-activation: ``softplus(-6) ≈ 0.0025`` per squared bin
+ORDINAL_PRECISION_BIAS = -6.0
 
 
 def attention_softmax(scores: th.Tensor) -> th.Tensor:
@@ -107,6 +123,7 @@ class Denoiser(nn.Module):
     :param n_heads: attention heads.
     :param n_cond_tokens: ``C``.
     :param group_size: ``G``, action tokens per transformer slot (must divide ``L``).
+    :param output_head: ``"categorical"`` or ``"ordinal"`` (module docstring).
     """
 
     def __init__(
@@ -119,10 +136,14 @@ class Denoiser(nn.Module):
         n_heads: int = 4,
         n_cond_tokens: int = 1,
         group_size: int = 1,
+        output_head: str = "categorical",
     ) -> None:
         super().__init__()
         if group_size < 1 or n_tokens % group_size != 0:
             raise ValueError(f"group_size={group_size} must be >= 1 and divide the {n_tokens} action tokens")
+        if output_head not in OUTPUT_HEADS:
+            raise ValueError(f"output_head must be one of {OUTPUT_HEADS}, got {output_head!r}")
+        self.output_head = output_head
         self.n_tokens = n_tokens
         self.group_size = group_size
         self.n_bins = n_bins
@@ -139,7 +160,14 @@ class Denoiser(nn.Module):
         self.blocks = nn.ModuleList(TransformerBlock(embed_dim, n_heads, self.mlp_ratio) for _ in range(n_layers))
         self.norm = nn.LayerNorm(embed_dim)
         self.logits = nn.Linear(embed_dim, group_size * n_bins)
+        # ordinal head: (centre, precision) pre-activations per member of a slot
+        self.ordinal: nn.Linear | None = nn.Linear(embed_dim, 2 * group_size) if output_head == "ordinal" else None
+        self._bins: th.Tensor
+        self.register_buffer("_bins", th.arange(n_bins, dtype=th.float32), persistent=False)
         self._init_weights()
+        if self.ordinal is not None:  # starts as a fixed shallow bowl on the centre bin
+            nn.init.zeros_(self.ordinal.weight)
+            nn.init.constant_(self.ordinal.bias[group_size:], ORDINAL_PRECISION_BIAS)
 
     def _init_weights(self) -> None:
         for module in self.modules():
@@ -164,11 +192,13 @@ class Denoiser(nn.Module):
 
         With ``T = C + S`` positions, width ``E`` and MLP width ``W``, each block costs
         ``2·T·E·3E`` (qkv) ``+ 2·T²·E`` (``q kᵀ``) ``+ 2·T²·E`` (``attn · v``) ``+ 2·T·E²`` (proj)
-        ``+ 4·T·E·W`` (MLP); the head adds ``2·S·E·G·V``. All of it times ``B``.
+        ``+ 4·T·E·W`` (MLP); the head adds ``2·S·E·G·V`` (and ``2·S·E·2G`` for the ordinal term). All of it
+        times ``B``.
         """
         t, s, e = self.n_cond_tokens + self.pos_embed.shape[1], self.pos_embed.shape[1], self.embed_dim
         per_block = 2 * t * e * 3 * e + 4 * t * t * e + 2 * t * e * e + 4 * t * e * self.mlp_ratio * e
-        return batch * (len(self.blocks) * per_block + 2 * s * e * self.logits.out_features)
+        head = self.logits.out_features + (self.ordinal.out_features if self.ordinal is not None else 0)
+        return batch * (len(self.blocks) * per_block + 2 * s * e * head)
 
     def forward(self, cond: th.Tensor, x: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """One denoising pass.
@@ -184,6 +214,13 @@ class Denoiser(nn.Module):
         for block in self.blocks:
             h = block(h)
         h = layer_norm(self.norm, h)  # called functionally, as in TransformerBlock.forward
+        slot_h = h[:, self.n_cond_tokens :]  # (B, S, E)
         # (B, S, G·V) -> (B, L, V)
-        logits = linear(self.logits, h[:, self.n_cond_tokens :]).view(b, self.n_tokens, self.n_bins)
+        logits = linear(self.logits, slot_h).view(b, self.n_tokens, self.n_bins)
+        if self.ordinal is not None:
+            # (B, S, 2G) -> centre and precision pre-activations, each (B, L, 1)
+            centre_pre, precision_pre = linear(self.ordinal, slot_h).view(b, -1, 2, self.group_size).unbind(2)
+            centre = (self.n_bins - 1) / 2 + (self.n_bins / 2) * centre_pre.reshape(b, self.n_tokens, 1)
+            precision = F.softplus(precision_pre.reshape(b, self.n_tokens, 1))
+            logits = logits - 0.5 * precision * (self._bins - centre).square()  # (B, L, V)
         return logits.float(), h[:, 0]
