@@ -23,6 +23,7 @@ KWARGS = dict(
     n_heads=2,
     n_cond_tokens=2,
     token_grouping="token",
+    output_head="ordinal",
     detach_value_input=True,
     value_net_arch=(16, 8),
     value_learning_rate=1e-2,
