@@ -114,6 +114,18 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # the ordinal output head (a discretised Gaussian over the ordered bins added to the free logits): reach-v3's
     # DVLA fails on high goals, stalling 5-7 cm short and then pushing +y, where the regression reaches them
     "soft2-min4000-ordinal": dict(target_sigma=2.0, min_updates=4000, policy_kwargs=dict(output_head="ordinal")),
+    # finer bins: 64 bins of width 2/64 put a mean |quantisation error| of 0.008 on every action, the size of the
+    # reach-v3 model's whole error on expert states from new goals (0.009-0.011; the regression's 0.004-0.013);
+    # sigma in bins, so soft4 at 128 bins is the same absolute width as soft2 at 64
+    "soft2-min4000-v128": dict(target_sigma=2.0, min_updates=4000, policy_kwargs=dict(n_bins=128)),
+    "soft4-min4000-v128": dict(target_sigma=4.0, min_updates=4000, policy_kwargs=dict(n_bins=128)),
+    "soft8-min4000-v256": dict(target_sigma=8.0, min_updates=4000, policy_kwargs=dict(n_bins=256)),
+    # the observation floor under the current defaults (SFTConfig.obs_min_std, 0.05 by default; the BC anchor
+    # standardises without a floor): reach-v3's goal y spans about 10 cm, so 0.05 flattens it
+    "soft2-min4000-floor0.01": dict(target_sigma=2.0, min_updates=4000, obs_min_std=0.01),
+    "soft2-min4000-floor0": dict(target_sigma=2.0, min_updates=4000, obs_min_std=0.0),
+    "soft2-min4000-floor0.1": dict(target_sigma=2.0, min_updates=4000, obs_min_std=0.1),
+    "soft2-min4000-floor0.2": dict(target_sigma=2.0, min_updates=4000, obs_min_std=0.2),
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
 # gradient-step floor: each states both, unless it sets them itself
