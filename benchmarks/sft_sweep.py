@@ -187,20 +187,21 @@ def env_id_of(task: str) -> str:
     return f"sb3_dvla/{task}" if task.startswith("Fetch") else f"sb3_dvla/MetaWorld-{task}"
 
 
-def demos(task: str, root: Path, n: int) -> str:
+def demos(task: str, root: Path, n: int, action_noise: float = 0.0) -> str:
     """A dataset id holding at least the task's first ``n`` demos, collected once: the original 50-demo sweep
-    dataset for ``n <= 50``, else one of ``n`` demos."""
+    dataset for ``n <= 50``, else one of ``n`` demos; with ``action_noise = σ > 0`` DART demos
+    (``collect_demos(action_noise=σ)``), named ``sweep-dart<100σ>-...``."""
     from sb3_dvla.data import collect_demos
     from sb3_dvla.data.collect import require_dataset
 
     size = max(n, SWEEP_DEMOS)
-    suffix = "" if size == SWEEP_DEMOS else f"{size}-"
+    suffix = ("" if size == SWEEP_DEMOS else f"{size}-") + (f"dart{round(100 * action_noise)}-" if action_noise else "")
     dataset_id = f"sb3_dvla/{env_id_of(task).split('/')[1].lower()}/sweep-{suffix}expert-v0"
     try:
         require_dataset(root, dataset_id)
     except FileNotFoundError:
         result = collect_demos(env_id_of(task), size, seeds=range(size), root=root, dataset_id=dataset_id,
-                               progress_bar=False)  # fmt: skip
+                               progress_bar=False, action_noise=action_noise)  # fmt: skip
         print(f"{task}: kept {result.kept}/{result.attempted} expert demos", flush=True)
     return dataset_id
 
@@ -315,6 +316,8 @@ def main() -> None:
     parser.add_argument("--seeds", default="0", help="SFT and BC-anchor seeds, comma separated (seed > 0: cells "
                         "<setting>@s<seed>)")  # fmt: skip
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
+    parser.add_argument("--action-noise", type=float, default=0.0, help="DART demos (collect_demos(action_noise=)); "
+                        "use a separate --out: a store holds one kind of demos")  # fmt: skip
     args = parser.parse_args()
     th.set_num_threads(1)
     check_defaults()
@@ -327,12 +330,14 @@ def main() -> None:
     seeds = [int(s) for s in args.seeds.split(",")]
     names = [seeded(setting, seed) for seed in seeds for setting in [ANCHOR, *settings]]
     for task in tasks:
-        dataset_id = demos(task, root, max(counts))
+        dataset_id = demos(task, root, max(counts), args.action_noise)
         for n_demos in counts:
             for setting in names:
                 if greedy(read_cells(store), task, setting, n_demos) is not None:
                     continue
                 new = cell(task, setting, n_demos, dataset_id, root, out, args.episodes)
+                if args.action_noise:
+                    new["action_noise"] = args.action_noise
                 add_cell(store, new)
                 print({k: v for k, v in new.items() if k != "outcomes"}, flush=True)
     (out / "results.md").write_text(page(read_cells(store), args.episodes))  # another sweep's cells too
@@ -365,9 +370,11 @@ def page(cells: list[dict[str, Any]], episodes: int) -> str:
     named = sorted({c["setting"] for c in cells if SEED in c["setting"]}, key=split_seed)
     counts = sorted({demos_of(c) for c in cells})
     main_count = SWEEP_DEMOS if SWEEP_DEMOS in counts else counts[0]
+    noise = sorted({c.get("action_noise", 0.0) for c in cells})
+    kind = f"DART demos (action noise {', '.join(map(str, noise))}), " if any(noise) else ""
     parts = [
-        f"# SFT settings vs the continuous BC anchor ({main_count} demos per task, {episodes} evaluation episodes, "
-        f"K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n" + table(cells, tasks, settings, main_count)
+        f"# SFT settings vs the continuous BC anchor ({kind}{main_count} demos per task, {episodes} evaluation "
+        f"episodes, K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n" + table(cells, tasks, settings, main_count)
     ]
     if named:
         parts.append(seeds_section(cells, named, main_count))

@@ -75,6 +75,7 @@ def _collect(args: argparse.Namespace) -> None:
         # only what was asked for: envs outside the suites (TargetChunk) take neither option
         env_kwargs={k: v for k, v in dict(reward=args.reward, seed_pool=args.seed_pool).items() if v is not None},
         progress_bar=not args.no_progress_bar,
+        action_noise=args.action_noise,
     )
     print(
         f"{result.dataset_id}: kept {result.kept}/{result.attempted} episodes ({result.kept_rate:.1%}), "
@@ -243,6 +244,8 @@ def _collect_parser(sub: SubParsers) -> None:
     collect.add_argument("--append", action="store_true", help="extend an existing dataset")
     collect.add_argument("--reward", choices=("sparse", "dense"), default=None, help="suite envs: sparse (default)")
     collect.add_argument("--seed-pool", default=None, help="suite envs: 'train' (default) or 'eval'")
+    collect.add_argument("--action-noise", type=float, default=0.0, help="DART: std of Gaussian noise on the executed "
+                         "action, the stored labels staying the expert's (default 0: none)")  # fmt: skip
     collect.add_argument("--no-progress-bar", action="store_true")
     collect.set_defaults(handler=_collect)
 

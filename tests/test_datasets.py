@@ -120,3 +120,42 @@ def test_collect_cli_with_dict_observations(tmp_path, capsys):
     samples = load_chunk_samples(["sb3_dvla/fetchreach-v4/expert-v0"], chunk_size=4, root=tmp_path)
     assert set(samples.observations) == {"observation", "achieved_goal", "desired_goal"}
     assert samples.observations["observation"].shape[1:] == (10,) and samples.chunks.shape[1:] == (4, 4)
+
+
+def test_action_noise_executes_noisy_actions_and_stores_the_experts_labels(tmp_path):
+    """DART: the env steps with ``clip(a* + ε)``, ``ε ~ N(0, σ²)`` from ``default_rng(seed)``; the data holds ``a*``."""
+    import gymnasium as gym
+
+    from sb3_dvla.experts import make_expert
+
+    sigma = 0.3
+    result = collect_demos(ENV, 2, seeds=[4, 7], root=tmp_path, progress_bar=False, action_noise=sigma,
+                           dataset_id="sb3_dvla/reach/dart-v0")  # fmt: skip
+    dataset = load(tmp_path, result.dataset_id)
+    meta = json.loads(dataset.storage.metadata[METADATA_KEY])
+    assert meta["action_noise"] == sigma
+    clean = load(tmp_path, collect_demos(ENV, 1, seeds=[4], root=tmp_path, progress_bar=False).dataset_id)
+    expert, env = make_expert(ENV), gym.make(ENV, chunk_size=None)
+    for seed, episode in zip([4, 7], dataset.iterate_episodes(), strict=True):
+        # the labels are the expert's action at each stored state
+        expert.reset()
+        labels = np.stack([expert.act(o) for o in episode.observations[:-1]])
+        np.testing.assert_allclose(episode.actions, labels, atol=1e-6)
+        # replaying label + the seed's noise reproduces the stored states; the labels alone do not
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        for t, action in enumerate(episode.actions):
+            executed = np.clip(action + rng.normal(0.0, sigma, action.shape), -1, 1).astype(np.float32)
+            obs = env.step(executed)[0]
+            np.testing.assert_array_equal(obs, episode.observations[t + 1])
+    first_clean = next(iter(clean.iterate_episodes()))
+    first_noisy = next(iter(dataset.iterate_episodes()))
+    assert not np.array_equal(first_clean.observations[:5], first_noisy.observations[:5])
+
+
+def test_action_noise_cannot_extend_demos_of_another_noise(tmp_path):
+    collect_demos(ENV, 1, seeds=[0], root=tmp_path, progress_bar=False, action_noise=0.1)
+    with pytest.raises(ValueError, match=r"collected with action_noise=0\.1"):
+        collect_demos(ENV, 1, seeds=[1], root=tmp_path, progress_bar=False, append=True)
+    with pytest.raises(ValueError, match=">= 0"):
+        collect_demos(ENV, 1, root=tmp_path, progress_bar=False, action_noise=-0.1, dataset_id="sb3_dvla/x/y-v0")

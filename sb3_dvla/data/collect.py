@@ -40,6 +40,7 @@ class Progress:
     kept_seeds: list[int] = field(default_factory=list)
     variation_seeds: list[int] = field(default_factory=list)
     episodes: list[dict[str, Any]] = field(default_factory=list)
+    action_noise: float = 0.0  #: std of the Gaussian noise on the executed action (:func:`run_episode`)
 
 
 @dataclass
@@ -110,18 +111,31 @@ def _stack(steps: list[Any]) -> Any:
     return np.stack(steps)
 
 
-def run_episode(env: gym.Env, expert: Any, seed: int) -> tuple[dict[str, Any], bool, int]:
-    """One expert episode: ``(arrays, success, variation seed)``; observations hold ``T + 1`` entries."""
+def run_episode(env: gym.Env, expert: Any, seed: int, action_noise: float = 0.0) -> tuple[dict[str, Any], bool, int]:
+    """One expert episode: ``(arrays, success, variation seed)``; observations hold ``T + 1`` entries.
+
+    With ``action_noise = σ > 0`` (DART, Laskey et al. 2017) the env executes
+    ``clip(a*_t + ε_t, low, high)`` with ``ε_t ~ N(0, σ² I)`` drawn from ``numpy.random.default_rng(seed)``, while the
+    episode stores the expert's own ``a*_t`` as the label: the demos then visit states near, but off, the expert's
+    path, each labelled with the expert's correction.
+    """
     obs, info = env.reset(seed=seed)
     variation = int(info.get("variation_seed", seed))  # envs without a seed pool: the reset seed itself
     expert.reset()
+    rng = np.random.default_rng(seed)
+    space = env.action_space
+    assert isinstance(space, gym.spaces.Box)
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     success = False
     while True:
-        action = expert.act(obs)
-        obs, reward, terminated, truncated, info = env.step(action)
+        action = np.asarray(expert.act(obs), dtype=np.float32)
+        executed = action
+        if action_noise > 0:
+            noise = rng.normal(0.0, action_noise, action.shape)
+            executed = np.clip(action + noise, space.low, space.high).astype(np.float32)
+        obs, reward, terminated, truncated, info = env.step(executed)
         observations.append(obs)
-        actions.append(np.asarray(action, dtype=np.float32))
+        actions.append(action)
         rewards.append(float(reward))
         terminations.append(bool(terminated))
         truncations.append(bool(truncated))
@@ -162,6 +176,7 @@ def _load_complete(root: Path, dataset_id: str) -> Progress | None:
         meta["attempted_seeds"],
         meta["kept_seeds"],
         meta["variation_seeds"],
+        action_noise=float(meta.get("action_noise", 0.0)),
     )
     for ep in dataset.iterate_episodes():
         progress.episodes.append(
@@ -206,8 +221,10 @@ def _write_dataset(progress: Progress, root: Path, dataset_id: str, staging: Pat
         kept_seeds=progress.kept_seeds,
         variation_seeds=progress.variation_seeds,
         kept_rate=len(progress.kept_seeds) / max(len(progress.attempted), 1),
+        action_noise=progress.action_noise,
         protocol="scripted expert on the per-step env (chunk_size=None); reset(seed=s) for each attempted seed s; "
-        "only episodes with info['is_success'] at some step are kept",
+        "only episodes with info['is_success'] at some step are kept; with action_noise > 0 the env executed "
+        "clip(a + N(0, action_noise^2)) (numpy default_rng(reset seed)) and the stored actions are the expert's a",
     )
     with minari_root(build_root):
         dataset = minari.create_dataset_from_buffers(
@@ -249,11 +266,23 @@ def _start_progress(checkpoint: Path, root: Path, dataset_id: str, fresh: Progre
             raise ValueError(
                 f"{checkpoint} belongs to {progress.env_id} {progress.env_kwargs}; delete it or use another dataset_id"
             )
+        _check_same_noise(getattr(progress, "action_noise", 0.0), fresh.action_noise, str(checkpoint))
         return progress
     existing = _load_complete(root, dataset_id)
     if existing is not None and not append:
         raise FileExistsError(f"{root / dataset_id} exists: pass append=True (--append) to extend it")
+    if existing is not None:
+        _check_same_noise(existing.action_noise, fresh.action_noise, str(root / dataset_id))
     return existing or fresh
+
+
+def _check_same_noise(stored: float, asked: float, where: str) -> None:
+    """:raises ValueError: when extending demos collected with another ``action_noise``."""
+    if stored != asked:
+        raise ValueError(
+            f"{where} was collected with action_noise={stored}; extend it with the same value, or collect "
+            f"action_noise={asked} into another dataset_id"
+        )
 
 
 def _seeds_to_attempt(attempted: Sequence[int], episodes: int, seeds: Sequence[int] | None) -> list[int]:
@@ -276,6 +305,7 @@ def collect_demos(
     env_kwargs: dict[str, Any] | None = None,
     checkpoint_every: int = 10,
     progress_bar: bool = True,
+    action_noise: float = 0.0,
 ) -> CollectResult:
     """Run the scripted expert of ``env_id`` on ``episodes`` reset seeds and write a Minari dataset.
 
@@ -288,8 +318,14 @@ def collect_demos(
     :param env_kwargs: extra ``gym.make`` kwargs (``reward``, ``seed_pool``, ``episode_steps``); ``chunk_size`` is
         always ``None`` (per-step data; chunks are cut at load time, :mod:`sb3_dvla.data.samples`).
     :param checkpoint_every: episodes between checkpoints.
+    :param action_noise: ``σ`` of the Gaussian noise on the executed action, the labels staying the expert's
+        (DART; :func:`run_episode`). Stored in the dataset's metadata; 0 (default): the expert's own actions.
     :raises FileExistsError: if the dataset exists and ``append`` is false.
+    :raises ValueError: for a negative ``action_noise``, or one that differs from the dataset's or the
+        interrupted run's being extended.
     """
+    if action_noise < 0:
+        raise ValueError(f"action_noise is a standard deviation and must be >= 0, got {action_noise}")
     from tqdm.auto import tqdm
 
     from sb3_dvla.experts import make_expert
@@ -300,12 +336,13 @@ def collect_demos(
     expert = make_expert(env_id)
     staging = root / ".staging" / dataset_id
     checkpoint = staging / "progress.pkl"
-    progress = _start_progress(checkpoint, root, dataset_id, Progress(env_id, kwargs, expert.name), append)
+    fresh = Progress(env_id, kwargs, expert.name, action_noise=float(action_noise))
+    progress = _start_progress(checkpoint, root, dataset_id, fresh, append)
     todo = _seeds_to_attempt(progress.attempted, episodes, seeds)
     env = gym.make(env_id, **kwargs)
     bar = tqdm(todo, desc=f"collect {env_id}", disable=not progress_bar)
     for i, seed in enumerate(bar):
-        episode, success, variation = run_episode(env, expert, seed)
+        episode, success, variation = run_episode(env, expert, seed, progress.action_noise)
         progress.attempted.append(seed)
         if success:
             progress.kept_seeds.append(seed)

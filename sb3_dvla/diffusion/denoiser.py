@@ -27,8 +27,9 @@ Output heads (``output_head``), on the final hidden state ``h_j`` of slot ``j``,
   (in bin units, unbounded, so an edge bin can win outright) and precision ``τ_i = softplus(β_g·h_j + c_g)``.
   A centre that moves linearly with the features moves the mode across the bins, which the free logits can
   only do through a place code; ``α, β`` start at zero and ``c_g`` at ``-6`` (``τ ≈ 0.0025``), so the untrained
-  head adds a fixed shallow bowl (``≤ 1.3`` nats at the edge bins for ``V = 64``) to the categorical logits. Either way the distribution is the softmax of ``z``: sampling, log-probs and
-  replay are unchanged.
+  head adds a fixed shallow bowl (``≤ 1.3`` nats at the edge bins for ``V = 64``) to the categorical logits.
+
+Either way the distribution is the softmax of ``z``: sampling, log-probs and replay are unchanged.
 
 There is no dropout anywhere: rollout (eval mode) and replay (train mode) must compute the same function,
 otherwise the first-epoch PPO ratio is not exactly 1.
