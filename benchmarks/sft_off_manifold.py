@@ -93,9 +93,9 @@ def own_failures(agent: Any, env_id: str, episodes: int) -> dict[str, Any]:
             dict(
                 episode=i,
                 closest=round(closest, 4),
-                goal=np.round(start[-3:], 3).tolist(),
-                model_action=np.round(chunk[0, :3], 2).tolist(),
-                expert_action=np.round(np.asarray(expert.act(start))[:3], 2).tolist(),
+                goal=np.round(start[-3:].astype(np.float64), 3).tolist(),
+                model_action=np.round(chunk[0, :3].astype(np.float64), 2).tolist(),
+                expert_action=np.round(np.asarray(expert.act(start), dtype=np.float64)[:3], 2).tolist(),
             )
         )
     env.close()
@@ -117,7 +117,7 @@ def main() -> None:
     record: dict[str, Any] = dict(task=args.task, episodes=args.episodes, expert_states=len(states), models={})
     for name in args.models.split(","):
         agent = load_agent(Path(args.sweep) / "models" / name)
-        error = np.abs(first_actions(agent, states)[:, :3] - actions[:, :3]).mean(axis=0)
+        error = np.abs(first_actions(agent, states)[:, :3] - actions[:, :3]).mean(axis=0).astype(np.float64)
         row = dict(expert_state_error_xyz=np.round(error, 4).tolist(), **own_failures(agent, env_id, args.episodes))
         record["models"][name] = row
         closest = [f["closest"] for f in row["failures"]]
