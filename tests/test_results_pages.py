@@ -28,7 +28,7 @@ def cells(folder: Path) -> list[dict]:
     return json.loads((folder / "cells.json").read_text())
 
 
-@pytest.mark.parametrize("folder", ["sft_sweep", "sft_fetch", "sft_dart"])
+@pytest.mark.parametrize("folder", ["sft_sweep", "sft_fetch", "sft_dart", "sft_dart_fetch"])
 def test_sft_sweep_pages_rebuild(folder):
     from sft_sweep import page
 
