@@ -48,19 +48,21 @@ ROOT = Path(__file__).resolve().parents[1]
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
 
 
-def datasets(root: Path, demos: int) -> list[str]:
-    """The ten pinned-task datasets, collected once."""
+def datasets(root: Path, demos: int, action_noise: float = 0.0) -> list[str]:
+    """The ten pinned-task datasets, collected once (DART demos, ``...-dart<100σ>-...``, with ``action_noise``)."""
     from sb3_dvla.data import collect_demos
     from sb3_dvla.data.collect import require_dataset
 
     ids = []
+    dart = f"dart{round(100 * action_noise)}-" if action_noise else ""
     for task in range(10):
-        dataset_id = f"sb3_dvla/metaworld-mt10-v3/task{task}-{demos}-expert-v0"
+        dataset_id = f"sb3_dvla/metaworld-mt10-v3/task{task}-{demos}-{dart}expert-v0"
         try:
             require_dataset(root, dataset_id)
         except FileNotFoundError:
             result = collect_demos(MT10, demos, seeds=range(demos), root=root, dataset_id=dataset_id,
-                                   env_kwargs=dict(fixed_task=task), progress_bar=False)  # fmt: skip
+                                   env_kwargs=dict(fixed_task=task), progress_bar=False,
+                                   action_noise=action_noise)  # fmt: skip
             print(f"MT10 task {task}: kept {result.kept}/{result.attempted} expert demos", flush=True)
         ids.append(dataset_id)
     return ids
@@ -157,15 +159,18 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--skip-single", action="store_true", help="no single-task DVLA anchors (joint and BC only)")
     parser.add_argument("--seeds", default="0", help="SFT seeds of the joint models, comma separated")
+    parser.add_argument("--action-noise", type=float, default=0.0, help="DART demos (collect_demos(action_noise=)), "
+                        "stored under <demos>demos-dart<100 x noise>/")  # fmt: skip
     args = parser.parse_args()
     th.set_num_threads(1)
     check_defaults()
-    out = ROOT / "benchmarks" / "results" / "mt10_sft" / f"{args.demos}demos"
+    dart = f"-dart{round(100 * args.action_noise)}" if args.action_noise else ""
+    out = ROOT / "benchmarks" / "results" / "mt10_sft" / f"{args.demos}demos{dart}"
     (out / "models").mkdir(parents=True, exist_ok=True)
     root = ROOT / "benchmarks" / "results" / "mt10_sft" / "datasets"
     store = out / "cells.json"
     cells: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
-    ids = datasets(root, args.demos)
+    ids = datasets(root, args.demos, args.action_noise)
     settings = args.settings.split(",")
     todo: list[tuple[str, str, int | None]] = [("bc", ANCHOR, t) for t in range(10)]
     for setting in settings:
@@ -176,6 +181,8 @@ def main() -> None:
         if all(any(c["kind"] == kind and c["setting"] == setting and c["task"] == t for c in cells) for t in want):
             continue
         new = run_cell(kind, setting, task, ids, root, out, args.episodes)
+        for c in new if args.action_noise else []:
+            c["action_noise"] = args.action_noise
         cells += new
         print([{k: v for k, v in c.items() if k != "outcomes"} for c in new], flush=True)
         store.write_text(json.dumps(cells, indent=1))
@@ -186,8 +193,10 @@ def main() -> None:
 def page(cells: list[dict[str, Any]], demos: int, episodes: int) -> str:
     """``results.md`` from every cell of the store: the anchors and each setting run, in ``SETTINGS`` order."""
     done = [s for s in SETTINGS if any(c["setting"] == s for c in cells)]
+    noise = sorted({c.get("action_noise", 0.0) for c in cells})
+    kind = f"DART demos (action noise {', '.join(map(str, noise))}), " if any(noise) else ""
     header = (
-        f"# MT10 joint SFT vs per-task anchors ({demos} demos per task, {episodes} evaluation episodes per "
+        f"# MT10 joint SFT vs per-task anchors ({kind}{demos} demos per task, {episodes} evaluation episodes per "
         "task, K = 2 greedy, seed 0; benchmarks/mt10_sft.py)\n\n"
         '"ok": the joint model is within 5 points of the better anchor, or inside its 95 % Wilson interval.\n\n'
     )
