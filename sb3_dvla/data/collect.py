@@ -128,8 +128,9 @@ def run_episode(env: gym.Env, expert: Any, seed: int, action_noise: float = 0.0)
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     success = False
     while True:
-        action = np.asarray(expert.act(obs), dtype=np.float32)
-        executed = action
+        expert_action = expert.act(obs)
+        action = np.asarray(expert_action, dtype=np.float32)
+        executed = expert_action  # without noise the env gets the expert's own array, as before the option
         if action_noise > 0:
             noise = rng.normal(0.0, action_noise, action.shape)
             executed = np.clip(action + noise, space.low, space.high).astype(np.float32)
