@@ -35,11 +35,11 @@ def test_sft_sweep_pages_rebuild(folder):
     assert page(cells(RESULTS / folder), EPISODES) == (RESULTS / folder / "results.md").read_text()
 
 
-@pytest.mark.parametrize("demos", [10, 50])
-def test_mt10_sft_pages_rebuild(demos):
+@pytest.mark.parametrize(("demos", "store"), [(10, "10demos"), (50, "50demos"), (10, "10demos-dart10")])
+def test_mt10_sft_pages_rebuild(demos, store):
     from mt10_sft import page
 
-    folder = RESULTS / "mt10_sft" / f"{demos}demos"
+    folder = RESULTS / "mt10_sft" / store
     assert page(cells(folder), demos, EPISODES) == (folder / "results.md").read_text()
 
 
