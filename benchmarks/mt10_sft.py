@@ -38,7 +38,10 @@ from sft_sweep import (  # benchmarks/sft_sweep.py
     DEFAULT_SETTING,
     SETTINGS,
     check_defaults,
+    dart_tag,
+    demos_kind,
     label,
+    outcome_row,
     seeded,
     sft_config,
     split_seed,
@@ -54,7 +57,7 @@ def datasets(root: Path, demos: int, action_noise: float = 0.0) -> list[str]:
     from sb3_dvla.data.collect import require_dataset
 
     ids = []
-    dart = f"dart{round(100 * action_noise)}-" if action_noise else ""
+    dart = f"{dart_tag(action_noise)}-" if action_noise else ""
     for task in range(10):
         dataset_id = f"sb3_dvla/metaworld-mt10-v3/task{task}-{demos}-{dart}expert-v0"
         try:
@@ -164,7 +167,7 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(1)
     check_defaults()
-    dart = f"-dart{round(100 * args.action_noise)}" if args.action_noise else ""
+    dart = f"-{dart_tag(args.action_noise)}" if args.action_noise else ""
     out = ROOT / "benchmarks" / "results" / "mt10_sft" / f"{args.demos}demos{dart}"
     (out / "models").mkdir(parents=True, exist_ok=True)
     root = ROOT / "benchmarks" / "results" / "mt10_sft" / "datasets"
@@ -193,11 +196,9 @@ def main() -> None:
 def page(cells: list[dict[str, Any]], demos: int, episodes: int) -> str:
     """``results.md`` from every cell of the store: the anchors and each setting run, in ``SETTINGS`` order."""
     done = [s for s in SETTINGS if any(c["setting"] == s for c in cells)]
-    noise = sorted({c.get("action_noise", 0.0) for c in cells})
-    kind = f"DART demos (action noise {', '.join(map(str, noise))}), " if any(noise) else ""
     header = (
-        f"# MT10 joint SFT vs per-task anchors ({kind}{demos} demos per task, {episodes} evaluation episodes per "
-        "task, K = 2 greedy, seed 0; benchmarks/mt10_sft.py)\n\n"
+        f"# MT10 joint SFT vs per-task anchors ({demos_kind(cells)}{demos} demos per task, {episodes} evaluation "
+        "episodes per task, K = 2 greedy, seed 0; benchmarks/mt10_sft.py)\n\n"
         '"ok": the joint model is within 5 points of the better anchor, or inside its 95 % Wilson interval.\n\n'
     )
     return header + table(cells, done) + "\n" + seeds_section(cells)
@@ -214,11 +215,10 @@ def seeds_section(cells: list[dict[str, Any]]) -> str:
     """The settings whose joint model ran at several SFT seeds: average greedy success per seed, mean ± std over
     seeds, and the paired difference (:func:`sb3_dvla.evaluation.paired_difference`) against the defaults' joint
     model at the same seed, on the same ten tasks' episodes."""
-    from sb3_dvla.evaluation import EvalRow, paired_difference, wilson_interval
+    from sb3_dvla.evaluation import paired_difference
 
-    def as_row(outcomes: str) -> EvalRow:  # the ten tasks' greedy episodes as one row
-        n, k = len(outcomes), outcomes.count("1")
-        return EvalRow("MT10", MT10, None, 2, "deterministic", n, k, k / n, *wilson_interval(k, n), outcomes)
+    def as_row(outcomes: str) -> Any:  # the ten tasks' greedy episodes as one row
+        return outcome_row("MT10", MT10, outcomes)
 
     runs: dict[str, dict[int, str]] = {}
     for name in {c["setting"] for c in cells if c["kind"] == "joint"}:

@@ -17,28 +17,24 @@ import json
 from pathlib import Path
 from typing import Any
 
-from sb3_dvla.evaluation import EvalRow, paired_difference
+from sft_sweep import ANCHOR, env_id_of, outcome_row, seeded, split_seed  # benchmarks/sft_sweep.py
+
+from sb3_dvla.evaluation import paired_difference
 
 
-def as_row(cell: dict[str, Any]) -> EvalRow:
-    """The cell's greedy outcomes as an :class:`EvalRow` (what ``paired_difference`` reads)."""
-    flags = cell["outcomes"]
-    n, k = len(flags), flags.count("1")
-    return EvalRow(cell["task"], "", None, 2, "deterministic", n, k, k / n, 0.0, 0.0, flags)
+def as_row(cell: dict[str, Any]) -> Any:
+    """The cell's greedy outcomes as an ``EvalRow`` (what ``paired_difference`` reads)."""
+    return outcome_row(cell["task"], env_id_of(cell["task"]), cell["outcomes"])
 
 
 def anchor_of(setting: str) -> str:
     """The BC anchor cell's setting at the seed of ``setting`` (``x@s1`` -> ``continuous BC anchor@s1``)."""
-    from sft_sweep import ANCHOR, seeded, split_seed  # benchmarks/sft_sweep.py
-
     return seeded(ANCHOR, split_seed(setting)[1])
 
 
 def paired_rows(a: list[dict[str, Any]], b: list[dict[str, Any]], against_anchor: bool = False) -> list[dict[str, Any]]:
     """``A − B`` for every (task, demos, setting) cell present in both stores; with ``against_anchor``, every
     DVLA cell of ``A`` against ``B``'s BC anchor cell of the same task, demos and seed."""
-    from sft_sweep import ANCHOR
-
     key = lambda c: (c["task"], c.get("demos", 50), c["setting"])  # noqa: E731
     others = {key(c): c for c in b if c.get("outcomes")}
     rows = []

@@ -112,10 +112,10 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
         target_sigma=2.0, min_updates=4000, policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))
     ),
     # the ordinal output head (a discretised Gaussian over the ordered bins added to the free logits): reach-v3's
-    # DVLA fails on high goals, stalling 5-7 cm short and then pushing +y, where the regression reaches them
+    # DVLA fails on high goals (success distance bottoming out at 5-7 cm, then pushing +y past the goal)
     "soft2-min4000-ordinal": dict(target_sigma=2.0, min_updates=4000, policy_kwargs=dict(output_head="ordinal")),
     # finer bins: 64 bins of width 2/64 put a mean |quantisation error| of 0.008 on every action, the size of the
-    # reach-v3 model's whole error on expert states from new goals (0.009-0.011; the regression's 0.004-0.013);
+    # reach-v3 model's whole error on expert states from new goals (0.009-0.020; the regression's 0.004-0.033);
     # sigma in bins, so soft4 at 128 bins is the same absolute width as soft2 at 64
     "soft2-min4000-v128": dict(target_sigma=2.0, min_updates=4000, policy_kwargs=dict(n_bins=128)),
     "soft4-min4000-v128": dict(target_sigma=4.0, min_updates=4000, policy_kwargs=dict(n_bins=128)),
@@ -187,6 +187,26 @@ def env_id_of(task: str) -> str:
     return f"sb3_dvla/{task}" if task.startswith("Fetch") else f"sb3_dvla/MetaWorld-{task}"
 
 
+def dart_tag(action_noise: float) -> str:
+    """``dart<100σ>`` naming DART demos (``collect_demos(action_noise=σ)``) in dataset ids and stores; ``""`` for 0."""
+    return f"dart{round(100 * action_noise)}" if action_noise else ""
+
+
+def demos_kind(cells: list[dict[str, Any]]) -> str:
+    """A page title's note of the demos its cells were trained on: ``"DART demos (action noise σ), "`` or ``""``."""
+    noise = sorted({c.get("action_noise", 0.0) for c in cells})
+    return f"DART demos (action noise {', '.join(map(str, noise))}), " if any(noise) else ""
+
+
+def outcome_row(task: str, env_id: str, outcomes: str) -> Any:
+    """Greedy per-episode outcomes (``"1"`` / ``"0"``) as an ``EvalRow`` (K = 2) with its rate and Wilson interval,
+    for :func:`sb3_dvla.evaluation.paired_difference`."""
+    from sb3_dvla.evaluation import EvalRow, wilson_interval
+
+    n, k = len(outcomes), outcomes.count("1")
+    return EvalRow(task, env_id, None, 2, "deterministic", n, k, k / n, *wilson_interval(k, n), outcomes)
+
+
 def demos(task: str, root: Path, n: int, action_noise: float = 0.0) -> str:
     """A dataset id holding at least the task's first ``n`` demos, collected once: the original 50-demo sweep
     dataset for ``n <= 50``, else one of ``n`` demos; with ``action_noise = σ > 0`` DART demos
@@ -195,7 +215,7 @@ def demos(task: str, root: Path, n: int, action_noise: float = 0.0) -> str:
     from sb3_dvla.data.collect import require_dataset
 
     size = max(n, SWEEP_DEMOS)
-    suffix = ("" if size == SWEEP_DEMOS else f"{size}-") + (f"dart{round(100 * action_noise)}-" if action_noise else "")
+    suffix = ("" if size == SWEEP_DEMOS else f"{size}-") + (f"{dart_tag(action_noise)}-" if action_noise else "")
     dataset_id = f"sb3_dvla/{env_id_of(task).split('/')[1].lower()}/sweep-{suffix}expert-v0"
     try:
         require_dataset(root, dataset_id)
@@ -370,12 +390,11 @@ def page(cells: list[dict[str, Any]], episodes: int) -> str:
     named = sorted({c["setting"] for c in cells if SEED in c["setting"]}, key=split_seed)
     counts = sorted({demos_of(c) for c in cells})
     main_count = SWEEP_DEMOS if SWEEP_DEMOS in counts else counts[0]
-    noise = sorted({c.get("action_noise", 0.0) for c in cells})
-    kind = f"DART demos (action noise {', '.join(map(str, noise))}), " if any(noise) else ""
-    parts = [
-        f"# SFT settings vs the continuous BC anchor ({kind}{main_count} demos per task, {episodes} evaluation "
-        f"episodes, K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n" + table(cells, tasks, settings, main_count)
-    ]
+    title = (
+        f"# SFT settings vs the continuous BC anchor ({demos_kind(cells)}{main_count} demos per task, {episodes} "
+        "evaluation episodes, K = 2 greedy, seed 0; benchmarks/sft_sweep.py)\n\n"
+    )
+    parts = [title + table(cells, tasks, settings, main_count)]
     if named:
         parts.append(seeds_section(cells, named, main_count))
     curve_tasks = [t for t in tasks if len({demos_of(c) for c in cells if c["task"] == t}) > 1]
