@@ -124,7 +124,6 @@ def run_episode(env: gym.Env, expert: Any, seed: int, action_noise: float = 0.0)
     expert.reset()
     rng = np.random.default_rng(seed)
     space = env.action_space
-    assert isinstance(space, gym.spaces.Box)
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     success = False
     while True:
@@ -132,6 +131,7 @@ def run_episode(env: gym.Env, expert: Any, seed: int, action_noise: float = 0.0)
         action = np.asarray(expert_action, dtype=np.float32)
         executed = expert_action  # without noise the env gets the expert's own array, as before the option
         if action_noise > 0:
+            assert isinstance(space, gym.spaces.Box)
             noise = rng.normal(0.0, action_noise, action.shape)
             executed = np.clip(action + noise, space.low, space.high).astype(np.float32)
         obs, reward, terminated, truncated, info = env.step(executed)
