@@ -7,6 +7,7 @@ so ``PPO("DVLAPolicy", env)`` and ``python -m rl_zoo3.train --gym-packages sb3_d
 from sb3_dvla.callbacks.group_advantage import GroupAdvantage
 from sb3_dvla.callbacks.init_from import InitFromModel, load_policy_weights, load_reference_weights
 from sb3_dvla.callbacks.metrics import DVLAMetrics
+from sb3_dvla.callbacks.obs_statistics import RunningObsStatistics
 from sb3_dvla.callbacks.resume import Resumable
 from sb3_dvla.callbacks.value_replay import ValueReplay
 from sb3_dvla.callbacks.warmup import CriticWarmup
@@ -37,6 +38,7 @@ __all__ = [
     "ObsStandardizer",
     "PathCodec",
     "Resumable",
+    "RunningObsStatistics",
     "ScaledLRAdamW",
     "ShardedVecEnv",
     "TargetChunkEnv",

@@ -18,9 +18,11 @@ inside ``z`` alone gives.
 
 ``μ`` and ``σ`` are buffers of the policy, so they are saved in the model zip, loaded with it and applied
 identically in SFT, RL rollouts, replay and ``predict``; nothing depends on ``VecNormalize``. Until
-:meth:`ObsStandardizer.fit` is called (``sb3-dvla sft`` calls it with the training demos' observations) they are
-``μ = 0, σ = 1``: the identity. Constant features (``σ < eps``) get ``σ = 1``; the others are floored at
-``min_std`` (in the observation's own units): ``σ ← max(σ, min_std)``. The floor matters on small demo sets, where
+:meth:`ObsStandardizer.fit` is called (``sb3-dvla sft`` calls it with the training demos' observations) or
+:meth:`ObsStandardizer.set_statistics` (the running estimate of :class:`sb3_dvla.RunningObsStatistics`, for RL
+without demos) they are ``μ = 0, σ = 1``: the identity. Constant features (``σ < eps``) get ``σ = 1``; the
+others are floored at ``min_std`` (in the observation's own units): ``σ ← max(σ, min_std)``. The floor matters on
+small demo sets, where
 a feature that barely moves in the demos (such as a gripper opening) would otherwise be magnified many times
 over and fitted as if it carried the action; ``benchmarks/sft_sweep.py`` measures it.
 
@@ -100,26 +102,49 @@ class ObsStandardizer(BaseFeaturesExtractor):
             return obs.reshape(obs.shape[0], -1).float()
         return th.cat([obs[k].reshape(obs[k].shape[0], -1).float() for k in self.keys], dim=1)
 
-    def fit(self, observations: np.ndarray | dict[str, np.ndarray]) -> None:
-        """Set ``μ, σ`` from a batch of observations (arrays, or a dict of arrays for Dict spaces).
+    def flat_features(self, observations: np.ndarray | dict[str, np.ndarray]) -> np.ndarray:
+        """A batch of raw observations (an array, or a dict of arrays for Dict spaces) as ``(B, F)`` float64, in
+        the order the standardisation reads them.
 
-        :raises ValueError: for an empty batch or missing keys.
+        :raises ValueError: for missing keys.
         """
         if isinstance(observations, dict):
+            missing = [k for k in self.keys if k not in observations]
+            if missing:
+                raise ValueError(f"observations lack the keys {missing} of the observation space")
             obs: Any = {k: th.as_tensor(np.asarray(v)) for k, v in observations.items()}
         else:
             obs = th.as_tensor(np.asarray(observations))
-        flat = self._flatten(obs).double()
+        return self._flatten(obs).double().numpy()
+
+    def fit(self, observations: np.ndarray | dict[str, np.ndarray]) -> None:
+        """Set ``μ, σ`` from a batch of observations (arrays, or a dict of arrays for Dict spaces): their mean and
+        their (unbiased) standard deviation, through :meth:`set_statistics`.
+
+        :raises ValueError: for fewer than 2 observations or missing keys.
+        """
+        flat = self.flat_features(observations)
         if flat.shape[0] < 2:
             raise ValueError(f"fitting observation statistics needs at least 2 observations, got {flat.shape[0]}")
         if self.task_dims:
-            self._check_task_ids(flat[:, -self.task_dims :])
-        mean, std = flat.mean(0), flat.std(0)
-        # constant features pass through centred; the others are floored at min_std
-        std = th.where(std < self.eps, th.ones_like(std), std.clamp(min=self.min_std))
+            self._check_task_ids(th.as_tensor(flat[:, -self.task_dims :]))
+        self.set_statistics(flat.mean(0), flat.std(0, ddof=1))
+
+    def set_statistics(self, mean: np.ndarray, std: np.ndarray) -> None:
+        """Set ``μ = mean`` and ``σ = std`` ``(F,)``, with the rule of the module docstring: a feature with
+        ``σ < eps`` gets ``σ = 1``, every other ``σ ← max(σ, min_std)``.
+
+        :raises ValueError: for arrays that are not ``(F,)`` or not finite.
+        """
+        mean, std = np.asarray(mean, dtype=np.float64), np.asarray(std, dtype=np.float64)
+        if mean.shape != self.mean.shape or std.shape != self.std.shape:
+            raise ValueError(f"statistics must have shape {tuple(self.mean.shape)}, got {mean.shape} / {std.shape}")
+        if not (np.isfinite(mean).all() and np.isfinite(std).all()):
+            raise ValueError("observation statistics must be finite")
+        std = np.where(std < self.eps, 1.0, np.maximum(std, self.min_std))
         with th.no_grad():
-            self.mean.copy_(mean.float())
-            self.std.copy_(std.float())
+            self.mean.copy_(th.as_tensor(mean, dtype=th.float32))
+            self.std.copy_(th.as_tensor(std, dtype=th.float32))
             self.fitted.fill_(True)
 
     def _check_task_ids(self, ids: th.Tensor) -> None:

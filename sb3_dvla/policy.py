@@ -101,7 +101,8 @@ class DVLAPolicy(ActorCriticPolicy):
     :param task_key: Dict-observation key of the task id (per-task ``denoising_steps``).
     :param task_slice: ``(start, stop)`` of the one-hot task block in a Box observation.
     :param normalize_observations: standardise observations inside the policy with statistics stored in it
-        (:class:`sb3_dvla.ObsStandardizer` as the features extractor; ``sb3-dvla sft`` fits them on the demos).
+        (:class:`sb3_dvla.ObsStandardizer` as the features extractor; ``sb3-dvla sft`` fits them on the demos, and
+        :class:`sb3_dvla.RunningObsStatistics` estimates them from the rollouts of a run without demos).
     :param features_extractor_class: defaults to ``CombinedExtractor`` for Dict and ``FlattenExtractor`` else
         (``ObsStandardizer`` with ``normalize_observations``).
     :param kwargs: the remaining ``ActorCriticPolicy`` arguments (``optimizer_class``, ``optimizer_kwargs``,

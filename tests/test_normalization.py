@@ -8,10 +8,11 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from test_exactness import collect, max_replay_error
 
-from sb3_dvla import DVLAPolicy, InitFromModel, ObsStandardizer
+from sb3_dvla import DVLAPolicy, InitFromModel, ObsStandardizer, RunningObsStatistics
 from sb3_dvla.data import collect_demos
 from sb3_dvla.sft import SFTConfig, train_sft
 
@@ -171,3 +172,68 @@ def test_double_standardisation_is_refused(tmp_path):
     with pytest.raises(ValueError, match="normalize_observations"):
         other = dict(normalize_observations=True, features_extractor_class=ObsStandardizer.__base__)
         PPO("DVLAPolicy", DummyVecEnv([make]), policy_kwargs=other)
+
+
+class RolloutProbe(BaseCallback):
+    """Records, for every rollout, the standardisation in force, every observation the run has seen before it,
+    the replay error of the collected rollout and PPO's logged first-minibatch approx_kl of the update before."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[np.ndarray] = []
+        self.before: list[np.ndarray] = []  #: all observations seen before each rollout
+        self.stats: list[tuple[np.ndarray, np.ndarray]] = []
+        self.replay_errors: list[float] = []
+        self.approx_kl: list[float] = []
+
+    def _on_rollout_start(self) -> None:
+        if not self.seen:
+            self.seen.append(np.array(self.model._last_obs, dtype=np.float64))
+        self.before.append(np.concatenate(self.seen))
+        extractor = self.model.policy.features_extractor
+        self.stats.append((extractor.mean.numpy().copy(), extractor.std.numpy().copy()))
+        if "train/approx_kl" in self.model.logger.name_to_value:
+            self.approx_kl.append(self.model.logger.name_to_value["train/approx_kl"])
+
+    def _on_step(self) -> bool:
+        self.seen.append(np.array(self.locals["new_obs"], dtype=np.float64))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.replay_errors.append(max_replay_error(self.model))
+
+
+def test_running_statistics_are_those_of_every_earlier_observation_and_replay_stays_exact(make_target_env):
+    env = make_target_env(n_envs=2, horizon=4, n_bins=16)
+    kwargs = dict(n_bins=16, normalize_observations=True, features_extractor_kwargs=dict(min_std=0.01))
+    model = PPO("DVLAPolicy", env, n_steps=16, batch_size=32, n_epochs=1, seed=0, policy_kwargs=kwargs)
+    probe = RolloutProbe()
+    model.learn(4 * 32, callback=[RunningObsStatistics(), probe])
+    assert len(probe.stats) == 4 and len(probe.approx_kl) == 3
+    for (mean, std), before in zip(probe.stats, probe.before, strict=True):
+        expected = before.std(0, ddof=1)
+        expected = np.where(expected < 1e-6, 1.0, np.maximum(expected, 0.01))
+        np.testing.assert_allclose(mean, before.mean(0), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(std, expected, rtol=1e-5, atol=1e-6)
+    assert len(probe.before[0]) == 2 and len(probe.before[-1]) == 2 + 3 * 32  # the initial observations, then more
+    assert not np.allclose(probe.stats[0][1], probe.stats[-1][1])  # the estimate moved between rollouts
+    assert max(probe.replay_errors) < 1e-5  # each rollout replays under the statistics it was sampled with
+    assert max(abs(k) for k in [*probe.approx_kl, model.logger.name_to_value["train/approx_kl"]]) < 1e-9
+
+
+def test_running_statistics_refuse_a_policy_without_standardiser_or_with_fitted_statistics(make_target_env, tmp_path):
+    env = make_target_env(n_envs=2, horizon=4, n_bins=8)
+    plain = PPO("DVLAPolicy", env, n_steps=8, batch_size=16, policy_kwargs=dict(n_bins=8))
+    with pytest.raises(ValueError, match="normalize_observations=True"):
+        plain.learn(16, callback=RunningObsStatistics())
+    kwargs = dict(n_bins=8, normalize_observations=True)
+    sft = PPO("DVLAPolicy", env, n_steps=8, batch_size=16, policy_kwargs=kwargs)
+    sft.policy.features_extractor.fit(np.random.default_rng(0).normal(size=(8, env.observation_space.shape[0])))
+    sft.save(tmp_path / "sft.zip")
+    model = PPO("DVLAPolicy", env, n_steps=8, batch_size=16, policy_kwargs=kwargs)
+    with pytest.raises(ValueError, match="already fitted"):
+        model.learn(16, callback=[InitFromModel(str(tmp_path / "sft.zip")), RunningObsStatistics()])
+    normalized = VecNormalize(make_target_env(n_envs=2, horizon=4, n_bins=8), norm_obs=True, norm_reward=False)
+    model = PPO("DVLAPolicy", normalized, n_steps=8, batch_size=16, policy_kwargs=kwargs)
+    with pytest.raises(ValueError, match="standardised twice"):
+        model.learn(16, callback=RunningObsStatistics())

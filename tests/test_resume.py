@@ -11,7 +11,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 from test_groups import scripted_env
 
-from sb3_dvla import CriticWarmup, DVLAMetrics, GroupAdvantage, Resumable, VariationGroups
+from sb3_dvla import CriticWarmup, DVLAMetrics, GroupAdvantage, Resumable, RunningObsStatistics, VariationGroups
 
 TOTAL = 160  # 5 updates of 2 envs x 16 decisions
 
@@ -27,7 +27,14 @@ class StopAt(BaseCallback):
         return self.at is None or self.num_timesteps < self.at
 
 
-def train(make_env, path: Path, stop_at: int | None = None, env_state: str = "pickle", grouped: bool = False):
+def train(
+    make_env,
+    path: Path,
+    stop_at: int | None = None,
+    env_state: str = "pickle",
+    grouped: bool = False,
+    running_obs: bool = False,
+):
     env = VariationGroups(DummyVecEnv([scripted_env] * 2), group_size=2) if grouped else make_env(n_envs=2)
     model = PPO(
         "DVLAPolicy",
@@ -38,24 +45,29 @@ def train(make_env, path: Path, stop_at: int | None = None, env_state: str = "pi
         seed=0,
         learning_rate=lambda progress: 1e-3 * progress,  # a schedule: progress must continue, not restart
         normalize_advantage=not grouped,
-        policy_kwargs=dict(n_bins=8),
+        policy_kwargs=dict(n_bins=8, normalize_observations=running_obs),
     )
     children = [CriticWarmup(n_updates=2), DVLAMetrics(), *([GroupAdvantage()] if grouped else [])]
+    children += [RunningObsStatistics()] if running_obs else []
     resumable = Resumable(path, children, env_state=env_state)
     model.learn(TOTAL, callback=[resumable, StopAt(stop_at)])
     return model, resumable
 
 
-@pytest.mark.parametrize("grouped", [False, True], ids=["target-chunk", "groups"])
-def test_resume_is_bit_identical(make_target_env, tmp_path, grouped):
-    straight, _ = train(make_target_env, tmp_path / "straight", grouped=grouped)
-    cut, first = train(make_target_env, tmp_path / "cut", stop_at=80, grouped=grouped)
+@pytest.mark.parametrize("case", ["target-chunk", "groups", "running-obs"])
+def test_resume_is_bit_identical(make_target_env, tmp_path, case):
+    kw = dict(grouped=case == "groups", running_obs=case == "running-obs")
+    straight, _ = train(make_target_env, tmp_path / "straight", **kw)
+    cut, first = train(make_target_env, tmp_path / "cut", stop_at=80, **kw)
     assert first.resumed_from is None and cut.num_timesteps < TOTAL
-    resumed, second = train(make_target_env, tmp_path / "cut", grouped=grouped)
+    resumed, second = train(make_target_env, tmp_path / "cut", **kw)
     assert second.resumed_from == 64  # the last checkpoint before the cut: after the second update
     assert resumed.num_timesteps == straight.num_timesteps == TOTAL
     a, b = straight.policy.state_dict(), resumed.policy.state_dict()
-    assert all(th.equal(a[k], b[k]) for k in a)
+    assert all(th.equal(a[k], b[k]) for k in a)  # with running-obs: the standardisation's μ, σ too
+    if case == "running-obs":  # the statistics really moved during the run
+        std = resumed.policy.features_extractor.std
+        assert bool(resumed.policy.features_extractor.fitted) and not th.equal(std, th.ones_like(std))
     assert (
         straight.policy.optimizer.state_dict()["state"][0]["step"]
         == resumed.policy.optimizer.state_dict()["state"][0]["step"]
@@ -63,7 +75,7 @@ def test_resume_is_bit_identical(make_target_env, tmp_path, grouped):
     warmups = [cb for cb in second.callbacks if isinstance(cb, CriticWarmup)]
     assert warmups[0].updates_seen == 5  # counted across the restart, not from zero
     # a fresh model that never saw the checkpoint differs: the comparison above can fail
-    other, _ = train(make_target_env, tmp_path / "other", stop_at=None, grouped=grouped)
+    other, _ = train(make_target_env, tmp_path / "other", stop_at=None, **kw)
     with th.no_grad():
         next(other.policy.parameters()).add_(1e-3)
     assert not all(th.equal(a[k], other.policy.state_dict()[k]) for k in a)

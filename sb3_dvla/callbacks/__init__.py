@@ -1,2 +1,3 @@
 """SB3 callbacks of the RL recipe: critic warm-up, start from an SFT zip, value replay, metrics, same-variation
-group advantages and resumable checkpoints. Each works with stock ``PPO`` (no subclass)."""
+group advantages, resumable checkpoints and a running estimate of the observation statistics. Each works with
+stock ``PPO`` (no subclass)."""
