@@ -420,6 +420,13 @@ def continuation(
         return None
     extra = VARIANTS[variant] if variant else {}
     group = continuation_group(start_group, temperature, variant)
+    own = out / "runs" / f"{group}-s{seed}.json"
+    if not run_folders(start, out):  # a fresh clone: logs/ (the start's model) is not committed
+        if own.exists():  # done: its record holds the run as it was launched
+            return Run(**json.loads(own.read_text())["run"])
+        print(f"skipping {group}-s{seed}: the model of {start} is not on disk (logs/ is not committed); "
+              f"re-run {start} first")  # fmt: skip
+        return None
     env_id = json.loads(record.read_text())["run"]["env_id"]
     sft = str(final_model(start, out).relative_to(ROOT))
     # reference "sft": the SFT zip the chain's first run started from (the KL anchor of entropy_term="reference_kl")

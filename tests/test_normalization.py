@@ -188,7 +188,7 @@ class RolloutProbe(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         if not self.seen:
-            self.seen.append(np.array(self.model._last_obs, dtype=np.float64))
+            self.seen.append(self.model.policy.features_extractor.flat_features(self.model._last_obs))
         self.before.append(np.concatenate(self.seen))
         extractor = self.model.policy.features_extractor
         self.stats.append((extractor.mean.numpy().copy(), extractor.std.numpy().copy()))
@@ -196,15 +196,16 @@ class RolloutProbe(BaseCallback):
             self.approx_kl.append(self.model.logger.name_to_value["train/approx_kl"])
 
     def _on_step(self) -> bool:
-        self.seen.append(np.array(self.locals["new_obs"], dtype=np.float64))
+        self.seen.append(self.model.policy.features_extractor.flat_features(self.locals["new_obs"]))
         return True
 
     def _on_rollout_end(self) -> None:
         self.replay_errors.append(max_replay_error(self.model))
 
 
-def test_running_statistics_are_those_of_every_earlier_observation_and_replay_stays_exact(make_target_env):
-    env = make_target_env(n_envs=2, horizon=4, n_bins=16)
+@pytest.mark.parametrize("dict_obs", [False, True], ids=["box", "dict"])
+def test_running_statistics_are_those_of_every_earlier_observation_and_replay_stays_exact(make_target_env, dict_obs):
+    env = make_target_env(n_envs=2, dict_obs=dict_obs, horizon=4, n_bins=16)
     kwargs = dict(n_bins=16, normalize_observations=True, features_extractor_kwargs=dict(min_std=0.01))
     model = PPO("DVLAPolicy", env, n_steps=16, batch_size=32, n_epochs=1, seed=0, policy_kwargs=kwargs)
     probe = RolloutProbe()
