@@ -421,14 +421,14 @@ def continuation(
     extra = VARIANTS[variant] if variant else {}
     group = continuation_group(start_group, temperature, variant)
     own = out / "runs" / f"{group}-s{seed}.json"
-    if not run_folders(start, out):  # a fresh clone: logs/ (the start's model) is not committed
+    try:
+        sft = str(final_model(start, out).relative_to(ROOT))
+    except FileNotFoundError:  # a fresh clone of a run older than models/: logs/ is not committed
         if own.exists():  # done: its record holds the run as it was launched
             return Run(**json.loads(own.read_text())["run"])
-        print(f"skipping {group}-s{seed}: the model of {start} is not on disk (logs/ is not committed); "
-              f"re-run {start} first")  # fmt: skip
+        print(f"skipping {group}-s{seed}: the model of {start} is not on disk; re-run {start} first")
         return None
     env_id = json.loads(record.read_text())["run"]["env_id"]
-    sft = str(final_model(start, out).relative_to(ROOT))
     # reference "sft": the SFT zip the chain's first run started from (the KL anchor of entropy_term="reference_kl")
     root = out / "runs" / f"{start_group.split('-then-T')[0]}-s{seed}.json"
     reference = json.loads(root.read_text())["run"]["sft"] if extra.get("reference") == "sft" else None
@@ -460,7 +460,20 @@ def run_folders(name: str, out: Path = RL_RESULTS) -> list[Path]:
     return sorted((out / "logs" / name / "ppo").glob("*_[0-9]*"), key=lambda f: int(f.name.rpartition("_")[2]))
 
 
+def committed_model(name: str, out: Path = RL_RESULTS) -> Path:
+    """Where ``rl_results.py`` keeps the policy of a finished resumable run (committed, unlike ``logs/``), so a
+    continuation can start from it on a fresh clone."""
+    return out / "models" / f"{name}.zip"
+
+
 def final_model(name: str, out: Path = RL_RESULTS) -> Path:
-    """The model zip a finished run saved (in its last folder that has one)."""
-    folder = next(f for f in reversed(run_folders(name, out)) if any(f.glob("*.zip")))
-    return next(folder.glob("*.zip"))
+    """The model zip a finished run saved (in its last folder that has one), else its :func:`committed_model`.
+
+    :raises FileNotFoundError: if neither is on disk.
+    """
+    folders = [f for f in reversed(run_folders(name, out)) if any(f.glob("*.zip"))]
+    if folders:
+        return next(folders[0].glob("*.zip"))
+    if committed_model(name, out).exists():
+        return committed_model(name, out)
+    raise FileNotFoundError(f"no model of {name}: logs/{name} (not committed) and models/{name}.zip are missing")

@@ -21,6 +21,9 @@ Protocol:
   scratch) with ``reward`` dense or sparse, for about the simulator steps the DVLA runs used.
 - Position choice: the default ``confidence="max"``; the ``*-sampledconf`` groups (``--only sampledconf``) are the
   runs with the biased ``confidence="sampled"`` (see sb3_dvla/diffusion/sampler.py and docs/changelog.md).
+- Resumable runs (``--checkpoint``) also save their final policy, without the optimizer state, as
+  ``benchmarks/results/rl/models/<run>.zip`` (committed, about 0.4 MB; ``logs/`` is not), the start of any
+  continuation of them.
 - Evaluation: ``sb3_dvla.evaluation`` on the evaluation seed pool (held out from training's pool), ``--episodes``
   per task (a run's ``eval_episodes`` where set), 10 parallel envs, seed 0, each model's own K per task; success =
   first success within the 500 (Meta-World) / 50 (Fetch) step episode. Both greedy (deterministic) and sampled
@@ -47,7 +50,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from common import RL_RESULTS, ROOT  # benchmarks/common.py
-from experiments import Run, final_model, run_folders, runs  # benchmarks/experiments.py
+from experiments import Run, committed_model, final_model, run_folders, runs  # benchmarks/experiments.py
 
 from sb3_dvla.evaluation import MODES
 
@@ -96,6 +99,9 @@ def execute(run: Run, episodes: int) -> dict:
     else:  # Gaussian baseline on the unchunked env; K does not apply (recorded as 0)
         rows = evaluate_units(lambda _k: model, units, [0], episodes, chunk_size=None, **eval_kwargs)
     eval_s = time.perf_counter() - start
+    if run.resumable:  # keep the policy (not the optimizer state) in git: a continuation can start from it
+        model.policy.optimizer.state.clear()
+        model.save(committed_model(run.name, OUT))
     episodes_frame = load_resumed_episodes(folders[: folders.index(folder) + 1])
     return dict(
         run=asdict(run),
