@@ -24,6 +24,8 @@ Protocol:
 - Resumable runs (``--checkpoint``) also save their final policy, without the optimizer state, as
   ``benchmarks/results/rl/models/<run>.zip`` (committed, about 0.4 MB; ``logs/`` is not), the start of any
   continuation of them.
+- An unfinished resumable run packed by ``benchmarks/inflight.py pack`` (its ``logs/`` folder as a committed
+  tarball) is unpacked before it launches on a checkout without its ``logs/``, so it resumes there.
 - Evaluation: ``sb3_dvla.evaluation`` on the evaluation seed pool (held out from training's pool), ``--episodes``
   per task (a run's ``eval_episodes`` where set), 10 parallel envs, seed 0, each model's own K per task; success =
   first success within the 500 (Meta-World) / 50 (Fetch) step episode. Both greedy (deterministic) and sampled
@@ -51,6 +53,7 @@ from pathlib import Path
 
 from common import RL_RESULTS, ROOT  # benchmarks/common.py
 from experiments import Run, committed_model, final_model, run_folders, runs  # benchmarks/experiments.py
+from inflight import discard, unpack  # benchmarks/inflight.py
 
 from sb3_dvla.evaluation import MODES
 
@@ -145,6 +148,7 @@ def main() -> None:
         run = next(r for r in table if r.name == args.job)
         record = execute(run, args.episodes)
         (OUT / "runs" / f"{run.name}.json").write_text(json.dumps(record, indent=1))
+        discard(run.name, OUT)  # a packed unfinished state of it is obsolete
         return
     if not args.report:
         todo = [r for r in table if args.reevaluate or not evaluated(OUT / "runs" / f"{r.name}.json")]
@@ -152,6 +156,8 @@ def main() -> None:
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
         def launch(run: Run) -> None:
+            if unpack(run.name, OUT):  # a run packed by benchmarks/inflight.py on another checkout
+                print(f"{run.name}: restored logs/ from its in-flight tarball", flush=True)
             run_dir(run).mkdir(parents=True, exist_ok=True)
             cmd = [
                 sys.executable,

@@ -1,0 +1,43 @@
+"""benchmarks/inflight.py: an unfinished run's logs travel in a tarball and come back byte for byte; a finished
+run (one with a result record) is not packed."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture()
+def inflight():
+    sys.path.insert(0, str(BENCHMARKS))
+    import inflight as module
+
+    yield module
+    sys.path.remove(str(BENCHMARKS))
+
+
+def test_pack_and_unpack_restore_an_unfinished_run(inflight, tmp_path):
+    run = tmp_path / "logs" / "run-s0"
+    (run / "checkpoint").mkdir(parents=True)
+    (run / "checkpoint" / "checkpoint.pt").write_bytes(bytes(range(256)) * 4)
+    (run / "ppo" / "env_1").mkdir(parents=True)
+    (run / "ppo" / "env_1" / "0.monitor.csv").write_text("#{}\nr,l,t\n1,2,3\n")
+    done = tmp_path / "logs" / "done-s0"
+    (done / "checkpoint").mkdir(parents=True)
+    (done / "checkpoint" / "checkpoint.pt").write_bytes(b"x")
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "done-s0.json").write_text("{}")
+    assert inflight.unfinished(tmp_path) == ["run-s0"]
+    assert inflight.pack(tmp_path) == [inflight.pack_path("run-s0", tmp_path)]
+    saved = {p.relative_to(run): p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    assert not inflight.unpack("run-s0", tmp_path)  # its logs are still there: nothing to do
+    shutil.rmtree(tmp_path / "logs")
+    assert inflight.unpack("run-s0", tmp_path)
+    assert {p.relative_to(run): p.read_bytes() for p in run.rglob("*") if p.is_file()} == saved
+    inflight.discard("run-s0", tmp_path)
+    assert not inflight.pack_path("run-s0", tmp_path).exists() and not inflight.unpack("run-s0", tmp_path)
