@@ -18,6 +18,9 @@ already in the result file are skipped, so the script resumes.
 of a setting is stored as setting ``<name>@s<s>`` (the evaluation episodes are the same for every seed), and the
 page adds a per-setting mean over the seeds run.
 
+``--rebuild-models``: on a checkout without ``<out>/models/`` (it is not committed), retrain the requested
+recorded DVLA cells whose model is missing and check that each scores its recorded per-episode outcomes.
+
 Writes ``<out>/cells.json`` (every cell: task, demos, setting, greedy, sampled, train / val loss, seconds) and
 ``<out>/results.md`` (per demo count: setting x task table with the average, the anchor row first; with
 several counts, a demos x task table of the anchor and each setting).
@@ -338,6 +341,9 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
     parser.add_argument("--action-noise", type=float, default=0.0, help="DART demos (collect_demos(action_noise=)); "
                         "use a separate --out: a store holds one kind of demos")  # fmt: skip
+    parser.add_argument("--rebuild-models", action="store_true", help="retrain the recorded DVLA cells of the "
+                        "requested tasks / settings / demos whose model file is missing (models/ is not committed) "
+                        "and check that they score the recorded outcomes episode for episode")  # fmt: skip
     args = parser.parse_args()
     th.set_num_threads(1)
     check_defaults()
@@ -353,6 +359,9 @@ def main() -> None:
         dataset_id = demos(task, root, max(counts), args.action_noise)
         for n_demos in counts:
             for setting in names:
+                if args.rebuild_models:
+                    rebuild(task, setting, n_demos, dataset_id, root, out, args.episodes)
+                    continue
                 if greedy(read_cells(store), task, setting, n_demos) is not None:
                     continue
                 new = cell(task, setting, n_demos, dataset_id, root, out, args.episodes)
@@ -362,6 +371,26 @@ def main() -> None:
                 print({k: v for k, v in new.items() if k != "outcomes"}, flush=True)
     (out / "results.md").write_text(page(read_cells(store), args.episodes))  # another sweep's cells too
     print((out / "results.md").read_text())
+
+
+def rebuild(task: str, setting: str, n_demos: int, dataset_id: str, root: Path, out: Path, episodes: int) -> None:
+    """Retrain a recorded DVLA cell whose model file is missing (a fresh clone) and check it against the record.
+
+    SFT and the harness are deterministic on CPU given their seeds, so the rebuilt model must score the recorded
+    per-episode outcomes exactly.
+
+    :raises RuntimeError: if the outcomes differ.
+    """
+    recorded = [c for c in read_cells(out / "cells.json")
+                if c["task"] == task and c["setting"] == setting and demos_of(c) == n_demos]  # fmt: skip
+    path = out / "models" / f"{model_stem(task, n_demos)}-{setting}.zip"
+    if split_seed(setting)[0] == ANCHOR or not recorded or path.exists():
+        return
+    new = cell(task, setting, n_demos, dataset_id, root, out, episodes)
+    if new["outcomes"] != recorded[0]["outcomes"]:
+        raise RuntimeError(f"{path.name}: rebuilt greedy {new['greedy']:.2f}, recorded {recorded[0]['greedy']:.2f}: "
+                           "the outcomes differ from the record")  # fmt: skip
+    print(f"{path.name}: rebuilt, the recorded outcomes reproduced (greedy {new['greedy']:.2f})", flush=True)
 
 
 def read_cells(store: Path) -> list[dict[str, Any]]:
