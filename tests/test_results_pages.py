@@ -35,7 +35,9 @@ def test_sft_sweep_pages_rebuild(folder):
     assert page(cells(RESULTS / folder), EPISODES) == (RESULTS / folder / "results.md").read_text()
 
 
-@pytest.mark.parametrize(("demos", "store"), [(10, "10demos"), (50, "50demos"), (10, "10demos-dart10")])
+@pytest.mark.parametrize(
+    ("demos", "store"), [(10, "10demos"), (50, "50demos"), (10, "10demos-dart10"), (50, "50demos-dart10")]
+)
 def test_mt10_sft_pages_rebuild(demos, store):
     from mt10_sft import page
 
