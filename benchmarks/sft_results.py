@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from common import RESULTS  # benchmarks/common.py
-from sft_sweep import ANCHOR, DEFAULT_SETTING, check_defaults, greedy, model_stem  # benchmarks/sft_sweep.py
+from sft_sweep import ANCHOR, DEFAULT_SETTING, check_defaults, greedy, model_path  # benchmarks/sft_sweep.py
 
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
 OUT = RESULTS / "sft" / "defaults"
@@ -48,7 +48,7 @@ def mt10_source(demos: int) -> dict[str, Any]:
 
 def sweep_source(env_id: str, task: str, demos: int, folder: str = "sft_sweep") -> dict[str, Any]:
     cells = RESULTS / folder / "cells.json"
-    zip_path = cells.parent / "models" / f"{model_stem(task, demos)}-{DEFAULT_SETTING}.zip"
+    zip_path = model_path(cells.parent, task, demos, DEFAULT_SETTING)
     return dict(env_id=env_id, zip=zip_path, cells=cells, demos=demos, task=task)
 
 

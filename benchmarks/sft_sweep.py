@@ -234,6 +234,11 @@ def model_stem(task: str, n_demos: int) -> str:
     return task if n_demos == SWEEP_DEMOS else f"{task}-{n_demos}demos"
 
 
+def model_path(out: Path, task: str, n_demos: int, setting: str) -> Path:
+    """The SFT zip of a DVLA cell of the store ``out``."""
+    return out / "models" / f"{model_stem(task, n_demos)}-{setting}.zip"
+
+
 def cell(
     task: str, setting: str, n_demos: int, dataset_id: str, root: Path, out: Path, episodes: int
 ) -> dict[str, Any]:
@@ -256,7 +261,7 @@ def cell(
         return dict(task=task, demos=n_demos, setting=setting, greedy=rows[0].success_rate, sampled=None,
                     seconds=round(time.perf_counter() - start, 1), outcomes=rows[0].outcomes)  # fmt: skip
     overrides = dict(SETTINGS[base])
-    path = out / "models" / f"{stem}-{setting}.zip"
+    path = model_path(out, task, n_demos, setting)
     result = train_sft([dataset_id], path, root=root, config=sft_config(setting, n_demos))
     model = PPO.load(path, device="cpu")
     rows = {r.mode: r for r in evaluate_model(model, [env_id], [2], episodes, **kwargs)}
@@ -281,9 +286,14 @@ def demos_of(c: dict[str, Any]) -> int:
     return int(c.get("demos", SWEEP_DEMOS))
 
 
-def greedy(cells: list[dict[str, Any]], task: str, setting: str, n_demos: int) -> float | None:
+def find_cell(cells: list[dict[str, Any]], task: str, setting: str, n_demos: int) -> dict[str, Any] | None:
     found = [c for c in cells if c["task"] == task and c["setting"] == setting and demos_of(c) == n_demos]
-    return found[0]["greedy"] if found else None
+    return found[0] if found else None
+
+
+def greedy(cells: list[dict[str, Any]], task: str, setting: str, n_demos: int) -> float | None:
+    found = find_cell(cells, task, setting, n_demos)
+    return found["greedy"] if found else None
 
 
 def row(name: str, values: list[float | None]) -> str:
@@ -381,14 +391,13 @@ def rebuild(task: str, setting: str, n_demos: int, dataset_id: str, root: Path, 
 
     :raises RuntimeError: if the outcomes differ.
     """
-    recorded = [c for c in read_cells(out / "cells.json")
-                if c["task"] == task and c["setting"] == setting and demos_of(c) == n_demos]  # fmt: skip
-    path = out / "models" / f"{model_stem(task, n_demos)}-{setting}.zip"
-    if split_seed(setting)[0] == ANCHOR or not recorded or path.exists():
+    recorded = find_cell(read_cells(out / "cells.json"), task, setting, n_demos)
+    path = model_path(out, task, n_demos, setting)
+    if split_seed(setting)[0] == ANCHOR or recorded is None or path.exists():
         return
     new = cell(task, setting, n_demos, dataset_id, root, out, episodes)
-    if new["outcomes"] != recorded[0]["outcomes"]:
-        raise RuntimeError(f"{path.name}: rebuilt greedy {new['greedy']:.2f}, recorded {recorded[0]['greedy']:.2f}: "
+    if new["outcomes"] != recorded["outcomes"]:
+        raise RuntimeError(f"{path.name}: rebuilt greedy {new['greedy']:.2f}, recorded {recorded['greedy']:.2f}: "
                            "the outcomes differ from the record")  # fmt: skip
     print(f"{path.name}: rebuilt, the recorded outcomes reproduced (greedy {new['greedy']:.2f})", flush=True)
 
