@@ -28,7 +28,8 @@ over and fitted as if it carried the action; ``benchmarks/sft_sweep.py`` measure
 
 Use it with ``DVLAPolicy(normalize_observations=True)`` (or ``features_extractor_class=sb3_dvla.ObsStandardizer``).
 When the env is also wrapped in ``VecNormalize(norm_obs=True)`` the observations would be standardised twice:
-:class:`sb3_dvla.InitFromModel` refuses that combination.
+:class:`sb3_dvla.InitFromModel` and :class:`sb3_dvla.RunningObsStatistics` refuse that combination
+(:func:`refuse_double_standardisation`).
 """
 
 from __future__ import annotations
@@ -166,3 +167,18 @@ class ObsStandardizer(BaseFeaturesExtractor):
                 self._check_task_ids(task)
             z = th.cat([z, (task.unsqueeze(2) * z.unsqueeze(1)).flatten(1)], dim=1)  # (B, F + N·F): [z ; z·e_0 ; ...]
         return self.encoder(z)
+
+
+def refuse_double_standardisation(model: Any) -> None:
+    """Raise if ``model``'s policy standardises observations itself (an ``ObsStandardizer`` features extractor)
+    and its env is also wrapped in ``VecNormalize(norm_obs=True)``.
+
+    :raises ValueError: for that combination, saying what to change.
+    """
+    normalize = model.get_vec_normalize_env()
+    extractor = getattr(model.policy, "features_extractor", None)
+    if normalize is not None and normalize.norm_obs and isinstance(extractor, ObsStandardizer):
+        raise ValueError(
+            "the policy standardises observations itself (normalize_observations / ObsStandardizer) and the env "
+            "is wrapped in VecNormalize(norm_obs=True): they would be standardised twice. Use norm_obs=False"
+        )

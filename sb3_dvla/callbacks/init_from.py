@@ -17,7 +17,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from sb3_dvla.normalization import ObsStandardizer
+from sb3_dvla.normalization import refuse_double_standardisation
 from sb3_dvla.policy import ARCH_KWARGS, REFERENCE_PARTS, is_reference, is_value_head
 
 
@@ -116,13 +116,7 @@ class InitFromModel(BaseCallback):
         self.reference = None if reference is None else str(reference)
 
     def _on_training_start(self) -> None:
-        normalize = self.model.get_vec_normalize_env()
-        extractor = getattr(self.model.policy, "features_extractor", None)
-        if normalize is not None and normalize.norm_obs and isinstance(extractor, ObsStandardizer):
-            raise ValueError(
-                "the policy standardises observations itself (normalize_observations / ObsStandardizer) and the env "
-                "is wrapped in VecNormalize(norm_obs=True): they would be standardised twice. Use norm_obs=False"
-            )
+        refuse_double_standardisation(self.model)
         if getattr(self.model, "init_from", None) == self.path:
             return  # a second learn() call continues from where the first stopped
         data = load_policy_weights(self.model.policy, self.path)

@@ -22,11 +22,13 @@ normalised observations in the buffer; here the buffer holds the raw ones.)
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from torch import nn
 
-from sb3_dvla.normalization import ObsStandardizer
+from sb3_dvla.normalization import ObsStandardizer, refuse_double_standardisation
 
 
 class RunningObsStatistics(BaseCallback):
@@ -47,7 +49,7 @@ class RunningObsStatistics(BaseCallback):
         self.count = 0  #: ``n``, observations merged so far
         self.mean: np.ndarray | None = None  #: ``(F,)`` ``μ``
         self.m2: np.ndarray | None = None  #: ``(F,)`` ``M2``
-        self.pending: list[np.ndarray] = []  #: ``(B, F)`` batches seen since the last merge
+        self.pending: list[Any] = []  #: raw observation batches (arrays or dicts of arrays) since the last merge
 
     def _standardizers(self) -> list[ObsStandardizer]:
         """The policy's ObsStandardizer modules, the frozen reference's excluded."""
@@ -68,28 +70,24 @@ class RunningObsStatistics(BaseCallback):
                 "the policy's observation statistics are already fitted (from demos by sb3-dvla sft, or by "
                 "ObsStandardizer.fit); RunningObsStatistics would move what that policy sees. Drop the callback"
             )
-        normalize = self.model.get_vec_normalize_env()
-        if normalize is not None and normalize.norm_obs:
-            raise ValueError(
-                "the env is wrapped in VecNormalize(norm_obs=True) and the policy standardises observations itself: "
-                "they would be standardised twice. Use norm_obs=False"
-            )
+        refuse_double_standardisation(self.model)
 
     def _on_rollout_start(self) -> None:
         if self.count == 0 and not self.pending:  # the run's first rollout: its initial observations
             self._check_first_rollout()
-            self.pending.append(self._standardizers()[0].flat_features(self.model._last_obs))  # type: ignore[arg-type]
+            self.pending.append(_copy(self.model._last_obs))
         self._merge()
 
     def _on_step(self) -> bool:
-        self.pending.append(self._standardizers()[0].flat_features(self.locals["new_obs"]))
+        self.pending.append(_copy(self.locals["new_obs"]))  # flattened once per rollout, in _merge
         return True
 
     def _merge(self) -> None:
         """Fold :attr:`pending` into the moments and set every standardiser's ``μ, σ`` from them (needs n ≥ 2)."""
         if not self.pending:
             return
-        batch = np.concatenate(self.pending)  # (B, F)
+        extractors = self._standardizers()
+        batch = np.concatenate([extractors[0].flat_features(obs) for obs in self.pending])  # (B, F)
         self.pending = []
         m, batch_mean = len(batch), batch.mean(0)
         batch_m2 = ((batch - batch_mean) ** 2).sum(0)
@@ -104,6 +102,11 @@ class RunningObsStatistics(BaseCallback):
         if self.count < 2:
             return
         std = np.sqrt(self.m2 / (self.count - 1))
-        for extractor in self._standardizers():
+        for extractor in extractors:
             extractor.set_statistics(self.mean, std)
         self.logger.record("train/obs_statistics_count", self.count)
+
+
+def _copy(obs: Any) -> Any:
+    """A copy of a VecEnv observation batch (an array, or a dict of arrays), safe from buffers reused later."""
+    return {k: np.array(v) for k, v in obs.items()} if isinstance(obs, dict) else np.array(obs)
