@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import argparse
-import glob
 import json
 from pathlib import Path
 
@@ -20,15 +19,18 @@ from report_tables import (  # benchmarks/report_tables.py
     SAMPLED,
     SAMPLED_LABEL,
     SFT,
+    UPDATE_HEADER,
     Row,
     _budget,
     _cell,
+    draw_figure,
     load_groups,
     paired_table,
     per_task,
     sft_success,
     single_table,
-    update_stats,
+    store_log_facts,
+    update_stats_rows,
 )
 
 MT10_TASKS = (
@@ -119,10 +121,6 @@ MT1_ROWS: tuple[Row, ...] = (
     ("SFT → RL K=2, dense reward (diagnostic)", "mt1-push-sft10-k2-dense", None, PUSH_TASK, 2),
     ("SFT → RL K=2, MLP critic, 4 epochs x 4 minibatches, target_kl 0.02, 10 warm-up", "mt1-push-sft10-k2-critic",
      None, PUSH_TASK, 2),
-    ("SFT → RL K=2, MLP critic, λ = 1, 20 warm-up, 2x budget", "mt1-push-sft10-k2-critic-lam1", None, PUSH_TASK, 2),
-    ("SFT → RL K=2, MLP critic, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.01, 2x budget",
-     "mt1-push-sft10-k2-critic-kl", None, PUSH_TASK, 2),
-    ("SFT → RL K=2, the same + ValueReplay (16 rollouts)", "mt1-push-sft10-k2-critic-kl-replay", None, PUSH_TASK, 2),
     ("SFT K=2", "", "MetaWorld-MT10-v3-50demos", "MT10/push-v3", 2),
     ("SFT → RL K=2", "mt1-push-k2", None, "MT10/push-v3", 2),
     ("SFT → RL K=2, 2048 decisions x 4 epochs x 4 minibatches, target_kl 0.02", "mt1-push-k2-big", None,
@@ -162,50 +160,47 @@ def ablation_rows() -> list[Row]:
     return rows
 
 
-def update_stats_section(out: Path, groups: dict[str, list[dict]], summary: dict) -> list[str]:
-    """Mean post-update statistics per group (the paper-scale groups are on the scale page)."""
-    lines = [
-        "| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
-        "|---|---|---|---|---|",
-    ]
-    summary["update_stats"] = {}
-    for group, records in sorted(groups.items()):
-        if any(group in CURVES[f] for f in RESUMABLE_FIGURES):
-            continue  # on the scale page
-        stats = update_stats(out, records)
-        if stats:
-            summary["update_stats"][group] = stats
-            lines.append(
-                f"| {group} | {len(records)} | {stats.get('approx_kl_after_update', float('nan')):.4f} | "
-                f"{stats.get('ratio_clip_fraction', float('nan')):.3f} | {stats.get('ratio_std', float('nan')):.3f} |"
-            )
+def on_this_page(groups: dict[str, list[dict]]) -> list[str]:
+    """The groups of this page: every recorded group but those of the paper-scale page."""
+    return [g for g in sorted(groups) if not any(g in CURVES[f] for f in RESUMABLE_FIGURES)]
+
+
+def update_stats_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """Mean post-update statistics per group, from the run records (the paper-scale groups are on the scale page)."""
+    lines, summary["update_stats"] = update_stats_rows(groups, on_this_page(groups))
+    if not lines:  # the records before 2026-12-17 never held them, and their logs are gone
+        lines = ["No run on this page holds its post-update statistics in its record."]
+    else:
+        lines = [*UPDATE_HEADER, *lines]
     return ["## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
 
 
-def figure_links(out: Path, groups: dict[str, list[dict]]) -> list[str]:
-    """Redraw each figure whose runs' logs are all on disk, and link every figure that exists."""
-    from sb3_dvla.curves import plot_learning_curves
+def figures() -> list[tuple[str, tuple[str, ...]]]:
+    """This page's figures and their groups: each figure of ``CURVES`` and its ``-sampledconf`` twin."""
+    twins = ((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())
+    return [(f, names) for f, names in (*CURVES.items(), *twins) if f not in RESUMABLE_FIGURES]
 
-    curves, links = out / "curves", []
-    figures = [*CURVES.items(), *((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())]
-    for figure, names in figures:
-        if figure in RESUMABLE_FIGURES:
-            continue  # on the scale page
-        present = [g for g in names if g in groups]
+
+def draw_figures(out: Path, groups: dict[str, list[dict]]) -> None:
+    """Redraw each figure from its runs' logs when all are on disk, else from its committed points."""
+    for figure, names in figures():
         # -s<digit>: "g-s*" would also match the group's "-sampledconf-s0" twin and mix its runs into the curve
-        specs = [f"{g}={out}/logs/{g}-s[0-9]*/ppo/*_1" for g in present]
-        if specs and all(glob.glob(spec.partition("=")[2]) for spec in specs):
-            plot_learning_curves(specs, curves / f"{figure}.png", title=figure)
-        elif specs:  # logs/ is not committed: keep the committed figure rather than drop some of its curves
-            print(f"{figure}: training logs missing for some of {present}; kept the existing figure")
-        if specs and (curves / f"{figure}.png").exists():
-            links.append(f"![{figure}](curves/{figure}.png)")
-    return links
+        specs = [f"{g}={out}/logs/{g}-s[0-9]*/ppo/*_1" for g in names if g in groups]
+        draw_figure(out, figure, specs, title=figure)
 
 
-def write_report(out: Path) -> None:
-    """``results.md`` / ``summary.json``: MT10, Fetch, the ablation, the one-task runs and their paired
-    differences, post-update statistics and the learning curves."""
+def figure_links(out: Path, groups: dict[str, list[dict]]) -> list[str]:
+    """A link to every figure that exists and has a recorded group."""
+    return [
+        f"![{figure}](curves/{figure}.png)"
+        for figure, names in figures()
+        if any(g in groups for g in names) and (out / "curves" / f"{figure}.png").exists()
+    ]
+
+
+def results_page(out: Path) -> tuple[str, dict]:
+    """The text of ``results.md`` and its summary (MT10, Fetch, the ablation, the one-task runs and their paired
+    differences, post-update statistics, figure links) from the committed records alone; writes nothing."""
     groups = load_groups(out)
     sections: list[str] = []
     summary: dict = {}
@@ -223,11 +218,21 @@ def write_report(out: Path) -> None:
     lines, summary["MT1_paired"] = paired_table(groups, "MetaWorld-push-v3-10demos", PUSH_TASK, 2, paired)
     title = "### MetaWorld-push-v3: RL - SFT on the same 200 evaluation episodes (runs with per-episode outcomes)"
     sections += [title, "", *lines, ""]
-    sections += update_stats_section(out, groups, summary)
+    sections += update_stats_section(groups, summary)
     sections += figure_links(out, groups)
-    (out / "results.md").write_text("\n".join(["# RL results (benchmarks/rl_results.py)", "", *sections, ""]))
+    return "\n".join(["# RL results (benchmarks/rl_results.py)", "", *sections, ""]), summary
+
+
+def write_report(out: Path) -> None:
+    """``results.md`` / ``summary.json`` (:func:`results_page`), after storing in each record what only its logs
+    hold and redrawing the curves."""
+    groups = load_groups(out)
+    store_log_facts(out, [r for g in on_this_page(groups) for r in groups[g]])
+    draw_figures(out, groups)
+    text, summary = results_page(out)
+    (out / "results.md").write_text(text)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    print((out / "results.md").read_text())
+    print(text)
 
 
 if __name__ == "__main__":

@@ -6,27 +6,27 @@ continuations, curves against simulator steps and wall time, post-update statist
 
 from __future__ import annotations
 
-import glob
 import json
 from pathlib import Path
 
-import numpy as np
-from experiments import VARIANTS, run_folders  # benchmarks/experiments.py
+from experiments import VARIANTS  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
     CURVES,
     RESUMABLE_FIGURES,
+    UPDATE_HEADER,
     EvalRow,
+    draw_figure,
     load_groups,
     paired_difference,
     paired_table,
     single_table,
-    update_stats,
+    store_log_facts,
+    update_stats_rows,
 )
 
 from sb3_dvla.evaluation import MODES
 
 CONTINUED = "-then-T"  # a continuation's group: <start group>-then-T<rollout temperature> (rl_results.continuation)
-UPDATE_KEYS = ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std")
 
 
 def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
@@ -165,15 +165,6 @@ def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -
     return [title, "", note, "", *lines, ""]
 
 
-def train_wall_seconds(out: Path, record: dict) -> float | None:
-    """Training wall time of a run from its monitor files, summed over the folders of a resumed run (the gaps
-    between processes excluded); None when its logs are not on disk."""
-    from sb3_dvla.curves import load_resumed_episodes
-
-    folders = [f for f in run_folders(record["run"]["name"], out) if any(f.glob("*.monitor.csv"))]
-    return round(float(load_resumed_episodes(folders)["t"].iloc[-1]), 1) if folders else None
-
-
 def write_scale_report(out: Path) -> None:
     """``scale.md`` / ``summary_scale.json``: the paper-scale runs (``rl_results.py --only scale``) with their
     curves (against simulator steps and wall time) and post-update statistics."""
@@ -190,38 +181,23 @@ def scale_page(out: Path, update: bool = False) -> tuple[str, dict]:
     (read from its logs, when on disk) and redraw the curves from the logs; without it nothing is written, so a
     clean clone rebuilds the committed page from the committed files alone.
     """
-    from sb3_dvla.curves import plot_learning_curves
-
     groups = load_groups(out)
     summary: dict = {}
     sections = scale_sections(groups, summary)
-    lines = ["| group | seeds | mean approx_kl_after_update | mean ratio_clip_fraction | mean ratio_std |",
-             "|---|---|---|---|---|"]  # fmt: skip
+    lines = list(UPDATE_HEADER)
     for figure in RESUMABLE_FIGURES:
-        for group in CURVES[figure]:
-            for record in groups.get(group, []) if update else []:  # keep each run's statistics in its record
-                path = out / "runs" / f"{record['run']['name']}.json"
-                if "update_stats" not in record and (stats := update_stats(out, [record])):
-                    record["update_stats"] = stats
-                    path.write_text(json.dumps(record, indent=1))
-                if "train_wall_seconds" not in record and (wall := train_wall_seconds(out, record)) is not None:
-                    record["train_wall_seconds"] = wall
-                    path.write_text(json.dumps(record, indent=1))
-            per_run = [r["update_stats"] for r in groups.get(group, []) if r.get("update_stats")]
-            keys = sorted({k for run in per_run for k in run})
-            stats = {k: round(float(np.mean([run[k] for run in per_run if k in run])), 4) for k in keys}
-            if stats:
-                summary.setdefault("update_stats", {})[group] = stats
-                cells = [f"{stats.get(k, float('nan')):.4f}" for k in UPDATE_KEYS]
-                lines.append(f"| {group} | {len(groups[group])} | " + " | ".join(cells) + " |")
+        if update:  # keep each run's statistics and wall time in its record
+            store_log_facts(out, [r for g in CURVES[figure] for r in groups.get(g, [])])
+        rows, stats = update_stats_rows(groups, list(CURVES[figure]))
+        lines += rows
+        if stats:
+            summary.setdefault("update_stats", {}).update(stats)
         present = [g for g in CURVES[figure] if g in groups]
         # the finished runs only (a run in progress has logs but no record); a resumed run's folders are joined
         specs = [f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/ppo" for r in groups[g]) for g in present]
-        if update and specs and all(glob.glob(p) for spec in specs for p in spec.partition("=")[2].split(",")):
-            # thousands of episodes per run: a 500-episode window (≈ one update) instead of 50
-            plot_learning_curves(specs, out / "curves" / f"{figure}.png", title=figure, window=500)
-            plot_learning_curves(specs, out / "curves" / f"{figure}-wall.png", title=f"{figure} (wall time)", x="t",
-                                 window=500)  # fmt: skip
+        if update:  # thousands of episodes per run: a 500-episode window (≈ one update) instead of 50
+            draw_figure(out, figure, specs, title=figure, window=500)
+            draw_figure(out, f"{figure}-wall", specs, title=f"{figure} (wall time)", x="t", window=500)
         for name in (figure, f"{figure}-wall"):
             if specs and (out / "curves" / f"{name}.png").exists():
                 sections.append(f"![{name}](curves/{name}.png)")

@@ -6,6 +6,7 @@ from benchmarks/results/sft/<model>/eval.json (the same harness and protocol), a
 
 from __future__ import annotations
 
+import glob
 import json
 from collections import defaultdict
 from functools import lru_cache
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from common import SFT_RESULTS  # benchmarks/common.py
-from experiments import continuation_groups  # benchmarks/experiments.py
+from experiments import continuation_groups, run_folders  # benchmarks/experiments.py
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
 
@@ -34,9 +35,6 @@ CURVES = {  # figure -> its groups (label = group)
         "gauss-mt10-sparse",
     ),
     "mt1-push": tuple(f"mt1-push-sft10-k2{v}" for v in ("", "-big", "-critic", "-dense")),
-    "mt1-push-critic": tuple(
-        f"mt1-push-sft10-k2{v}" for v in ("-critic", "-critic-lam1", "-critic-kl", "-critic-kl-replay")
-    ),
     "mt1-push-pinned": ("mt1-push-k2", "mt1-push-k2-big"),
     "mt1-reach-scale": tuple(
         f"mt1-reach-sft50-k2{v}" for v in ("-paper", "-paper-group", "-paper-group-mean", "-yaml")
@@ -54,6 +52,7 @@ CURVES = {  # figure -> its groups (label = group)
     "ablation-pick-place": tuple(f"abl-pick-place-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")),
 }
 RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale", "mt1-reach-continue", "mt1-push-continue")
+UPDATE_KEYS = ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std")  # DVLAMetrics' post-update statistics
 SAMPLED = "-sampledconf"  # groups run before the position-choice fix (rl_results.with_sampled_confidence)
 SAMPLED_LABEL = " [old choice: confidence='sampled']"
 
@@ -175,6 +174,61 @@ def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
             continue
         for line in log.read_text().splitlines():
             parts = [p.strip() for p in line.strip().strip("|").split("|")]
-            if len(parts) == 2 and parts[0] in ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std"):
+            if len(parts) == 2 and parts[0] in UPDATE_KEYS:
                 values[parts[0]].append(float(parts[1]))
     return {k: round(float(np.mean(v)), 4) for k, v in values.items()}
+
+
+def train_wall_seconds(out: Path, record: dict) -> float | None:
+    """Training wall time of a run from its monitor files, summed over the folders of a resumed run (the gaps
+    between processes excluded); None when its logs are not on disk."""
+    from sb3_dvla.curves import load_resumed_episodes
+
+    folders = [f for f in run_folders(record["run"]["name"], out) if any(f.glob("*.monitor.csv"))]
+    return round(float(load_resumed_episodes(folders)["t"].iloc[-1]), 1) if folders else None
+
+
+def store_log_facts(out: Path, records: list[dict]) -> None:
+    """Keep in each run record, and its file, what only its git-ignored logs hold (the post-update statistics and
+    the training wall time), so that a page rebuilds from the committed records alone."""
+    for record in records:
+        facts = {}
+        if "update_stats" not in record and (stats := update_stats(out, [record])):
+            facts["update_stats"] = stats
+        if "train_wall_seconds" not in record and (wall := train_wall_seconds(out, record)) is not None:
+            facts["train_wall_seconds"] = wall
+        if facts:
+            record.update(facts)
+            (out / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record, indent=1))
+
+
+def update_stats_rows(groups: dict[str, list[dict]], names: list[str]) -> tuple[list[str], dict[str, dict]]:
+    """One table row per group of ``names`` whose records hold post-update statistics: the mean over its runs."""
+    lines, summary = [], {}
+    for group in names:
+        per_run = [r["update_stats"] for r in groups.get(group, []) if r.get("update_stats")]
+        keys = sorted({k for run in per_run for k in run})
+        stats = {k: round(float(np.mean([run[k] for run in per_run if k in run])), 4) for k in keys}
+        if stats:
+            summary[group] = stats
+            cells = [f"{stats.get(k, float('nan')):.4f}" for k in UPDATE_KEYS]
+            lines.append(f"| {group} | {len(groups[group])} | " + " | ".join(cells) + " |")
+    return lines, summary
+
+
+UPDATE_HEADER = [
+    "| group | seeds | " + " | ".join(f"mean {k}" for k in UPDATE_KEYS) + " |",
+    "|---|---|---|---|---|",
+]
+
+
+def draw_figure(out: Path, name: str, specs: list[str], **plot_kwargs) -> None:
+    """Draw ``curves/<name>.png`` from the runs' monitor files when all are on disk, else redraw it from the points
+    its committed ``.json`` holds (``logs/`` is git-ignored); ``plot_kwargs`` go to ``plot_learning_curves``."""
+    from sb3_dvla.curves import plot_learning_curves, redraw_curves
+
+    path = out / "curves" / f"{name}.png"
+    if specs and all(glob.glob(p) for spec in specs for p in spec.partition("=")[2].split(",")):
+        plot_learning_curves(specs, path, **plot_kwargs)
+    elif specs and path.with_suffix(".json").exists():
+        redraw_curves(path, title=plot_kwargs.get("title"))

@@ -117,10 +117,6 @@ def plot_learning_curves(
     """
     if x not in ("env_steps", "t"):
         raise ValueError(f"x must be 'env_steps' or 't', got {x!r}")
-    from matplotlib.figure import Figure  # no pyplot: no backend switch, no global figure state
-
-    fig = Figure(figsize=(6.4, 4.0))
-    ax = fig.subplots()
     points: dict[str, dict[str, list[float] | int]] = {}
     for spec in groups:
         label, runs = parse_group(str(spec))
@@ -132,9 +128,25 @@ def plot_learning_curves(
         grid = np.linspace(first, last, n_points)
         curves = np.stack([success_curve(e, grid, window) for e in episodes])  # (seeds, n_points)
         mean, std = curves.mean(0), curves.std(0)
-        ax.plot(grid, mean, label=f"{label} (n={len(runs)})")
-        ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
         points[label] = {x: grid.tolist(), "mean": mean.tolist(), "std": std.tolist(), "n_runs": len(runs)}
+    return draw_curves(points, out, window=window, title=title)
+
+
+def draw_curves(
+    points: dict[str, dict[str, list[float] | int]], out: str | Path, *, window: int, title: str | None = None
+) -> Path:
+    """Draw curve points as :func:`plot_learning_curves` computes them (per label: the x values under
+    ``"env_steps"`` or ``"t"``, ``mean``, ``std``, ``n_runs``) and write ``out`` and ``out`` with ``.json``."""
+    from matplotlib.figure import Figure  # no pyplot: no backend switch, no global figure state
+
+    fig = Figure(figsize=(6.4, 4.0))
+    ax = fig.subplots()
+    x = "env_steps"
+    for label, curve in points.items():
+        x = "t" if "t" in curve else "env_steps"
+        grid, mean, std = (np.asarray(curve[key], dtype=float) for key in (x, "mean", "std"))
+        ax.plot(grid, mean, label=f"{label} (n={curve['n_runs']})")
+        ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
     ax.set_xlabel("simulator steps" if x == "env_steps" else "wall time (s)")
     ax.set_ylabel(f"training success (rolling {window} episodes)")
     ax.set_ylim(-0.02, 1.02)
@@ -148,3 +160,9 @@ def plot_learning_curves(
     fig.savefig(out, dpi=120)
     out.with_suffix(".json").write_text(json.dumps({"window": window, "groups": points}, indent=1))
     return out
+
+
+def redraw_curves(out: str | Path, *, title: str | None = None) -> Path:
+    """Redraw the figure ``out`` from the points its ``.json`` holds (when the monitor files are gone)."""
+    saved = json.loads(Path(out).with_suffix(".json").read_text())
+    return draw_curves(saved["groups"], out, window=saved["window"], title=title)

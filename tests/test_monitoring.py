@@ -151,3 +151,22 @@ def test_plot_joins_resumed_folders_and_draws_wall_time(tmp_path):
     steps = json.loads((tmp_path / "steps.json").read_text())["groups"]["run"]
     wall = json.loads((tmp_path / "wall.json").read_text())["groups"]["run"]
     assert steps["env_steps"][-1] == 480 and wall["t"][-1] == 60.0  # both folders, end to end
+
+
+def test_redraw_from_saved_points_keeps_them(tmp_path):
+    """A figure whose monitor files are gone is redrawn from its committed ``.json``: same points, new image."""
+    header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
+    folder = tmp_path / "run-s0"
+    folder.mkdir()
+    (folder / "0.monitor.csv").write_text(header + "\n".join(f"{i % 2},8,{i}.0,{bool(i % 3)},8" for i in range(40)))
+    from sb3_dvla.curves import plot_learning_curves, redraw_curves
+
+    plot_learning_curves([f"run={folder}"], tmp_path / "wall.png", window=10, x="t")
+    saved = (tmp_path / "wall.json").read_text()
+    (tmp_path / "wall.png").unlink()
+    for monitor in folder.glob("*.csv"):
+        monitor.unlink()
+    redraw_curves(tmp_path / "wall.png", title="wall")
+    assert (tmp_path / "wall.png").stat().st_size > 0
+    assert (tmp_path / "wall.json").read_text() == saved
+    assert json.loads(saved)["groups"]["run"]["t"][-1] == 39.0

@@ -52,3 +52,12 @@ def test_rl_scale_page_rebuilds():
     text, summary = scale_page(out)  # reads the committed records only, writes nothing
     assert text == (out / "scale.md").read_text()
     assert json.dumps(summary, indent=1) == (out / "summary_scale.json").read_text()
+
+
+def test_rl_results_page_rebuilds():
+    from report_rl import results_page
+
+    out = RESULTS / "rl"
+    text, summary = results_page(out)  # reads the committed records only, writes nothing
+    assert text == (out / "results.md").read_text()
+    assert json.dumps(summary, indent=1) == (out / "summary.json").read_text()
