@@ -4,6 +4,7 @@ import pytest
 import torch as th
 
 from sb3_dvla.diffusion.denoiser import Denoiser, attention_softmax
+from sb3_dvla.diffusion.diagnostics import random_denoiser, temperature_score_t
 from sb3_dvla.diffusion.replay import replay_path
 from sb3_dvla.diffusion.sampler import gumbel_like, sample_path, top_n_mask
 from sb3_dvla.diffusion.schedule import reveal_counts
@@ -12,14 +13,8 @@ L, V = 12, 16
 
 
 def make(seed: int = 0) -> tuple[Denoiser, th.Tensor]:
-    th.manual_seed(seed)
-    net = Denoiser(features_dim=5, n_tokens=L, n_bins=V, embed_dim=32, n_layers=2, n_heads=4)
-    # larger weights than the default init, so that the distributions are far from uniform
-    with th.no_grad():
-        for p in net.parameters():
-            p.mul_(4.0)
-    cond = net.condition(th.randn(6, 5))
-    return net, cond
+    """A denoiser with distributions far from uniform (4× its initial weights) and 6 conditioning rows."""
+    return random_denoiser(seed, n_tokens=L, n_bins=V)
 
 
 def counts_for(ks: list[int], schedule: str = "cosine") -> th.Tensor:
@@ -138,24 +133,10 @@ def test_final_step_mode_is_the_last_transition_only():
     assert (final.log_prob[~k1] > traj.log_prob[~k1]).all()  # K > 1: strictly fewer (negative) terms
 
 
-def score_mean_t(confidence: str, k: int, n: int = 2000, seed: int = 0) -> float:
-    """t-statistic of the mean score ``E[∂_T log π(τ)]`` over sampled paths (``T`` the temperature, at 1).
-
-    For a log-prob that is exact given the reveal sets the score has mean zero, so ``|t|`` stays small; a
-    biased surrogate shows up as a large ``|t|``. The per-path derivative comes from forward-mode AD.
-    """
-    import torch.autograd.forward_ad as fwAD
-
+def score_mean_t(confidence: str, k: int) -> float:
+    """The temperature-score t-statistic (``sb3_dvla.diffusion.diagnostics``) on 6 × 2,000 paths of ``make()``."""
     net, cond = make()
-    th.manual_seed(seed)
-    c = cond.repeat_interleave(n, 0)  # (6n, E): n paths per conditioning row
-    with th.no_grad():
-        out = sample_path(net, c, counts_for([k] * c.shape[0]), confidence=confidence)  # type: ignore[arg-type]
-        with fwAD.dual_level():
-            temperature = fwAD.make_dual(th.tensor(1.0), th.tensor(1.0))
-            log_prob = replay_path(net, c, out.path, temperature=temperature).log_prob  # type: ignore[arg-type]
-            score = fwAD.unpack_dual(log_prob).tangent  # (6n,): ∂_T log π(τ_n)
-    return float(score.mean() / (score.std() / score.numel() ** 0.5))
+    return temperature_score_t(net, cond, k, confidence)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("k", [1, 2, 4])
