@@ -16,9 +16,11 @@ anchor scripts' episodes), writing ``<name>/eval.{json,csv,png}``, the hybrid ma
 (K, mode), the continuous BC anchor's greedy success on the same demos and episodes (from the anchor script's
 record), the SFT epochs, and a check that the K = 2 greedy rate equals the one the anchor script recorded.
 Models whose source is missing are listed and skipped; ones already in ``summary.json`` from the same source zip
-are skipped too (a model from an earlier defaults' source is replaced).
+are skipped too (a model from an earlier defaults' source is replaced), unless ``--force`` (a source zip rebuilt by
+``sft_sweep.py --rebuild-models``; the entry's ``k2_greedy_matches_record`` then says whether it scores what the
+anchor script recorded for the original).
 
-    python benchmarks/sft_results.py [--episodes 50] [--names MetaWorld-MT10-v3-50demos,...]
+    python benchmarks/sft_results.py [--episodes 50] [--names MetaWorld-MT10-v3-50demos,...] [--force]
 
 The zips in ``benchmarks/results/sft/`` itself are the earlier recipe's (lr 1e-3 for a fixed epoch count on raw
 observations); the RL records under ``benchmarks/results/rl/`` started from them, so they stay as they are.
@@ -133,6 +135,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--names", default=",".join(SOURCES), help="models to publish, comma separated")
+    parser.add_argument("--force", action="store_true", help="publish again from an unchanged source path")
     args = parser.parse_args()
     th.set_num_threads(1)
     check_defaults()
@@ -140,7 +143,7 @@ def main() -> None:
     summary: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
     for name in args.names.split(","):
         source = SOURCES[name]
-        if any(e["name"] == name and e["source"] == str(source["zip"]) for e in summary):
+        if not args.force and any(e["name"] == name and e["source"] == str(source["zip"]) for e in summary):
             continue  # published from this source already (a new defaults' setting has another source)
         if not Path(source["zip"]).exists():
             print(f"{name}: no {source['zip']} yet (run the anchor script named in this file's docstring)")

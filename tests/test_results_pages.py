@@ -61,3 +61,11 @@ def test_rl_results_page_rebuilds():
     text, summary = results_page(out)  # reads the committed records only, writes nothing
     assert text == (out / "results.md").read_text()
     assert json.dumps(summary, indent=1) == (out / "summary.json").read_text()
+
+
+def test_every_published_sft_zip_is_committed():
+    """Each model on the SFT defaults page is in the repository (RL starts from these zips)."""
+    defaults = RESULTS / "sft" / "defaults"
+    names = [entry["name"] for entry in json.loads((defaults / "summary.json").read_text())]
+    assert names, "no published SFT models"
+    assert [n for n in names if not (defaults / f"{n}.zip").is_file()] == []

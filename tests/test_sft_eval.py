@@ -436,3 +436,19 @@ def test_sft_defaults_standardise_observations_unless_told_otherwise():
     assert sft_policy_kwargs(SFTConfig(normalize_observations=False, policy_kwargs=dict(n_bins=8))) == dict(n_bins=8)
     custom = dict(features_extractor_class=object)
     assert sft_policy_kwargs(SFTConfig(policy_kwargs=custom)) == custom
+
+
+def test_sft_is_bit_reproducible_given_its_seed(target_data, tmp_path):
+    """Two SFT runs with one seed give the same weights and history bit for bit (observation standardisation,
+    soft targets and early stopping included); another seed does not."""
+    root, dataset_id = target_data
+    config = SFTConfig(epochs=6, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=2,
+                       min_updates=0, policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
+    runs = [train_sft([dataset_id], tmp_path / f"{name}.zip", root=root, config=replace(config, seed=seed))
+            for name, seed in (("a", 0), ("b", 0), ("c", 1))]  # fmt: skip
+    learned = [[{k: v for k, v in row.items() if "second" not in k} for row in r.history] for r in runs]  # no times
+    assert learned[0] == learned[1] and learned[0] != learned[2]
+    a, b, c = (PPO.load(tmp_path / f"{name}.zip").policy.state_dict() for name in "abc")
+    for name in a:
+        assert th.equal(a[name], b[name]), name
+    assert any(not th.equal(a[name], c[name]) for name in a)
