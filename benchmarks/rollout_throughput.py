@@ -85,8 +85,8 @@ def measure(layout: str, k: int, decisions: int) -> dict[str, float]:
     return {"rollout_sim_steps_per_s": round(rollout, 1), "learn_sim_steps_per_s": round(learn, 1)}
 
 
-def write_table(record: dict, path: Path) -> None:
-    """The markdown table of a result record (next to the JSON)."""
+def markdown(record: dict) -> str:
+    """The markdown page of a result record (written next to the JSON)."""
     lines = [
         f"# Rollout and learn() throughput, {record['env']} ({record['decisions']} decisions per measurement; "
         "benchmarks/rollout_throughput.py)",
@@ -100,7 +100,7 @@ def write_table(record: dict, path: Path) -> None:
         rollout = f"{r['rollout_sim_steps_per_s']:.0f} | {r['rollout_x_baseline']:.2f}"
         learn = f"{r['learn_sim_steps_per_s']:.0f} | {r['learn_x_baseline']:.2f}"
         lines.append(f"| {r['K']} | {r['layout']} | {rollout} | {learn} |")
-    path.write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:
@@ -112,7 +112,7 @@ def main() -> None:
     parser.add_argument("--table-only", action="store_true", help="rewrite the .md table from the saved JSON")
     args = parser.parse_args()
     if args.table_only:
-        write_table(json.loads(Path(args.out).read_text()), Path(args.out).with_suffix(".md"))
+        Path(args.out).with_suffix(".md").write_text(markdown(json.loads(Path(args.out).read_text())))
         return
     rows = []
     for k in (int(x) for x in args.ks.split(",")):
@@ -133,7 +133,7 @@ def main() -> None:
         rows=rows,
     )
     Path(args.out).write_text(json.dumps(record, indent=1))
-    write_table(record, Path(args.out).with_suffix(".md"))
+    Path(args.out).with_suffix(".md").write_text(markdown(record))
     print(f"-> {args.out}")
 
 

@@ -21,6 +21,22 @@ from sb3_dvla.diffusion.diagnostics import random_denoiser, temperature_score_t
 SEEDS, STEPS, PATHS = (0, 1, 2, 3), (1, 2, 4), 2000
 
 
+def markdown(record: dict) -> str:
+    """The page of a record: per choice and K, the t-statistic of each seed."""
+    lines = ["| confidence | K | t per seed (0, 1, 2, 3) | max abs(t) |", "|---|---|---|---|"]
+    for confidence in ("max", "sampled"):
+        for k in STEPS:
+            ts = [c["t"] for c in record["cells"] if c["confidence"] == confidence and c["k"] == k]
+            lines.append(
+                f"| {confidence} | {k} | " + ", ".join(f"{t:+.2f}" for t in ts) + f" | {max(map(abs, ts)):.2f} |"
+            )
+    return (
+        "# Temperature-score t-statistic of the path log-prob (benchmarks/sampler_bias.py)\n\n"
+        + "\n".join(lines)
+        + "\n"
+    )
+
+
 def main() -> None:
     th.set_num_threads(1)
     net, cond = random_denoiser(0, n_tokens=12, n_bins=16)
@@ -35,16 +51,10 @@ def main() -> None:
         for k in STEPS
         for seed in SEEDS
     ]
-    (RESULTS / "sampler_bias.json").write_text(json.dumps(dict(paths_per_row=PATHS, rows=6, cells=cells), indent=1))
-    lines = ["| confidence | K | t per seed (0, 1, 2, 3) | max abs(t) |", "|---|---|---|---|"]
-    for confidence in ("max", "sampled"):
-        for k in STEPS:
-            ts = [c["t"] for c in cells if c["confidence"] == confidence and c["k"] == k]
-            lines.append(
-                f"| {confidence} | {k} | " + ", ".join(f"{t:+.2f}" for t in ts) + f" | {max(map(abs, ts)):.2f} |"
-            )
-    text = "# Temperature-score t-statistic of the path log-prob (benchmarks/sampler_bias.py)\n\n" + "\n".join(lines)
-    (RESULTS / "sampler_bias.md").write_text(text + "\n")
+    record = dict(paths_per_row=PATHS, rows=6, cells=cells)
+    (RESULTS / "sampler_bias.json").write_text(json.dumps(record, indent=1))
+    text = markdown(record)
+    (RESULTS / "sampler_bias.md").write_text(text)
     print(text)
 
 

@@ -129,6 +129,15 @@ def table(summary: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def page(summary: list[dict[str, Any]], episodes: int) -> str:
+    """``results.md``: the table of every published model."""
+    header = (
+        f"# The SFT zips RL starts from (`sb3-dvla sft` defaults; greedy unless marked; {episodes} evaluation "
+        "episodes per task and K, seed 0; benchmarks/sft_results.py)\n\n"
+    )
+    return header + table(summary) + "\n"
+
+
 def main() -> None:
     import torch as th
 
@@ -154,11 +163,7 @@ def main() -> None:
         )
         store.write_text(json.dumps(summary, indent=1))
         print(f"{name}: published, {entry['eval_seconds']} s of evaluation", flush=True)
-    header = (
-        f"# The SFT zips RL starts from (`sb3-dvla sft` defaults; greedy unless marked; {args.episodes} evaluation "
-        "episodes per task and K, seed 0; benchmarks/sft_results.py)\n\n"
-    )
-    (OUT / "results.md").write_text(header + table(summary) + "\n")
+    (OUT / "results.md").write_text(page(summary, args.episodes))
     print((OUT / "results.md").read_text())
 
 

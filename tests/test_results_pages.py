@@ -69,3 +69,24 @@ def test_every_published_sft_zip_is_committed():
     names = [entry["name"] for entry in json.loads((defaults / "summary.json").read_text())]
     assert names, "no published SFT models"
     assert [n for n in names if not (defaults / f"{n}.zip").is_file()] == []
+
+
+@pytest.mark.parametrize(
+    ("script", "record"),
+    [("throughput", "throughput"), ("efficiency", "efficiency"), ("rollout_throughput", "rollout_throughput"),
+     ("sampler_bias", "sampler_bias")],
+)  # fmt: skip
+def test_benchmark_pages_rebuild(script, record):
+    """Each benchmark's markdown page is its ``markdown()`` of the committed JSON record."""
+    import importlib
+
+    markdown = importlib.import_module(script).markdown
+    data = json.loads((RESULTS / f"{record}.json").read_text())
+    assert markdown(data) == (RESULTS / f"{record}.md").read_text()
+
+
+def test_sft_defaults_page_rebuilds():
+    from sft_results import page
+
+    defaults = RESULTS / "sft" / "defaults"
+    assert page(json.loads((defaults / "summary.json").read_text()), EPISODES) == (defaults / "results.md").read_text()
