@@ -1,11 +1,12 @@
 """sb3_dvla: PPO over sampled denoising paths for masked discrete-diffusion action policies.
 
-Importing the package registers ``"DVLAPolicy"`` with SB3's PPO and A2C and the ``sb3_dvla/...`` env ids,
-so ``PPO("DVLAPolicy", env)`` and ``python -m rl_zoo3.train --gym-packages sb3_dvla`` work.
+Importing the package registers ``"DVLAPolicy"`` with SB3's PPO and A2C, ``"SquashedGaussianPolicy"`` (the
+Gaussian baseline that can start from the BC anchor) with PPO, and the ``sb3_dvla/...`` env ids, so
+``PPO("DVLAPolicy", env)`` and ``python -m rl_zoo3.train --gym-packages sb3_dvla`` work.
 """
 
 from sb3_dvla.callbacks.group_advantage import GroupAdvantage
-from sb3_dvla.callbacks.init_from import InitFromModel, load_policy_weights, load_reference_weights
+from sb3_dvla.callbacks.init_from import InitFromBC, InitFromModel, load_policy_weights, load_reference_weights
 from sb3_dvla.callbacks.metrics import DVLAMetrics
 from sb3_dvla.callbacks.obs_statistics import RunningObsStatistics
 from sb3_dvla.callbacks.resume import Resumable
@@ -19,6 +20,7 @@ from sb3_dvla.envs import TargetChunkEnv, register_envs
 from sb3_dvla.envs.groups import VariationGroups
 from sb3_dvla.envs.sharded import ShardedVecEnv
 from sb3_dvla.envs.wrappers import ActionChunkWrapper
+from sb3_dvla.gaussian import SquashedGaussianPolicy, register_gaussian_alias
 from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.optim import ScaledLRAdamW
 from sb3_dvla.policy import DVLAPolicy, register_policy_aliases
@@ -34,6 +36,7 @@ __all__ = [
     "DenoisingPath",
     "DenoisingPathDistribution",
     "GroupAdvantage",
+    "InitFromBC",
     "InitFromModel",
     "ObsStandardizer",
     "PathCodec",
@@ -41,6 +44,7 @@ __all__ = [
     "RunningObsStatistics",
     "ScaledLRAdamW",
     "ShardedVecEnv",
+    "SquashedGaussianPolicy",
     "TargetChunkEnv",
     "ValueReplay",
     "VariationGroups",
@@ -50,4 +54,5 @@ __all__ = [
 ]
 
 register_policy_aliases()
+register_gaussian_alias()
 register_envs()

@@ -209,6 +209,7 @@ def _train(args: argparse.Namespace, zoo_args: Sequence[str]) -> None:
         recipe=args.recipe,
         vec_env=args.vec_env,
         reference=args.reference,
+        bc=args.bc,
     )
     run_zoo_train(argv)
 
@@ -312,6 +313,8 @@ def _zoo_parsers(sub: SubParsers) -> None:
     train.add_argument("--policy-kwargs", default=None, help='merged over the YAML\'s, e.g. "dict(denoising_steps=1)"')
     train.add_argument("--reference", default=None, help="with --sft and entropy_term='reference_kl': the zip whose "
                        "actor is the KL reference (default: the --sft zip's)")  # fmt: skip
+    train.add_argument("--bc", default=None, help="a BC anchor (sb3-dvla bc) that starts a SquashedGaussianPolicy run "
+                       "(zoo_configs/ppo_gaussian_bc.yml)")  # fmt: skip
     train.add_argument("--recipe", default=None, help="the YAML's recipe/NAME over the entry: paper, paper-group")
     train.add_argument(
         "--vec-env",

@@ -10,6 +10,8 @@ seeding). What it adds to the arguments it is given:
   keep the zip's own policy kwargs instead);
 - ``--reference R.zip`` (with ``--sft``, for ``entropy_term="reference_kl"``): the KL reference is ``R.zip``'s
   actor (``InitFromModel(path, reference=R.zip)``), e.g. the SFT model while the run starts from a later one;
+- ``--bc A.pt``: appends ``sb3_dvla.InitFromBC: {path: A.pt}`` instead, for ``SquashedGaussianPolicy`` (the Gaussian
+  baseline started from the continuous BC anchor, ``zoo_configs/ppo_gaussian_bc.yml``);
 - ``--recipe NAME``: the YAML's ``recipe/NAME`` overrides (e.g. ``paper``, ``paper-group``) over the entry;
 - ``--policy-kwargs "dict(...)"``: merged over the entry's ``policy_kwargs`` (e.g. another ``denoising_steps`` or
   ``log_prob_mode``);
@@ -142,6 +144,7 @@ def zoo_train_argv(
     recipe: str | None = None,
     vec_env: str | None = None,
     reference: str | None = None,
+    bc: str | None = None,
 ) -> list[str]:
     """The ``rl_zoo3.train`` arguments of one ``sb3-dvla train`` call.
 
@@ -153,6 +156,7 @@ def zoo_train_argv(
         weights fit, and ``policy_kwargs`` can still override them.
     :param policy_kwargs: a ``dict(...)`` string merged over the entry's ``policy_kwargs``.
     :param reference: with ``sft``: the zip whose actor is the KL reference of ``entropy_term="reference_kl"``.
+    :param bc: a continuous BC anchor (``sb3-dvla bc``) that starts a ``SquashedGaussianPolicy`` run.
     :param recipe: a ``recipe/<name>`` of the YAML (:func:`recipe_params`) applied over the env's entry; explicit
         ``-params`` override it.
     :param vec_env: ``"sharded"``: rl-zoo builds the envs as ``sb3_dvla.ShardedVecEnv`` (the module
@@ -160,9 +164,12 @@ def zoo_train_argv(
         ``--vec-env``.
     :param checkpoint: a folder: the run's callbacks are wrapped in ``sb3_dvla.Resumable(checkpoint, ...)``, which
         checkpoints after every update and, when the same command runs again, resumes from the checkpoint.
-    :raises ValueError: if ``policy_kwargs`` is given both ways.
+    :raises ValueError: if ``policy_kwargs`` is given both ways, or both ``sft`` and ``bc``.
     """
     rest, params = _split_params(zoo_args)
+    if sft is not None and bc is not None:
+        raise ValueError("--sft starts a DVLAPolicy from an SFT zip, --bc a SquashedGaussianPolicy from a BC anchor: "
+                         "give one of them")  # fmt: skip
     if reference is not None and sft is None:
         raise ValueError("--reference sets InitFromModel's KL reference: give the start model with --sft as well")
     entry = zoo_entry(config, env_id)
@@ -175,7 +182,7 @@ def zoo_train_argv(
         base = entry.get("policy_kwargs") or "dict()"
         merged = f"**{base}" + (f", **{arch!r}" if arch else "") + (f", **{policy_kwargs}" if policy_kwargs else "")
         params["policy_kwargs"] = repr(f"{{{merged}}}")
-    if sft is not None or checkpoint is not None:
+    if sft is not None or bc is not None or checkpoint is not None:
         # the callbacks this run would have: a -params override (evaluated as rl-zoo's StoreDict does), else the YAML's
         callbacks = eval(params["callback"]) if "callback" in params else (entry.get("callback") or [])
         callbacks = [callbacks] if isinstance(callbacks, str | dict) else list(callbacks)
@@ -184,6 +191,10 @@ def zoo_train_argv(
                 raise FileNotFoundError(f"no SFT model at {sft}: make one with `sb3-dvla sft --data ... --out {sft}`")
             init = {"path": str(sft), **({"reference": str(reference)} if reference is not None else {})}
             callbacks.append({"sb3_dvla.InitFromModel": init})
+        if bc is not None:
+            if not Path(bc).is_file():
+                raise FileNotFoundError(f"no BC anchor at {bc}: make one with `sb3-dvla bc --data ... --out {bc}`")
+            callbacks.append({"sb3_dvla.InitFromBC": {"path": str(bc)}})
         if checkpoint is not None:
             callbacks = [{"sb3_dvla.Resumable": {"path": str(checkpoint), "callbacks": callbacks}}]
         params["callback"] = repr(callbacks)

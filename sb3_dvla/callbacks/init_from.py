@@ -129,3 +129,33 @@ class InitFromModel(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+class InitFromBC(BaseCallback):
+    """Start a :class:`~sb3_dvla.gaussian.SquashedGaussianPolicy` from a continuous BC anchor (``sb3-dvla bc``).
+
+    At the start of ``learn()`` the anchor's standardiser statistics, hidden layers and output layer are copied
+    in (:func:`~sb3_dvla.gaussian.load_bc_weights`), so the deterministic policy is the anchor; the value network,
+    ``log_std`` and the optimizer are the model's own. The path is kept on the model as ``init_from``.
+
+    :param path: the anchor's torch file (:func:`sb3_dvla.bc.train_bc`).
+    """
+
+    def __init__(self, path: str, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.path = str(path)
+
+    def _on_training_start(self) -> None:
+        from sb3_dvla.bc import load_bc
+        from sb3_dvla.gaussian import load_bc_weights
+
+        refuse_double_standardisation(self.model)
+        if getattr(self.model, "init_from", None) == self.path:
+            return  # a second learn() call continues from where the first stopped
+        load_bc_weights(self.model.policy, load_bc(self.path))  # type: ignore[arg-type]
+        self.model.init_from = self.path  # type: ignore[attr-defined]
+        if self.verbose:
+            print(f"policy initialised from the BC anchor {self.path}")
+
+    def _on_step(self) -> bool:
+        return True

@@ -1,0 +1,34 @@
+# The Gaussian baseline started from the continuous BC anchor (sb3-dvla bc): SB3's PPO with
+# sb3_dvla.SquashedGaussianPolicy on the *chunked* envs (the anchor predicts chunks of 8 steps, executed as the DVLA
+# policy's are), so its deterministic policy at the start is the anchor itself. Give the anchor with --bc:
+#   sb3-dvla train --config zoo_configs/ppo_gaussian_bc.yml --env sb3_dvla/MetaWorld-push-v3 --bc bc.pt \
+#     -n 100000 --seed 0 -f logs --eval-freq -1
+# Sparse 0/1 success reward (the suite default, as the DVLA recipe); observations are standardised inside the
+# policy with the anchor's statistics (so no VecNormalize on observations); rewards are normalised (training only).
+# Not tuned: a smaller step than the from-scratch baseline's (lr 1e-4, 4 epochs, target_kl 0.02) and a narrow
+# initial spread (log_std -1 before the tanh), so the first updates stay near the anchor.
+
+default: &bc
+  policy: 'SquashedGaussianPolicy'
+  monitor_kwargs: "dict(info_keywords=('is_success', 'inner_steps'))"
+  normalize: "dict(norm_obs=False, norm_reward=True)"
+  n_envs: 8
+  n_timesteps: !!float 1e5  # decisions (8 simulator steps each)
+  n_steps: 64
+  batch_size: 256
+  n_epochs: 4
+  learning_rate: !!float 1e-4
+  target_kl: 0.02
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.0)"
+
+sb3_dvla/MetaWorld-reach-v3: *bc
+sb3_dvla/MetaWorld-push-v3: *bc
+sb3_dvla/MetaWorld-pick-place-v3: *bc
+sb3_dvla/MetaWorld-MT10-v3: *bc
+sb3_dvla/FetchPush-v4: *bc
+sb3_dvla/FetchPickAndPlace-v4: *bc
