@@ -99,8 +99,10 @@ def execute(run: Run, episodes: int) -> dict:
     units = [TaskUnit(run.env_id, int(fixed))] if fixed is not None else task_units([run.env_id])
     if isinstance(model.policy, DVLAPolicy):  # each task decodes with the model's own K
         rows = evaluate_model(model, units, None, run.eval_episodes or episodes, **eval_kwargs)
-    else:  # Gaussian baseline on the unchunked env; K does not apply (recorded as 0)
-        rows = evaluate_units(lambda _k: model, units, [0], episodes, chunk_size=None, **eval_kwargs)
+    else:  # Gaussian baseline, on the env it trained on (unchunked, or chunked when BC-initialised); K: 0
+        chunk = str(run.env_kwargs.get("chunk_size", 8))
+        chunk_size = None if chunk == "None" else int(chunk)
+        rows = evaluate_units(lambda _k: model, units, [0], episodes, chunk_size=chunk_size, **eval_kwargs)
     eval_s = time.perf_counter() - start
     if run.resumable:  # keep the policy (not the optimizer state) in git: a continuation can start from it
         model.policy.optimizer.state.clear()
