@@ -9,14 +9,15 @@ differ from the scored one):
 - FetchPickAndPlace and FetchPush (50 demos): ``benchmarks/sft_sweep.py --tasks FetchPickAndPlace-v4,FetchPush-v4
   --out benchmarks/results/sft_fetch``.
 
-This script copies each into ``benchmarks/results/sft/defaults/<name>.zip`` and runs the shared harness at
-K = 1, 2, 4, greedy and sampled (evaluation pool, ``--episodes`` per task and (K, mode), 10 envs, seed 0: the
-anchor scripts' episodes), writing ``<name>/eval.{json,csv,png}``, the hybrid mapping for MT10
+This script copies each into ``benchmarks/results/sft/defaults/<name>.zip`` (and a single-task source's continuous
+BC anchor, when its model is on disk, into ``<name>-bc.pt``: the start of ``zoo_configs/ppo_gaussian_bc.yml``) and
+runs the shared harness at K = 1, 2, 4, greedy and sampled (evaluation pool, ``--episodes`` per task and (K, mode),
+10 envs, seed 0: the anchor scripts' episodes), writing ``<name>/eval.{json,csv,png}``, the hybrid mapping for MT10
 (``hybrid_steps.json``, ``sb3-dvla select-k``'s rule) and ``summary.json``: per model and task the success at each
 (K, mode), the continuous BC anchor's greedy success on the same demos and episodes (from the anchor script's
-record), the SFT epochs, and a check that the K = 2 greedy rate equals the one the anchor script recorded.
-Models whose source is missing are listed and skipped; ones already in ``summary.json`` from the same source zip
-are skipped too (a model from an earlier defaults' source is replaced), unless ``--force`` (a source zip rebuilt by
+record), the SFT epochs, and a check that the K = 2 greedy rate equals the one the anchor script recorded. Models
+whose source is missing are listed and skipped; ones already in ``summary.json`` from the same source zip are
+skipped too (a model from an earlier defaults' source is replaced), unless ``--force`` (a source zip rebuilt by
 ``sft_sweep.py --rebuild-models``; the entry's ``k2_greedy_matches_record`` then says whether it scores what the
 anchor script recorded for the original).
 
@@ -51,7 +52,8 @@ def mt10_source(demos: int) -> dict[str, Any]:
 def sweep_source(env_id: str, task: str, demos: int, folder: str = "sft_sweep") -> dict[str, Any]:
     cells = RESULTS / folder / "cells.json"
     zip_path = model_path(cells.parent, task, demos, DEFAULT_SETTING)
-    return dict(env_id=env_id, zip=zip_path, cells=cells, demos=demos, task=task)
+    bc = model_path(cells.parent, task, demos, ANCHOR)
+    return dict(env_id=env_id, zip=zip_path, cells=cells, demos=demos, task=task, bc=bc)
 
 
 SOURCES: dict[str, dict[str, Any]] = {
@@ -152,6 +154,10 @@ def main() -> None:
     summary: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
     for name in args.names.split(","):
         source = SOURCES[name]
+        bc, bc_copy = source.get("bc"), OUT / f"{name}-bc.pt"  # the BC anchor, for zoo_configs/ppo_gaussian_bc.yml
+        if bc is not None and Path(bc).is_file() and not bc_copy.exists():
+            shutil.copyfile(bc, bc_copy)
+            print(f"{name}: BC anchor copied to {bc_copy}", flush=True)
         if not args.force and any(e["name"] == name and e["source"] == str(source["zip"]) for e in summary):
             continue  # published from this source already (a new defaults' setting has another source)
         if not Path(source["zip"]).exists():

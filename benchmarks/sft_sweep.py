@@ -19,7 +19,8 @@ of a setting is stored as setting ``<name>@s<s>`` (the evaluation episodes are t
 page adds a per-setting mean over the seeds run.
 
 ``--rebuild-models``: on a checkout without ``<out>/models/`` (it is not committed), retrain the requested
-recorded DVLA cells whose model is missing and check that each scores its recorded per-episode outcomes.
+recorded cells (DVLA and BC anchor) whose model is missing and check that each scores its recorded per-episode
+outcomes.
 
 Writes ``<out>/cells.json`` (every cell: task, demos, setting, greedy, sampled, train / val loss, seconds) and
 ``<out>/results.md`` (per demo count: setting x task table with the average, the anchor row first; with
@@ -235,8 +236,11 @@ def model_stem(task: str, n_demos: int) -> str:
 
 
 def model_path(out: Path, task: str, n_demos: int, setting: str) -> Path:
-    """The SFT zip of a DVLA cell of the store ``out``."""
-    return out / "models" / f"{model_stem(task, n_demos)}-{setting}.zip"
+    """The model file of a cell of the store ``out``: a DVLA cell's SFT zip, a BC anchor cell's torch file."""
+    stem = model_stem(task, n_demos)
+    if split_seed(setting)[0] == ANCHOR:
+        return out / "models" / f"{stem}-bc{setting[len(ANCHOR) :]}.pt"
+    return out / "models" / f"{stem}-{setting}.zip"
 
 
 def cell(
@@ -251,10 +255,9 @@ def cell(
     env_id = env_id_of(task)
     start = time.perf_counter()
     kwargs = dict(n_envs=10, seed=0)
-    stem = model_stem(task, n_demos)
     base, seed = split_seed(setting)
     if base == ANCHOR:
-        agent = train_bc([dataset_id], out / "models" / f"{stem}-bc{setting[len(ANCHOR):]}.pt", root=root,
+        agent = train_bc([dataset_id], model_path(out, task, n_demos, setting), root=root,
                          config=BCConfig(max_episodes=n_demos, seed=seed))  # fmt: skip
         rows = evaluate_units(lambda _k: agent, task_units([env_id]), [0], episodes, modes=["deterministic"],
                               chunk_size=8, **kwargs)  # fmt: skip
@@ -351,7 +354,7 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
     parser.add_argument("--action-noise", type=float, default=0.0, help="DART demos (collect_demos(action_noise=)); "
                         "use a separate --out: a store holds one kind of demos")  # fmt: skip
-    parser.add_argument("--rebuild-models", action="store_true", help="retrain the recorded DVLA cells of the "
+    parser.add_argument("--rebuild-models", action="store_true", help="retrain the recorded cells of the "
                         "requested tasks / settings / demos whose model file is missing (models/ is not committed) "
                         "and check that they score the recorded outcomes episode for episode")  # fmt: skip
     args = parser.parse_args()
@@ -384,16 +387,17 @@ def main() -> None:
 
 
 def rebuild(task: str, setting: str, n_demos: int, dataset_id: str, root: Path, out: Path, episodes: int) -> None:
-    """Retrain a recorded DVLA cell whose model file is missing (a fresh clone) and check it against the record.
+    """Retrain a recorded cell (DVLA or BC anchor) whose model file is missing (a fresh clone) and check it against
+    the record.
 
-    SFT and the harness are deterministic on CPU given their seeds, so the rebuilt model must score the recorded
-    per-episode outcomes exactly.
+    SFT, BC and the harness are deterministic on CPU given their seeds and code, so the rebuilt model must score
+    the recorded per-episode outcomes exactly (a cell recorded by older code may not: see docs/sft_anchors.md).
 
     :raises RuntimeError: if the outcomes differ.
     """
     recorded = find_cell(read_cells(out / "cells.json"), task, setting, n_demos)
     path = model_path(out, task, n_demos, setting)
-    if split_seed(setting)[0] == ANCHOR or recorded is None or path.exists():
+    if recorded is None or path.exists():
         return
     new = cell(task, setting, n_demos, dataset_id, root, out, episodes)
     if new["outcomes"] != recorded["outcomes"]:
