@@ -2,9 +2,20 @@
 
 from __future__ import annotations
 
+import platform
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]  #: the repository
 RESULTS = ROOT / "benchmarks" / "results"
 RL_RESULTS = RESULTS / "rl"  #: rl_results.py's records, logs, curves and reports
 SFT_RESULTS = RESULTS / "sft"  #: the committed SFT zips and their evaluations
+
+
+def machine() -> dict[str, str]:
+    """What a record needs to say about where it ran: SFT is bit-reproducible given seed, data and code on one
+    machine, but torch's CPU kernels dispatch on the instruction set (AVX2 / AVX512), so another CPU can give
+    another model."""
+    import torch as th
+
+    return dict(torch=th.__version__, cpu=th.backends.cpu.get_cpu_capability(), processor=platform.processor(),
+                platform=platform.platform())  # fmt: skip

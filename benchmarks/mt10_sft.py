@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from common import machine  # benchmarks/common.py
 from sft_sweep import (  # benchmarks/sft_sweep.py
     ANCHOR,
     DEFAULT_SETTING,
@@ -118,7 +119,8 @@ def run_cell(kind: str, setting: str, task: int | None, ids: list[str], root: Pa
         model = PPO.load(path, device="cpu")
     scores = evaluate(model, tasks, episodes, dvla=kind != "bc")
     seconds = round(time.perf_counter() - start, 1)
-    return [dict(kind=kind, setting=setting, task=t, **scores[t], **info, seconds=seconds) for t in tasks]
+    return [dict(kind=kind, setting=setting, task=t, **scores[t], **info, seconds=seconds, machine=machine())
+            for t in tasks]  # fmt: skip
 
 
 def table(cells: list[dict[str, Any]], settings: list[str]) -> str:

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from common import machine  # benchmarks/common.py
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -261,8 +262,9 @@ def cell(
                          config=BCConfig(max_episodes=n_demos, seed=seed))  # fmt: skip
         rows = evaluate_units(lambda _k: agent, task_units([env_id]), [0], episodes, modes=["deterministic"],
                               chunk_size=8, **kwargs)  # fmt: skip
+        seconds = round(time.perf_counter() - start, 1)
         return dict(task=task, demos=n_demos, setting=setting, greedy=rows[0].success_rate, sampled=None,
-                    seconds=round(time.perf_counter() - start, 1), outcomes=rows[0].outcomes)  # fmt: skip
+                    seconds=seconds, machine=machine(), outcomes=rows[0].outcomes)  # fmt: skip
     overrides = dict(SETTINGS[base])
     path = model_path(out, task, n_demos, setting)
     result = train_sft([dataset_id], path, root=root, config=sft_config(setting, n_demos))
@@ -281,6 +283,7 @@ def cell(
         epochs_run=len(result.history),
         best_epoch=result.best_epoch,
         seconds=round(time.perf_counter() - start, 1),
+        machine=machine(),
         outcomes=rows["deterministic"].outcomes,
     )
 
