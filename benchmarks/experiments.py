@@ -307,6 +307,17 @@ GROUPS: tuple[Group, ...] = (
         eval_episodes=MT1_EPISODES,
         resumable_from=0,
     ),
+    # rollout temperature 1.6 (SimpleVLA-RL's) for the whole group run on push-v3, instead of a continuation: the
+    # T = 1.0 / 1.6 continuations of push's group runs need their final models, which were never committed
+    push(
+        "compare",
+        "-paper-group-T1.6",
+        SCALE_DECISIONS,
+        policy_kwargs="dict(denoising_steps=2, temperature=1.6)",
+        hyperparams=GROUP,
+        eval_episodes=MT1_EPISODES,
+        resumable_from=0,
+    ),
     # diagnostic: the same start with the suite's dense reward (normalised)
     push(
         "mt1",
