@@ -27,7 +27,7 @@ from sb3_dvla.data.collect import METADATA_KEY, minari_root, require_dataset
 from sb3_dvla.data.samples import ChunkSamples, load_chunk_samples, split_episodes, take_observations
 from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.policy import DVLAPolicy
-from sb3_dvla.sft_loop import EarlyStopping, SFTEpochs
+from sb3_dvla.sft_loop import EarlyStopping, SFTEpochs, WeightAverage
 
 DEFAULT_EPOCHS = 200  #: the epoch cap of ``SFTConfig(epochs=None)`` before ``min_updates`` raises it
 
@@ -68,6 +68,9 @@ class SFTConfig:
     #: ordinal soft targets: σ (in bins) of the Gaussian over neighbouring bins that replaces each one-hot target
     #: on training minibatches (0: plain cross-entropy; validation always scores the one-hot loss)
     target_sigma: float = 2.0
+    #: keep the mean of the weights of the kept epoch and the epochs before it, this many in all (1: the kept
+    #: epoch's own weights); smooths the epoch-to-epoch swings of greedy success that early stopping picks from
+    average_last: int = 1
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
     progress_bar: bool = True
@@ -241,9 +244,11 @@ def train_sft(
     stopping = EarlyStopping.for_run(config.patience, len(val_idx), why, config.early_stopping_monitor)
     batches = max(1, math.ceil(len(train_idx) / config.batch_size))  # gradient steps per epoch
     n_epochs, first_watched = epoch_budget(config, batches)
+    average = WeightAverage(config.average_last)
     for epoch in tqdm(range(1, n_epochs + 1), desc="sft", disable=not config.progress_bar):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)
+        average.push(policy)
         if logger is not None:
             for key, value in row.items():
                 if key != "epoch":
@@ -251,9 +256,15 @@ def train_sft(
             logger.dump(step=epoch)
         if epoch % config.checkpoint_every == 0:
             model.save(checkpoints / f"epoch_{epoch}.zip")
-        if stopping is not None and epoch >= first_watched and stopping.should_stop(epoch, row, policy):
+        keep = average if config.average_last > 1 else None
+        if stopping is not None and epoch >= first_watched and stopping.should_stop(epoch, row, policy, keep):
             break
-    best_epoch = stopping.restore(policy) if stopping is not None else len(history)
+    if stopping is not None:
+        best_epoch = stopping.restore(policy)
+    else:
+        best_epoch = len(history)
+        if config.average_last > 1:
+            policy.load_state_dict(average.mean())
     policy.set_training_mode(False)
     if policy.reference is not None:  # entropy_term="reference_kl": the SFT result is its own KL reference
         policy.reset_reference()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -192,11 +193,19 @@ class EarlyStopping:
             return None
         return None if patience is None else cls(patience, monitor)
 
-    def should_stop(self, epoch: int, row: dict[str, float], policy: DVLAPolicy) -> bool:
-        """Record epoch ``epoch``'s validation ``row``; true once ``patience`` epochs passed without a better one."""
+    def should_stop(
+        self, epoch: int, row: dict[str, float], policy: DVLAPolicy, keep: WeightAverage | None = None
+    ) -> bool:
+        """Record epoch ``epoch``'s validation ``row``; true once ``patience`` epochs passed without a better one.
+
+        :param keep: the weights to keep when this epoch is the best: ``keep.mean()`` (default: the policy's own).
+        """
         score = row[self.monitor] if MONITORS[self.monitor] else -row[self.monitor]
         if self.best is None or score < self.best[0]:
-            self.best = (score, epoch, {k: v.detach().clone() for k, v in policy.state_dict().items()})
+            weights = (
+                keep.mean() if keep is not None else {k: v.detach().clone() for k, v in policy.state_dict().items()}
+            )
+            self.best = (score, epoch, weights)
             return False
         return epoch - self.best[1] >= self.patience
 
@@ -205,3 +214,28 @@ class EarlyStopping:
         assert self.best is not None, "restore() before any epoch"
         policy.load_state_dict(self.best[2])
         return self.best[1]
+
+
+class WeightAverage:
+    """The mean of the policy's weights over the last ``n`` epochs (the epoch that ends each one included):
+
+        θ̄_e = (1 / m) Σ_{j = e − m + 1}^{e} θ_j,   m = min(n, e)
+
+    over floating-point tensors (integer buffers: epoch ``e``'s). ``n = 1`` is the epoch's own weights."""
+
+    def __init__(self, n: int) -> None:
+        if int(n) != n or n < 1:
+            raise ValueError(f"average_last must be an integer >= 1 (1: no averaging), got {n!r}")
+        self.window: deque[dict[str, th.Tensor]] = deque(maxlen=int(n))
+
+    def push(self, policy: DVLAPolicy) -> None:
+        """Add the policy's weights after an epoch."""
+        self.window.append({k: v.detach().clone() for k, v in policy.state_dict().items()})
+
+    def mean(self) -> dict[str, th.Tensor]:
+        """``θ̄`` over the epochs pushed so far (at most ``n``)."""
+        last = self.window[-1]
+        return {
+            k: th.stack([w[k] for w in self.window]).mean(0) if v.is_floating_point() else v.clone()
+            for k, v in last.items()
+        }

@@ -452,3 +452,24 @@ def test_sft_is_bit_reproducible_given_its_seed(target_data, tmp_path):
     for name in a:
         assert th.equal(a[name], b[name]), name
     assert any(not th.equal(a[name], c[name]) for name in a)
+
+
+def test_average_last_keeps_the_mean_of_the_kept_epoch_and_those_before_it(target_data, tmp_path):
+    """``average_last = n``: the saved weights are the mean of the checkpoints of epochs ``best − n + 1 .. best``
+    (with and without early stopping); bad values say what to give."""
+    root, dataset_id = target_data
+    config = SFTConfig(epochs=8, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=2,
+                       min_updates=0, average_last=3, policy_kwargs=dict(n_bins=8), progress_bar=False)  # fmt: skip
+    for name, cfg in (("es", config), ("all", replace(config, patience=None))):
+        result = train_sft([dataset_id], tmp_path / f"{name}.zip", root=root, config=cfg)
+        best = result.best_epoch
+        assert best >= 3
+        folder = tmp_path / f"{name}.checkpoints"
+        states = [PPO.load(folder / f"epoch_{e}.zip").policy.state_dict() for e in range(best - 2, best + 1)]
+        saved = PPO.load(tmp_path / f"{name}.zip").policy.state_dict()
+        for key, value in saved.items():
+            if value.is_floating_point():
+                assert th.allclose(value, sum(s[key] for s in states) / 3, atol=1e-6), key
+        assert any(not th.equal(saved[k], states[-1][k]) for k in saved)  # not simply the kept epoch's own
+    with pytest.raises(ValueError, match="average_last must be an integer >= 1"):
+        train_sft([dataset_id], tmp_path / "x.zip", root=root, config=replace(config, average_last=0))
