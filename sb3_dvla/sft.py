@@ -244,11 +244,13 @@ def train_sft(
     stopping = EarlyStopping.for_run(config.patience, len(val_idx), why, config.early_stopping_monitor)
     batches = max(1, math.ceil(len(train_idx) / config.batch_size))  # gradient steps per epoch
     n_epochs, first_watched = epoch_budget(config, batches)
-    average = WeightAverage(config.average_last)
+    average = WeightAverage(config.average_last)  # checks the value
+    keep = average if config.average_last > 1 else None  # None: each epoch's own weights (no copies kept)
     for epoch in tqdm(range(1, n_epochs + 1), desc="sft", disable=not config.progress_bar):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)
-        average.push(policy)
+        if keep is not None:
+            keep.push(policy)
         if logger is not None:
             for key, value in row.items():
                 if key != "epoch":
@@ -256,15 +258,14 @@ def train_sft(
             logger.dump(step=epoch)
         if epoch % config.checkpoint_every == 0:
             model.save(checkpoints / f"epoch_{epoch}.zip")
-        keep = average if config.average_last > 1 else None
         if stopping is not None and epoch >= first_watched and stopping.should_stop(epoch, row, policy, keep):
             break
     if stopping is not None:
         best_epoch = stopping.restore(policy)
     else:
         best_epoch = len(history)
-        if config.average_last > 1:
-            policy.load_state_dict(average.mean())
+        if keep is not None:
+            policy.load_state_dict(keep.mean())
     policy.set_training_mode(False)
     if policy.reference is not None:  # entropy_term="reference_kl": the SFT result is its own KL reference
         policy.reset_reference()

@@ -1,4 +1,4 @@
-"""The pieces of the SFT loop: mask counts, the masked-token loss, one epoch, and early stopping.
+"""The pieces of the SFT loop: mask counts, the masked-token loss, one epoch, early stopping and weight averaging.
 
 Shape legend: ``B`` batch, ``L = H·D`` tokens, ``V`` bins, ``K`` denoising steps.
 
