@@ -184,8 +184,12 @@ def figures() -> list[tuple[str, tuple[str, ...]]]:
 def draw_figures(out: Path, groups: dict[str, list[dict]]) -> None:
     """Redraw each figure from its runs' logs when all are on disk, else from its committed points."""
     for figure, names in figures():
-        # -s<digit>: "g-s*" would also match the group's "-sampledconf-s0" twin and mix its runs into the curve
-        specs = [f"{g}={out}/logs/{g}-s[0-9]*/ppo/*_1" for g in names if g in groups]
+        # each recorded run's folder: a group whose runs are not all on disk keeps its committed curve
+        specs = [
+            f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/ppo/*_1" for r in groups[g])
+            for g in names
+            if g in groups
+        ]
         draw_figure(out, figure, specs, title=figure)
 
 

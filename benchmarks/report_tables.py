@@ -6,7 +6,6 @@ from benchmarks/results/sft/<model>/eval.json (the same harness and protocol), a
 
 from __future__ import annotations
 
-import glob
 import json
 from collections import defaultdict
 from functools import lru_cache
@@ -224,13 +223,21 @@ UPDATE_HEADER = [
 ]
 
 
-def draw_figure(out: Path, name: str, specs: list[str], **plot_kwargs) -> None:
-    """Draw ``curves/<name>.png`` from the runs' monitor files when all are on disk, else redraw it from the points
-    its committed ``.json`` holds (``logs/`` is git-ignored); ``plot_kwargs`` go to ``plot_learning_curves``."""
-    from sb3_dvla.curves import plot_learning_curves, redraw_curves
+def draw_figure(out: Path, name: str, specs: list[str], *, window: int = 50, title: str, x: str = "env_steps") -> None:
+    """Draw ``curves/<name>.png``: each group's curve from its runs' monitor files when they are all on disk, else
+    the points the figure's committed ``.json`` holds for it (``logs/`` is git-ignored); a group with neither is
+    left out. Nothing is written when no group has a curve."""
+    from sb3_dvla.curves import draw_curves, group_curve
 
     path = out / "curves" / f"{name}.png"
-    if specs and all(glob.glob(p) for spec in specs for p in spec.partition("=")[2].split(",")):
-        plot_learning_curves(specs, path, **plot_kwargs)
-    elif specs and path.with_suffix(".json").exists():
-        redraw_curves(path, title=plot_kwargs.get("title"))
+    saved = json.loads(path.with_suffix(".json").read_text())["groups"] if path.with_suffix(".json").exists() else {}
+    points = {}
+    for spec in specs:
+        label = spec.partition("=")[0]
+        try:
+            points[label] = group_curve(spec, window=window, x=x)[1]
+        except FileNotFoundError:  # no run folder or no monitor file of some run
+            if label in saved:
+                points[label] = saved[label]
+    if points:
+        draw_curves(points, path, window=window, title=title)

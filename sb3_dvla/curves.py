@@ -115,21 +115,27 @@ def plot_learning_curves(
         of a group are averaged.
     :param x: ``"env_steps"`` (simulator steps) or ``"t"`` (wall-clock seconds of training, from the monitors).
     """
+    points = dict(group_curve(spec, window=window, n_points=n_points, x=x) for spec in groups)
+    return draw_curves(points, out, window=window, title=title)
+
+
+def group_curve(
+    spec: str | Path, *, window: int = 50, n_points: int = 200, x: str = "env_steps"
+) -> tuple[str, dict[str, list[float] | int]]:
+    """One group's curve points, as :func:`plot_learning_curves` draws them: its label and ``{x: grid, "mean",
+    "std", "n_runs"}`` over its seeds' runs (``spec``: see :func:`parse_group`)."""
     if x not in ("env_steps", "t"):
         raise ValueError(f"x must be 'env_steps' or 't', got {x!r}")
-    points: dict[str, dict[str, list[float] | int]] = {}
-    for spec in groups:
-        label, runs = parse_group(str(spec))
-        episodes = [load_run(r) for r in runs]
-        if x == "t":  # the curve's x axis is the wall time: put it where success_curve reads the x values
-            episodes = [e.assign(env_steps=e["t"]) for e in episodes]
-        first = max(first_full_window(e, window) for e in episodes)
-        last = min(float(e["env_steps"].iloc[-1]) for e in episodes)
-        grid = np.linspace(first, last, n_points)
-        curves = np.stack([success_curve(e, grid, window) for e in episodes])  # (seeds, n_points)
-        mean, std = curves.mean(0), curves.std(0)
-        points[label] = {x: grid.tolist(), "mean": mean.tolist(), "std": std.tolist(), "n_runs": len(runs)}
-    return draw_curves(points, out, window=window, title=title)
+    label, runs = parse_group(str(spec))
+    episodes = [load_run(r) for r in runs]
+    if x == "t":  # the curve's x axis is the wall time: put it where success_curve reads the x values
+        episodes = [e.assign(env_steps=e["t"]) for e in episodes]
+    first = max(first_full_window(e, window) for e in episodes)
+    last = min(float(e["env_steps"].iloc[-1]) for e in episodes)
+    grid = np.linspace(first, last, n_points)
+    curves = np.stack([success_curve(e, grid, window) for e in episodes])  # (seeds, n_points)
+    mean, std = curves.mean(0), curves.std(0)
+    return label, {x: grid.tolist(), "mean": mean.tolist(), "std": std.tolist(), "n_runs": len(runs)}
 
 
 def draw_curves(
@@ -160,9 +166,3 @@ def draw_curves(
     fig.savefig(out, dpi=120)
     out.with_suffix(".json").write_text(json.dumps({"window": window, "groups": points}, indent=1))
     return out
-
-
-def redraw_curves(out: str | Path, *, title: str | None = None) -> Path:
-    """Redraw the figure ``out`` from the points its ``.json`` holds (when the monitor files are gone)."""
-    saved = json.loads(Path(out).with_suffix(".json").read_text())
-    return draw_curves(saved["groups"], out, window=saved["window"], title=title)

@@ -153,20 +153,16 @@ def test_plot_joins_resumed_folders_and_draws_wall_time(tmp_path):
     assert steps["env_steps"][-1] == 480 and wall["t"][-1] == 60.0  # both folders, end to end
 
 
-def test_redraw_from_saved_points_keeps_them(tmp_path):
-    """A figure whose monitor files are gone is redrawn from its committed ``.json``: same points, new image."""
+def test_group_curve_and_draw_curves_are_plot_learning_curves(tmp_path):
+    """The points of :func:`group_curve`, drawn by :func:`draw_curves`, are what ``plot_learning_curves`` saves."""
     header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
     folder = tmp_path / "run-s0"
     folder.mkdir()
     (folder / "0.monitor.csv").write_text(header + "\n".join(f"{i % 2},8,{i}.0,{bool(i % 3)},8" for i in range(40)))
-    from sb3_dvla.curves import plot_learning_curves, redraw_curves
+    from sb3_dvla.curves import draw_curves, group_curve, plot_learning_curves
 
     plot_learning_curves([f"run={folder}"], tmp_path / "wall.png", window=10, x="t")
-    saved = (tmp_path / "wall.json").read_text()
-    (tmp_path / "wall.png").unlink()
-    for monitor in folder.glob("*.csv"):
-        monitor.unlink()
-    redraw_curves(tmp_path / "wall.png", title="wall")
-    assert (tmp_path / "wall.png").stat().st_size > 0
-    assert (tmp_path / "wall.json").read_text() == saved
-    assert json.loads(saved)["groups"]["run"]["t"][-1] == 39.0
+    label, points = group_curve(f"run={folder}", window=10, x="t")
+    draw_curves({label: points}, tmp_path / "again.png", window=10)
+    assert (tmp_path / "again.json").read_text() == (tmp_path / "wall.json").read_text()
+    assert (tmp_path / "again.png").stat().st_size > 0 and points["t"][-1] == 39.0

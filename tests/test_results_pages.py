@@ -90,3 +90,27 @@ def test_sft_defaults_page_rebuilds():
 
     defaults = RESULTS / "sft" / "defaults"
     assert page(json.loads((defaults / "summary.json").read_text()), EPISODES) == (defaults / "results.md").read_text()
+
+
+def test_a_figure_keeps_the_committed_curve_of_a_group_whose_logs_are_gone(tmp_path):
+    """``draw_figure``: groups with monitor files are drawn from them, the others from the figure's committed
+    points, so a new run's curve joins a figure whose older runs' logs were never committed."""
+    from report_tables import draw_figure
+
+    header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
+    for name in ("old", "new"):
+        (tmp_path / "logs" / name).mkdir(parents=True)
+        rows = "\n".join(f"{i % 2},8,{i}.0,{bool(i % (3 if name == 'old' else 2))},8" for i in range(40))
+        (tmp_path / "logs" / name / "0.monitor.csv").write_text(header + rows)
+    specs = [f"{name}={tmp_path}/logs/{name}" for name in ("old", "new")]
+    draw_figure(tmp_path, "fig", specs, window=10, title="fig")
+    both = json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]
+    (tmp_path / "logs" / "old" / "0.monitor.csv").unlink()  # the old run's logs are gone
+    (tmp_path / "logs" / "new" / "0.monitor.csv").write_text(header + "1,8,1.0,True,8\n" * 40)  # the new one changed
+    draw_figure(tmp_path, "fig", specs, window=10, title="fig")
+    again = json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]
+    assert again["old"] == both["old"]  # kept from the committed points
+    assert again["new"] != both["new"] and again["new"]["mean"][-1] == 1.0  # redrawn from its logs
+    (tmp_path / "logs" / "new" / "0.monitor.csv").unlink()
+    draw_figure(tmp_path, "fig", [*specs, f"none={tmp_path}/logs/none"], window=10, title="fig")
+    assert set(json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]) == {"old", "new"}
