@@ -27,6 +27,7 @@ from torch import nn
 
 from sb3_dvla.bc import BCAgent
 from sb3_dvla.normalization import ObsStandardizer
+from sb3_dvla.policy import add_policy_alias
 
 
 class SquashedGaussianPolicy(ActorCriticPolicy):
@@ -73,7 +74,7 @@ def load_bc_weights(policy: SquashedGaussianPolicy, agent: BCAgent) -> None:
     extractor = policy.features_extractor
     if not isinstance(extractor, ObsStandardizer) or policy.observation_space != agent.observation_space:
         raise ValueError("the policy needs features_extractor_class=ObsStandardizer on the anchor's observation space")
-    hidden, output = _linears(agent.net)[:-1], _linears(agent.net)[-1]
+    *hidden, output = _linears(agent.net)
     policy_net = _linears(policy.mlp_extractor.policy_net)
     shapes = [tuple(layer.weight.shape) for layer in policy_net]
     if shapes != [tuple(layer.weight.shape) for layer in hidden] or not all(
@@ -95,5 +96,4 @@ def register_gaussian_alias() -> None:
     """Make ``PPO("SquashedGaussianPolicy", env)`` resolve to :class:`SquashedGaussianPolicy`."""
     from stable_baselines3 import PPO
 
-    if PPO.policy_aliases.get("SquashedGaussianPolicy") is not SquashedGaussianPolicy:
-        PPO.policy_aliases = {**PPO.policy_aliases, "SquashedGaussianPolicy": SquashedGaussianPolicy}
+    add_policy_alias("SquashedGaussianPolicy", SquashedGaussianPolicy, (PPO,))

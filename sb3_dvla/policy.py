@@ -493,11 +493,16 @@ def value_mlp(in_dim: int, hidden: tuple[int, ...]) -> nn.Module:
     return nn.Sequential(*layers, nn.Linear(in_dim, 1))
 
 
+def add_policy_alias(name: str, policy_class: type, algos: Sequence[type]) -> None:
+    """Make ``Algo(name, env)`` resolve to ``policy_class`` for each SB3 algorithm class in ``algos``."""
+    for algo in algos:
+        aliases: Mapping[str, type] = algo.policy_aliases  # type: ignore[attr-defined]
+        if aliases.get(name) is not policy_class:
+            algo.policy_aliases = {**aliases, name: policy_class}  # type: ignore[attr-defined]
+
+
 def register_policy_aliases() -> None:
     """Make ``PPO("DVLAPolicy", env)`` and ``A2C("DVLAPolicy", env)`` resolve to :class:`DVLAPolicy`."""
     from stable_baselines3 import A2C, PPO
 
-    for algo in (PPO, A2C):
-        aliases: Mapping[str, type] = algo.policy_aliases
-        if aliases.get("DVLAPolicy") is not DVLAPolicy:
-            algo.policy_aliases = {**aliases, "DVLAPolicy": DVLAPolicy}
+    add_policy_alias("DVLAPolicy", DVLAPolicy, (PPO, A2C))

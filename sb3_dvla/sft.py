@@ -244,8 +244,8 @@ def train_sft(
     stopping = EarlyStopping.for_run(config.patience, len(val_idx), why, config.early_stopping_monitor)
     batches = max(1, math.ceil(len(train_idx) / config.batch_size))  # gradient steps per epoch
     n_epochs, first_watched = epoch_budget(config, batches)
-    average = WeightAverage(config.average_last)  # checks the value
-    keep = average if config.average_last > 1 else None  # None: each epoch's own weights (no copies kept)
+    # None: each kept epoch's own weights, no copies (WeightAverage checks any other value)
+    keep = WeightAverage(config.average_last) if config.average_last != 1 else None
     for epoch in tqdm(range(1, n_epochs + 1), desc="sft", disable=not config.progress_bar):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)

@@ -202,10 +202,7 @@ class EarlyStopping:
         """
         score = row[self.monitor] if MONITORS[self.monitor] else -row[self.monitor]
         if self.best is None or score < self.best[0]:
-            weights = (
-                keep.mean() if keep is not None else {k: v.detach().clone() for k, v in policy.state_dict().items()}
-            )
-            self.best = (score, epoch, weights)
+            self.best = (score, epoch, keep.mean() if keep is not None else snapshot(policy))
             return False
         return epoch - self.best[1] >= self.patience
 
@@ -214,6 +211,11 @@ class EarlyStopping:
         assert self.best is not None, "restore() before any epoch"
         policy.load_state_dict(self.best[2])
         return self.best[1]
+
+
+def snapshot(policy: DVLAPolicy) -> dict[str, th.Tensor]:
+    """A detached copy of the policy's state dict (what a later optimizer step cannot change)."""
+    return {k: v.detach().clone() for k, v in policy.state_dict().items()}
 
 
 class WeightAverage:
@@ -230,7 +232,7 @@ class WeightAverage:
 
     def push(self, policy: DVLAPolicy) -> None:
         """Add the policy's weights after an epoch."""
-        self.window.append({k: v.detach().clone() for k, v in policy.state_dict().items()})
+        self.window.append(snapshot(policy))
 
     def mean(self) -> dict[str, th.Tensor]:
         """``θ̄`` over the epochs pushed so far (at most ``n``)."""

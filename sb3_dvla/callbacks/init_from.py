@@ -97,7 +97,31 @@ def load_reference_weights(policy: BasePolicy, path: str | Path) -> None:
         raise ValueError(f"the actor of {path} does not fit this policy's reference: {error}") from error
 
 
-class InitFromModel(BaseCallback):
+class _StartFrom(BaseCallback):
+    """Copy weights from ``path`` into the model at the start of its first ``learn()`` (:meth:`_copy`), refusing a
+    double observation standardisation; a later ``learn()`` (``model.init_from == path``) continues instead."""
+
+    def __init__(self, path: str, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.path = str(path)
+
+    def _copy(self) -> None:
+        raise NotImplementedError
+
+    def _on_training_start(self) -> None:
+        refuse_double_standardisation(self.model)
+        if getattr(self.model, "init_from", None) == self.path:
+            return  # a second learn() call continues from where the first stopped
+        self._copy()
+        self.model.init_from = self.path  # type: ignore[attr-defined]
+        if self.verbose:
+            print(f"policy initialised from {self.path}")
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class InitFromModel(_StartFrom):
     """Start training from the policy weights of a saved model (e.g. ``sb3-dvla sft`` output).
 
     The weights are copied at the start of ``learn()``; everything else (optimizer, learning rates, ``K``,
@@ -111,27 +135,17 @@ class InitFromModel(BaseCallback):
     """
 
     def __init__(self, path: str, reference: str | None = None, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        self.path = str(path)
+        super().__init__(path, verbose)
         self.reference = None if reference is None else str(reference)
 
-    def _on_training_start(self) -> None:
-        refuse_double_standardisation(self.model)
-        if getattr(self.model, "init_from", None) == self.path:
-            return  # a second learn() call continues from where the first stopped
+    def _copy(self) -> None:
         data = load_policy_weights(self.model.policy, self.path)
         if self.reference is not None:
             load_reference_weights(self.model.policy, self.reference)
-        self.model.init_from = self.path  # type: ignore[attr-defined]
         self.model.init_sft_info = data.get("sft_info")  # type: ignore[attr-defined]
-        if self.verbose:
-            print(f"policy initialised from {self.path}")
-
-    def _on_step(self) -> bool:
-        return True
 
 
-class InitFromBC(BaseCallback):
+class InitFromBC(_StartFrom):
     """Start a :class:`~sb3_dvla.gaussian.SquashedGaussianPolicy` from a continuous BC anchor (``sb3-dvla bc``).
 
     At the start of ``learn()`` the anchor's standardiser statistics, hidden layers and output layer are copied
@@ -141,21 +155,8 @@ class InitFromBC(BaseCallback):
     :param path: the anchor's torch file (:func:`sb3_dvla.bc.train_bc`).
     """
 
-    def __init__(self, path: str, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        self.path = str(path)
-
-    def _on_training_start(self) -> None:
+    def _copy(self) -> None:
         from sb3_dvla.bc import load_bc
         from sb3_dvla.gaussian import load_bc_weights
 
-        refuse_double_standardisation(self.model)
-        if getattr(self.model, "init_from", None) == self.path:
-            return  # a second learn() call continues from where the first stopped
         load_bc_weights(self.model.policy, load_bc(self.path))  # type: ignore[arg-type]
-        self.model.init_from = self.path  # type: ignore[attr-defined]
-        if self.verbose:
-            print(f"policy initialised from the BC anchor {self.path}")
-
-    def _on_step(self) -> bool:
-        return True
