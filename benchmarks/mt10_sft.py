@@ -119,8 +119,10 @@ def run_cell(kind: str, setting: str, task: int | None, ids: list[str], root: Pa
         model = PPO.load(path, device="cpu")
     scores = evaluate(model, tasks, episodes, dvla=kind != "bc")
     seconds = round(time.perf_counter() - start, 1)
-    return [dict(kind=kind, setting=setting, task=t, **scores[t], **info, seconds=seconds, machine=machine())
-            for t in tasks]  # fmt: skip
+    stamp = machine()
+    return [
+        dict(kind=kind, setting=setting, task=t, **scores[t], **info, seconds=seconds, machine=stamp) for t in tasks
+    ]
 
 
 def table(cells: list[dict[str, Any]], settings: list[str]) -> str:

@@ -27,6 +27,7 @@ from report_tables import (  # benchmarks/report_tables.py
     load_groups,
     paired_table,
     per_task,
+    run_specs,
     sft_success,
     single_table,
     store_log_facts,
@@ -184,12 +185,7 @@ def figures() -> list[tuple[str, tuple[str, ...]]]:
 def draw_figures(out: Path, groups: dict[str, list[dict]]) -> None:
     """Redraw each figure from its runs' logs when all are on disk, else from its committed points."""
     for figure, names in figures():
-        # each recorded run's folder: a group whose runs are not all on disk keeps its committed curve
-        specs = [
-            f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/ppo/*_1" for r in groups[g])
-            for g in names
-            if g in groups
-        ]
+        specs = run_specs(out, groups, names, "ppo/*_1")  # a group with a run not on disk keeps its committed curve
         draw_figure(out, figure, specs, title=figure)
 
 

@@ -19,6 +19,7 @@ from report_tables import (  # benchmarks/report_tables.py
     load_groups,
     paired_difference,
     paired_table,
+    run_specs,
     single_table,
     store_log_facts,
     update_stats_rows,
@@ -193,9 +194,7 @@ def scale_page(out: Path, update: bool = False) -> tuple[str, dict]:
         lines += rows
         if stats:
             summary.setdefault("update_stats", {}).update(stats)
-        present = [g for g in CURVES[figure] if g in groups]
-        # the finished runs only (a run in progress has logs but no record); a resumed run's folders are joined
-        specs = [f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/ppo" for r in groups[g]) for g in present]
+        specs = run_specs(out, groups, CURVES[figure])  # a resumed run's folders are joined
         if update:  # thousands of episodes per run: a 500-episode window (≈ one update) instead of 50
             draw_figure(out, figure, specs, title=figure, window=500)
             draw_figure(out, f"{figure}-wall", specs, title=f"{figure} (wall time)", x="t", window=500)

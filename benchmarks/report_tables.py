@@ -223,6 +223,14 @@ UPDATE_HEADER = [
 ]
 
 
+def run_specs(out: Path, groups: dict[str, list[dict]], names: tuple[str, ...], folder: str = "ppo") -> list[str]:
+    """``plot`` specs (``LABEL=FOLDER,...``) of the recorded groups among ``names``: each run's ``logs/<run>/<folder>``
+    (the finished runs only: a run in progress has logs but no record)."""
+    return [
+        f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/{folder}" for r in groups[g]) for g in names if g in groups
+    ]
+
+
 def draw_figure(out: Path, name: str, specs: list[str], *, window: int = 50, title: str, x: str = "env_steps") -> None:
     """Draw ``curves/<name>.png``: each group's curve from its runs' monitor files when they are all on disk, else
     the points the figure's committed ``.json`` holds for it (``logs/`` is git-ignored); a group with neither is
