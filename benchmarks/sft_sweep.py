@@ -103,8 +103,7 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # seeds 1 / 2): its validation accuracy was still rising when early stopping first looked
     "soft2-min4000": dict(target_sigma=2.0, min_updates=4000),
     # the defaults with the weights averaged over the kept epoch and the 19 before it: the DART MT10 joint model's
-    # reach-v3 greedy success swings 0.80 / 0.80 / 0.66 / 0.86 at epochs 30 / 60 / 89 (kept) / 109, and the mean
-    # of epochs 70-89 scores 0.82 (door-open 0.94, peg-insert-side 0.98, unchanged; by hand, no record)
+    # reach-v3 greedy success swings between epochs, and early stopping keeps one epoch (docs/sft_anchors.md)
     "soft2-min4000-avg20": dict(target_sigma=2.0, min_updates=4000, average_last=20),
     # a ReLU MLP between the standardised observation and the conditioning map (the BC anchor's 256 x 256 trunk)
     "mlp256": dict(policy_kwargs=dict(features_extractor_kwargs=dict(hidden=(256, 256)))),
