@@ -162,6 +162,8 @@ class Run:
     eval_episodes: int | None = None  # per task; None: the script's --episodes
     resumable: bool = False  # sb3-dvla train --checkpoint (runs started before it existed have no checkpoint)
     reference: str | None = None  # sb3-dvla train --reference: the KL reference of entropy_term="reference_kl"
+    bc: str | None = None  # sb3-dvla train --bc: the continuous BC anchor a SquashedGaussianPolicy starts from
+    paired_sft: bool = False  # record the SFT start's rows on the same episodes (benchmarks/sft_pairs.py)
 
     def train_args(self, log_dir: Path) -> list[str]:
         args = ["--config", self.config, "--env", self.env_id]
@@ -171,6 +173,8 @@ class Run:
             args += ["--policy-kwargs", self.policy_kwargs]
         if self.reference:
             args += ["--reference", self.reference]
+        if self.bc:
+            args += ["--bc", self.bc]
         args += ["-n", str(self.timesteps), "--seed", str(self.seed), "-f", str(log_dir), "--eval-freq", "-1"]
         args += ["--num-threads", "1", "--log-interval", "10", "--tensorboard-log", str(log_dir / "tb")]
         if self.resumable:  # checkpoint after every update; launching the run again resumes it
@@ -202,13 +206,15 @@ class Group:
     max_seed: int | None = None
     resumable_from: int | None = None
     config: str = "zoo_configs/ppo.yml"
+    bc: Path | None = None
+    paired_sft: bool = False
 
     def run(self, seed: int) -> Run:
-        sft = str(self.sft.relative_to(ROOT)) if self.sft else None
+        sft, bc = (str(p.relative_to(ROOT)) if p else None for p in (self.sft, self.bc))
         resumable = self.resumable_from is not None and seed >= self.resumable_from
         return Run(f"{self.name}-s{seed}", self.name, self.env_id, seed, self.decisions, self.config, sft,
                    self.policy_kwargs, dict(self.env_kwargs), dict(self.hyperparams), self.eval_episodes,
-                   resumable)  # fmt: skip
+                   resumable, bc=bc, paired_sft=self.paired_sft)  # fmt: skip
 
 
 def mt10(only: str, name: str, decisions: int = MT10_DECISIONS, **kwargs: Any) -> Group:
@@ -234,6 +240,87 @@ K1, K2 = "dict(denoising_steps=1)", "dict(denoising_steps=2)"
 PUSH_TASK, PICK_TASK, REACH_TASK = {"fixed_task": "1"}, {"fixed_task": "2"}, {"fixed_task": "0"}
 BIG_UPDATES = dict(n_steps="256", batch_size="2048", n_epochs="4", target_kl="0.05", callback=warmup(2))
 K4_TRAJECTORY = "dict(denoising_steps=4, log_prob_mode='trajectory', value_learning_rate=2e-3)"
+
+
+# The headline sets (``--only headline``, benchmarks/report_headline.py): the paper-group recipe of
+# zoo_configs/ppo.yml (16 envs x 1024 decisions per update, 512-decision minibatches, 1 epoch, same-variation groups
+# of 8 with leave-one-out advantages) from the `sb3-dvla sft` defaults zips (benchmarks/results/sft/defaults), every
+# run resumable, 3 seeds. Budgets (decisions; simulator steps are about 8x, less where episodes end early):
+# MT10 and Fetch 48 updates' worth (786,432 decisions, the budget of the one-task cells); trajectory vs final-step
+# 24 updates; the Gaussian baselines the DVLA rows' simulator steps (from scratch: one step per decision).
+DEFAULTS = SFT / "defaults"
+MT10_DEFAULTS = {demos: DEFAULTS / f"MetaWorld-MT10-v3-{demos}demos.zip" for demos in (10, 50)}
+FETCH_DEFAULTS = {env: DEFAULTS / f"{env.split('/')[1]}-50demos.zip" for env in (PICK, PUSH)}
+ONE_TASK_DEFAULTS = {  # the one-task cells' tasks: SFT zip, BC anchor (sb3-dvla bc on the same demos)
+    REACH_MT1: (DEFAULTS / "MetaWorld-reach-v3-50demos.zip", DEFAULTS / "MetaWorld-reach-v3-50demos-bc.pt"),
+    PUSH_MT1: (DEFAULTS / "MetaWorld-push-v3-10demos.zip", DEFAULTS / "MetaWorld-push-v3-10demos-bc.pt"),
+}
+HEADLINE_DECISIONS, ABLATION_UPDATES = SCALE_DECISIONS, 24
+# Fetch episodes are 7 decisions: 16 envs x 256 decisions = 4,096 per update, about 585 complete episodes (the
+# paper's 512), 8 gradient steps
+FETCH_GROUP = {**GROUP, "n_steps": "256"}
+
+
+def hybrid(sft: Path) -> str:
+    """The ``policy_kwargs`` of the per-task K that ``sb3-dvla select-k`` chose for an SFT zip (its
+    ``hybrid_steps.json``, written by ``benchmarks/sft_results.py``)."""
+    return str(json.loads((sft.with_suffix("") / "hybrid_steps.json").read_text())["policy_kwargs"])
+
+
+def headline(name: str, env_id: str, decisions: int, **kwargs: Any) -> Group:
+    """A resumable ``--only headline`` group ``hl-<name>``; one-task units get 200 evaluation episodes; a run from
+    an SFT zip records the zip's rows on its evaluation episodes."""
+    all_tasks = env_id == MT10 and "fixed_task" not in kwargs.get("env_kwargs", {})
+    kwargs.setdefault("eval_episodes", None if all_tasks else MT1_EPISODES)
+    return Group("headline", f"hl-{name}", env_id, decisions, resumable_from=0, paired_sft="sft" in kwargs, **kwargs)
+
+
+def headline_groups() -> tuple[Group, ...]:
+    """Issue 13's runs: MT10 (10 / 50 demos; K = 1, 2, hybrid), Fetch, trajectory vs final-step (push-v3 and
+    pick-place-v3 pinned in MT10, 10 demos, K = 2 and 4), and the Gaussian baselines (from the BC anchor; from
+    scratch with dense and sparse reward)."""
+    mt10 = tuple(
+        headline(f"mt10-sft{demos}-{k}", MT10, HEADLINE_DECISIONS, sft=sft, policy_kwargs=kwargs, hyperparams=GROUP)
+        for demos, sft in MT10_DEFAULTS.items()
+        for k, kwargs in (("k1", K1), ("k2", K2), ("hybrid", hybrid(sft)))
+    )
+    short = {MT10: "mt10", PICK: "fetchpickandplace", PUSH: "fetchpush", REACH_MT1: "reach", PUSH_MT1: "push"}
+    fetch = tuple(
+        headline(f"{short[env]}-sft50-k2", env, HEADLINE_DECISIONS, sft=sft, policy_kwargs=K2, hyperparams=FETCH_GROUP)
+        for env, sft in FETCH_DEFAULTS.items()
+    )
+    ablation = tuple(
+        headline(
+            f"{name}-sft10-k{k}-{mode}",
+            MT10,
+            ABLATION_UPDATES * 16 * 1024,
+            sft=MT10_DEFAULTS[10],
+            policy_kwargs=f"dict(denoising_steps={k}, log_prob_mode='{mode}')",
+            env_kwargs=task,
+            hyperparams=GROUP,
+        )
+        for task, name in ((PUSH_TASK, "push"), (PICK_TASK, "pick-place"))
+        for k in (2, 4)
+        for mode in ("trajectory", "final_step")
+    )
+    from_bc = tuple(
+        headline(f"gauss-bc-{short[env]}", env, HEADLINE_DECISIONS, config="zoo_configs/ppo_gaussian_bc.yml", bc=bc)
+        for env, (_sft, bc) in ONE_TASK_DEFAULTS.items()
+    )
+    scratch = tuple(
+        headline(
+            f"gauss-{short[env]}-{reward}",
+            env,
+            8 * HEADLINE_DECISIONS,
+            config="zoo_configs/ppo_gaussian.yml",
+            env_kwargs={"chunk_size": "None", "reward": f"'{reward}'"},
+        )
+        for env in short
+        for reward in ("dense", "sparse")
+    )
+    return (*mt10, *fetch, *ablation, *from_bc, *scratch)
+
+
 #: every group, in launch order within a seed (the ``--only`` set first)
 GROUPS: tuple[Group, ...] = (
     mt10("mt10", "mt10-hybrid"),
@@ -372,6 +459,7 @@ GROUPS: tuple[Group, ...] = (
             (PICK, FETCH_SIM_STEPS, "fetchpickandplace"),
         )
     ),
+    *headline_groups(),
 )
 
 

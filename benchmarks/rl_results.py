@@ -26,6 +26,11 @@ Protocol:
   continuation of them.
 - An unfinished resumable run packed by ``benchmarks/inflight.py pack`` (its ``logs/`` folder as a committed
   tarball) is unpacked before it launches on a checkout without its ``logs/``, so it resumes there.
+- Headline runs (``--only headline``, issue 13; ``experiments.headline_groups``, page ``report_headline.py``): the
+  paper-group recipe from the ``sb3-dvla sft`` defaults zips (MT10 10 / 50 demos at K = 1, 2, hybrid; Fetch;
+  trajectory vs final-step on push-v3 / pick-place-v3 pinned in MT10) and the Gaussian baselines (from scratch,
+  dense and sparse reward; from the BC anchor), resumable; each DVLA run also records its SFT start's rows on the
+  same evaluation episodes (``benchmarks/sft_pairs.py``).
 - Evaluation: ``sb3_dvla.evaluation`` on the evaluation seed pool (held out from training's pool), ``--episodes``
   per task (a run's ``eval_episodes`` where set), 10 parallel envs, seed 0, each model's own K per task; success =
   first success within the 500 (Meta-World) / 50 (Fetch) step episode. Both greedy (deterministic) and sampled
@@ -33,7 +38,7 @@ Protocol:
   from benchmarks/results/sft (same harness and protocol).
 
     python benchmarks/rl_results.py [--workers 2]
-        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,sampledconf,scale,continue,compare]
+        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,sampledconf,scale,continue,compare,headline]
         [--seeds 0,1,2] [--names RUN,...]
     python benchmarks/rl_results.py --report          # tables + curves from what has run
     python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
@@ -54,6 +59,7 @@ from pathlib import Path
 from common import RL_RESULTS, ROOT  # benchmarks/common.py
 from experiments import Run, committed_model, final_model, run_folders, runs  # benchmarks/experiments.py
 from inflight import discard, unpack  # benchmarks/inflight.py
+from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
 
 from sb3_dvla.evaluation import MODES
 
@@ -102,7 +108,11 @@ def execute(run: Run, episodes: int) -> dict:
     else:  # Gaussian baseline, on the env it trained on (unchunked, or chunked when BC-initialised); K: 0
         chunk = str(run.env_kwargs.get("chunk_size", 8))
         chunk_size = None if chunk == "None" else int(chunk)
-        rows = evaluate_units(lambda _k: model, units, [0], episodes, chunk_size=chunk_size, **eval_kwargs)
+        rows = evaluate_units(
+            lambda _k: model, units, [0], run.eval_episodes or episodes, chunk_size=chunk_size, **eval_kwargs
+        )
+    # the SFT start on the same episodes (paired differences): published, stored, or evaluated now
+    sft_rows = sft_rows_for(ROOT / run.sft, rows, OUT / "sft_pairs") if run.sft and run.paired_sft else []
     eval_s = time.perf_counter() - start
     if run.resumable:  # keep the policy (not the optimizer state) in git: a continuation can start from it
         model.policy.optimizer.state.clear()
@@ -118,6 +128,7 @@ def execute(run: Run, episodes: int) -> dict:
         train_episodes=len(episodes_frame),
         train_success_last100=float(episodes_frame["is_success"].tail(100).mean()),
         rows=[asdict(r) for r in rows],
+        **({"sft_rows": [asdict(r) for r in sft_rows]} if sft_rows else {}),
         log_folder=str(folder.relative_to(OUT)),
     )
 
@@ -183,10 +194,15 @@ def main() -> None:
 
         with ThreadPoolExecutor(args.workers) as pool:
             list(pool.map(launch, todo))
+    from report_headline import write_headline_report  # benchmarks/report_headline.py
     from report_rl import write_report  # benchmarks/report_rl.py
     from report_scale import write_scale_report  # benchmarks/report_scale.py
 
-    write_scale_report(OUT) if set(args.only.split(",")) <= {"scale", "continue", "compare"} else write_report(OUT)
+    only = set(args.only.split(","))
+    if only == {"headline"}:
+        write_headline_report(OUT)
+    else:
+        write_scale_report(OUT) if only <= {"scale", "continue", "compare"} else write_report(OUT)
 
 
 if __name__ == "__main__":

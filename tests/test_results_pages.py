@@ -63,6 +63,15 @@ def test_rl_results_page_rebuilds():
     assert json.dumps(summary, indent=1) == (out / "summary.json").read_text()
 
 
+def test_rl_headline_page_rebuilds():
+    from report_headline import headline_page
+
+    out = RESULTS / "rl"
+    text, summary = headline_page(out)  # reads the committed records only, writes nothing
+    assert text == (out / "headline.md").read_text()
+    assert json.dumps(summary, indent=1) == (out / "summary_headline.json").read_text()
+
+
 def test_every_published_sft_zip_is_committed():
     """Each model on the SFT defaults page is in the repository (RL starts from these zips)."""
     defaults = RESULTS / "sft" / "defaults"
@@ -114,3 +123,56 @@ def test_a_figure_keeps_the_committed_curve_of_a_group_whose_logs_are_gone(tmp_p
     (tmp_path / "logs" / "new" / "0.monitor.csv").unlink()
     draw_figure(tmp_path, "fig", [*specs, f"none={tmp_path}/logs/none"], window=10, title="fig")
     assert set(json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]) == {"old", "new"}
+
+
+def _row(task: str, env_id: str, fixed: int | None, k: int, mode: str, outcomes: str) -> dict:
+    n, s = len(outcomes), outcomes.count("1")
+    return dict(task=task, env_id=env_id, fixed_task=fixed, denoising_steps=k, mode=mode, episodes=n, successes=s,
+                success_rate=s / n, ci_low=0.0, ci_high=1.0, outcomes=outcomes)  # fmt: skip
+
+
+def _record(group: str, seed: int, units: list[tuple[str, str, int | None]], k: int, rl: str, sft: str) -> dict:
+    """A run record whose every unit and mode has the outcomes ``rl`` (its SFT start's: ``sft``)."""
+    from experiments import GROUPS
+
+    run = next(g for g in GROUPS if g.name == group).run(seed)
+    rows = [_row(t, e, f, k, m, rl) for t, e, f in units for m in ("deterministic", "stochastic")]
+    sft_rows = [_row(t, e, f, k, m, sft) for t, e, f in units for m in ("deterministic", "stochastic")]
+    return dict(run=run.__dict__, rows=rows, sft_rows=sft_rows, sim_steps=1_000_000, train_wall_seconds=100.0)
+
+
+def test_headline_targets_follow_the_records(tmp_path):
+    """The headline page's verdicts come from the records: met, not met, or not run yet when a part is missing."""
+    from report_headline import MT10_TASKS, headline_page
+
+    (tmp_path / "runs").mkdir()
+    fetch, mt10 = "sb3_dvla/FetchPickAndPlace-v4", "sb3_dvla/MetaWorld-MT10-v3"
+    push, tasks = [("MT10/push-v3", mt10, 1)], [(t, mt10, i) for i, t in enumerate(MT10_TASKS)]
+    half, sixty = "1" * 10 + "0" * 10, "1" * 12 + "0" * 8
+    records = [
+        _record("hl-fetchpickandplace-sft50-k2", 0, [("FetchPickAndPlace-v4", fetch, None)], 2, "1" * 19 + "0", sixty),
+        _record("hl-push-sft10-k2-trajectory", 0, push, 2, sixty, half),
+        _record("hl-push-sft10-k2-final_step", 0, push, 2, half, half),
+        _record("hl-mt10-sft10-k1", 0, tasks, 1, "1" * 8 + "00", "1" * 7 + "000"),  # +0.10 on every task
+    ]
+    for record in records:
+        (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
+    text, summary = headline_page(tmp_path)
+    lines = {line.split(":")[0]: line for line in text.splitlines() if line.startswith("- ")}
+    assert "**met** (greedy 0.950)" in lines["- FetchPickAndPlace ≥ 0.90"]
+    assert lines["- trajectory ≥ final-step at K = 2 on both tasks"].endswith("not run yet")  # pick-place missing
+    assert summary["ablation"]["push K=2"]["trajectory - final_step"][0][0] == pytest.approx(0.1)
+    assert "not met (best RL k1: +0.100 over 1 seeds)" in lines["- MT10 from 10 demos, ≥ +0.15 average over SFT"]
+    assert lines["- MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85"].endswith("not run yet")
+    assert "| SFT → RL K=2, fetchpickandplace-sft50-k2 | 1 | 0.950 | 0.950 | +0.350 ± 0.109 |" in text
+
+
+def test_every_headline_run_starts_from_a_committed_file():
+    """A headline run's --sft zip or --bc anchor is in git (a fresh clone can launch every run)."""
+    import subprocess
+
+    from experiments import ROOT, headline_groups
+
+    tracked = set(subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split())
+    starts = {str(p.relative_to(ROOT)) for g in headline_groups() for p in (g.sft, g.bc) if p is not None}
+    assert len(starts) == 6 and starts <= tracked, starts - tracked

@@ -1,0 +1,333 @@
+"""The headline page (``benchmarks/results/rl/headline.md``, ``summary_headline.json``): the ``--only headline``
+runs of ``benchmarks/rl_results.py`` (``experiments.headline_groups``) against their SFT starts and the Gaussian
+baselines, with the issue's targets, the efficiency columns and the learning curves.
+
+Every difference is paired on the same evaluation episodes (:func:`sb3_dvla.evaluation.paired_difference`): RL −
+SFT against the SFT rows the run recorded (``benchmarks/sft_pairs.py``), trajectory − final-step and DVLA −
+Gaussian seed by seed. A multi-task difference pairs the episodes of all tasks at once (the average's
+difference). Cells are mean ± std over seeds; a difference with one seed shows its paired standard error.
+
+    python benchmarks/report_headline.py        # also: rl_results.py --only headline, after its runs
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from common import RESULTS, RL_RESULTS, ROOT  # benchmarks/common.py
+from experiments import ABLATION_UPDATES, MT10_DEFAULTS, headline_groups  # benchmarks/experiments.py
+from report_tables import draw_figure, load_groups, run_specs, sft_success, store_log_facts  # report_tables.py
+from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
+
+from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
+from sb3_dvla.zoo import zoo_entry
+
+MT10_TASKS = tuple(json.loads((MT10_DEFAULTS[10].with_suffix("") / "hybrid_steps.json").read_text())["by_task"])
+GREEDY, SAMPLED = MODES  # "deterministic", "stochastic"
+ONE_TASK_DVLA = {  # the one-task cells of rl_at_scale.md (issue 16's SFT zips, paper-group recipe, 48 updates)
+    "reach": "mt1-reach-sft50-k2-paper-group",
+    "push": "mt1-push-sft10-k2-paper-group",
+}
+
+
+def rows(record: dict, mode: str, key: str = "rows") -> list[EvalRow]:
+    """A record's evaluation rows in decoding ``mode``, in task order; ``key="sft_rows"``: its SFT start's on the
+    same episodes (recorded, else published or stored by ``sft_pairs.py``; nothing is evaluated here)."""
+    if key == "sft_rows" and key not in record and record["run"]["sft"]:
+        return sft_rows_for(ROOT / record["run"]["sft"], rows(record, mode), evaluate=False)
+    return [EvalRow(**r) for r in record.get(key, []) if r["mode"] == mode]
+
+
+def joined(parts: list[EvalRow]) -> EvalRow:
+    """Several tasks' rows as one row over all their episodes (its rate is the average of equal-size tasks)."""
+    outcomes = "".join(r.outcomes for r in parts)
+    n, k = len(outcomes), outcomes.count("1")
+    return EvalRow("+".join(r.task for r in parts), parts[0].env_id, None, parts[0].denoising_steps, parts[0].mode,
+                   n, k, k / max(n, 1), 0.0, 0.0, outcomes)  # fmt: skip
+
+
+def by_seed(records: list[dict]) -> dict[int, dict]:
+    return {r["run"]["seed"]: r for r in records}
+
+
+def spread(values: list[float], fmt: str = ".2f") -> str:
+    """``mean ± std`` over seeds (just the value for one seed)."""
+    mean = f"{np.mean(values):{fmt}}"
+    return f"{mean} ± {np.std(values):{fmt}}" if len(values) > 1 else mean
+
+
+def delta(pairs: list[tuple[float, float]]) -> str:
+    """Paired differences of the seeds: ``+d ± se`` for one seed, else ``mean ± std`` over seeds."""
+    if len(pairs) == 1:
+        return f"{pairs[0][0]:+.3f} ± {pairs[0][1]:.3f}"
+    return f"{np.mean([d for d, _ in pairs]):+.3f} ± {np.std([d for d, _ in pairs]):.3f}"
+
+
+def vs_sft(records: list[dict], mode: str) -> list[tuple[float, float]]:
+    """Per seed: RL − SFT on the episodes of all the run's tasks."""
+    return [
+        paired_difference(joined(rows(r, mode, "sft_rows")), joined(rows(r, mode)))
+        for r in records
+        if rows(r, mode) and len(rows(r, mode, "sft_rows")) == len(rows(r, mode))
+    ]
+
+
+def between(a: list[dict], b: list[dict], mode: str, b_mode: str | None = None) -> list[tuple[float, float]]:
+    """Per seed that both groups ran: ``b − a`` on the same episodes."""
+    seeds_a, seeds_b = by_seed(a), by_seed(b)
+    return [
+        paired_difference(joined(rows(seeds_a[s], mode)), joined(rows(seeds_b[s], b_mode or mode)))
+        for s in sorted(set(seeds_a) & set(seeds_b))
+    ]
+
+
+def updates_and_wall(record: dict) -> tuple[float, float | None]:
+    """(PPO updates, training wall seconds) of a run: decisions / (n_envs × n_steps) of its entry and overrides."""
+    run = record["run"]
+    entry = {**zoo_entry(ROOT / run["config"], run["env_id"]), **run["hyperparams"]}
+    return run["timesteps"] / (int(entry["n_envs"]) * int(entry["n_steps"])), record.get("train_wall_seconds")
+
+
+def efficiency_cells(records: list[dict]) -> list[str]:
+    """Simulator steps, updates, wall time per update and per million simulator steps (means over seeds)."""
+    steps = float(np.mean([r["sim_steps"] for r in records]))
+    facts = [updates_and_wall(r) for r in records]
+    walls = [w for _, w in facts if w is not None]
+    if not walls:
+        return [f"{steps / 1e6:.2f}M", f"{facts[0][0]:.0f}", "-", "-"]
+    per_update = np.mean([w / u for u, w in facts if w is not None])
+    per_million = np.mean(
+        [r["train_wall_seconds"] / r["sim_steps"] * 1e6 for r in records if "train_wall_seconds" in r]
+    )
+    return [f"{steps / 1e6:.2f}M", f"{facts[0][0]:.0f}", f"{per_update:.0f}", f"{per_million:.0f}"]
+
+
+EFFICIENCY_HEADER = "sim steps | updates | wall s / update | wall s / 1M steps"
+WALL_NOTE = (
+    "Wall times are training time from the runs' monitor files (a resumed run's processes summed), two runs "
+    "sharing the two cores: they compare runs made alike; benchmarks/efficiency.py is the timed measurement."
+)
+
+
+def mt10_section(groups: dict[str, list[dict]], demos: int, summary: dict) -> list[str]:
+    """MT10 from the ``demos``-demo joint SFT: SFT and RL at K = 1, 2 and hybrid, per task, greedy."""
+    model = f"defaults/{MT10_DEFAULTS[demos].stem}"
+    hybrid = json.loads((MT10_DEFAULTS[demos].with_suffix("") / "hybrid_steps.json").read_text())["by_task"]
+    short = [t.removeprefix("MT10/").removesuffix("-v3") for t in MT10_TASKS]
+    lines = [
+        f"| method | seeds | {' | '.join(short)} | **avg** | min | Δ avg vs SFT | {EFFICIENCY_HEADER} |",
+        "|---" * (len(short) + 10) + "|",
+    ]
+    out = summary.setdefault(f"MT10 {demos} demos", {})
+    for k in ("k1", "k2", "hybrid"):
+        k_of = {t: hybrid[t] if k == "hybrid" else int(k[1]) for t in MT10_TASKS}
+        values = [sft_success(model, t, k_of[t], GREEDY) for t in MT10_TASKS]
+        if None not in values:
+            out[f"SFT {k}"] = dict(avg=float(np.mean(values)), per_task=dict(zip(MT10_TASKS, values, strict=True)))  # type: ignore[arg-type]
+            cells = " | ".join(f"{v:.2f}" for v in values)  # type: ignore[str-format]
+            lines.append(
+                f"| SFT {k} | - | {cells} | **{np.mean(values):.2f}** | {min(values):.2f} | - | 0 | - | - | - |"
+            )  # type: ignore[type-var]
+        records = groups.get(f"hl-mt10-sft{demos}-{k}")
+        if not records:
+            continue
+        per_task = {
+            t: [next(r.success_rate for r in rows(rec, GREEDY) if r.task == t) for rec in records] for t in MT10_TASKS
+        }
+        avgs = [float(np.mean([per_task[t][i] for t in MT10_TASKS])) for i in range(len(records))]
+        mins = [float(min(per_task[t][i] for t in MT10_TASKS)) for i in range(len(records))]
+        pairs = vs_sft(records, GREEDY)
+        out[f"RL {k}"] = dict(avg=avgs, min=mins, delta=pairs, seeds=[r["run"]["seed"] for r in records])
+        cells = " | ".join(spread(per_task[t]) for t in MT10_TASKS)
+        lines.append(f"| SFT → RL {k} | {len(records)} | {cells} | **{spread(avgs)}** | {spread(mins)} | "
+                     f"{delta(pairs) if pairs else '-'} | {' | '.join(efficiency_cells(records))} |")  # fmt: skip
+    target = "≥ +0.15 average over SFT" if demos == 10 else "≥ 0.95 average, every task ≥ 0.85"
+    return [f"### {demos} demos (target: {target})", "", *lines, ""]
+
+
+def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, str]], summary: dict) -> list[str]:
+    """Rows (label, group) on one task unit: greedy and sampled success, RL − SFT paired (runs from an SFT zip)."""
+    head = f"| method | seeds | greedy | sampled | greedy Δ vs SFT | sampled Δ vs SFT | {EFFICIENCY_HEADER} |"
+    lines = [head, "|---" * 10 + "|"]
+    sft_done = False
+    for label, group in labelled:
+        records = groups.get(group)
+        if not records:
+            continue
+        if not sft_done and rows(records[0], GREEDY, "sft_rows"):
+            sft = [joined(rows(records[0], m, "sft_rows")).success_rate for m in MODES]
+            lines.append(f"| SFT start | - | {sft[0]:.3f} | {sft[1]:.3f} | - | - | 0 | - | - | - |")
+            summary.setdefault("SFT", dict(zip(MODES, sft, strict=True)))
+            sft_done = True
+        rates = {m: [joined(rows(r, m)).success_rate for r in records] for m in MODES}
+        pairs = {m: vs_sft(records, m) for m in MODES}
+        summary[group] = dict(success=rates, delta=pairs, seeds=[r["run"]["seed"] for r in records])
+        cells = [spread(rates[m], ".3f") for m in MODES] + [delta(pairs[m]) if pairs[m] else "-" for m in MODES]
+        lines.append(f"| {label} | {len(records)} | {' | '.join(cells)} | {' | '.join(efficiency_cells(records))} |")
+    return lines if len(lines) > 2 else ["No run recorded yet."]
+
+
+def ablation_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """Trajectory vs final-step at K = 2 and 4 on push-v3 and pick-place-v3 (MT10 pinned, 10-demo SFT)."""
+    sections = []
+    for task in ("push", "pick-place"):
+        for k in (2, 4):
+            name = f"hl-{task}-sft10-k{k}"
+            entry = summary.setdefault(f"{task} K={k}", {})
+            labelled = [(f"RL K={k} {m}", f"{name}-{m}") for m in ("trajectory", "final_step")]
+            lines = one_task_section(groups, labelled, entry)
+            pairs = between(groups.get(f"{name}-final_step", []), groups.get(f"{name}-trajectory", []), GREEDY)
+            if pairs:
+                entry["trajectory - final_step"] = pairs
+                lines += ["", f"Trajectory - final-step, greedy, paired per seed: {delta(pairs)} ({len(pairs)} seeds)."]
+            sections += [f"### {task}-v3, K = {k}", "", *lines, ""]
+    return sections
+
+
+def gaussian_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """DVLA against the Gaussian baselines on each task, and DVLA − Gaussian on the same episodes, greedy."""
+    dvla = {"mt10": "hl-mt10-sft50-hybrid", "fetchpickandplace": "hl-fetchpickandplace-sft50-k2",
+            "fetchpush": "hl-fetchpush-sft50-k2", **ONE_TASK_DVLA}  # fmt: skip
+    sections = []
+    for task, ours in dvla.items():
+        gaussians = [("Gaussian PPO from the BC anchor", f"hl-gauss-bc-{task}")] if task in ONE_TASK_DVLA else []
+        gaussians += [(f"Gaussian PPO from scratch, {r} reward", f"hl-gauss-{task}-{r}") for r in ("dense", "sparse")]
+        entry = summary.setdefault(task, {})
+        lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *gaussians], entry)
+        for label, group in gaussians:
+            if pairs := between(groups.get(group, []), groups.get(ours, []), GREEDY):
+                entry[f"DVLA - {group}"] = pairs
+                lines.append(f"\nDVLA - {label}, greedy, paired per seed: {delta(pairs)} ({len(pairs)} seeds).")
+        sections += [f"### {task}", "", *lines, ""]
+    return sections
+
+
+def mean_delta(pairs: list[tuple[float, float]]) -> float:
+    return float(np.mean([d for d, _ in pairs]))
+
+
+def timed_update(arch: str, steps: str) -> float:
+    """Seconds of one timed paper-group update (``benchmarks/results/efficiency.json``, idle cores, MT10)."""
+    rows = json.loads((RESULTS / "efficiency.json").read_text())["rows"]
+    return float(next(r["update"]["total_s"] for r in rows if r["arch"] == arch and r["steps"] == steps))
+
+
+def verdict(name: str, measured: str | None, met: bool) -> str:
+    """One target's line: not run yet (nothing measured), or met / not met with what was measured."""
+    return f"- {name}: " + ("not run yet" if measured is None else f"{'**met**' if met else 'not met'} ({measured})")
+
+
+def mt10_targets(summary: dict) -> list[str]:
+    """MT10: the 10-demo lift, the 50-demo level, and hybrid K against the best fixed K."""
+    lines = []
+    rl = {d: {k: v for k, v in summary[f"MT10 {d} demos"].items() if k.startswith("RL")} for d in MT10_DEFAULTS}
+    lifts = {k: mean_delta(v["delta"]) for k, v in rl[10].items() if v["delta"]}
+    best = max(lifts, key=lifts.__getitem__, default=None)
+    measured = best and f"best {best}: {lifts[best]:+.3f} over {len(rl[10][best]['delta'])} seeds"
+    lines.append(verdict("MT10 from 10 demos, ≥ +0.15 average over SFT", measured, bool(best) and lifts[best] >= 0.15))
+    level = {k: (float(np.mean(v["avg"])), float(np.mean(v["min"]))) for k, v in rl[50].items()}
+    top = max(level, key=lambda k: level[k][0], default=None)
+    measured = top and f"best {top}: average {level[top][0]:.3f}, lowest task {level[top][1]:.3f}"
+    met = bool(top) and level[top][0] >= 0.95 and level[top][1] >= 0.85
+    lines.append(verdict("MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85", measured, met))
+    hybrid_s, k4_s = timed_update("default", "hybrid"), timed_update("default", "K=4")
+    for demos, groups in rl.items():
+        avg = {k.removeprefix("RL "): float(np.mean(v["avg"])) for k, v in groups.items()}
+        fixed = {k: v for k, v in avg.items() if k != "hybrid"}
+        measured, met = None, False
+        if "hybrid" in avg and fixed:
+            best_k = max(fixed, key=fixed.__getitem__)
+            spread_ = max(float(np.std(v["avg"])) for v in groups.values())
+            timed = f"timed update hybrid {hybrid_s:.1f} s, K=4 {k4_s:.1f} s (efficiency.json)"
+            measured = f"hybrid {avg['hybrid']:.3f}, best fixed {best_k} {fixed[best_k]:.3f}, seed std ≤ {spread_:.3f}"
+            measured += f"; {timed}"
+            met = fixed[best_k] - avg["hybrid"] <= spread_ and hybrid_s < k4_s
+        name = f"hybrid K within the seeds' spread of the best fixed K and faster per update than K = 4 ({demos} demos)"
+        lines.append(verdict(name, measured, met))
+    return lines
+
+
+def targets(summary: dict) -> list[str]:
+    """The issue's targets, each met / not met from the summary's measured rows, or not run yet."""
+    lines = mt10_targets(summary)
+    pick = summary["Fetch"].get("hl-fetchpickandplace-sft50-k2")
+    rate = pick and float(np.mean(pick["success"][GREEDY]))
+    lines.append(verdict("FetchPickAndPlace ≥ 0.90", pick and f"greedy {rate:.3f}", bool(pick) and rate >= 0.90))
+    for k, strict in ((2, False), (4, True)):
+        found = {t: summary["ablation"][f"{t} K={k}"].get("trajectory - final_step") for t in ("push", "pick-place")}
+        done = {t: v for t, v in found.items() if v}
+        measured = ", ".join(f"{t} {delta(v)}" for t, v in done.items()) if len(done) == len(found) else None
+        met = all(mean_delta(v) > 0 if strict else mean_delta(v) >= 0 for v in done.values())
+        lines.append(verdict(f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks", measured, met))
+    for task in ONE_TASK_DVLA:
+        bc = summary["gaussian"][task].get(f"DVLA - hl-gauss-bc-{task}")
+        measured = bc and f"DVLA - Gaussian {delta(bc)}"
+        lines.append(
+            verdict(f"DVLA ≥ the BC-initialised Gaussian on {task}-v3", measured, bool(bc) and mean_delta(bc) >= 0)
+        )
+    return ["## The issue's targets", "", *lines, ""]
+
+
+FIGURES: dict[str, tuple[str, ...]] = {  # figure -> its groups
+    "headline-mt10-sft10": tuple(f"hl-mt10-sft10-{k}" for k in ("k1", "k2", "hybrid")),
+    "headline-mt10-sft50": tuple(f"hl-mt10-sft50-{k}" for k in ("k1", "k2", "hybrid")),
+    "headline-fetch": ("hl-fetchpickandplace-sft50-k2", "hl-fetchpush-sft50-k2"),
+}
+for _task in ("push", "pick-place"):
+    FIGURES[f"headline-{_task}"] = tuple(
+        f"hl-{_task}-sft10-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")
+    )
+for _task in ONE_TASK_DVLA:
+    gaussians = tuple(f"hl-gauss-{_task}-{reward}" for reward in ("dense", "sparse"))
+    FIGURES[f"headline-gauss-{_task}"] = (ONE_TASK_DVLA[_task], f"hl-gauss-bc-{_task}", *gaussians)
+
+
+def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
+    """The text of ``headline.md`` and its summary from the committed records and figures; ``update``: first store
+    what only the logs hold in the records and redraw the curves (nothing is written without it)."""
+    groups = load_groups(out)
+    if update:
+        store_log_facts(out, [r for g in groups if g.startswith("hl-") for r in groups[g]])
+    summary: dict = {}
+    sections = ["## MT10 (greedy success, 50 evaluation episodes per task)", ""]
+    for demos in MT10_DEFAULTS:
+        sections += mt10_section(groups, demos, summary)
+    sections += ["## Fetch (200 evaluation episodes; target: FetchPickAndPlace ≥ 0.90)", ""]
+    fetch = [(f"SFT → RL K=2, {g.removeprefix('hl-')}", g) for g in FIGURES["headline-fetch"]]
+    sections += [*one_task_section(groups, fetch, summary.setdefault("Fetch", {})), ""]
+    sections += [f"## Trajectory vs final-step ({ABLATION_UPDATES} updates, 200 evaluation episodes; target: "
+                 "trajectory ≥ final-step at K = 2 and > at K = 4 on both tasks)", ""]  # fmt: skip
+    sections += ablation_section(groups, summary.setdefault("ablation", {}))
+    sections += ["## DVLA vs Gaussian PPO at equal simulator steps (target: DVLA ≥ the BC-initialised Gaussian)", ""]
+    sections += gaussian_section(groups, summary.setdefault("gaussian", {}))
+    sections += ["## Learning curves (rolling training success over 500 episodes)", ""]
+    for figure, names in FIGURES.items():
+        specs = run_specs(out, groups, names)
+        if update and specs:
+            draw_figure(out, figure, specs, title=figure, window=500)
+            draw_figure(out, f"{figure}-wall", specs, title=f"{figure} (wall time)", x="t", window=500)
+        sections += [
+            f"![{n}](curves/{n}.png)"
+            for n in (figure, f"{figure}-wall")
+            if specs and (out / "curves" / f"{n}.png").exists()
+        ]
+    missing = [g.name for g in headline_groups() if g.name not in groups]
+    sections += (
+        ["", f"Groups without a finished run yet ({len(missing)}): " + ", ".join(missing) + "."] if missing else []
+    )
+    title = "# Headline results (benchmarks/rl_results.py --only headline; report: benchmarks/report_headline.py)"
+    intro = [__doc__.split("\n\n")[1].replace("\n", " "), "", WALL_NOTE, ""]
+    return "\n".join([title, "", *intro, *targets(summary), *sections, ""]), summary
+
+
+def write_headline_report(out: Path = RL_RESULTS) -> None:
+    text, summary = headline_page(out, update=True)
+    (out / "headline.md").write_text(text)
+    (out / "summary_headline.json").write_text(json.dumps(summary, indent=1))
+    print(text)
+
+
+if __name__ == "__main__":
+    write_headline_report()
