@@ -24,13 +24,15 @@ def load_episodes(run: str | Path) -> pd.DataFrame:
     """All episodes of a run folder, by finishing time, with columns ``t``, ``is_success`` and ``env_steps``.
 
     :raises FileNotFoundError: if the folder has no monitor file.
-    :raises ValueError: if the monitor files carry no ``is_success`` column.
+    :raises ValueError: if the monitor files hold episodes but no ``is_success`` column.
     """
     from stable_baselines3.common.monitor import load_results
 
     if not any(Path(run).glob("*.monitor.csv")):
         raise FileNotFoundError(f"no *.monitor.csv in {run}: train with rl-zoo (-f LOGS) or wrap envs in Monitor")
     frame = load_results(str(run))  # SB3's reader: every file's t offset by its t_start, sorted by t
+    if frame.empty:  # a process cut before any episode ended (e.g. a resumed run's first minutes)
+        return pd.DataFrame({"t": [], "is_success": [], "env_steps": []}, dtype=float)
     if "is_success" not in frame:
         raise ValueError(f"{run}: monitor files have no is_success; set monitor_kwargs info_keywords=('is_success',)")
     steps = frame["inner_steps"] if "inner_steps" in frame else frame["l"]
@@ -41,10 +43,13 @@ def load_episodes(run: str | Path) -> pd.DataFrame:
 
 def load_resumed_episodes(folders: Sequence[str | Path]) -> pd.DataFrame:
     """:func:`load_episodes` of a run that was resumed into new log folders (``..._1``, ``..._2``, in order): each
-    folder's ``env_steps`` and ``t`` continue from where the previous folder's ended."""
+    folder's ``env_steps`` and ``t`` continue from where the previous folder's ended; a folder in which no episode
+    ended adds nothing."""
     frames, steps, t = [], 0.0, 0.0
     for folder in folders:
         frame = load_episodes(folder)
+        if frame.empty:
+            continue
         frame = frame.assign(env_steps=frame["env_steps"] + steps, t=frame["t"] + t)
         steps, t = float(frame["env_steps"].iloc[-1]), float(frame["t"].iloc[-1])
         frames.append(frame)

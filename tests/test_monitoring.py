@@ -129,7 +129,9 @@ def test_resumed_folders_make_one_curve(tmp_path):
     for name, rows in (("run_1", ["1,8,1.0,True,8", "0,16,2.0,False,16"]), ("run_2", ["1,24,0.5,True,24"])):
         (tmp_path / name).mkdir()
         (tmp_path / name / "0.monitor.csv").write_text(header + "\n".join(rows) + "\n")
-    frame = load_resumed_episodes([tmp_path / "run_1", tmp_path / "run_2"])
+    (tmp_path / "cut").mkdir()  # a process cut before any of its episodes ended: adds nothing
+    (tmp_path / "cut" / "0.monitor.csv").write_text(header)
+    frame = load_resumed_episodes([tmp_path / "run_1", tmp_path / "cut", tmp_path / "run_2"])
     assert frame["env_steps"].tolist() == [8, 24, 48]
     assert frame["t"].tolist() == [1.0, 2.0, 2.5]
     assert frame["is_success"].tolist() == [1.0, 0.0, 1.0]
