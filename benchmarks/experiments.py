@@ -247,7 +247,8 @@ K4_TRAJECTORY = "dict(denoising_steps=4, log_prob_mode='trajectory', value_learn
 # of 8 with leave-one-out advantages) from the `sb3-dvla sft` defaults zips (benchmarks/results/sft/defaults), every
 # run resumable, 3 seeds. Budgets (decisions; simulator steps are about 8x, less where episodes end early):
 # MT10 and Fetch 48 updates' worth (786,432 decisions, the budget of the one-task cells); trajectory vs final-step
-# 24 updates; the Gaussian baselines the DVLA rows' simulator steps (from scratch: one step per decision).
+# 24 updates; the Gaussian baselines the DVLA rows' simulator steps (from scratch: one step per decision, about 3 h
+# of one core per run at the old rows' 550 steps/s, so only on MT10, reach-v3 and push-v3).
 DEFAULTS = SFT / "defaults"
 MT10_DEFAULTS = {demos: DEFAULTS / f"MetaWorld-MT10-v3-{demos}demos.zip" for demos in (10, 50)}
 FETCH_DEFAULTS = {env: DEFAULTS / f"{env.split('/')[1]}-50demos.zip" for env in (PICK, PUSH)}
@@ -315,7 +316,7 @@ def headline_groups() -> tuple[Group, ...]:
             config="zoo_configs/ppo_gaussian.yml",
             env_kwargs={"chunk_size": "None", "reward": f"'{reward}'"},
         )
-        for env in short
+        for env in (MT10, REACH_MT1, PUSH_MT1)  # Fetch: the old 140k-step rows of results.md (cost, see above)
         for reward in ("dense", "sparse")
     )
     return (*mt10, *fetch, *ablation, *from_bc, *scratch)

@@ -188,8 +188,7 @@ def ablation_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
 
 def gaussian_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
     """DVLA against the Gaussian baselines on each task, and DVLA − Gaussian on the same episodes, greedy."""
-    dvla = {"mt10": "hl-mt10-sft50-hybrid", "fetchpickandplace": "hl-fetchpickandplace-sft50-k2",
-            "fetchpush": "hl-fetchpush-sft50-k2", **ONE_TASK_DVLA}  # fmt: skip
+    dvla = {"mt10": "hl-mt10-sft50-hybrid", **ONE_TASK_DVLA}
     sections = []
     for task, ours in dvla.items():
         gaussians = [("Gaussian PPO from the BC anchor", f"hl-gauss-bc-{task}")] if task in ONE_TASK_DVLA else []
