@@ -26,6 +26,7 @@ from sb3_dvla.zoo import zoo_entry
 
 MT10_TASKS = tuple(json.loads((MT10_DEFAULTS[10].with_suffix("") / "hybrid_steps.json").read_text())["by_task"])
 GREEDY, SAMPLED = MODES  # "deterministic", "stochastic"
+DECODING = {GREEDY: "greedy", SAMPLED: "sampled"}
 ONE_TASK_DVLA = {  # the one-task cells of rl_at_scale.md (issue 16's SFT zips, paper-group recipe, 48 updates)
     "reach": "mt1-reach-sft50-k2-paper-group",
     "push": "mt1-push-sft10-k2-paper-group",
@@ -111,8 +112,8 @@ WALL_NOTE = (
 )
 
 
-def mt10_section(groups: dict[str, list[dict]], demos: int, summary: dict) -> list[str]:
-    """MT10 from the ``demos``-demo joint SFT: SFT and RL at K = 1, 2 and hybrid, per task, greedy."""
+def mt10_section(groups: dict[str, list[dict]], demos: int, mode: str, summary: dict) -> list[str]:
+    """MT10 from the ``demos``-demo joint SFT: SFT and RL at K = 1, 2 and hybrid, per task, in decoding ``mode``."""
     model = f"defaults/{MT10_DEFAULTS[demos].stem}"
     hybrid = json.loads((MT10_DEFAULTS[demos].with_suffix("") / "hybrid_steps.json").read_text())["by_task"]
     short = [t.removeprefix("MT10/").removesuffix("-v3") for t in MT10_TASKS]
@@ -120,31 +121,32 @@ def mt10_section(groups: dict[str, list[dict]], demos: int, summary: dict) -> li
         f"| method | seeds | {' | '.join(short)} | **avg** | min | Δ avg vs SFT | {EFFICIENCY_HEADER} |",
         "|---" * (len(short) + 10) + "|",
     ]
-    out = summary.setdefault(f"MT10 {demos} demos", {})
+    out = summary.setdefault(f"MT10 {demos} demos {DECODING[mode]}", {})
     for k in ("k1", "k2", "hybrid"):
         k_of = {t: hybrid[t] if k == "hybrid" else int(k[1]) for t in MT10_TASKS}
-        values = [sft_success(model, t, k_of[t], GREEDY) for t in MT10_TASKS]
-        if None not in values:
-            out[f"SFT {k}"] = dict(avg=float(np.mean(values)), per_task=dict(zip(MT10_TASKS, values, strict=True)))  # type: ignore[arg-type]
-            cells = " | ".join(f"{v:.2f}" for v in values)  # type: ignore[str-format]
+        found = [sft_success(model, t, k_of[t], mode) for t in MT10_TASKS]
+        if None not in found:
+            values = [float(v) for v in found if v is not None]
+            out[f"SFT {k}"] = dict(avg=float(np.mean(values)), per_task=dict(zip(MT10_TASKS, values, strict=True)))
+            cells = " | ".join(f"{v:.2f}" for v in values)
             lines.append(
                 f"| SFT {k} | - | {cells} | **{np.mean(values):.2f}** | {min(values):.2f} | - | 0 | - | - | - |"
-            )  # type: ignore[type-var]
+            )
         records = groups.get(f"hl-mt10-sft{demos}-{k}")
         if not records:
             continue
         per_task = {
-            t: [next(r.success_rate for r in rows(rec, GREEDY) if r.task == t) for rec in records] for t in MT10_TASKS
+            t: [next(r.success_rate for r in rows(rec, mode) if r.task == t) for rec in records] for t in MT10_TASKS
         }
         avgs = [float(np.mean([per_task[t][i] for t in MT10_TASKS])) for i in range(len(records))]
         mins = [float(min(per_task[t][i] for t in MT10_TASKS)) for i in range(len(records))]
-        pairs = vs_sft(records, GREEDY)
+        pairs = vs_sft(records, mode)
         out[f"RL {k}"] = dict(avg=avgs, min=mins, delta=pairs, seeds=[r["run"]["seed"] for r in records])
         cells = " | ".join(spread(per_task[t]) for t in MT10_TASKS)
         lines.append(f"| SFT → RL {k} | {len(records)} | {cells} | **{spread(avgs)}** | {spread(mins)} | "
                      f"{delta(pairs) if pairs else '-'} | {' | '.join(efficiency_cells(records))} |")  # fmt: skip
     target = "≥ +0.15 average over SFT" if demos == 10 else "≥ 0.95 average, every task ≥ 0.85"
-    return [f"### {demos} demos (target: {target})", "", *lines, ""]
+    return [f"### {demos} demos, {DECODING[mode]} (target: {target})", "", *lines, ""]
 
 
 def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, str]], summary: dict) -> list[str]:
@@ -219,20 +221,24 @@ def verdict(name: str, measured: str | None, met: bool) -> str:
 
 
 def mt10_targets(summary: dict) -> list[str]:
-    """MT10: the 10-demo lift, the 50-demo level, and hybrid K against the best fixed K."""
+    """MT10: the 10-demo lift and the 50-demo level in each decoding, and hybrid K against the best fixed K."""
     lines = []
-    rl = {d: {k: v for k, v in summary[f"MT10 {d} demos"].items() if k.startswith("RL")} for d in MT10_DEFAULTS}
-    lifts = {k: mean_delta(v["delta"]) for k, v in rl[10].items() if v["delta"]}
-    best = max(lifts, key=lifts.__getitem__, default=None)
-    measured = best and f"best {best}: {lifts[best]:+.3f} over {len(rl[10][best]['delta'])} seeds"
-    lines.append(verdict("MT10 from 10 demos, ≥ +0.15 average over SFT", measured, bool(best) and lifts[best] >= 0.15))
-    level = {k: (float(np.mean(v["avg"])), float(np.mean(v["min"]))) for k, v in rl[50].items()}
-    top = max(level, key=lambda k: level[k][0], default=None)
-    measured = top and f"best {top}: average {level[top][0]:.3f}, lowest task {level[top][1]:.3f}"
-    met = bool(top) and level[top][0] >= 0.95 and level[top][1] >= 0.85
-    lines.append(verdict("MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85", measured, met))
+    rl = {(d, m): {k: v for k, v in summary[f"MT10 {d} demos {m}"].items() if k.startswith("RL")}
+          for d in MT10_DEFAULTS for m in DECODING.values()}  # fmt: skip
+    for decoding in DECODING.values():
+        lifts = {k: mean_delta(v["delta"]) for k, v in rl[10, decoding].items() if v["delta"]}
+        best = max(lifts, key=lifts.__getitem__, default=None)
+        measured = best and f"best {best}: {lifts[best]:+.3f} over {len(rl[10, decoding][best]['delta'])} seeds"
+        name = f"MT10 from 10 demos, ≥ +0.15 average over SFT ({decoding})"
+        lines.append(verdict(name, measured, bool(best) and lifts[best] >= 0.15))
+        level = {k: (float(np.mean(v["avg"])), float(np.mean(v["min"]))) for k, v in rl[50, decoding].items()}
+        top = max(level, key=lambda k: level[k][0], default=None)
+        measured = top and f"best {top}: average {level[top][0]:.3f}, lowest task {level[top][1]:.3f}"
+        met = bool(top) and level[top][0] >= 0.95 and level[top][1] >= 0.85
+        lines.append(verdict(f"MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 ({decoding})", measured, met))
     hybrid_s, k4_s = timed_update("default", "hybrid"), timed_update("default", "K=4")
-    for demos, groups in rl.items():
+    for demos in MT10_DEFAULTS:
+        groups = rl[demos, "greedy"]
         avg = {k.removeprefix("RL "): float(np.mean(v["avg"])) for k, v in groups.items()}
         fixed = {k: v for k, v in avg.items() if k != "hybrid"}
         measured, met = None, False
@@ -243,7 +249,7 @@ def mt10_targets(summary: dict) -> list[str]:
             measured = f"hybrid {avg['hybrid']:.3f}, best fixed {best_k} {fixed[best_k]:.3f}, seed std ≤ {spread_:.3f}"
             measured += f"; {timed}"
             met = fixed[best_k] - avg["hybrid"] <= spread_ and hybrid_s < k4_s
-        name = f"hybrid K within the seeds' spread of the best fixed K and faster per update than K = 4 ({demos} demos)"
+        name = f"hybrid K within the best fixed K's seed spread, faster per update than K = 4 ({demos} demos, greedy)"
         lines.append(verdict(name, measured, met))
     return lines
 
@@ -290,9 +296,10 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     if update:
         store_log_facts(out, [r for g in groups if g.startswith("hl-") for r in groups[g]])
     summary: dict = {}
-    sections = ["## MT10 (greedy success, 50 evaluation episodes per task)", ""]
+    sections = ["## MT10 (success, 50 evaluation episodes per task)", ""]
     for demos in MT10_DEFAULTS:
-        sections += mt10_section(groups, demos, summary)
+        for mode in MODES:
+            sections += mt10_section(groups, demos, mode, summary)
     sections += ["## Fetch (200 evaluation episodes; target: FetchPickAndPlace ≥ 0.90)", ""]
     fetch = [(f"SFT → RL K=2, {g.removeprefix('hl-')}", g) for g in FIGURES["headline-fetch"]]
     sections += [*one_task_section(groups, fetch, summary.setdefault("Fetch", {})), ""]
