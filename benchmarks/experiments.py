@@ -132,6 +132,8 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     # the rollout-temperature cell on push-v3 (as on reach-v3: T = 1.0 vs SimpleVLA-RL's 1.6 from the group run)
     ("mt1-push-sft10-k2-paper-group", 1.0),
     ("mt1-push-sft10-k2-paper-group", 1.6),
+    # the T = 1.6 group run (seed 0: +0.150 greedy, the best 48-update push-v3 cell) sharpened as reach's were
+    ("mt1-push-sft10-k2-paper-group-T1.6", 0.5),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
