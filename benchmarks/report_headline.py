@@ -215,6 +215,27 @@ def timed_update(arch: str, steps: str) -> float:
     return float(next(r["update"]["total_s"] for r in rows if r["arch"] == arch and r["steps"] == steps))
 
 
+def k_label(group: str) -> str | None:
+    """The K of a headline DVLA group (from its name), or None for a Gaussian one."""
+    for piece in group.split("-"):
+        if piece in ("k1", "k2", "k4", "hybrid"):
+            return "hybrid" if piece == "hybrid" else f"K={piece[1]}"
+    return None
+
+
+def efficiency_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """The paper's Table 4 columns for the headline runs, by K: wall time per update and per million simulator
+    steps (the same runs' columns as above, side by side)."""
+    lines = [f"| K | group | seeds | {EFFICIENCY_HEADER} |", "|---|---|---|---|---|---|---|"]
+    order = {"K=1": 0, "K=2": 1, "K=4": 2, "hybrid": 3}
+    found = sorted(((k, g) for g in groups if g.startswith("hl-") and (k := k_label(g))), key=lambda kg: order[kg[0]])
+    for k, group in found:
+        cells = efficiency_cells(groups[group])
+        summary[group] = dict(k=k, cells=cells)
+        lines.append(f"| {k} | {group} | {len(groups[group])} | {' | '.join(cells)} |")
+    return lines if found else ["No run recorded yet."]
+
+
 def verdict(name: str, measured: str | None, met: bool) -> str:
     """One target's line: not run yet (nothing measured), or met / not met with what was measured."""
     return f"- {name}: " + ("not run yet" if measured is None else f"{'**met**' if met else 'not met'} ({measured})")
@@ -308,6 +329,8 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     sections += ablation_section(groups, summary.setdefault("ablation", {}))
     sections += ["## DVLA vs Gaussian PPO at equal simulator steps (target: DVLA ≥ the BC-initialised Gaussian)", ""]
     sections += gaussian_section(groups, summary.setdefault("gaussian", {}))
+    sections += ["## Efficiency by K (timed per K on idle cores: benchmarks/results/efficiency.md)", ""]
+    sections += [*efficiency_section(groups, summary.setdefault("efficiency", {})), ""]
     sections += ["## Learning curves (rolling training success over 500 episodes)", ""]
     for figure, names in FIGURES.items():
         specs = run_specs(out, groups, names)

@@ -165,6 +165,8 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert "not met (best RL k1: +0.100 over 1 seeds)" in lines["- MT10 from 10 demos, ≥ +0.15 average over SFT (greedy)"]
     assert lines["- MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 (greedy)"].endswith("not run yet")
     assert "| SFT → RL K=2, fetchpickandplace-sft50-k2 | 1 | 0.950 | 0.950 | +0.350 ± 0.109 |" in text
+    # efficiency by K: 100 s of training over 48 updates and 1M simulator steps
+    assert "| K=1 | hl-mt10-sft10-k1 | 1 | 1.00M | 48 | 2 | 100 |" in text
 
 
 def test_every_headline_run_starts_from_a_committed_file():
