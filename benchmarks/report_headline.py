@@ -67,42 +67,41 @@ def delta(pairs: list[tuple[float, float]]) -> str:
 
 
 def vs_sft(records: list[dict], mode: str) -> list[tuple[float, float]]:
-    """Per seed: RL − SFT on the episodes of all the run's tasks."""
-    return [
-        paired_difference(joined(rows(r, mode, "sft_rows")), joined(rows(r, mode)))
-        for r in records
-        if rows(r, mode) and len(rows(r, mode, "sft_rows")) == len(rows(r, mode))
-    ]
+    """Per seed: RL − SFT on the episodes of all the run's tasks (seeds whose SFT rows are not all found: none)."""
+    pairs = []
+    for record in records:
+        rl, sft = rows(record, mode), rows(record, mode, "sft_rows")
+        if rl and len(sft) == len(rl):
+            pairs.append(paired_difference(joined(sft), joined(rl)))
+    return pairs
 
 
-def between(a: list[dict], b: list[dict], mode: str, b_mode: str | None = None) -> list[tuple[float, float]]:
+def between(a: list[dict], b: list[dict], mode: str) -> list[tuple[float, float]]:
     """Per seed that both groups ran: ``b − a`` on the same episodes."""
     seeds_a, seeds_b = by_seed(a), by_seed(b)
     return [
-        paired_difference(joined(rows(seeds_a[s], mode)), joined(rows(seeds_b[s], b_mode or mode)))
+        paired_difference(joined(rows(seeds_a[s], mode)), joined(rows(seeds_b[s], mode)))
         for s in sorted(set(seeds_a) & set(seeds_b))
     ]
 
 
-def updates_and_wall(record: dict) -> tuple[float, float | None]:
-    """(PPO updates, training wall seconds) of a run: decisions / (n_envs × n_steps) of its entry and overrides."""
+def updates(record: dict) -> float:
+    """PPO updates of a run: its decisions / (n_envs × n_steps) of its YAML entry and overrides."""
     run = record["run"]
     entry = {**zoo_entry(ROOT / run["config"], run["env_id"]), **run["hyperparams"]}
-    return run["timesteps"] / (int(entry["n_envs"]) * int(entry["n_steps"])), record.get("train_wall_seconds")
+    return run["timesteps"] / (int(entry["n_envs"]) * int(entry["n_steps"]))
 
 
 def efficiency_cells(records: list[dict]) -> list[str]:
-    """Simulator steps, updates, wall time per update and per million simulator steps (means over seeds)."""
-    steps = float(np.mean([r["sim_steps"] for r in records]))
-    facts = [updates_and_wall(r) for r in records]
-    walls = [w for _, w in facts if w is not None]
-    if not walls:
-        return [f"{steps / 1e6:.2f}M", f"{facts[0][0]:.0f}", "-", "-"]
-    per_update = np.mean([w / u for u, w in facts if w is not None])
-    per_million = np.mean(
-        [r["train_wall_seconds"] / r["sim_steps"] * 1e6 for r in records if "train_wall_seconds" in r]
-    )
-    return [f"{steps / 1e6:.2f}M", f"{facts[0][0]:.0f}", f"{per_update:.0f}", f"{per_million:.0f}"]
+    """Simulator steps, updates, wall time per update and per million simulator steps (means over seeds; the wall
+    columns over the seeds whose record holds ``train_wall_seconds``)."""
+    steps, n_updates = float(np.mean([r["sim_steps"] for r in records])), updates(records[0])
+    timed = [r for r in records if r.get("train_wall_seconds") is not None]
+    if not timed:
+        return [f"{steps / 1e6:.2f}M", f"{n_updates:.0f}", "-", "-"]
+    per_update = np.mean([r["train_wall_seconds"] / updates(r) for r in timed])
+    per_million = np.mean([r["train_wall_seconds"] / r["sim_steps"] * 1e6 for r in timed])
+    return [f"{steps / 1e6:.2f}M", f"{n_updates:.0f}", f"{per_update:.0f}", f"{per_million:.0f}"]
 
 
 EFFICIENCY_HEADER = "sim steps | updates | wall s / update | wall s / 1M steps"
@@ -305,9 +304,13 @@ for _task in ("push", "pick-place"):
     FIGURES[f"headline-{_task}"] = tuple(
         f"hl-{_task}-sft10-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")
     )
-for _task in ONE_TASK_DVLA:
-    gaussians = tuple(f"hl-gauss-{_task}-{reward}" for reward in ("dense", "sparse"))
-    FIGURES[f"headline-gauss-{_task}"] = (ONE_TASK_DVLA[_task], f"hl-gauss-bc-{_task}", *gaussians)
+for _task, _dvla in ONE_TASK_DVLA.items():
+    FIGURES[f"headline-gauss-{_task}"] = (
+        _dvla,
+        f"hl-gauss-bc-{_task}",
+        f"hl-gauss-{_task}-dense",
+        f"hl-gauss-{_task}-sparse",
+    )
 
 
 def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
