@@ -193,7 +193,7 @@ def store_log_facts(out: Path, records: list[dict]) -> None:
     """Keep in each run record, and its file, what only its git-ignored logs hold (the post-update statistics and
     the training wall time), so that a page rebuilds from the committed records alone."""
     for record in records:
-        facts = {}
+        facts: dict[str, object] = {}
         if "update_stats" not in record and (stats := update_stats(out, [record])):
             facts["update_stats"] = stats
         if "train_wall_seconds" not in record and (wall := train_wall_seconds(out, record)) is not None:

@@ -315,7 +315,11 @@ def _zoo_parsers(sub: SubParsers) -> None:
                        "actor is the KL reference (default: the --sft zip's)")  # fmt: skip
     train.add_argument("--bc", default=None, help="a BC anchor (sb3-dvla bc) that starts a SquashedGaussianPolicy run "
                        "(zoo_configs/ppo_gaussian_bc.yml)")  # fmt: skip
-    train.add_argument("--recipe", default=None, help="the YAML's recipe/NAME over the entry: paper, paper-group")
+    train.add_argument(
+        "--recipe",
+        default=None,
+        help="the YAML's recipe/NAME over the entry: paper, paper-group (the measured choice for long runs from SFT)",
+    )
     train.add_argument(
         "--vec-env",
         choices=("dummy", "subproc", "sharded"),

@@ -35,6 +35,8 @@ sb3_dvla/TargetChunkDict-v0:
 # callback, see README); `-i SFT.zip` would keep the zip's own policy kwargs. policy_kwargs is evaluated by rl-zoo,
 # where `importlib` and `th` are in scope. With 1 epoch of 1 minibatch PPO's own train/approx_kl is always 0 (it is
 # measured before the step): DVLAMetrics logs the ratio and KL after each update instead.
+# For a long run from SFT use the paper-group recipe below (push-v3: +0.13 greedy where this entry lost 0.14 at the
+# same 786k decisions; docs/guide.md "Which recipe from SFT").
 metaworld: &metaworld
   <<: *defaults
   monitor_kwargs: "dict(info_keywords=('is_success', 'inner_steps'))"  # inner_steps: x axis of `sb3-dvla plot`
