@@ -134,6 +134,10 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-push-sft10-k2-paper-group", 1.6),
     # the T = 1.6 group run (seed 0: +0.150 greedy, the best 48-update push-v3 cell) sharpened as reach's were
     ("mt1-push-sft10-k2-paper-group-T1.6", 0.5),
+    # the entropy bonus on the exact per-step entropy against the same 16 updates without it, both at T = 1.0 from
+    # the T = 1.6 group run (committed model; reach's ent0.01 start, the paper-group run, lost its model)
+    ("mt1-push-sft10-k2-paper-group-T1.6", 1.0),
+    ("mt1-push-sft10-k2-paper-group-T1.6", 1.0, "ent0.01"),
 )
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
