@@ -95,13 +95,14 @@ def updates(record: dict) -> float:
 def efficiency_cells(records: list[dict]) -> list[str]:
     """Simulator steps, updates, wall time per update and per million simulator steps (means over seeds; the wall
     columns over the seeds whose record holds ``train_wall_seconds``)."""
-    steps, n_updates = float(np.mean([r["sim_steps"] for r in records])), updates(records[0])
-    timed = [r for r in records if r.get("train_wall_seconds") is not None]
+    steps = float(np.mean([r["sim_steps"] for r in records]))
+    n_updates = [updates(r) for r in records]  # one YAML read per record
+    timed = [(r, n) for r, n in zip(records, n_updates, strict=True) if r.get("train_wall_seconds") is not None]
     if not timed:
-        return [f"{steps / 1e6:.2f}M", f"{n_updates:.0f}", "-", "-"]
-    per_update = np.mean([r["train_wall_seconds"] / updates(r) for r in timed])
-    per_million = np.mean([r["train_wall_seconds"] / r["sim_steps"] * 1e6 for r in timed])
-    return [f"{steps / 1e6:.2f}M", f"{n_updates:.0f}", f"{per_update:.0f}", f"{per_million:.0f}"]
+        return [f"{steps / 1e6:.2f}M", f"{n_updates[0]:.0f}", "-", "-"]
+    per_update = np.mean([r["train_wall_seconds"] / n for r, n in timed])
+    per_million = np.mean([r["train_wall_seconds"] / r["sim_steps"] * 1e6 for r, _ in timed])
+    return [f"{steps / 1e6:.2f}M", f"{n_updates[0]:.0f}", f"{per_update:.0f}", f"{per_million:.0f}"]
 
 
 EFFICIENCY_HEADER = "sim steps | updates | wall s / update | wall s / 1M steps"
