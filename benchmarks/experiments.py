@@ -8,7 +8,7 @@ A run's settings are its group's; its name is ``<group>-s<seed>``. ``runs(seeds,
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -470,39 +470,6 @@ GROUPS: tuple[Group, ...] = (
 )
 
 
-SAMPLED = "-sampledconf"  # group suffix of the runs made with the old, biased position choice
-# the groups run before the fix that decode some task with K > 1 (K = 1 and Gaussian runs do not depend on it)
-SAMPLED_GROUPS = (
-    "mt10-hybrid",
-    "mt10-k2",
-    "mt10-hybrid-b2048",
-    "mt10-hybrid-detach",
-    "mt10-hybrid-lr1e-5",
-    "mt10-hybrid-warmup20",
-    "abl-push-k4-trajectory-lr1e-5",
-    "fetchpush-k2",
-    "fetchpickandplace-k2",
-    *(
-        f"abl-{task}-k{k}-{mode}"
-        for task in ("push", "pick-place")
-        for k in (2, 4)
-        for mode in ("trajectory", "final_step")
-    ),
-)
-
-
-def with_sampled_confidence(run: Run) -> Run:
-    """The same run with ``confidence='sampled'`` (positions ranked by the drawn token's probability).
-
-    That was the sampler's only position choice before the fix (docs/changelog.md); these runs reproduce the
-    results made with it.
-    """
-    group = run.group + SAMPLED
-    kwargs = run.policy_kwargs or "dict()"
-    policy_kwargs = kwargs.replace("dict(", "dict(confidence='sampled', ", 1).replace(", )", ")")
-    return replace(run, name=f"{group}-s{run.seed}", group=group, policy_kwargs=policy_kwargs)
-
-
 def continuation_group(start_group: str, temperature: float, variant: str = "") -> str:
     """The group of a :data:`CONTINUATIONS` entry: ``<start group>-then-T<temperature>[-<variant>]``."""
     return f"{start_group}-then-T{temperature}" + (f"-{variant}" if variant else "")
@@ -548,12 +515,8 @@ def continuation(
 
 def runs(seeds: list[int], only: set[str], out: Path = RL_RESULTS) -> list[Run]:
     """The runs of the ``only`` sets (:data:`GROUPS`, then the continuations of finished runs), seed 0 of every
-    group before the other seeds; ``sampledconf`` adds the ``confidence='sampled'`` twin of every multi-step run
-    of mt10, variant, fetch and ablation that existed before the fix."""
+    group before the other seeds."""
     table: list[Run] = []
-    if "sampledconf" in only:
-        base = runs(seeds, {"mt10", "variant", "fetch", "ablation"}, out)
-        table += [with_sampled_confidence(r) for r in base if r.group in SAMPLED_GROUPS]
     for seed in seeds:
         table += [g.run(seed) for g in GROUPS if g.only in only and (g.max_seed is None or seed < g.max_seed)]
         if "continue" in only:

@@ -16,8 +16,6 @@ from report_tables import (  # benchmarks/report_tables.py
     CURVES,
     REACH_SWEEP,
     RESUMABLE_FIGURES,
-    SAMPLED,
-    SAMPLED_LABEL,
     SFT,
     UPDATE_HEADER,
     Row,
@@ -48,16 +46,6 @@ MT10_TASKS = (
 )
 
 
-def with_sampled_rows(rows: list[tuple[str, str, str | None, str, int]]) -> list[tuple[str, str, str | None, str, int]]:
-    """single_table rows, each RL row followed by its ``-sampledconf`` twin (SFT rows are not repeated)."""
-    out = []
-    for label, group, sft, task, k in rows:
-        out.append((label, group, sft, task, k))
-        if sft is None:
-            out.append((label + SAMPLED_LABEL, group + SAMPLED, None, task, k))
-    return out
-
-
 def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dict]:
     hybrid = json.loads((SFT / "MetaWorld-MT10-v3-50demos" / "hybrid_steps.json").read_text())["by_task"]
     names = [f"MT10/{t}" for t in MT10_TASKS]
@@ -86,7 +74,6 @@ def mt10_table(groups: dict[str, list[dict]], mode: str) -> tuple[list[str], dic
     )
     for group, label in (
         *rl_rows,
-        *((group + SAMPLED, label + SAMPLED_LABEL) for group, label in rl_rows),
         ("gauss-mt10-dense", "Gaussian PPO, dense"),
         ("gauss-mt10-sparse", "Gaussian PPO, sparse"),
     ):
@@ -177,9 +164,8 @@ def update_stats_section(groups: dict[str, list[dict]], summary: dict) -> list[s
 
 
 def figures() -> list[tuple[str, tuple[str, ...]]]:
-    """This page's figures and their groups: each figure of ``CURVES`` and its ``-sampledconf`` twin."""
-    twins = ((f + SAMPLED, tuple(g + SAMPLED for g in names)) for f, names in CURVES.items())
-    return [(f, names) for f, names in (*CURVES.items(), *twins) if f not in RESUMABLE_FIGURES]
+    """This page's figures and their groups: each figure of ``CURVES`` but the paper-scale page's."""
+    return [(f, names) for f, names in CURVES.items() if f not in RESUMABLE_FIGURES]
 
 
 def draw_figures(out: Path, groups: dict[str, list[dict]]) -> None:
@@ -198,6 +184,13 @@ def figure_links(out: Path, groups: dict[str, list[dict]]) -> list[str]:
     ]
 
 
+HISTORY_NOTE = (
+    "Superseded: these runs used the small-update entries of zoo_configs/ppo.yml (8 envs x 64 decisions per "
+    "update on Meta-World, 8 x 32 on Fetch) and the earlier recipe's SFT zips. The current results, at the "
+    "paper-group recipe from the sb3-dvla sft defaults, are on headline.md and scale.md."
+)
+
+
 def results_page(out: Path) -> tuple[str, dict]:
     """The text of ``results.md`` and its summary (MT10, Fetch, the ablation, the one-task runs and their paired
     differences, post-update statistics, figure links) from the committed records alone; writes nothing."""
@@ -207,9 +200,9 @@ def results_page(out: Path) -> tuple[str, dict]:
     for mode, name in (("deterministic", "greedy"), ("stochastic", "sampled")):
         lines, summary[f"MT10 {name}"] = mt10_table(groups, mode)
         sections += [f"## MT10, {name} decoding (success, 50 evaluation episodes per task)", "", *lines, ""]
-    lines, summary["Fetch"] = single_table(groups, with_sampled_rows(fetch_rows()))
+    lines, summary["Fetch"] = single_table(groups, fetch_rows())
     sections += ["## Fetch", "", *lines, ""]
-    lines, summary["ablation"] = single_table(groups, with_sampled_rows(ablation_rows()))
+    lines, summary["ablation"] = single_table(groups, ablation_rows())
     sections += ["## Trajectory vs final-step log-prob (one seed)", "", *lines, ""]
     lines, summary["MT1"] = single_table(groups, list(MT1_ROWS))
     title = "## One task (MetaWorld-push-v3 from its own 10-demo SFT; MT10 pinned with fixed_task: push = 1, reach = 0)"
@@ -220,7 +213,8 @@ def results_page(out: Path) -> tuple[str, dict]:
     sections += [title, "", *lines, ""]
     sections += update_stats_section(groups, summary)
     sections += figure_links(out, groups)
-    return "\n".join(["# RL results (benchmarks/rl_results.py)", "", *sections, ""]), summary
+    title = "# History: RL at the 512-decision YAML recipe (benchmarks/rl_results.py; report: benchmarks/report_rl.py)"
+    return "\n".join([title, "", HISTORY_NOTE, "", *sections, ""]), summary
 
 
 def write_report(out: Path) -> None:

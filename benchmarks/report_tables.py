@@ -54,8 +54,6 @@ CURVES = {  # figure -> its groups (label = group)
 }
 RESUMABLE_FIGURES = ("mt1-reach-scale", "mt1-push-scale", "mt1-reach-continue", "mt1-push-continue")
 UPDATE_KEYS = ("approx_kl_after_update", "ratio_clip_fraction", "ratio_std")  # DVLAMetrics' post-update statistics
-SAMPLED = "-sampledconf"  # groups run before the position-choice fix (rl_results.with_sampled_confidence)
-SAMPLED_LABEL = " [old choice: confidence='sampled']"
 
 
 @lru_cache

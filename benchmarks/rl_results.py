@@ -19,8 +19,6 @@ Protocol:
   episodes.
 - Gaussian baseline: ``zoo_configs/ppo_gaussian.yml`` (``MlpPolicy`` / ``MultiInputPolicy``, unchunked env, from
   scratch) with ``reward`` dense or sparse, for about the simulator steps the DVLA runs used.
-- Position choice: the default ``confidence="max"``; the ``*-sampledconf`` groups (``--only sampledconf``) are the
-  runs with the biased ``confidence="sampled"`` (see sb3_dvla/diffusion/sampler.py and docs/changelog.md).
 - Resumable runs (``--checkpoint``) also save their final policy, without the optimizer state, as
   ``benchmarks/results/rl/models/<run>.zip`` (committed, about 0.4 MB; ``logs/`` is not), the start of any
   continuation of them.
@@ -38,7 +36,7 @@ Protocol:
   from benchmarks/results/sft (same harness and protocol).
 
     python benchmarks/rl_results.py [--workers 2]
-        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,sampledconf,scale,continue,compare,headline]
+        [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,scale,continue,compare,headline]
         [--seeds 0,1,2] [--names RUN,...]
     python benchmarks/rl_results.py --report          # tables + curves from what has run
     python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
@@ -139,7 +137,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--only", default="mt10,mt1,mt1long,fetch,ablation,gaussian,variant,sampledconf")
+    parser.add_argument("--only", default="mt10,mt1,mt1long,fetch,ablation,gaussian,variant")
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
     parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
