@@ -34,6 +34,11 @@ def unfinished(out: Path = RL_RESULTS) -> list[str]:
     )
 
 
+def saved(name: str, out: Path = RL_RESULTS) -> bool:
+    """Whether a run has progress to resume: a checkpoint under ``logs/`` or a packed tarball."""
+    return (out / "logs" / name / "checkpoint" / "checkpoint.pt").exists() or pack_path(name, out).exists()
+
+
 def pack(out: Path = RL_RESULTS) -> list[Path]:
     """Write the tarball of every :func:`unfinished` run (replacing an older one); returns the paths."""
     written = []

@@ -107,8 +107,9 @@ def efficiency_cells(records: list[dict]) -> list[str]:
 
 EFFICIENCY_HEADER = "sim steps | updates | wall s / update | wall s / 1M steps"
 WALL_NOTE = (
-    "Wall times are training time from the runs' monitor files (a resumed run's processes summed), two runs "
-    "sharing the two cores: they compare runs made alike; benchmarks/efficiency.py is the timed measurement."
+    "Wall times are training time from the runs' monitor files (a resumed run's processes summed, the part an "
+    "interrupted process did after its last checkpoint left out: it was redone), two runs sharing the two cores: "
+    "they compare runs made alike; benchmarks/efficiency.py is the timed measurement."
 )
 
 

@@ -180,11 +180,14 @@ def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
 
 def train_wall_seconds(out: Path, record: dict) -> float | None:
     """Training wall time of a run from its monitor files, summed over the folders of a resumed run (the gaps
-    between processes excluded); None when its logs are not on disk."""
+    between processes and the redone part of an interrupted one excluded); None when its logs are not on disk."""
+    from sb3_dvla.callbacks.resume import read_starts
     from sb3_dvla.curves import load_resumed_episodes
 
-    folders = [f for f in run_folders(record["run"]["name"], out) if any(f.glob("*.monitor.csv"))]
-    return round(float(load_resumed_episodes(folders)["t"].iloc[-1]), 1) if folders else None
+    name = record["run"]["name"]
+    folders = [f for f in run_folders(name, out) if any(f.glob("*.monitor.csv"))]
+    starts = read_starts(out / "logs" / name / "checkpoint")
+    return round(float(load_resumed_episodes(folders, starts)["t"].iloc[-1]), 1) if folders else None
 
 
 def store_log_facts(out: Path, records: list[dict]) -> None:

@@ -23,7 +23,8 @@ Protocol:
   ``benchmarks/results/rl/models/<run>.zip`` (committed, about 0.4 MB; ``logs/`` is not), the start of any
   continuation of them.
 - An unfinished resumable run packed by ``benchmarks/inflight.py pack`` (its ``logs/`` folder as a committed
-  tarball) is unpacked before it launches on a checkout without its ``logs/``, so it resumes there.
+  tarball) is unpacked before it launches on a checkout without its ``logs/``, so it resumes there. Runs with
+  progress to resume (a checkpoint or a tarball) are launched before the others.
 - Headline runs (``--only headline``, issue 13; ``experiments.headline_groups``, page ``report_headline.py``): the
   paper-group recipe from the ``sb3-dvla sft`` defaults zips (MT10 10 / 50 demos at K = 1, 2, hybrid; Fetch;
   trajectory vs final-step on push-v3 / pick-place-v3 pinned in MT10) and the Gaussian baselines (from scratch,
@@ -56,7 +57,7 @@ from pathlib import Path
 
 from common import RL_RESULTS, ROOT  # benchmarks/common.py
 from experiments import Run, committed_model, final_model, run_folders, runs  # benchmarks/experiments.py
-from inflight import discard, unpack  # benchmarks/inflight.py
+from inflight import discard, saved, unpack  # benchmarks/inflight.py
 from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
 
 from sb3_dvla.evaluation import MODES
@@ -79,6 +80,7 @@ def execute(run: Run, episodes: int) -> dict:
     from stable_baselines3 import PPO
 
     from sb3_dvla import DVLAPolicy
+    from sb3_dvla.callbacks.resume import read_starts
     from sb3_dvla.cli import main as cli
     from sb3_dvla.curves import load_resumed_episodes
     from sb3_dvla.evaluation import TaskUnit, evaluate_model, evaluate_units, task_units
@@ -115,7 +117,9 @@ def execute(run: Run, episodes: int) -> dict:
     if run.resumable:  # keep the policy (not the optimizer state) in git: a continuation can start from it
         model.policy.optimizer.state.clear()
         model.save(committed_model(run.name, OUT))
-    episodes_frame = load_resumed_episodes(folders[: folders.index(folder) + 1])
+    # the part of an interrupted process after its last checkpoint was redone: not counted twice
+    starts = read_starts(log_dir / "checkpoint")
+    episodes_frame = load_resumed_episodes(folders[: folders.index(folder) + 1], starts)
     return dict(
         run=asdict(run),
         train_seconds=round(train_s, 1),  # this process only; a resumed run's sum is train_wall_seconds
@@ -163,6 +167,7 @@ def main() -> None:
         return
     if not args.report:
         todo = [r for r in table if args.reevaluate or not evaluated(OUT / "runs" / f"{r.name}.json")]
+        todo.sort(key=lambda r: not saved(r.name, OUT))  # runs with progress to resume first, else in order
         print(f"{len(todo)} runs to do: {[r.name for r in todo]}", flush=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 

@@ -21,35 +21,54 @@ import pandas as pd
 
 
 def load_episodes(run: str | Path) -> pd.DataFrame:
-    """All episodes of a run folder, by finishing time, with columns ``t``, ``is_success`` and ``env_steps``.
+    """All episodes of a run folder, by finishing time, with columns ``t`` (seconds since the folder's first
+    monitor started), ``time`` (Unix time), ``is_success`` and ``env_steps``.
 
     :raises FileNotFoundError: if the folder has no monitor file.
     :raises ValueError: if the monitor files hold episodes but no ``is_success`` column.
     """
     from stable_baselines3.common.monitor import load_results
 
-    if not any(Path(run).glob("*.monitor.csv")):
+    files = sorted(Path(run).glob("*.monitor.csv"))
+    if not files:
         raise FileNotFoundError(f"no *.monitor.csv in {run}: train with rl-zoo (-f LOGS) or wrap envs in Monitor")
     frame = load_results(str(run))  # SB3's reader: every file's t offset by its t_start, sorted by t
     if frame.empty:  # a process cut before any episode ended (e.g. a resumed run's first minutes)
-        return pd.DataFrame({"t": [], "is_success": [], "env_steps": []}, dtype=float)
+        return pd.DataFrame({"t": [], "time": [], "is_success": [], "env_steps": []}, dtype=float)
     if "is_success" not in frame:
         raise ValueError(f"{run}: monitor files have no is_success; set monitor_kwargs info_keywords=('is_success',)")
+    t_start = min(json.loads(f.open().readline()[1:])["t_start"] for f in files)  # what load_results subtracted
     steps = frame["inner_steps"] if "inner_steps" in frame else frame["l"]
     return pd.DataFrame(
-        {"t": frame["t"], "is_success": frame["is_success"].astype(float), "env_steps": steps.cumsum()}
-    ).reset_index(drop=True)
+        {"t": frame["t"], "time": frame["t"] + t_start, "is_success": frame["is_success"].astype(float),
+         "env_steps": steps.cumsum()}
+    ).reset_index(drop=True)  # fmt: skip
 
 
-def load_resumed_episodes(folders: Sequence[str | Path]) -> pd.DataFrame:
+def load_resumed_episodes(
+    folders: Sequence[str | Path], starts: Sequence[tuple[float | None, float]] = ()
+) -> pd.DataFrame:
     """:func:`load_episodes` of a run that was resumed into new log folders (``..._1``, ``..._2``, in order): each
     folder's ``env_steps`` and ``t`` continue from where the previous folder's ended; a folder in which no episode
-    ended adds nothing."""
+    ended adds nothing.
+
+    :param starts: the run's ``(saved_at, started_at)`` Unix times, one per start of training
+        (:func:`sb3_dvla.callbacks.resume.read_starts` of its checkpoint folder). The next start after a folder's
+        last episode carried over only what was checkpointed up to its ``saved_at`` (0: nothing), so the folder's
+        episodes that ended later are dropped: that work was discarded and redone, and counting it would add up to
+        one update's simulator steps and wall time per restart.
+    """
     frames, steps, t = [], 0.0, 0.0
     for folder in folders:
         frame = load_episodes(folder)
         if frame.empty:
             continue
+        end = float(frame["time"].iloc[-1])
+        carried = min((s for s in starts if s[1] > end), key=lambda s: s[1], default=(None, 0.0))[0]
+        if carried is not None:
+            frame = frame[frame["time"] <= carried]
+            if frame.empty:
+                continue
         frame = frame.assign(env_steps=frame["env_steps"] + steps, t=frame["t"] + t)
         steps, t = float(frame["env_steps"].iloc[-1]), float(frame["t"].iloc[-1])
         frames.append(frame)

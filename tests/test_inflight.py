@@ -37,7 +37,9 @@ def test_pack_and_unpack_restore_an_unfinished_run(inflight, tmp_path):
     saved = {p.relative_to(run): p.read_bytes() for p in run.rglob("*") if p.is_file()}
     assert not inflight.unpack("run-s0", tmp_path)  # its logs are still there: nothing to do
     shutil.rmtree(tmp_path / "logs")
+    assert inflight.saved("run-s0", tmp_path) and not inflight.saved("new-s0", tmp_path)  # the tarball counts
     assert inflight.unpack("run-s0", tmp_path)
     assert {p.relative_to(run): p.read_bytes() for p in run.rglob("*") if p.is_file()} == saved
     inflight.discard("run-s0", tmp_path)
     assert not inflight.pack_path("run-s0", tmp_path).exists() and not inflight.unpack("run-s0", tmp_path)
+    assert inflight.saved("run-s0", tmp_path)  # its checkpoint, unpacked

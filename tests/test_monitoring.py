@@ -137,6 +137,23 @@ def test_resumed_folders_make_one_curve(tmp_path):
     assert frame["is_success"].tolist() == [1.0, 0.0, 1.0]
 
 
+def test_resumed_folders_drop_what_the_restart_redid(tmp_path):
+    """run_1 started at Unix time 100, was checkpointed at 101.5 and killed after its episode at 102; run_2 resumed
+    from that checkpoint at 110: run_1's episode after 101.5 was redone, so its steps and time count once."""
+    rows = {"run_1": (100.0, ["1,8,1.0,True,8", "0,16,2.0,False,16"]), "run_2": (110.0, ["1,24,0.5,True,24"])}
+    for name, (t_start, lines) in rows.items():
+        (tmp_path / name).mkdir()
+        header = f'#{{"t_start": {t_start}, "env_id": "x"}}\nr,l,t,is_success,inner_steps\n'
+        (tmp_path / name / "0.monitor.csv").write_text(header + "\n".join(lines) + "\n")
+    folders = [tmp_path / "run_1", tmp_path / "run_2"]
+    assert load_resumed_episodes(folders)["env_steps"].tolist() == [8, 24, 48]  # no resume log: all counted
+    frame = load_resumed_episodes(folders, starts=[(101.5, 110.0)])
+    assert frame["env_steps"].tolist() == [8, 32] and frame["t"].tolist() == [1.0, 1.5]
+    assert frame["time"].tolist() == [101.0, 110.5]
+    assert load_resumed_episodes(folders, starts=[(None, 110.0)])["env_steps"].tolist() == [8, 24, 48]  # old
+    assert load_resumed_episodes(folders, starts=[(0.0, 110.0)])["env_steps"].tolist() == [24]  # a fresh start
+
+
 def test_plot_joins_resumed_folders_and_draws_wall_time(tmp_path):
     header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
     for part in (1, 2):

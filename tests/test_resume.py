@@ -12,6 +12,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from test_groups import scripted_env
 
 from sb3_dvla import CriticWarmup, DVLAMetrics, GroupAdvantage, Resumable, RunningObsStatistics, VariationGroups
+from sb3_dvla.callbacks.resume import read_starts
 
 TOTAL = 160  # 5 updates of 2 envs x 16 decisions
 
@@ -85,6 +86,8 @@ def test_resume_with_fresh_episodes_continues_the_run(make_target_env, tmp_path)
     train(make_target_env, tmp_path / "run", stop_at=80, env_state="reset")
     resumed, second = train(make_target_env, tmp_path / "run", env_state="reset")
     assert second.resumed_from == 64 and resumed.num_timesteps == TOTAL
+    (fresh, started), (saved_at, resumed_at) = read_starts(tmp_path / "run")  # a fresh start, then a resume
+    assert fresh == 0.0 and saved_at is not None and started < saved_at < resumed_at
     with pytest.raises(ValueError, match="env_state"):
         train(make_target_env, tmp_path / "run", env_state="pickle")  # a checkpoint of the other kind
 

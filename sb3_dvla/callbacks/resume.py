@@ -16,6 +16,10 @@ PPO update (at the start of the next rollout) and when training finishes it writ
 
 When ``learn()`` starts and ``path/checkpoint.pt`` exists, everything above is restored before any wrapped
 callback runs, and training continues to the same ``total_timesteps``: running the same command again resumes it.
+Each start of ``learn()`` appends ``{"saved_at", "started_at", "num_timesteps"}`` to ``path/starts.jsonl``: the
+Unix times of the restored checkpoint's writing (0 for a fresh start, which carries nothing over) and of the start.
+What an interrupted process did after ``saved_at`` was discarded and is redone, so
+:func:`sb3_dvla.curves.load_resumed_episodes` drops the episodes it finished (:func:`read_starts`).
 With ``env_state="pickle"`` and a ``DummyVecEnv`` of picklable envs, the resumed run is bit-identical on CPU to one
 that was never interrupted (tested). MuJoCo envs pickle without their simulator state, so the default,
 ``env_state="reset"``, starts fresh episodes at a resume instead: the episodes in flight at the checkpoint are
@@ -31,8 +35,10 @@ from __future__ import annotations
 
 import importlib
 import io
+import json
 import os
 import random
+import time
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -60,6 +66,15 @@ WRAPPER_REFS = {"venv", "class_attributes"}  # the wrapped env; VecEnvWrapper's 
 CALLBACK_REFS = {"model", "training_env", "logger", "locals", "globals", "parent", "callbacks", "callback"}
 
 CallbackSpec = BaseCallback | Mapping[str, Mapping[str, Any]]
+START_LOG = "starts.jsonl"  #: in the checkpoint folder, one line per start of learn()
+
+
+def read_starts(path: str | Path) -> list[tuple[float | None, float]]:
+    """``(saved_at, started_at)`` of every start of a run with checkpoint folder ``path`` (empty for a run older
+    than this log; ``saved_at``: 0 for a fresh start, None for a checkpoint written before checkpoints kept it)."""
+    log = Path(path) / START_LOG
+    lines = log.read_text().splitlines() if log.exists() else []
+    return [(entry["saved_at"], entry["started_at"]) for entry in map(json.loads, lines)]
 
 
 def make_callback(spec: CallbackSpec) -> BaseCallback:
@@ -121,8 +136,15 @@ class Resumable(CallbackList):
 
     # ------------------------------------------------------------------ events
     def _on_training_start(self) -> None:
+        saved_at: float | None = 0.0  # a fresh start: whatever an earlier process did is not carried over
         if self.file.exists():
-            self._restore(th.load(self.file, map_location=self.model.device, weights_only=False))
+            state = th.load(self.file, map_location=self.model.device, weights_only=False)
+            self._restore(state)
+            saved_at = state.get("saved_at")
+        entry = dict(saved_at=saved_at, started_at=time.time(), num_timesteps=self.model.num_timesteps)
+        self.path.mkdir(parents=True, exist_ok=True)
+        with open(self.path / START_LOG, "a") as log:
+            log.write(json.dumps(entry) + "\n")
         super()._on_training_start()
 
     def _on_rollout_start(self) -> None:
@@ -152,6 +174,7 @@ class Resumable(CallbackList):
             "rng": (th.get_rng_state(), np.random.get_state(), random.getstate()),
             "callbacks": [],
             "env_state": self.env_state,
+            "saved_at": time.time(),
         }
         for child in self.callbacks:
             try:
