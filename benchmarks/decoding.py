@@ -40,6 +40,7 @@ VARIANTS: dict[str, tuple[bool, float, float]] = {  # name: (deterministic, T, Ï
 def main() -> None:
     from stable_baselines3 import PPO
 
+    from sb3_dvla import DVLAPolicy
     from sb3_dvla.evaluation import evaluate_units, paired_difference, task_units
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -51,6 +52,7 @@ def main() -> None:
     th.set_num_threads(1)
     model = PPO.load(args.model, device="cpu")
     policy = model.policy
+    assert isinstance(policy, DVLAPolicy), f"{args.model} is not a DVLAPolicy model"
     rows = {}
     for name, (deterministic, temperature, choice_temperature) in VARIANTS.items():
         policy.temperature, policy.choice_temperature = temperature, choice_temperature

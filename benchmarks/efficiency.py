@@ -233,14 +233,14 @@ def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
     tasks = [i % 10 for i in range(args.n_envs)]
     chunked = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=CHUNK)
     plain = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=None)
-    models: dict[str, tuple[Any, np.ndarray]] = {"MlpPolicy": (PPO("MlpPolicy", plain, seed=0), plain.reset())}
+    models: dict[str, tuple[Any, Any]] = {"MlpPolicy": (PPO("MlpPolicy", plain, seed=0), plain.reset())}
     for arch in args.archs.split(","):
         for steps, spec in STEPS.items():
             model = PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=dvla_kwargs(spec, ARCHS[arch]))
             models[f"{arch} {steps}"] = models[f"{arch} {steps}{NO_INFERENCE_MODE}"] = (model, chunked.reset())
             twin = PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=dvla_kwargs(spec, ARCHS[arch]))
             twin.policy.load_state_dict(model.policy.state_dict())
-            twin.policy.compile_predict()  # the same weights, predict through torch.compile (compiles on warm-up)
+            twin.policy.compile_predict()  # type: ignore[operator]  # DVLAPolicy's; same weights, torch.compile
             models[f"{arch} {steps}{COMPILED}"] = (twin, chunked.reset())
     round_robin = alternating_latency(models, args.calls, block=1)
     # warm caches: BLOCK calls of one model in a row (the first of each block not counted), the blocks alternating
@@ -415,7 +415,8 @@ def main() -> None:
         print(markdown(result))
         return
     if args.config:  # one config, in its own process: print its row as JSON
-        print(json.dumps(run_config(*args.config.split(":"), args)))
+        policy, arch, steps = args.config.split(":")
+        print(json.dumps(run_config(policy, arch, steps, args)))
         return
     configs = [("MlpPolicy", "-", "-")]
     configs += [("DVLAPolicy", arch, steps) for arch in args.archs.split(",") for steps in STEPS]

@@ -148,13 +148,14 @@ def table(cells: list[dict[str, Any]], settings: list[str]) -> str:
         marks = []
         for t in range(10):
             anchors = [v for v in (bc[t], single[t]) if v is not None]
-            if joint[t] is None or not anchors:
+            ours = joint[t]
+            if ours is None or not anchors:
                 marks.append("-")
                 continue
             best = max(anchors)
             kind, key = ("bc", ANCHOR) if bc[t] == best else ("single", setting)
             low = next(c["ci_low"] for c in cells if c["kind"] == kind and c["setting"] == key and c["task"] == t)
-            marks.append("ok" if joint[t] >= best - 0.05 or joint[t] >= low else f"{joint[t] - best:+.2f}")
+            marks.append("ok" if ours >= best - 0.05 or ours >= low else f"{ours - best:+.2f}")
         lines.append(f"| joint vs better anchor ({setting}) | " + " | ".join(marks) + " | |")
     return "\n".join(lines)
 

@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from efficiency import CHUNK, ENV_ID, alternating_latency, git_commit
@@ -82,21 +83,21 @@ def main() -> None:
                        capture_output=True)  # fmt: skip
         try:
             trees = {"before": before, "after": ROOT}
-            rounds: dict[str, list[dict[str, object]]] = {name: [] for name in trees}
+            rounds: dict[str, list[dict[str, Any]]] = {name: [] for name in trees}
             for r in range(args.rounds):
                 for name, tree in trees.items():
                     rounds[name].append(run_tree(tree, args.calls, args.block))
                 print(f"round {r + 1}/{args.rounds}", flush=True)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(before)], cwd=ROOT, check=False)
-    summary: dict[str, object] = {}
+    summary: dict[str, dict[str, Any]] = {}
     for name, rs in rounds.items():
-        models = list(rs[0]["median_ms"])  # type: ignore[arg-type]
-        ms = {m: float(np.median([r["median_ms"][m] for r in rs])) for m in models}  # type: ignore[index]
+        models = list(rs[0]["median_ms"])
+        ms = {m: float(np.median([r["median_ms"][m] for r in rs])) for m in models}
         per_step = {m: ms[m] / CHUNK / ms["MlpPolicy"] for m in models if m != "MlpPolicy"}
         summary[name] = dict(median_ms=ms, per_sim_step_vs_mlp=per_step, checksums=[r["checksum"] for r in rs])
-    same = len({c for s in summary.values() for c in s["checksums"]}) == 1  # type: ignore[index, attr-defined]
-    after, before_ms = summary["after"]["median_ms"], summary["before"]["median_ms"]  # type: ignore[index]
+    same = len({c for s in summary.values() for c in s["checksums"]}) == 1
+    after, before_ms = summary["after"]["median_ms"], summary["before"]["median_ms"]
     result = dict(
         protocol=dict(env=ENV_ID, before=args.before, before_commit=rev.stdout.strip(), after_commit=git_commit(),
                       rounds=args.rounds,
@@ -108,9 +109,10 @@ def main() -> None:
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1))
     for name, s in summary.items():
-        print(name, {m: round(v, 4) for m, v in s["median_ms"].items()},  # type: ignore[index, union-attr]
-              "per sim step vs MlpPolicy", {m: round(v, 3) for m, v in s["per_sim_step_vs_mlp"].items()})  # type: ignore[index, union-attr]  # fmt: skip
-    print("after / before", {m: round(v, 3) for m, v in result["after_over_before"].items()}, "same actions", same)  # type: ignore[union-attr]
+        print(name, {m: round(v, 4) for m, v in s["median_ms"].items()},
+              "per sim step vs MlpPolicy", {m: round(v, 3) for m, v in s["per_sim_step_vs_mlp"].items()})  # fmt: skip
+    ratios = {m: round(after[m] / before_ms[m], 3) for m in after}
+    print("after / before", ratios, "same actions", same)
 
 
 if __name__ == "__main__":

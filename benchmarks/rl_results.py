@@ -54,6 +54,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from common import RL_RESULTS, ROOT  # benchmarks/common.py
 from experiments import Run, committed_model, final_model, run_folders, runs  # benchmarks/experiments.py
@@ -100,7 +101,7 @@ def execute(run: Run, episodes: int) -> dict:
     folder = path.parent
     model = PPO.load(path, device="cpu")
     start = time.perf_counter()
-    eval_kwargs = dict(modes=MODES, n_envs=10, seed=0)
+    eval_kwargs: dict[str, Any] = dict(modes=MODES, n_envs=10, seed=0)
     fixed = run.env_kwargs.get("fixed_task")
     units = [TaskUnit(run.env_id, int(fixed))] if fixed is not None else task_units([run.env_id])
     if isinstance(model.policy, DVLAPolicy):  # each task decodes with the model's own K

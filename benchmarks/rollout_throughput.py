@@ -28,6 +28,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import torch as th
 from stable_baselines3 import PPO
@@ -40,7 +41,7 @@ from sb3_dvla import ShardedVecEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "sb3_dvla/MetaWorld-reach-v3"
-LAYOUTS = {  # name: (n_envs, vec_env_cls, vec_env_kwargs, torch threads)
+LAYOUTS: dict[str, tuple[int, Any, dict[str, int], int]] = {  # name: (n_envs, vec_env_cls, vec_env_kwargs, threads)
     "dummy8-t1": (8, DummyVecEnv, {}, 1),
     "dummy16-t1": (16, DummyVecEnv, {}, 1),
     "dummy16-t2": (16, DummyVecEnv, {}, 2),

@@ -272,22 +272,22 @@ def cell(
     path = model_path(out, task, n_demos, setting)
     result = train_sft([dataset_id], path, root=root, config=sft_config(setting, n_demos))
     model = PPO.load(path, device="cpu")
-    rows = {r.mode: r for r in evaluate_model(model, [env_id], [2], episodes, **kwargs)}
+    by_mode = {r.mode: r for r in evaluate_model(model, [env_id], [2], episodes, **kwargs)}
     last = result.kept  # the saved epoch's row (the best validation epoch with early stopping)
     return dict(
         task=task,
         demos=n_demos,
         setting=setting,
         config={k: v for k, v in overrides.items()},
-        greedy=rows["deterministic"].success_rate,
-        sampled=rows["stochastic"].success_rate,
+        greedy=by_mode["deterministic"].success_rate,
+        sampled=by_mode["stochastic"].success_rate,
         train_loss=round(last["train_loss"], 4),
         val_loss=round(last["val_loss"], 4) if "val_loss" in last else None,
         epochs_run=len(result.history),
         best_epoch=result.best_epoch,
         seconds=round(time.perf_counter() - start, 1),
         machine=machine(),
-        outcomes=rows["deterministic"].outcomes,
+        outcomes=by_mode["deterministic"].outcomes,
     )
 
 

@@ -18,6 +18,7 @@ reached never-solved ones: compare the never / sometimes / always counts of the 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 from pathlib import Path
 
@@ -33,6 +34,11 @@ from sb3_dvla.envs.seeding import resolve_pool
 from sb3_dvla.evaluation import episode_successes
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def one_variation(env_id: str, variation: int) -> Monitor:
+    """The env ``env_id`` whose every reset draws task variation ``variation``."""
+    return Monitor(gym.make(env_id, seed_pool=[variation]))
 
 
 def main() -> None:
@@ -52,7 +58,7 @@ def main() -> None:
     model = PPO.load(args.model, device="cpu")
     outcomes = {}
     for v in resolve_pool(args.pool)[: args.variations]:
-        venv = DummyVecEnv([lambda v=v: Monitor(gym.make(args.env, seed_pool=[v]))] * 4)
+        venv = DummyVecEnv([functools.partial(one_variation, args.env, v)] * 4)
         venv.seed(args.seed)
         flags = episode_successes(model, venv, args.episodes, deterministic=False)
         outcomes[str(v)] = "".join("1" if f else "0" for f in flags)
