@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 from common import RL_RESULTS  # benchmarks/common.py
+from experiments import headline_groups  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
     CURVES,
     REACH_SWEEP,
@@ -149,8 +150,9 @@ def ablation_rows() -> list[Row]:
 
 
 def on_this_page(groups: dict[str, list[dict]]) -> list[str]:
-    """The groups of this page: every recorded group but those of the paper-scale page."""
-    return [g for g in sorted(groups) if not any(g in CURVES[f] for f in RESUMABLE_FIGURES)]
+    """The groups of this page: every recorded group but those of the paper-scale and headline pages."""
+    headline = {g.name for g in headline_groups()}
+    return [g for g in sorted(groups) if g not in headline and not any(g in CURVES[f] for f in RESUMABLE_FIGURES)]
 
 
 def update_stats_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
