@@ -237,9 +237,18 @@ def efficiency_section(groups: dict[str, list[dict]], summary: dict) -> list[str
     return lines if found else ["No run recorded yet."]
 
 
-def verdict(name: str, measured: str | None, met: bool) -> str:
-    """One target's line: not run yet (nothing measured), or met / not met with what was measured."""
-    return f"- {name}: " + ("not run yet" if measured is None else f"{'**met**' if met else 'not met'} ({measured})")
+SEEDS_ASKED = 3  #: seeds per row that the issue asks for
+
+
+def verdict(name: str, measured: str | None, met: bool, seeds: int = 0) -> str:
+    """One target's line: not run yet (nothing measured), or met / not met with what was measured on how many
+    seeds (provisional below :data:`SEEDS_ASKED`)."""
+    if measured is None:
+        return f"- {name}: not run yet"
+    count = f"{seeds} seed{'s' if seeds != 1 else ''}" + (
+        f", provisional: {SEEDS_ASKED} asked" if seeds < SEEDS_ASKED else ""
+    )
+    return f"- {name}: {'**met**' if met else 'not met'} ({measured}; {count})"
 
 
 def mt10_targets(summary: dict) -> list[str]:
@@ -250,20 +259,23 @@ def mt10_targets(summary: dict) -> list[str]:
     for decoding in DECODING.values():
         lifts = {k: mean_delta(v["delta"]) for k, v in rl[10, decoding].items() if v["delta"]}
         best = max(lifts, key=lifts.__getitem__, default=None)
-        measured = best and f"best {best}: {lifts[best]:+.3f} over {len(rl[10, decoding][best]['delta'])} seeds"
+        measured = best and f"best {best}: {lifts[best]:+.3f}"
         name = f"MT10 from 10 demos, ≥ +0.15 average over SFT ({decoding})"
-        lines.append(verdict(name, measured, bool(best) and lifts[best] >= 0.15))
+        n = len(rl[10, decoding][best]["delta"]) if best else 0
+        lines.append(verdict(name, measured, bool(best) and lifts[best] >= 0.15, n))
         level = {k: (float(np.mean(v["avg"])), float(np.mean(v["min"]))) for k, v in rl[50, decoding].items()}
         top = max(level, key=lambda k: level[k][0], default=None)
         measured = top and f"best {top}: average {level[top][0]:.3f}, lowest task {level[top][1]:.3f}"
         met = bool(top) and level[top][0] >= 0.95 and level[top][1] >= 0.85
-        lines.append(verdict(f"MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 ({decoding})", measured, met))
+        n = len(rl[50, decoding][top]["avg"]) if top else 0
+        name = f"MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 ({decoding})"
+        lines.append(verdict(name, measured, met, n))
     hybrid_s, k4_s = timed_update("default", "hybrid"), timed_update("default", "K=4")
     for demos in MT10_DEFAULTS:
         groups = rl[demos, "greedy"]
         avg = {k.removeprefix("RL "): float(np.mean(v["avg"])) for k, v in groups.items()}
         fixed = {k: v for k, v in avg.items() if k != "hybrid"}
-        measured, met = None, False
+        measured, met, n = None, False, 0
         if "hybrid" in avg and fixed:
             best_k = max(fixed, key=fixed.__getitem__)
             spread_ = max(float(np.std(v["avg"])) for v in groups.values())
@@ -271,8 +283,9 @@ def mt10_targets(summary: dict) -> list[str]:
             measured = f"hybrid {avg['hybrid']:.3f}, best fixed {best_k} {fixed[best_k]:.3f}, seed std ≤ {spread_:.3f}"
             measured += f"; {timed}"
             met = fixed[best_k] - avg["hybrid"] <= spread_ and hybrid_s < k4_s
+            n = min(len(v["avg"]) for v in groups.values())
         name = f"hybrid K within the best fixed K's seed spread, faster per update than K = 4 ({demos} demos, greedy)"
-        lines.append(verdict(name, measured, met))
+        lines.append(verdict(name, measured, met, n))
     return lines
 
 
@@ -281,19 +294,21 @@ def targets(summary: dict) -> list[str]:
     lines = mt10_targets(summary)
     pick = summary["Fetch"].get("hl-fetchpickandplace-sft50-k2")
     rate = pick and float(np.mean(pick["success"][GREEDY]))
-    lines.append(verdict("FetchPickAndPlace ≥ 0.90", pick and f"greedy {rate:.3f}", bool(pick) and rate >= 0.90))
+    n = len(pick["success"][GREEDY]) if pick else 0
+    lines.append(verdict("FetchPickAndPlace ≥ 0.90", pick and f"greedy {rate:.3f}", bool(pick) and rate >= 0.90, n))
     for k, strict in ((2, False), (4, True)):
         found = {t: summary["ablation"][f"{t} K={k}"].get("trajectory - final_step") for t in ("push", "pick-place")}
         done = {t: v for t, v in found.items() if v}
         measured = ", ".join(f"{t} {delta(v)}" for t, v in done.items()) if len(done) == len(found) else None
         met = all(mean_delta(v) > 0 if strict else mean_delta(v) >= 0 for v in done.values())
-        lines.append(verdict(f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks", measured, met))
+        n = min((len(v) for v in done.values()), default=0)
+        name = f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks"
+        lines.append(verdict(name, measured, met, n))
     for task in ONE_TASK_DVLA:
         bc = summary["gaussian"][task].get(f"DVLA - hl-gauss-bc-{task}")
         measured = bc and f"DVLA - Gaussian {delta(bc)}"
-        lines.append(
-            verdict(f"DVLA ≥ the BC-initialised Gaussian on {task}-v3", measured, bool(bc) and mean_delta(bc) >= 0)
-        )
+        name = f"DVLA ≥ the BC-initialised Gaussian on {task}-v3"
+        lines.append(verdict(name, measured, bool(bc) and mean_delta(bc) >= 0, len(bc) if bc else 0))
     return ["## The issue's targets", "", *lines, ""]
 
 

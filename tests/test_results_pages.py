@@ -159,11 +159,11 @@ def test_headline_targets_follow_the_records(tmp_path):
         (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
     text, summary = headline_page(tmp_path)
     lines = {line.split(":")[0]: line for line in text.splitlines() if line.startswith("- ")}
-    assert "**met** (greedy 0.950)" in lines["- FetchPickAndPlace ≥ 0.90"]
+    assert "**met** (greedy 0.950; 1 seed, provisional: 3 asked)" in lines["- FetchPickAndPlace ≥ 0.90"]
     assert lines["- trajectory ≥ final-step at K = 2 on both tasks"].endswith("not run yet")  # pick-place missing
     assert summary["ablation"]["push K=2"]["trajectory - final_step"][0][0] == pytest.approx(0.1)
     lift = lines["- MT10 from 10 demos, ≥ +0.15 average over SFT (greedy)"]
-    assert "not met (best RL k1: +0.100 over 1 seeds)" in lift
+    assert "not met (best RL k1: +0.100; 1 seed, provisional: 3 asked)" in lift
     assert lines["- MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 (greedy)"].endswith("not run yet")
     assert "| SFT → RL K=2, fetchpickandplace-sft50-k2 | 1 | 0.950 | 0.950 | +0.350 ± 0.109 |" in text
     # efficiency by K: 100 s of training over 48 updates and 1M simulator steps
