@@ -13,6 +13,7 @@ difference). Cells are mean ± std over seeds; a difference with one seed shows 
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -35,10 +36,19 @@ ONE_TASK_DVLA = {  # the one-task cells of rl_at_scale.md (issue 16's SFT zips, 
 
 def rows(record: dict, mode: str, key: str = "rows") -> list[EvalRow]:
     """A record's evaluation rows in decoding ``mode``, in task order; ``key="sft_rows"``: its SFT start's on the
-    same episodes (recorded, else published or stored by ``sft_pairs.py``; nothing is evaluated here)."""
-    if key == "sft_rows" and key not in record and record["run"]["sft"]:
-        return sft_rows_for(ROOT / record["run"]["sft"], rows(record, mode), evaluate=False)
+    same episodes (see :func:`with_sft_rows`)."""
     return [EvalRow(**r) for r in record.get(key, []) if r["mode"] == mode]
+
+
+def with_sft_rows(records: list[dict], out: Path) -> None:
+    """Give each record from an SFT zip that holds no ``sft_rows`` (made before runs recorded them) its SFT start's
+    rows on the same episodes, from the zip's published ``eval.json`` or ``out/sft_pairs`` (nothing is evaluated
+    here; in memory only)."""
+    for record in records:
+        if "sft_rows" not in record and record["run"]["sft"]:
+            found = sft_rows_for(ROOT / record["run"]["sft"], [EvalRow(**r) for r in record["rows"]],
+                                 out / "sft_pairs", evaluate=False)  # fmt: skip
+            record["sft_rows"] = [asdict(r) for r in found]
 
 
 def joined(parts: list[EvalRow]) -> EvalRow:
@@ -336,6 +346,8 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     groups = load_groups(out)
     if update:
         store_log_facts(out, [r for g in groups if g.startswith("hl-") for r in groups[g]])
+    on_page = [g for g in groups if g.startswith("hl-") or g in ONE_TASK_DVLA.values()]
+    with_sft_rows([r for g in on_page for r in groups[g]], out)
     summary: dict = {}
     sections = ["## MT10 (success, 50 evaluation episodes per task)", ""]
     for demos in MT10_DEFAULTS:
