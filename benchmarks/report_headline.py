@@ -63,6 +63,10 @@ def by_seed(records: list[dict]) -> dict[int, dict]:
     return {r["run"]["seed"]: r for r in records}
 
 
+def n_seeds(n: int) -> str:
+    return f"{n} seed{'s' if n != 1 else ''}"
+
+
 def spread(values: list[float], fmt: str = ".2f") -> str:
     """``mean ± std`` over seeds (just the value for one seed)."""
     mean = f"{np.mean(values):{fmt}}"
@@ -194,7 +198,10 @@ def ablation_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
             pairs = between(groups.get(f"{name}-final_step", []), groups.get(f"{name}-trajectory", []), GREEDY)
             if pairs:
                 entry["trajectory - final_step"] = pairs
-                lines += ["", f"Trajectory - final-step, greedy, paired per seed: {delta(pairs)} ({len(pairs)} seeds)."]
+                lines += [
+                    "",
+                    f"Trajectory - final-step, greedy, paired per seed: {delta(pairs)} ({n_seeds(len(pairs))}).",
+                ]
             sections += [f"### {task}-v3, K = {k}", "", *lines, ""]
     return sections
 
@@ -211,7 +218,7 @@ def gaussian_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         for label, group in gaussians:
             if pairs := between(groups.get(group, []), groups.get(ours, []), GREEDY):
                 entry[f"DVLA - {group}"] = pairs
-                lines.append(f"\nDVLA - {label}, greedy, paired per seed: {delta(pairs)} ({len(pairs)} seeds).")
+                lines.append(f"\nDVLA - {label}, greedy, paired per seed: {delta(pairs)} ({n_seeds(len(pairs))}).")
         sections += [f"### {task}", "", *lines, ""]
     return sections
 
