@@ -1,11 +1,18 @@
-"""Meta-World step time with Meta-World's own ``touching_object`` against the vectorised one sb3_dvla binds.
+"""Meta-World step time: Meta-World's own code against what sb3_dvla binds (the same episodes to the bit).
 
-For each task: one raw :class:`sb3_dvla.envs.metaworld.MetaWorldTask`, driven by Meta-World's scripted expert
-(so the gripper touches the object as it does in demos and RL), episodes of ``--steps`` steps from variation
-seeds 0, 1, ... Rounds alternate the two methods on the same env (Meta-World's class method, then the bound
-:func:`sb3_dvla.envs.metaworld.touching_object`), each round replaying the same episodes, and every round checks
-that both give the same observations, rewards and infos to the bit. Reported: the median over rounds of the
-time per env step (ms) and the ratio vectorised / original, measured in one process on one torch-free thread.
+Three variants of one raw :class:`sb3_dvla.envs.metaworld.MetaWorldTask` per task, driven by Meta-World's scripted
+expert (so the gripper touches the object as it does in demos and RL), episodes of ``--steps`` steps from
+variation seeds 0, 1, ...:
+
+- ``original``: Meta-World's ``touching_object`` (a Python loop over contacts) and scipy's ``Rotation`` for the
+  object quaternion;
+- ``vectorised``: the bound :func:`sb3_dvla.envs.metaworld.touching_object`, scipy's ``Rotation``;
+- ``vectorised + direct quaternion``: that, and :class:`sb3_dvla.envs.quaternion.DirectRotation` (what sb3_dvla
+  envs use).
+
+Rounds alternate the variants on the same env, each round replaying the same episodes, and every round checks that
+all give the same observations, rewards and infos to the bit. Reported: the median over rounds of the time per env
+step (ms) and each variant's ratio to ``original``, measured in one process on one torch-free thread.
 
     python benchmarks/env_step.py [--tasks push-v3,pick-place-v3,reach-v3] [--rounds 5] [--episodes 2]
 
@@ -16,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 import types
 from datetime import date
@@ -24,8 +32,10 @@ from typing import Any
 import numpy as np
 from common import RESULTS  # benchmarks/common.py
 from efficiency import git_commit  # benchmarks/efficiency.py
+from scipy.spatial.transform import Rotation
 
 from sb3_dvla.envs.metaworld import MetaWorldTask, touching_object
+from sb3_dvla.envs.quaternion import DirectRotation
 from sb3_dvla.experts.metaworld import MetaWorldExpert
 
 
@@ -48,22 +58,30 @@ def episodes(env: MetaWorldTask, expert: MetaWorldExpert, n: int, steps: int) ->
 def measure(task: str, rounds: int, n: int, steps: int) -> dict[str, Any]:
     env, expert = MetaWorldTask(task), MetaWorldExpert([task])
     raw = env._env
-    methods = {
-        "original": types.MethodType(type(raw).touching_object, raw),
-        "vectorised": types.MethodType(touching_object, raw),
+    module = sys.modules[type(raw).__module__]
+    original, vectorised = types.MethodType(type(raw).touching_object, raw), types.MethodType(touching_object, raw)
+    variants = {  # touching_object, the module's Rotation (if it uses one)
+        "original": (original, Rotation),
+        "vectorised": (vectorised, Rotation),
+        "vectorised + direct quaternion": (vectorised, DirectRotation),
     }
-    times: dict[str, list[float]] = {m: [] for m in methods}
+    times: dict[str, list[float]] = {v: [] for v in variants}
     identical = True
     for _ in range(rounds):
         traces = []
-        for name, method in methods.items():
+        for name, (method, rotation) in variants.items():
             raw.touching_object = method
+            if hasattr(module, "Rotation"):
+                setattr(module, "Rotation", rotation)  # noqa: B010
             seconds, trace = episodes(env, expert, n, steps)
             times[name].append(seconds)
             traces.append(trace)
-        identical &= traces[0] == traces[1]
-    ms = {m: round(float(np.median(t)) * 1e3, 4) for m, t in times.items()}
-    return dict(task=task, ms_per_step=ms, ratio=round(ms["vectorised"] / ms["original"], 3), identical=identical)
+        identical &= all(t == traces[0] for t in traces[1:])
+    if hasattr(module, "Rotation"):
+        setattr(module, "Rotation", DirectRotation)  # noqa: B010
+    ms = {v: round(float(np.median(t)) * 1e3, 4) for v, t in times.items()}
+    ratios = {v: round(ms[v] / ms["original"], 3) for v in variants if v != "original"}
+    return dict(task=task, ms_per_step=ms, ratios=ratios, identical=identical)
 
 
 def main() -> None:
@@ -81,7 +99,7 @@ def main() -> None:
                steps=args.steps, rows=rows)  # fmt: skip
     (RESULTS / "env_step.json").write_text(json.dumps(out, indent=1) + "\n")
     if not all(r["identical"] for r in rows):
-        raise SystemExit("the two methods gave different episodes")
+        raise SystemExit("the variants gave different episodes")
 
 
 if __name__ == "__main__":

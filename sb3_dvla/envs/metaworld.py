@@ -23,6 +23,7 @@ from gymnasium import spaces
 from metaworld import env_dict
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
+from sb3_dvla.envs import quaternion
 from sb3_dvla.envs.compose import compose
 from sb3_dvla.envs.seeding import SeedPoolSpec
 
@@ -86,6 +87,7 @@ def _raw_env(task: str, render_mode: str | None, camera_name: str | None, width:
     env._partially_observable = False
     del env.sawyer_observation_space  # cached with the goal bounds of the partially observable setting
     env.touching_object = types.MethodType(touching_object, env)  # type: ignore[method-assign]  # same result, faster
+    quaternion.install()  # Meta-World's object quaternion without scipy's overhead, the same bytes
     return env
 
 
