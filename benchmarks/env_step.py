@@ -1,18 +1,18 @@
-"""Meta-World step time: Meta-World's own code against what sb3_dvla binds (the same episodes to the bit).
+"""Meta-World step time: Meta-World's own per-step code against sb3_dvla's replacements (the same episodes to the bit).
 
-Three variants of one raw :class:`sb3_dvla.envs.metaworld.MetaWorldTask` per task, driven by Meta-World's scripted
-expert (so the gripper touches the object as it does in demos and RL), episodes of ``--steps`` steps from
-variation seeds 0, 1, ...:
+Cumulative variants of one raw :class:`sb3_dvla.envs.metaworld.MetaWorldTask` per task
+(:mod:`sb3_dvla.envs.metaworld_fast`), driven by Meta-World's scripted expert (so the gripper touches the object as
+it does in demos and RL), episodes of ``--steps`` steps from variation seeds 0, 1, ...:
 
-- ``original``: Meta-World's ``touching_object`` (a Python loop over contacts) and scipy's ``Rotation`` for the
-  object quaternion;
-- ``vectorised``: the bound :func:`sb3_dvla.envs.metaworld.touching_object`, scipy's ``Rotation``;
-- ``vectorised + direct quaternion``: that, and :class:`sb3_dvla.envs.quaternion.DirectRotation` (what sb3_dvla
-  envs use).
+- ``meta-world``: Meta-World's ``touching_object`` (a Python loop over contacts), scipy's ``Rotation`` for the
+  object quaternion, its ``_get_curr_obs_combined_no_goal``;
+- ``+ touching_object``: the vectorised contact test;
+- ``+ quaternion``: and ``DirectRotation`` for the quaternion;
+- ``+ observation``: and ``combined_observation`` (all three: what sb3_dvla envs use).
 
 Rounds alternate the variants on the same env, each round replaying the same episodes, and every round checks that
 all give the same observations, rewards and infos to the bit. Reported: the median over rounds of the time per env
-step (ms) and each variant's ratio to ``original``, measured in one process on one torch-free thread.
+step (ms) and each variant's ratio to ``meta-world``, measured in one process on one torch-free thread.
 
     python benchmarks/env_step.py [--tasks push-v3,pick-place-v3,reach-v3] [--rounds 5] [--episodes 2]
 
@@ -34,8 +34,8 @@ from common import RESULTS  # benchmarks/common.py
 from efficiency import git_commit  # benchmarks/efficiency.py
 from scipy.spatial.transform import Rotation
 
-from sb3_dvla.envs.metaworld import MetaWorldTask, touching_object
-from sb3_dvla.envs.quaternion import DirectRotation
+from sb3_dvla.envs.metaworld import MetaWorldTask
+from sb3_dvla.envs.metaworld_fast import DirectRotation, combined_observation, touching_object
 from sb3_dvla.experts.metaworld import MetaWorldExpert
 
 
@@ -58,29 +58,32 @@ def episodes(env: MetaWorldTask, expert: MetaWorldExpert, n: int, steps: int) ->
 def measure(task: str, rounds: int, n: int, steps: int) -> dict[str, Any]:
     env, expert = MetaWorldTask(task), MetaWorldExpert([task])
     raw = env._env
-    module = sys.modules[type(raw).__module__]
-    original, vectorised = types.MethodType(type(raw).touching_object, raw), types.MethodType(touching_object, raw)
-    variants = {  # touching_object, the module's Rotation (if it uses one)
-        "original": (original, Rotation),
-        "vectorised": (vectorised, Rotation),
-        "vectorised + direct quaternion": (vectorised, DirectRotation),
+    cls, module = type(raw), sys.modules[type(raw).__module__]
+    fast_touch, fast_obs = types.MethodType(touching_object, raw), types.MethodType(combined_observation, raw)
+    slow_touch, slow_obs = (
+        types.MethodType(cls.touching_object, raw),
+        types.MethodType(cls._get_curr_obs_combined_no_goal, raw),
+    )
+    variants = {  # touching_object, the module's Rotation (if it uses one), _get_curr_obs_combined_no_goal
+        "meta-world": (slow_touch, Rotation, slow_obs),
+        "+ touching_object": (fast_touch, Rotation, slow_obs),
+        "+ quaternion": (fast_touch, DirectRotation, slow_obs),
+        "+ observation": (fast_touch, DirectRotation, fast_obs),
     }
     times: dict[str, list[float]] = {v: [] for v in variants}
     identical = True
     for _ in range(rounds):
         traces = []
-        for name, (method, rotation) in variants.items():
-            raw.touching_object = method
+        for name, (touch, rotation, observation) in variants.items():
+            raw.touching_object, raw._get_curr_obs_combined_no_goal = touch, observation
             if hasattr(module, "Rotation"):
                 setattr(module, "Rotation", rotation)  # noqa: B010
             seconds, trace = episodes(env, expert, n, steps)
             times[name].append(seconds)
             traces.append(trace)
         identical &= all(t == traces[0] for t in traces[1:])
-    if hasattr(module, "Rotation"):
-        setattr(module, "Rotation", DirectRotation)  # noqa: B010
     ms = {v: round(float(np.median(t)) * 1e3, 4) for v, t in times.items()}
-    ratios = {v: round(ms[v] / ms["original"], 3) for v in variants if v != "original"}
+    ratios = {v: round(ms[v] / ms["meta-world"], 3) for v in variants if v != "meta-world"}
     return dict(task=task, ms_per_step=ms, ratios=ratios, identical=identical)
 
 

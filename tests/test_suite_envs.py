@@ -12,7 +12,6 @@ from sb3_dvla.envs import metaworld, registered_ids
 from sb3_dvla.envs.seeding import NAMED_POOLS, resolve_pool
 from sb3_dvla.envs.wrappers import ActionChunkWrapper
 from sb3_dvla.experts import expert_chunk, make_expert
-from sb3_dvla.experts.metaworld import MetaWorldExpert
 
 SUITE_IDS = [i for i in registered_ids() if "TargetChunk" not in i]
 
@@ -195,21 +194,3 @@ def test_per_task_denoising_steps_on_mt10():
     stored = model.policy.decode_path(model.rollout_buffer.actions.reshape(-1, 32)).n_steps
     tasks = model.rollout_buffer.observations.reshape(-1, 49)[:, 39:].argmax(1)
     assert stored.tolist() == [steps[int(t)] for t in tasks]
-
-
-@pytest.mark.parametrize("task", ["push-v3", "pick-place-v3"])
-def test_vectorised_touching_object_equals_meta_worlds_loop(task):
-    """The bound ``touching_object`` gives Meta-World's own answer at every step of an expert episode, and the
-    expert does touch the object (so both answers occur)."""
-    env = metaworld.MetaWorldTask(task)
-    raw = env._env
-    original = type(raw).touching_object  # Meta-World's method, with the Python contact loop
-    expert = MetaWorldExpert([task])
-    obs, _ = env.reset(seed=3)
-    seen = []
-    for _ in range(150):
-        fast, slow = raw.touching_object(raw._get_id_main_object()), original(raw, raw._get_id_main_object())
-        assert fast == slow
-        seen.append(fast)
-        obs, *_ = env.step(expert.act(obs))
-    assert set(seen) == {True, False}

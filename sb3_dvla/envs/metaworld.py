@@ -12,7 +12,6 @@ Meta-World's declared bounds, so the space is unbounded), or ``Box(39 + N,)`` fo
 
 from __future__ import annotations
 
-import types
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -23,7 +22,7 @@ from gymnasium import spaces
 from metaworld import env_dict
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from sb3_dvla.envs import quaternion
+from sb3_dvla.envs import metaworld_fast
 from sb3_dvla.envs.compose import compose
 from sb3_dvla.envs.seeding import SeedPoolSpec
 
@@ -51,28 +50,6 @@ def check_task(task: str) -> str:
     return task
 
 
-def touching_object(env: Any, object_geom_id: int) -> bool:
-    """Meta-World's ``SawyerXYZEnv.touching_object``, with its contact scan vectorised (bound to every raw env).
-
-    With ``F_p = Σ_{c : p ∈ geoms(c), o ∈ geoms(c)} efc_force[efc_address_c]`` over the active contacts ``c``, for
-    each gripper pad ``p`` and the object geom ``o``: touching ``= F_left > 0 and F_right > 0``. The original
-    builds a Python ``MjContact`` for every contact, twice per step, which cost a third of a push-v3 step; here
-    the pairs are selected on the contact arrays, and the forces are summed in the same order from the same
-    start, so the result is the same bool bit for bit (``tests/test_suite_envs.py``).
-    """
-    pads = env.__dict__.get("_sb3_dvla_pad_ids")
-    if pads is None:
-        pads = env._sb3_dvla_pad_ids = (env.data.geom("leftpad_geom").id, env.data.geom("rightpad_geom").id)
-    contact = env.data.contact
-    g1, g2 = contact.geom1, contact.geom2  # (n_contacts,)
-    with_object = (g1 == object_geom_id) | (g2 == object_geom_id)
-    left, right = (
-        sum(env.data.efc_force[a] for a in contact.efc_address[((g1 == pad) | (g2 == pad)) & with_object])
-        for pad in pads
-    )
-    return bool(left > 0 and right > 0)
-
-
 def _raw_env(task: str, render_mode: str | None, camera_name: str | None, width: int, height: int) -> Any:
     env = metaworld.ALL_V3_ENVIRONMENTS[check_task(task)](
         render_mode=render_mode,  # type: ignore[arg-type]
@@ -86,8 +63,7 @@ def _raw_env(task: str, render_mode: str | None, camera_name: str | None, width:
     env._set_task_called = True
     env._partially_observable = False
     del env.sawyer_observation_space  # cached with the goal bounds of the partially observable setting
-    env.touching_object = types.MethodType(touching_object, env)  # type: ignore[method-assign]  # same result, faster
-    quaternion.install()  # Meta-World's object quaternion without scipy's overhead, the same bytes
+    metaworld_fast.bind(env)  # Meta-World's per-step code without its Python overhead, the same results
     return env
 
 

@@ -1,5 +1,10 @@
-"""DirectRotation: scipy's quaternion of a rotation matrix, the same bytes, on every branch and on Meta-World's own
-matrices along expert episodes; what scipy would orthogonalise or reject still goes to scipy."""
+"""sb3_dvla.envs.metaworld_fast: each replacement gives Meta-World's own result, to the bit.
+
+- ``touching_object``: the same bool at every step of an expert episode (both answers occur);
+- ``DirectRotation``: scipy's quaternion on every branch and on Meta-World's matrices along expert episodes; what
+  scipy would orthogonalise or reject still goes to scipy;
+- ``combined_observation``: the same 18 numbers along expert episodes of every MT10 task and a two-object task.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +15,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sb3_dvla.envs import metaworld
-from sb3_dvla.envs.quaternion import DirectRotation, direct_quaternion, install
+from sb3_dvla.envs.metaworld import BENCHMARKS
+from sb3_dvla.envs.metaworld_fast import DirectRotation, direct_quaternion, install
 from sb3_dvla.experts.metaworld import MetaWorldExpert
 
 
@@ -71,3 +77,45 @@ def test_meta_world_quaternions_along_an_expert_episode(task):
             obs, *_ = env.step(expert.act(obs))
     finally:
         module.Rotation = DirectRotation
+
+
+@pytest.mark.parametrize("task", ["push-v3", "pick-place-v3"])
+def test_vectorised_touching_object_equals_meta_worlds_loop(task):
+    """The bound ``touching_object`` gives Meta-World's own answer at every step of an expert episode, and the
+    expert does touch the object (so both answers occur)."""
+    env = metaworld.MetaWorldTask(task)
+    raw = env._env
+    original = type(raw).touching_object  # Meta-World's method, with the Python contact loop
+    expert = MetaWorldExpert([task])
+    obs, _ = env.reset(seed=3)
+    seen = []
+    for _ in range(150):
+        fast, slow = raw.touching_object(raw._get_id_main_object()), original(raw, raw._get_id_main_object())
+        assert fast == slow
+        seen.append(fast)
+        obs, *_ = env.step(expert.act(obs))
+    assert set(seen) == {True, False}
+
+
+@pytest.mark.parametrize("task", [*BENCHMARKS["MT10"], "stick-pull-v3"])
+def test_combined_observation_is_meta_worlds(task):
+    """The bound ``_get_curr_obs_combined_no_goal`` returns the original's bytes at every step of an expert episode
+    (stick-pull-v3: two objects, so two poses)."""
+    env = metaworld.MetaWorldTask(task)
+    raw = env._env
+    original = type(raw)._get_curr_obs_combined_no_goal
+    expert = MetaWorldExpert([task])
+    obs, _ = env.reset(seed=2)
+    for _ in range(100):
+        fast, slow = raw._get_curr_obs_combined_no_goal(), original(raw)
+        assert fast.dtype == slow.dtype and fast.tobytes() == slow.tobytes()
+        obs, *_ = env.step(expert.act(obs))
+
+
+def test_combined_observation_leaves_unpairable_objects_to_the_original():
+    env = metaworld.MetaWorldTask("reach-v3")
+    raw = env._env
+    env.reset(seed=0)
+    raw._get_pos_objects = lambda: np.zeros(4)  # not 3 numbers per object: Meta-World's own assertion
+    with pytest.raises(AssertionError):
+        raw._get_curr_obs_combined_no_goal()
