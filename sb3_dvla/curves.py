@@ -37,12 +37,18 @@ def load_episodes(run: str | Path) -> pd.DataFrame:
         return pd.DataFrame({"t": [], "time": [], "is_success": [], "env_steps": []}, dtype=float)
     if "is_success" not in frame:
         raise ValueError(f"{run}: monitor files have no is_success; set monitor_kwargs info_keywords=('is_success',)")
-    t_start = min(json.loads(f.open().readline()[1:])["t_start"] for f in files)  # what load_results subtracted
+    t_start = min(_monitor_header(f)["t_start"] for f in files)  # what load_results subtracted from every t
     steps = frame["inner_steps"] if "inner_steps" in frame else frame["l"]
     return pd.DataFrame(
         {"t": frame["t"], "time": frame["t"] + t_start, "is_success": frame["is_success"].astype(float),
          "env_steps": steps.cumsum()}
     ).reset_index(drop=True)  # fmt: skip
+
+
+def _monitor_header(path: Path) -> dict:
+    """The JSON of a monitor file's first line (``#{"t_start": ..., "env_id": ...}``)."""
+    with path.open() as handle:
+        return json.loads(handle.readline()[1:])
 
 
 def load_resumed_episodes(
