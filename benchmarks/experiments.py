@@ -10,11 +10,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from common import RL_RESULTS, ROOT, SFT_RESULTS  # benchmarks/common.py
 
 from sb3_dvla.zoo import recipe_params
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SFT = SFT_RESULTS
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
@@ -527,6 +530,15 @@ def runs(seeds: list[int], only: set[str], out: Path = RL_RESULTS) -> list[Run]:
 def run_folders(name: str, out: Path = RL_RESULTS) -> list[Path]:
     """A run's rl-zoo folders ``<env>_1, <env>_2, ...`` in order (a resumed run continues in a new one)."""
     return sorted((out / "logs" / name / "ppo").glob("*_[0-9]*"), key=lambda f: int(f.name.rpartition("_")[2]))
+
+
+def resumed_episodes(name: str, folders: list[Path], out: Path = RL_RESULTS) -> pd.DataFrame:
+    """The episodes of a run's rl-zoo ``folders`` joined into one run, without what an interrupted process redid
+    (:func:`sb3_dvla.curves.load_resumed_episodes` with the starts its checkpoint folder logged)."""
+    from sb3_dvla.callbacks.resume import read_starts
+    from sb3_dvla.curves import load_resumed_episodes
+
+    return load_resumed_episodes(folders, read_starts(out / "logs" / name / "checkpoint"))
 
 
 def committed_model(name: str, out: Path = RL_RESULTS) -> Path:

@@ -262,9 +262,7 @@ def verdict(name: str, measured: str | None, met: bool, seeds: int = 0) -> str:
     seeds (provisional below :data:`SEEDS_ASKED`)."""
     if measured is None:
         return f"- {name}: not run yet"
-    count = f"{seeds} seed{'s' if seeds != 1 else ''}" + (
-        f", provisional: {SEEDS_ASKED} asked" if seeds < SEEDS_ASKED else ""
-    )
+    count = n_seeds(seeds) + (f", provisional: {SEEDS_ASKED} asked" if seeds < SEEDS_ASKED else "")
     return f"- {name}: {'**met**' if met else 'not met'} ({measured}; {count})"
 
 

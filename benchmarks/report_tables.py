@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 from common import SFT_RESULTS  # benchmarks/common.py
-from experiments import continuation_groups, run_folders  # benchmarks/experiments.py
+from experiments import continuation_groups, resumed_episodes, run_folders  # benchmarks/experiments.py
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
 
@@ -181,13 +181,9 @@ def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
 def train_wall_seconds(out: Path, record: dict) -> float | None:
     """Training wall time of a run from its monitor files, summed over the folders of a resumed run (the gaps
     between processes and the redone part of an interrupted one excluded); None when its logs are not on disk."""
-    from sb3_dvla.callbacks.resume import read_starts
-    from sb3_dvla.curves import load_resumed_episodes
-
     name = record["run"]["name"]
     folders = [f for f in run_folders(name, out) if any(f.glob("*.monitor.csv"))]
-    starts = read_starts(out / "logs" / name / "checkpoint")
-    return round(float(load_resumed_episodes(folders, starts)["t"].iloc[-1]), 1) if folders else None
+    return round(float(resumed_episodes(name, folders, out)["t"].iloc[-1]), 1) if folders else None
 
 
 def store_log_facts(out: Path, records: list[dict]) -> None:

@@ -57,7 +57,14 @@ from pathlib import Path
 from typing import Any
 
 from common import RL_RESULTS, ROOT  # benchmarks/common.py
-from experiments import Run, committed_model, final_model, run_folders, runs  # benchmarks/experiments.py
+from experiments import (  # benchmarks/experiments.py
+    Run,
+    committed_model,
+    final_model,
+    resumed_episodes,
+    run_folders,
+    runs,
+)
 from inflight import discard, saved, unpack  # benchmarks/inflight.py
 from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
 
@@ -81,9 +88,7 @@ def execute(run: Run, episodes: int) -> dict:
     from stable_baselines3 import PPO
 
     from sb3_dvla import DVLAPolicy
-    from sb3_dvla.callbacks.resume import read_starts
     from sb3_dvla.cli import main as cli
-    from sb3_dvla.curves import load_resumed_episodes
     from sb3_dvla.evaluation import TaskUnit, evaluate_model, evaluate_units, task_units
 
     th.set_num_threads(1)
@@ -118,9 +123,7 @@ def execute(run: Run, episodes: int) -> dict:
     if run.resumable:  # keep the policy (not the optimizer state) in git: a continuation can start from it
         model.policy.optimizer.state.clear()
         model.save(committed_model(run.name, OUT))
-    # the part of an interrupted process after its last checkpoint was redone: not counted twice
-    starts = read_starts(log_dir / "checkpoint")
-    episodes_frame = load_resumed_episodes(folders[: folders.index(folder) + 1], starts)
+    episodes_frame = resumed_episodes(run.name, folders[: folders.index(folder) + 1], OUT)
     return dict(
         run=asdict(run),
         train_seconds=round(train_s, 1),  # this process only; a resumed run's sum is train_wall_seconds
