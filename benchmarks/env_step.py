@@ -5,10 +5,11 @@ Cumulative variants of one raw :class:`sb3_dvla.envs.metaworld.MetaWorldTask` pe
 it does in demos and RL), episodes of ``--steps`` steps from variation seeds 0, 1, ...:
 
 - ``meta-world``: Meta-World's ``touching_object`` (a Python loop over contacts), scipy's ``Rotation`` for the
-  object quaternion, its ``_get_curr_obs_combined_no_goal``;
+  object quaternion, its ``_get_curr_obs_combined_no_goal`` and its reward shaping's ``reward_utils.tolerance``;
 - ``+ touching_object``: the vectorised contact test;
 - ``+ quaternion``: and ``DirectRotation`` for the quaternion;
-- ``+ observation``: and ``combined_observation`` (all three: what sb3_dvla envs use).
+- ``+ observation``: and ``combined_observation``;
+- ``+ tolerance``: and the one-number ``tolerance`` (all four: what sb3_dvla envs use).
 
 Rounds alternate the variants on the same env, each round replaying the same episodes, and every round checks that
 all give the same observations, rewards and infos to the bit. Reported: the median over rounds of the time per env
@@ -32,10 +33,17 @@ from typing import Any
 import numpy as np
 from common import RESULTS  # benchmarks/common.py
 from efficiency import git_commit  # benchmarks/efficiency.py
+from metaworld.utils import reward_utils
 from scipy.spatial.transform import Rotation
 
 from sb3_dvla.envs.metaworld import MetaWorldTask
-from sb3_dvla.envs.metaworld_fast import DirectRotation, combined_observation, touching_object
+from sb3_dvla.envs.metaworld_fast import (
+    DirectRotation,
+    combined_observation,
+    meta_world_tolerance,
+    tolerance,
+    touching_object,
+)
 from sb3_dvla.experts.metaworld import MetaWorldExpert
 
 
@@ -64,18 +72,20 @@ def measure(task: str, rounds: int, n: int, steps: int) -> dict[str, Any]:
         types.MethodType(cls.touching_object, raw),
         types.MethodType(cls._get_curr_obs_combined_no_goal, raw),
     )
-    variants = {  # touching_object, the module's Rotation (if it uses one), _get_curr_obs_combined_no_goal
-        "meta-world": (slow_touch, Rotation, slow_obs),
-        "+ touching_object": (fast_touch, Rotation, slow_obs),
-        "+ quaternion": (fast_touch, DirectRotation, slow_obs),
-        "+ observation": (fast_touch, DirectRotation, fast_obs),
+    variants = {  # touching_object, the module's Rotation (if it uses one), _get_curr_obs_combined_no_goal, tolerance
+        "meta-world": (slow_touch, Rotation, slow_obs, meta_world_tolerance),
+        "+ touching_object": (fast_touch, Rotation, slow_obs, meta_world_tolerance),
+        "+ quaternion": (fast_touch, DirectRotation, slow_obs, meta_world_tolerance),
+        "+ observation": (fast_touch, DirectRotation, fast_obs, meta_world_tolerance),
+        "+ tolerance": (fast_touch, DirectRotation, fast_obs, tolerance),
     }
     times: dict[str, list[float]] = {v: [] for v in variants}
     identical = True
     for _ in range(rounds):
         traces = []
-        for name, (touch, rotation, observation) in variants.items():
+        for name, (touch, rotation, observation, shaping) in variants.items():
             raw.touching_object, raw._get_curr_obs_combined_no_goal = touch, observation
+            reward_utils.tolerance = shaping  # type: ignore[assignment]
             if hasattr(module, "Rotation"):
                 setattr(module, "Rotation", rotation)  # noqa: B010
             seconds, trace = episodes(env, expert, n, steps)

@@ -119,3 +119,84 @@ def test_combined_observation_leaves_unpairable_objects_to_the_original():
     raw._get_pos_objects = lambda: np.zeros(4)  # not 3 numbers per object: Meta-World's own assertion
     with pytest.raises(AssertionError):
         raw._get_curr_obs_combined_no_goal()
+
+
+def tolerance_cases() -> list[tuple]:
+    """Arguments as Meta-World's tasks pass them: floats and numpy float64 for ``x``, int / float / float64 bounds
+    and margins, in, below and above the bounds, zero margin, both sigmoids, nan."""
+    rng = np.random.default_rng(0)
+    cases = []
+    for _ in range(3000):
+        lower = float(rng.uniform(-0.1, 0.1))
+        bounds = (lower, lower + float(rng.uniform(0, 0.1)))
+        margin = np.float64(rng.uniform(0.01, 1.0)) if rng.random() < 0.5 else float(rng.uniform(0.01, 1.0))
+        x = rng.uniform(-1.5, 1.5)
+        sigmoid = "long_tail" if rng.random() < 0.8 else "gaussian"
+        cases.append((x if rng.random() < 0.5 else float(x), bounds, margin, sigmoid, 0.1))
+    cases += [(0.3, (0, 0.05), 0.0, "long_tail", 0.1), (-0.3, (0, 0.05), 0, "gaussian", 0.1)]  # zero margin
+    cases += [
+        (np.float64(0.2), (0, 0.05), np.float64(0.4), "long_tail", 0.25),
+        (0.02, (0, 0.05), 0.4, "long_tail", 0.1),
+    ]
+    cases += [(float("nan"), (0, 0.05), 0.4, "long_tail", 0.1), (np.float64(0.07), (0, 0.05), 1, "gaussian", 0.5)]
+    return cases
+
+
+def test_tolerance_is_meta_worlds_to_the_bit():
+    from sb3_dvla.envs.metaworld_fast import meta_world_tolerance, tolerance
+
+    outside = 0
+    for args in tolerance_cases():
+        ours, theirs = tolerance(*args), meta_world_tolerance(*args)
+        assert type(ours) is type(theirs) is float
+        assert np.float64(ours).tobytes() == np.float64(theirs).tobytes(), args
+        outside += 0.0 < theirs < 1.0
+    assert outside > 1000  # the sigmoid branch, not only the bounds, was compared
+
+
+def test_tolerance_leaves_the_rest_to_meta_world():
+    """Arrays, other sigmoids and invalid arguments get the original's answer or its error."""
+    from sb3_dvla.envs.metaworld_fast import meta_world_tolerance, tolerance
+
+    xs = np.linspace(-1, 1, 7)
+    assert (tolerance(xs, (0, 0.1), 0.5, "long_tail") == meta_world_tolerance(xs, (0, 0.1), 0.5, "long_tail")).all()
+    assert tolerance(0.3, (0, 0.1), 0.5, "reciprocal") == meta_world_tolerance(0.3, (0, 0.1), 0.5, "reciprocal")
+    for bad in [dict(bounds=(0.2, 0.1)), dict(margin=-1.0), dict(margin=0.5, value_at_margin=1.0)]:
+        with pytest.raises(ValueError):
+            tolerance(0.3, **{"bounds": (0, 0.1), "sigmoid": "long_tail", **bad})
+
+
+def test_install_binds_tolerance_where_meta_world_calls_it():
+    from metaworld.envs import sawyer_assembly_peg_v3
+    from metaworld.utils import reward_utils
+
+    from sb3_dvla.envs.metaworld_fast import tolerance
+
+    metaworld.MetaWorldTask("push-v3")  # binds (install)
+    assert reward_utils.tolerance is tolerance and sawyer_assembly_peg_v3.tolerance is tolerance
+    assert "metaworld.utils.reward_utils" in install()
+
+
+@pytest.mark.parametrize("task", BENCHMARKS["MT10"])
+def test_rewards_along_an_expert_episode_are_meta_worlds(task):
+    """Every step's reward and info (the dense shaping calls tolerance) is the same with Meta-World's own."""
+    from metaworld.utils import reward_utils
+
+    from sb3_dvla.envs.metaworld_fast import meta_world_tolerance, tolerance
+
+    env = metaworld.MetaWorldTask(task)
+    raw = env._env
+    expert = MetaWorldExpert([task])
+    obs, _ = env.reset(seed=4)
+    try:
+        for _ in range(100):
+            action = expert.act(obs)
+            state = raw._get_obs()
+            fast = raw.evaluate_state(state, action)
+            reward_utils.tolerance = meta_world_tolerance
+            slow = raw.evaluate_state(state, action)
+            reward_utils.tolerance = tolerance
+            assert repr(fast) == repr(slow)
+            obs, *_ = env.step(action)
+    finally:
+        reward_utils.tolerance = tolerance

@@ -1,13 +1,15 @@
 """Meta-World's per-step Python without its overhead, the same results to the bit (:func:`bind`, on every raw env).
 
 A Meta-World v3 step spends much of its time outside MuJoCo, in Python and in numpy calls on arrays of three or
-four numbers. Three of those are replaced, each by code that computes the same value with the same floating-point
+four numbers. Four of those are replaced, each by code that computes the same value with the same floating-point
 operations in the same order (or, where that is not certain, hands the input back to the original):
 
 - :func:`touching_object`: the gripper-object contact test, vectorised over MuJoCo's contact arrays;
 - :class:`DirectRotation` (:func:`install`): the object quaternion of ``Rotation.from_matrix(M).as_quat()``;
 - :func:`combined_observation`: ``_get_curr_obs_combined_no_goal`` (hand, gripper opening, objects' poses),
-  without ``np.split`` / ``np.hstack`` on arrays of one object.
+  without ``np.split`` / ``np.hstack`` on arrays of one object;
+- :func:`tolerance` (:func:`install`): the reward shaping's ``reward_utils.tolerance`` on one number, without
+  ``np.where`` / ``np.logical_and`` on 0-d arrays (Meta-World calls it two to six times per step).
 
 ``tests/test_metaworld_fast.py`` checks each against the original (on every branch, and along expert episodes of
 the MT10 tasks); ``benchmarks/env_step.py`` times them.
@@ -33,12 +35,14 @@ API dispatch, a determinant, a Gramian check, arrays of one) costs far more than
 
 from __future__ import annotations
 
+import inspect
 import math
 import sys
 import types
 from typing import Any
 
 import numpy as np
+from metaworld.utils import reward_utils
 from scipy.spatial.transform import Rotation
 
 _EYE = np.eye(3)
@@ -120,15 +124,78 @@ class DirectRotation:
         return Rotation.from_matrix(matrix) if quat is None else _Quaternion(quat)
 
 
+#: Meta-World's ``reward_utils.tolerance`` (unwrapped: :func:`tolerance` names it as ``__wrapped__``, so that a
+#: reload of this module after :func:`install` still finds the original).
+meta_world_tolerance = inspect.unwrap(reward_utils.tolerance)
+_SIGMOID_SCALES: dict[tuple[str, float], Any] = {}
+_NUMBER = (int, float, np.float64)
+
+
+def tolerance(
+    x: Any,
+    bounds: tuple[float, float] = (0.0, 0.0),
+    margin: Any = 0.0,
+    sigmoid: str = "gaussian",
+    value_at_margin: float = 0.1,
+) -> Any:
+    """Meta-World's (dm_control's) ``reward_utils.tolerance`` for one float ``x`` and the two sigmoids its tasks
+    use, with the original's operations on the same float64 values; anything else goes to the original.
+
+    ``1`` if ``lower ≤ x ≤ upper``; else ``0`` if ``margin = 0``; else ``s(d)`` with ``d = (lower − x) / margin``
+    below the bounds and ``(x − upper) / margin`` above them, where ``s(d) = 1 / ((d·c)² + 1)``,
+    ``c = √(1/v − 1)`` (``long_tail``) or ``s(d) = exp(−½ (d·c)²)``, ``c = √(−2 ln v)`` (``gaussian``), ``v`` =
+    ``value_at_margin`` (so ``s(1) = v``). ``c`` is computed once per ``(sigmoid, v)`` by the original's numpy
+    expression, and ``d·c`` is a numpy float64, so the square, the exponential and the division are numpy's, as in
+    the original (``tests/test_metaworld_fast.py`` compares the bits). Invalid bounds, margins or ``v`` go to the
+    original, which raises its error.
+    """
+    lower, upper = bounds
+    if (
+        type(x) not in (float, np.float64)
+        or type(margin) not in _NUMBER
+        or type(lower) not in _NUMBER
+        or type(upper) not in _NUMBER
+        or sigmoid not in ("long_tail", "gaussian")
+        or lower > upper
+        or margin < 0
+        or not 0 < value_at_margin < 1
+    ):
+        return meta_world_tolerance(x, bounds, margin, sigmoid, value_at_margin)  # type: ignore[arg-type]
+    if lower <= x <= upper:
+        return 1.0
+    if margin == 0:
+        return 0.0
+    scale = _SIGMOID_SCALES.get((sigmoid, value_at_margin))
+    if scale is None:
+        v = value_at_margin
+        scale = np.sqrt(1 / v - 1) if sigmoid == "long_tail" else np.sqrt(-2 * np.log(v))
+        _SIGMOID_SCALES[sigmoid, value_at_margin] = scale
+    scaled = (lower - x if x < lower else x - upper) / margin * scale  # (d · c): a numpy float64
+    return float(1 / (scaled**2 + 1) if sigmoid == "long_tail" else np.exp(-0.5 * scaled**2))
+
+
+tolerance.__wrapped__ = meta_world_tolerance  # type: ignore[attr-defined]
+
+#: attribute name in Meta-World's modules → (the original objects it may hold, the replacement)
+_REPLACEMENTS: dict[str, tuple[tuple[Any, ...], Any]] = {
+    "Rotation": ((Rotation, DirectRotation), DirectRotation),
+    "tolerance": ((meta_world_tolerance, tolerance), tolerance),
+}
+
+
 def install() -> list[str]:
-    """Bind :class:`DirectRotation` as ``Rotation`` in every loaded ``metaworld`` module that imported scipy's
-    (idempotent); returns their names."""
+    """Bind :class:`DirectRotation` as ``Rotation`` and :func:`tolerance` as ``tolerance`` in every loaded
+    ``metaworld`` module that holds scipy's / Meta-World's (``reward_utils`` itself, so every
+    ``reward_utils.tolerance(...)`` call; idempotent); returns the names of the modules changed."""
     names = []
     for name, module in list(sys.modules.items()):
-        if name.startswith("metaworld") and getattr(module, "Rotation", None) in (Rotation, DirectRotation):
-            module.Rotation = DirectRotation  # type: ignore[attr-defined]
-            names.append(name)
-    return names
+        if not name.startswith("metaworld"):
+            continue
+        for attribute, (originals, replacement) in _REPLACEMENTS.items():
+            if any(getattr(module, attribute, None) is original for original in originals):
+                setattr(module, attribute, replacement)
+                names.append(name)
+    return sorted(set(names))
 
 
 def combined_observation(env: Any) -> np.ndarray:
@@ -155,7 +222,7 @@ def combined_observation(env: Any) -> np.ndarray:
 
 def bind(env: Any) -> None:
     """Bind :func:`touching_object` and :func:`combined_observation` to a raw Meta-World env and
-    :func:`install` :class:`DirectRotation`."""
+    :func:`install` :class:`DirectRotation` and :func:`tolerance`."""
     env.touching_object = types.MethodType(touching_object, env)
     env._get_curr_obs_combined_no_goal = types.MethodType(combined_observation, env)
     install()
