@@ -11,6 +11,12 @@ RL_RESULTS = RESULTS / "rl"  #: rl_results.py's records, logs, curves and report
 SFT_RESULTS = RESULTS / "sft"  #: the committed SFT zips and their evaluations
 
 
+def checkpoint_folder(log_dir: Path) -> Path:
+    """Where a resumable run keeps ``checkpoint.pt`` and its start log (``sb3-dvla train --checkpoint``): inside its
+    log folder ``logs/<run>/``, beside rl-zoo's ``ppo/``."""
+    return log_dir / "checkpoint"
+
+
 def machine() -> dict[str, str]:
     """What a record needs to say about where it ran: SFT is bit-reproducible given seed, data and code on one
     machine, but torch's CPU kernels dispatch on the instruction set (AVX2 / AVX512), so another CPU can give

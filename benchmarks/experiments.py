@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from common import RL_RESULTS, ROOT, SFT_RESULTS  # benchmarks/common.py
+from common import RL_RESULTS, ROOT, SFT_RESULTS, checkpoint_folder  # benchmarks/common.py
 
 from sb3_dvla.zoo import recipe_params
 
@@ -187,7 +187,7 @@ class Run:
         args += ["-n", str(self.timesteps), "--seed", str(self.seed), "-f", str(log_dir), "--eval-freq", "-1"]
         args += ["--num-threads", "1", "--log-interval", "10", "--tensorboard-log", str(log_dir / "tb")]
         if self.resumable:  # checkpoint after every update; launching the run again resumes it
-            args += ["--checkpoint", str(log_dir / "checkpoint")]
+            args += ["--checkpoint", str(checkpoint_folder(log_dir))]
         if self.env_kwargs:
             args += ["--env-kwargs", *(f"{k}:{v}" for k, v in self.env_kwargs.items())]
         if self.hyperparams:
@@ -538,7 +538,15 @@ def resumed_episodes(name: str, folders: list[Path], out: Path = RL_RESULTS) -> 
     from sb3_dvla.callbacks.resume import read_starts
     from sb3_dvla.curves import load_resumed_episodes
 
-    return load_resumed_episodes(folders, read_starts(out / "logs" / name / "checkpoint"))
+    return load_resumed_episodes(folders, read_starts(checkpoint_folder(out / "logs" / name)))
+
+
+def algorithm_folder_starts(folder: Path) -> list[tuple[float | None, float]]:
+    """The start log of the run whose rl-zoo algorithm folder is ``folder`` (``logs/<run>/ppo``): the
+    ``starts_of`` of :func:`sb3_dvla.curves.group_curve` for this script's layout."""
+    from sb3_dvla.callbacks.resume import read_starts
+
+    return read_starts(checkpoint_folder(Path(folder).parent))
 
 
 def committed_model(name: str, out: Path = RL_RESULTS) -> Path:

@@ -13,7 +13,12 @@ from pathlib import Path
 
 import numpy as np
 from common import SFT_RESULTS  # benchmarks/common.py
-from experiments import continuation_groups, resumed_episodes, run_folders  # benchmarks/experiments.py
+from experiments import (  # benchmarks/experiments.py
+    algorithm_folder_starts,
+    continuation_groups,
+    resumed_episodes,
+    run_folders,
+)
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
 
@@ -240,7 +245,7 @@ def draw_figure(out: Path, name: str, specs: list[str], *, window: int = 50, tit
     for spec in specs:
         label = spec.partition("=")[0]
         try:
-            points[label] = group_curve(spec, window=window, x=x)[1]
+            points[label] = group_curve(spec, window=window, x=x, starts_of=algorithm_folder_starts)[1]
         except FileNotFoundError:  # no run folder or no monitor file of some run
             if label in saved:
                 points[label] = saved[label]

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import glob
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -81,9 +81,14 @@ def load_resumed_episodes(
     return pd.concat(frames, ignore_index=True)
 
 
-def load_run(folder: str | Path) -> pd.DataFrame:
+Starts = Sequence[tuple[float | None, float]]  #: ``(saved_at, started_at)`` per start (see load_resumed_episodes)
+StartsOf = Callable[[Path], Starts]  #: a run folder -> the starts its checkpoint folder logged
+
+
+def load_run(folder: str | Path, starts: Starts = ()) -> pd.DataFrame:
     """The episodes of one run: a folder of monitor files, or an rl-zoo algorithm folder (``logs/ppo``) whose
-    ``<env>_<n>`` subfolders are one run resumed into new folders (joined by :func:`load_resumed_episodes`)."""
+    ``<env>_<n>`` subfolders are one run resumed into new folders (joined by :func:`load_resumed_episodes`, which
+    drops with ``starts`` what a restart redid)."""
     path = Path(folder)
     if any(path.glob("*.monitor.csv")):
         return load_episodes(path)
@@ -91,7 +96,7 @@ def load_run(folder: str | Path) -> pd.DataFrame:
     if not parts:
         raise FileNotFoundError(f"no *.monitor.csv in {path} or its <env>_<n> subfolders")
     ordered: list[Path] = sorted(parts, key=lambda f: int(f.name.rpartition("_")[2]))
-    return load_resumed_episodes(ordered)
+    return load_resumed_episodes(ordered, starts)
 
 
 def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.ndarray:
@@ -138,26 +143,34 @@ def plot_learning_curves(
     n_points: int = 200,
     title: str | None = None,
     x: str = "env_steps",
+    starts_of: StartsOf | None = None,
 ) -> Path:
     """Plot one mean ± std band per group and write ``out`` (an image) and ``out`` with ``.json`` (the points).
 
     :param groups: ``"LABEL=GLOB[,GLOB]"`` or run folders (see :func:`parse_group` and :func:`load_run`); seeds
         of a group are averaged.
     :param x: ``"env_steps"`` (simulator steps) or ``"t"`` (wall-clock seconds of training, from the monitors).
+    :param starts_of: each run folder's start log (e.g. ``read_starts`` of its checkpoint folder), so that what a
+        restart redid counts once; None: every episode counts.
     """
-    points = dict(group_curve(spec, window=window, n_points=n_points, x=x) for spec in groups)
+    points = dict(group_curve(spec, window=window, n_points=n_points, x=x, starts_of=starts_of) for spec in groups)
     return draw_curves(points, out, window=window, title=title)
 
 
 def group_curve(
-    spec: str | Path, *, window: int = 50, n_points: int = 200, x: str = "env_steps"
+    spec: str | Path,
+    *,
+    window: int = 50,
+    n_points: int = 200,
+    x: str = "env_steps",
+    starts_of: StartsOf | None = None,
 ) -> tuple[str, dict[str, list[float] | int]]:
     """One group's curve points, as :func:`plot_learning_curves` draws them: its label and ``{x: grid, "mean",
-    "std", "n_runs"}`` over its seeds' runs (``spec``: see :func:`parse_group`)."""
+    "std", "n_runs"}`` over its seeds' runs (``spec``: see :func:`parse_group`; ``starts_of``: see there)."""
     if x not in ("env_steps", "t"):
         raise ValueError(f"x must be 'env_steps' or 't', got {x!r}")
     label, runs = parse_group(str(spec))
-    episodes = [load_run(r) for r in runs]
+    episodes = [load_run(r, starts_of(r) if starts_of else ()) for r in runs]
     if x == "t":  # the curve's x axis is the wall time: put it where success_curve reads the x values
         episodes = [e.assign(env_steps=e["t"]) for e in episodes]
     first = max(first_full_window(e, window) for e in episodes)

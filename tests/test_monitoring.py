@@ -172,6 +172,25 @@ def test_plot_joins_resumed_folders_and_draws_wall_time(tmp_path):
     assert steps["env_steps"][-1] == 480 and wall["t"][-1] == 60.0  # both folders, end to end
 
 
+def test_curves_count_what_a_restart_redid_once(tmp_path):
+    """The curve of a run resumed into ``env_2`` ends at the steps that count once when ``starts_of`` gives its
+    start log: env_1's episodes after its last checkpoint (time 20.5) were redone by env_2."""
+    for part, t_start in ((1, 0.0), (2, 100.0)):
+        folder = tmp_path / "run-s0" / "ppo" / f"env_{part}"
+        folder.mkdir(parents=True)
+        header = f'#{{"t_start": {t_start}, "env_id": "x"}}\nr,l,t,is_success,inner_steps\n'
+        rows = [f"{i % 2},8,{i}.0,{bool(i % 2)},8" for i in range(1, 31)]
+        (folder / "0.monitor.csv").write_text(header + "\n".join(rows) + "\n")
+    from sb3_dvla.curves import group_curve
+
+    spec = f"run={tmp_path}/run-s0/ppo"
+    assert group_curve(spec, window=10)[1]["env_steps"][-1] == 480  # no start log: all 60 episodes
+    starts = [(0.0, 0.0), (20.5, 100.0)]  # fresh start, then resumed from the checkpoint written at 20.5
+    points = group_curve(spec, window=10, starts_of=lambda folder: starts)[1]
+    assert points["env_steps"][-1] == (20 + 30) * 8
+    assert group_curve(spec, window=10, x="t", starts_of=lambda folder: starts)[1]["t"][-1] == 20.0 + 30.0
+
+
 def test_group_curve_and_draw_curves_are_plot_learning_curves(tmp_path):
     """The points of :func:`group_curve`, drawn by :func:`draw_curves`, are what ``plot_learning_curves`` saves."""
     header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
