@@ -160,6 +160,11 @@ def mt10_section(groups: dict[str, list[dict]], demos: int, mode: str, summary: 
         cells = " | ".join(spread(per_task[t]) for t in MT10_TASKS)
         lines.append(f"| SFT → RL {k} | {len(records)} | {cells} | **{spread(avgs)}** | {spread(mins)} | "
                      f"{delta(pairs) if pairs else '-'} | {' | '.join(efficiency_cells(records))} |")  # fmt: skip
+    hybrid_records = groups.get(f"hl-mt10-sft{demos}-hybrid")
+    for k in ("k1", "k2"):
+        if hybrid_records and (fixed := groups.get(f"hl-mt10-sft{demos}-{k}")):
+            out["RL hybrid"].setdefault("vs", {})[f"RL {k}"] = pairs = between(fixed, hybrid_records, mode)
+            lines.append(f"\nHybrid - {k}, paired per seed: {delta(pairs)} ({n_seeds(len(pairs))}).")
     target = "≥ +0.15 average over SFT" if demos == 10 else "≥ 0.95 average, every task ≥ 0.85"
     return [f"### {demos} demos, {DECODING[mode]} (target: {target})", "", *lines, ""]
 
@@ -257,13 +262,15 @@ def efficiency_section(groups: dict[str, list[dict]], summary: dict) -> list[str
 SEEDS_ASKED = 3  #: seeds per row that the issue asks for
 
 
-def verdict(name: str, measured: str | None, met: bool, seeds: int = 0) -> str:
-    """One target's line: not run yet (nothing measured), or met / not met with what was measured on how many
-    seeds (provisional below :data:`SEEDS_ASKED`)."""
+def verdict(name: str, measured: str | None, met: bool | None, seeds: int = 0) -> str:
+    """One target's line: not run yet (nothing measured), or met / not met / undecided (``met=None``: the
+    criterion needs more seeds) with what was measured on how many seeds (provisional below
+    :data:`SEEDS_ASKED`)."""
     if measured is None:
         return f"- {name}: not run yet"
     count = n_seeds(seeds) + (f", provisional: {SEEDS_ASKED} asked" if seeds < SEEDS_ASKED else "")
-    return f"- {name}: {'**met**' if met else 'not met'} ({measured}; {count})"
+    state = "undecided" if met is None else "**met**" if met else "not met"
+    return f"- {name}: {state} ({measured}; {count})"
 
 
 def mt10_targets(summary: dict) -> list[str]:
@@ -293,12 +300,14 @@ def mt10_targets(summary: dict) -> list[str]:
         measured, met, n = None, False, 0
         if "hybrid" in avg and fixed:
             best_k = max(fixed, key=fixed.__getitem__)
-            spread_ = max(float(np.std(v["avg"])) for v in groups.values())
-            timed = f"timed update hybrid {hybrid_s:.1f} s, K=4 {k4_s:.1f} s (efficiency.json)"
-            measured = f"hybrid {avg['hybrid']:.3f}, best fixed {best_k} {fixed[best_k]:.3f}, seed std ≤ {spread_:.3f}"
-            measured += f"; {timed}"
-            met = fixed[best_k] - avg["hybrid"] <= spread_ and hybrid_s < k4_s
             n = min(len(v["avg"]) for v in groups.values())
+            spread_ = max(float(np.std(v["avg"])) for v in groups.values())
+            paired = delta(groups["RL hybrid"]["vs"][f"RL {best_k}"])
+            measured = f"hybrid {avg['hybrid']:.3f}, best fixed {best_k} {fixed[best_k]:.3f}, paired {paired}, "
+            measured += f"seed std ≤ {spread_:.3f}" if n > 1 else "no seed spread with one seed"
+            measured += f"; timed update hybrid {hybrid_s:.1f} s, K=4 {k4_s:.1f} s (efficiency.json)"
+            faster = hybrid_s < k4_s
+            met = (fixed[best_k] - avg["hybrid"] <= spread_ and faster) if n > 1 else (None if faster else False)
         name = f"hybrid K within the best fixed K's seed spread, faster per update than K = 4 ({demos} demos, greedy)"
         lines.append(verdict(name, measured, met, n))
     return lines

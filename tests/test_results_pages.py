@@ -170,6 +170,35 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert "| K=1 | hl-mt10-sft10-k1 | 1 | 1.00M | 48 | 2 | 100 |" in text
 
 
+@pytest.mark.parametrize(
+    ("hybrid", "state"),
+    [
+        (["1" * 8 + "00"], "undecided"),  # one seed: no seed spread to be within
+        (["1" * 7 + "000", "1" * 9 + "0"], "**met**"),  # 0.80 ± 0.10 against K = 1's 0.85 ± 0.05
+        (["1" * 5 + "0" * 5] * 2, "not met"),  # 0.50 ± 0 against 0.85 ± 0.05
+    ],
+)
+def test_hybrid_target_is_decided_by_the_seed_spread(tmp_path, hybrid, state):
+    """Hybrid K against the best fixed K: within the largest seed std (and faster than K = 4 per timed update),
+    undecided with one seed; the paired difference to the best fixed K is on the page."""
+    from report_headline import MT10_TASKS, headline_page
+
+    (tmp_path / "runs").mkdir()
+    tasks = [(t, "sb3_dvla/MetaWorld-MT10-v3", i) for i, t in enumerate(MT10_TASKS)]
+    fixed = ["1" * 8 + "00", "1" * 9 + "0"][: len(hybrid)]
+    records = [_record("hl-mt10-sft10-k1", s, tasks, 1, rl, "1" * 5 + "0" * 5) for s, rl in enumerate(fixed)]
+    records += [_record("hl-mt10-sft10-hybrid", s, tasks, 1, rl, "1" * 5 + "0" * 5) for s, rl in enumerate(hybrid)]
+    for record in records:
+        name = f"{record['run']['name']}.json"
+        (tmp_path / "runs" / name).write_text(json.dumps(record))
+    text, summary = headline_page(tmp_path)
+    target = "- hybrid K within the best fixed K's seed spread, faster per update than K = 4 (10 demos, greedy)"
+    line = next(line for line in text.splitlines() if line.startswith(target))
+    assert line.startswith(f"{target}: {state} (hybrid ") and "best fixed k1" in line
+    pairs = summary["MT10 10 demos greedy"]["RL hybrid"]["vs"]["RL k1"]
+    assert len(pairs) == len(hybrid) and f"Hybrid - k1, paired per seed: {'+' if pairs[0][0] >= 0 else ''}" in text
+
+
 def test_every_headline_run_starts_from_a_committed_file():
     """A headline run's --sft zip or --bc anchor is in git (a fresh clone can launch every run)."""
     import subprocess
