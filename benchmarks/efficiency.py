@@ -18,8 +18,17 @@ Protocol (one script run; every config in its own subprocess, so its peak memory
 
 One torch thread; run it on idle cores (nothing else running) or the times mean nothing.
 
+``--update-only --batches recipe`` times only the PPO update, on the envs the headline runs train on: the MT10 id
+with tasks sampled per episode and same-variation groups of 8 (``VariationGroups``, as the paper-group recipe of
+``zoo_configs/ppo.yml``), so that a per-task K map meets the task mix of a real batch instead of every task in
+every batch (every env's ten task simulators are built before the timing, as a long run has them); ``--steps``
+picks the K configs, among them the maps ``sb3-dvla select-k`` chose for the headline SFT zips (``hybrid-sft10``,
+``hybrid-sft50``). Its rows run back to back in one script run, so they compare.
+
     python benchmarks/efficiency.py                    # writes benchmarks/results/efficiency.{json,md}
     python benchmarks/efficiency.py --n-steps 64 --calls 50 --out /tmp/eff   # a quick look
+    python benchmarks/efficiency.py --update-only --batches recipe --archs default \
+        --steps K=1,K=2,K=4,hybrid-sft10,hybrid-sft50 --out benchmarks/results/efficiency_recipe
 """
 
 from __future__ import annotations
@@ -44,6 +53,11 @@ ENV_ID = "sb3_dvla/MetaWorld-MT10-v3"
 HYBRID = {0: 1, 1: 1, 2: 2, 3: 2, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1}  # zoo_configs/ppo.yml, MT10 entry
 ARCHS = {"default": {}, "large": dict(embed_dim=256, n_layers=4, n_heads=8)}
 STEPS: dict[str, Any] = {"K=1": 1, "K=2": 2, "K=4": 4, "hybrid": HYBRID}
+DEFAULT_STEPS = tuple(STEPS)  #: the full table's K configs
+for _demos in (10, 50):  # the per-task K of the headline runs' SFT zips (benchmarks/experiments.py MT10_DEFAULTS)
+    _map = RESULTS / "sft" / "defaults" / f"MetaWorld-MT10-v3-{_demos}demos" / "hybrid_steps.json"
+    STEPS[f"hybrid-sft{_demos}"] = {int(k): v for k, v in json.loads(_map.read_text())["denoising_steps"].items()}
+BATCHES = ("pinned", "recipe")  #: every task in every batch / the paper-group recipe's sampled tasks and groups
 MINIBATCH = 512
 CHUNK = 8  #: simulator steps per DVLA decision (the MT10 id's chunk size)
 TASK_SLICE = (39, 49)  #: the one-hot task id in MT10's observation, which the hybrid map reads
@@ -96,15 +110,24 @@ class Timed:
 
 
 def make_model(policy: str, steps: Any, arch: dict[str, Any], args: argparse.Namespace):  # type: ignore[no-untyped-def]
-    """A PPO at the paper-group recipe's update shape on ``args.n_envs`` MT10 envs (each env pinned to one task,
-    so every batch holds every task)."""
+    """A PPO at the paper-group recipe's update shape on ``args.n_envs`` MT10 envs: each env pinned to one task, so
+    every batch holds every task (``--batches pinned``), or the MT10 id's envs with a task sampled per episode in
+    same-variation groups of 8, as the recipe trains (``--batches recipe``; DVLA only)."""
     from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecEnv
 
+    import sb3_dvla
     from sb3_dvla.envs.metaworld import make_metaworld_vec_env
 
     chunk = CHUNK if policy == "DVLAPolicy" else None
-    tasks = [i % 10 for i in range(args.n_envs)]
-    env = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=chunk)
+    env: VecEnv
+    if args.batches == "recipe":
+        env = sb3_dvla.VariationGroups(make_vec_env(ENV_ID, n_envs=args.n_envs, seed=0), group_size=8, seed=0)
+        for task in range(10):  # build every env's ten task envs now: a long run pays this once, not per update
+            env.env_method("_env", task)
+    else:
+        env = make_metaworld_vec_env("MT10", seed=0, tasks=[i % 10 for i in range(args.n_envs)], chunk_size=chunk)
     kwargs: dict[str, Any] = {}
     if policy == "DVLAPolicy":
         kwargs = dvla_kwargs(steps, arch)
@@ -204,8 +227,12 @@ def inference_mode_row(model: Any, obs: np.ndarray, calls: int) -> dict[str, Any
 def run_config(policy: str, arch: str, steps: str, args: argparse.Namespace) -> dict[str, Any]:
     th.set_num_threads(1)
     th.manual_seed(0)
-    matmul = matmul_flops_per_s()
     model = make_model(policy, STEPS.get(steps), ARCHS.get(arch, {}), args)
+    if args.update_only:
+        k = STEPS[steps]  # an int or a per-task map
+        return dict(policy=policy, arch=arch, steps=steps, update=update_row(model),
+                    map_mean_k=float(np.mean(list(k.values())) if isinstance(k, dict) else k))  # fmt: skip
+    matmul = matmul_flops_per_s()
     obs = model.get_env().reset()
     row: dict[str, Any] = dict(policy=policy, arch=arch, steps=steps, matmul_flops_per_s=round(matmul))
     row.update(latency_rows(model, obs, args.calls))
@@ -235,7 +262,7 @@ def interleaved_latency(args: argparse.Namespace) -> dict[str, Any]:
     plain = make_metaworld_vec_env("MT10", seed=0, tasks=tasks, chunk_size=None)
     models: dict[str, tuple[Any, Any]] = {"MlpPolicy": (PPO("MlpPolicy", plain, seed=0), plain.reset())}
     for arch in args.archs.split(","):
-        for steps, spec in STEPS.items():
+        for steps, spec in ((k, STEPS[k]) for k in DEFAULT_STEPS):
             model = PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=dvla_kwargs(spec, ARCHS[arch]))
             models[f"{arch} {steps}"] = models[f"{arch} {steps}{NO_INFERENCE_MODE}"] = (model, chunked.reset())
             twin = PPO("DVLAPolicy", chunked, seed=0, policy_kwargs=dvla_kwargs(spec, ARCHS[arch]))
@@ -396,6 +423,39 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def update_markdown(result: dict[str, Any]) -> str:
+    """The ``--update-only`` page: one PPO update per K config, by part (seconds)."""
+    p = result["protocol"]
+    lines = [
+        "# Time per PPO update by K (benchmarks/efficiency.py --update-only)",
+        "",
+        f"{p['env']}, batches: {p['batches']} ({BATCH_NOTES[p['batches']]}); one rollout of {p['n_envs']} x "
+        f"{p['n_steps']} decisions and one epoch of {MINIBATCH}-decision minibatches from a fresh policy, one torch "
+        f"thread, the rows back to back in one script run ({result['measured_at']['date']}, commit "
+        f"{result['measured_at']['commit']}, {result['machine']['platform']}). `policy` is everything outside "
+        "`VecEnv.step`, the part that depends on K.",
+        "",
+        "| K | map mean K | update (s) | simulator | policy | rollout policy | replay fwd | rest of train |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in result["rows"]:
+        u = r["update"]
+        lines.append(
+            f"| {r['steps']} | {r['map_mean_k']:.1f} | {u['total_s']:.1f} | {u['simulator_s']:.1f} | "
+            f"{u['total_s'] - u['simulator_s']:.1f} | {u['rollout_policy_s']:.1f} | {u['replay_forward_s']:.1f} | "
+            f"{u['train_rest_s']:.1f} |"
+        )
+    maps = {name: STEPS[name] for name in p["steps"] if isinstance(STEPS[name], dict)}
+    lines += ["", "Per-task maps (task index: K): " + "; ".join(f"{n} {m}" for n, m in maps.items()), ""]
+    return "\n".join(lines)
+
+
+BATCH_NOTES = {
+    "pinned": "each env pinned to one task, so every batch holds every task",
+    "recipe": "the MT10 id, a task sampled per episode, same-variation groups of 8 as in the paper-group recipe",
+}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--n-envs", type=int, default=16)
@@ -405,8 +465,16 @@ def main() -> None:
     parser.add_argument("--out", default=str(RESULTS / "efficiency"))
     parser.add_argument("--config", default=None, help=argparse.SUPPRESS)  # internal: policy:arch:steps
     parser.add_argument("--latency-only", action="store_true", help="rerun the interleaved latency into --out's JSON")
+    parser.add_argument("--update-only", action="store_true", help="time only the PPO update (update_markdown)")
+    parser.add_argument("--batches", choices=BATCHES, default="pinned")
+    parser.add_argument("--steps", default=",".join(DEFAULT_STEPS), help=f"K configs, of: {', '.join(STEPS)}")
     args = parser.parse_args()
     out = Path(args.out)
+    steps = args.steps.split(",")
+    if unknown := [s for s in steps if s not in STEPS]:
+        parser.error(f"unknown --steps {unknown}; choose from {', '.join(STEPS)}")
+    if args.batches == "recipe" and not args.update_only:
+        parser.error("--batches recipe times the update only: add --update-only")
     if args.latency_only:  # redo the interleaved latency of an existing record
         result = json.loads(out.with_suffix(".json").read_text())
         add_latency(result, args)
@@ -418,12 +486,13 @@ def main() -> None:
         policy, arch, steps = args.config.split(":")
         print(json.dumps(run_config(policy, arch, steps, args)))
         return
-    configs = [("MlpPolicy", "-", "-")]
-    configs += [("DVLAPolicy", arch, steps) for arch in args.archs.split(",") for steps in STEPS]
+    configs = [] if args.update_only else [("MlpPolicy", "-", "-")]
+    configs += [("DVLAPolicy", arch, k) for arch in args.archs.split(",") for k in steps]
     rows = []
     for config in configs:
         cmd = [sys.executable, __file__, "--config", ":".join(config), "--n-envs", str(args.n_envs),
-               "--n-steps", str(args.n_steps), "--calls", str(args.calls)]  # fmt: skip
+               "--n-steps", str(args.n_steps), "--calls", str(args.calls), "--batches", args.batches]  # fmt: skip
+        cmd += ["--update-only"] if args.update_only else []
         done = subprocess.run(cmd, capture_output=True, text=True, check=True)
         rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
         print(
@@ -435,6 +504,14 @@ def main() -> None:
         machine=dict(platform=platform.platform(), torch=th.__version__, processor=platform.processor()),
         rows=rows,
     )  # fmt: skip
+    if args.update_only:
+        result["protocol"].update(batches=args.batches, steps=steps, maps={k: STEPS[k] for k in steps})
+        result["measured_at"] = dict(commit=git_commit(), date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.with_suffix(".json").write_text(json.dumps(result, indent=1))
+        out.with_suffix(".md").write_text(update_markdown(result))
+        print(update_markdown(result))
+        return
     add_latency(result, args)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(result, indent=1))

@@ -232,10 +232,14 @@ def mean_delta(pairs: list[tuple[float, float]]) -> float:
     return float(np.mean([d for d, _ in pairs]))
 
 
-def timed_update(arch: str, steps: str) -> float:
-    """Seconds of one timed paper-group update (``benchmarks/results/efficiency.json``, idle cores, MT10)."""
-    rows = json.loads((RESULTS / "efficiency.json").read_text())["rows"]
-    return float(next(r["update"]["total_s"] for r in rows if r["arch"] == arch and r["steps"] == steps))
+RECIPE_TIMING = RESULTS / "efficiency_recipe.json"  #: efficiency.py --update-only --batches recipe
+
+
+def timed_update(steps: str) -> float | None:
+    """Seconds of one timed paper-group update of the default model with K config ``steps`` on the recipe's MT10
+    batches (:data:`RECIPE_TIMING`, one script run on idle cores), or None if that config was not timed."""
+    rows = json.loads(RECIPE_TIMING.read_text())["rows"] if RECIPE_TIMING.exists() else []
+    return next((float(r["update"]["total_s"]) for r in rows if r["arch"] == "default" and r["steps"] == steps), None)
 
 
 def k_label(group: str) -> str | None:
@@ -288,16 +292,18 @@ def mt10_targets(summary: dict) -> list[str]:
         level = {k: (float(np.mean(v["avg"])), float(np.mean(v["min"]))) for k, v in rl[50, decoding].items()}
         top = max(level, key=lambda k: level[k][0], default=None)
         measured = top and f"best {top}: average {level[top][0]:.3f}, lowest task {level[top][1]:.3f}"
-        met = bool(top) and level[top][0] >= 0.95 and level[top][1] >= 0.85
+        level_met = bool(top) and level[top][0] >= 0.95 and level[top][1] >= 0.85
         n = len(rl[50, decoding][top]["avg"]) if top else 0
         name = f"MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 ({decoding})"
-        lines.append(verdict(name, measured, met, n))
-    hybrid_s, k4_s = timed_update("default", "hybrid"), timed_update("default", "K=4")
+        lines.append(verdict(name, measured, level_met, n))
+    k4_s = timed_update("K=4")
     for demos in MT10_DEFAULTS:
+        hybrid_s = timed_update(f"hybrid-sft{demos}")
         groups = rl[demos, "greedy"]
         avg = {k.removeprefix("RL "): float(np.mean(v["avg"])) for k, v in groups.items()}
         fixed = {k: v for k, v in avg.items() if k != "hybrid"}
-        measured, met, n = None, False, 0
+        measured, n = None, 0
+        met: bool | None = False
         if "hybrid" in avg and fixed:
             best_k = max(fixed, key=fixed.__getitem__)
             n = min(len(v["avg"]) for v in groups.values())
@@ -305,9 +311,14 @@ def mt10_targets(summary: dict) -> list[str]:
             paired = delta(groups["RL hybrid"]["vs"][f"RL {best_k}"])
             measured = f"hybrid {avg['hybrid']:.3f}, best fixed {best_k} {fixed[best_k]:.3f}, paired {paired}, "
             measured += f"seed std ≤ {spread_:.3f}" if n > 1 else "no seed spread with one seed"
-            measured += f"; timed update hybrid {hybrid_s:.1f} s, K=4 {k4_s:.1f} s (efficiency.json)"
-            faster = hybrid_s < k4_s
-            met = (fixed[best_k] - avg["hybrid"] <= spread_ and faster) if n > 1 else (None if faster else False)
+            faster: bool | None = None
+            if hybrid_s is None or k4_s is None:
+                measured += f"; this map's update not timed yet ({RECIPE_TIMING.name})"
+            else:
+                measured += f"; timed update hybrid {hybrid_s:.1f} s, K=4 {k4_s:.1f} s ({RECIPE_TIMING.name})"
+                faster = hybrid_s < k4_s
+            within = fixed[best_k] - avg["hybrid"] <= spread_ if n > 1 else None
+            met = False if False in (within, faster) else None if None in (within, faster) else True
         name = f"hybrid K within the best fixed K's seed spread, faster per update than K = 4 ({demos} demos, greedy)"
         lines.append(verdict(name, measured, met, n))
     return lines

@@ -170,33 +170,43 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert "| K=1 | hl-mt10-sft10-k1 | 1 | 1.00M | 48 | 2 | 100 |" in text
 
 
+WITHIN = ["1" * 7 + "000", "1" * 9 + "0"]  # hybrid 0.80 ± 0.10 against K = 1's 0.85 ± 0.05
+
+
 @pytest.mark.parametrize(
-    ("hybrid", "state"),
+    ("hybrid", "seconds", "state"),
     [
-        (["1" * 8 + "00"], "undecided"),  # one seed: no seed spread to be within
-        (["1" * 7 + "000", "1" * 9 + "0"], "**met**"),  # 0.80 ± 0.10 against K = 1's 0.85 ± 0.05
-        (["1" * 5 + "0" * 5] * 2, "not met"),  # 0.50 ± 0 against 0.85 ± 0.05
+        (["1" * 8 + "00"], 80.0, "undecided"),  # one seed: no seed spread to be within
+        (WITHIN, 80.0, "**met**"),
+        (WITHIN, 95.0, "not met"),  # slower per update than K = 4 (90 s)
+        (WITHIN, None, "undecided"),  # the map's update not timed
+        (["1" * 5 + "0" * 5] * 2, 80.0, "not met"),  # 0.50 ± 0 against 0.85 ± 0.05
     ],
 )
-def test_hybrid_target_is_decided_by_the_seed_spread(tmp_path, hybrid, state):
-    """Hybrid K against the best fixed K: within the largest seed std (and faster than K = 4 per timed update),
-    undecided with one seed; the paired difference to the best fixed K is on the page."""
+def test_hybrid_target_is_decided_by_the_seed_spread(tmp_path, monkeypatch, hybrid, seconds, state):
+    """Hybrid K against the best fixed K: within the largest seed std and faster than K = 4 per timed update of its
+    own map on the recipe's batches; undecided with one seed or no timing; the paired difference is on the page."""
+    import report_headline
     from report_headline import MT10_TASKS, headline_page
 
+    timed = [("K=4", 90.0), *([("hybrid-sft10", seconds)] if seconds else [])]
+    timing = tmp_path / "efficiency_recipe.json"
+    timing.write_text(json.dumps({"rows": [dict(arch="default", steps=k, update=dict(total_s=t)) for k, t in timed]}))
+    monkeypatch.setattr(report_headline, "RECIPE_TIMING", timing)
     (tmp_path / "runs").mkdir()
     tasks = [(t, "sb3_dvla/MetaWorld-MT10-v3", i) for i, t in enumerate(MT10_TASKS)]
     fixed = ["1" * 8 + "00", "1" * 9 + "0"][: len(hybrid)]
     records = [_record("hl-mt10-sft10-k1", s, tasks, 1, rl, "1" * 5 + "0" * 5) for s, rl in enumerate(fixed)]
     records += [_record("hl-mt10-sft10-hybrid", s, tasks, 1, rl, "1" * 5 + "0" * 5) for s, rl in enumerate(hybrid)]
     for record in records:
-        name = f"{record['run']['name']}.json"
-        (tmp_path / "runs" / name).write_text(json.dumps(record))
+        (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
     text, summary = headline_page(tmp_path)
     target = "- hybrid K within the best fixed K's seed spread, faster per update than K = 4 (10 demos, greedy)"
     line = next(line for line in text.splitlines() if line.startswith(target))
     assert line.startswith(f"{target}: {state} (hybrid ") and "best fixed k1" in line
+    assert (f"timed update hybrid {seconds:.1f} s, K=4 90.0 s" if seconds else "not timed yet") in line
     pairs = summary["MT10 10 demos greedy"]["RL hybrid"]["vs"]["RL k1"]
-    assert len(pairs) == len(hybrid) and f"Hybrid - k1, paired per seed: {'+' if pairs[0][0] >= 0 else ''}" in text
+    assert len(pairs) == len(hybrid) and "Hybrid - k1, paired per seed: " in text
 
 
 def test_every_headline_run_starts_from_a_committed_file():
