@@ -340,6 +340,9 @@ def add_latency(result: dict[str, Any], args: argparse.Namespace) -> None:
 
 
 def markdown(result: dict[str, Any]) -> str:
+    """The page of a record: the full table, or :func:`update_markdown` of an ``--update-only`` one."""
+    if result["protocol"].get("update_only"):
+        return update_markdown(result)
     rows, batch = result["rows"], f"predict_batch{result['protocol']['n_envs']}"
     mlp = next(r for r in rows if r["policy"] == "MlpPolicy")
     lines = [
@@ -505,12 +508,14 @@ def main() -> None:
         rows=rows,
     )  # fmt: skip
     if args.update_only:
-        result["protocol"].update(batches=args.batches, steps=steps, maps={k: STEPS[k] for k in steps})
+        result["protocol"].update(
+            update_only=True, batches=args.batches, steps=steps, maps={k: STEPS[k] for k in steps}
+        )
         result["measured_at"] = dict(commit=git_commit(), date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
         out.parent.mkdir(parents=True, exist_ok=True)
         out.with_suffix(".json").write_text(json.dumps(result, indent=1))
-        out.with_suffix(".md").write_text(update_markdown(result))
-        print(update_markdown(result))
+        out.with_suffix(".md").write_text(markdown(result))
+        print(markdown(result))
         return
     add_latency(result, args)
     out.parent.mkdir(parents=True, exist_ok=True)
