@@ -82,8 +82,8 @@ def test_every_published_sft_zip_is_committed():
 
 @pytest.mark.parametrize(
     ("script", "record"),
-    [("throughput", "throughput"), ("efficiency", "efficiency"), ("rollout_throughput", "rollout_throughput"),
-     ("sampler_bias", "sampler_bias")],
+    [("throughput", "throughput"), ("efficiency", "efficiency"), ("efficiency", "efficiency_recipe"),
+     ("rollout_throughput", "rollout_throughput"), ("sampler_bias", "sampler_bias")],
 )  # fmt: skip
 def test_benchmark_pages_rebuild(script, record):
     """Each benchmark's markdown page is its ``markdown()`` of the committed JSON record."""
