@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from experiments import MT10_DEFAULTS, hybrid_steps  # benchmarks/experiments.py
 
 RESULTS = Path(__file__).parent / "results"
 ENV_ID = "sb3_dvla/MetaWorld-MT10-v3"
@@ -54,9 +55,8 @@ HYBRID = {0: 1, 1: 1, 2: 2, 3: 2, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1}  # zoo_con
 ARCHS = {"default": {}, "large": dict(embed_dim=256, n_layers=4, n_heads=8)}
 STEPS: dict[str, Any] = {"K=1": 1, "K=2": 2, "K=4": 4, "hybrid": HYBRID}
 DEFAULT_STEPS = tuple(STEPS)  #: the full table's K configs
-for _demos in (10, 50):  # the per-task K of the headline runs' SFT zips (benchmarks/experiments.py MT10_DEFAULTS)
-    _map = RESULTS / "sft" / "defaults" / f"MetaWorld-MT10-v3-{_demos}demos" / "hybrid_steps.json"
-    STEPS[f"hybrid-sft{_demos}"] = {int(k): v for k, v in json.loads(_map.read_text())["denoising_steps"].items()}
+for _demos, _sft in MT10_DEFAULTS.items():  # the per-task K of the headline runs' SFT zips
+    STEPS[f"hybrid-sft{_demos}"] = {int(k): v for k, v in hybrid_steps(_sft)["denoising_steps"].items()}
 BATCHES = ("pinned", "recipe")  #: every task in every batch / the paper-group recipe's sampled tasks and groups
 MINIBATCH = 512
 CHUNK = 8  #: simulator steps per DVLA decision (the MT10 id's chunk size)
@@ -448,7 +448,7 @@ def update_markdown(result: dict[str, Any]) -> str:
             f"{u['total_s'] - u['simulator_s']:.1f} | {u['rollout_policy_s']:.1f} | {u['replay_forward_s']:.1f} | "
             f"{u['train_rest_s']:.1f} |"
         )
-    maps = {name: STEPS[name] for name in p["steps"] if isinstance(STEPS[name], dict)}
+    maps = {name: {int(k): v for k, v in m.items()} for name, m in p["maps"].items() if isinstance(m, dict)}
     lines += ["", "Per-task maps (task index: K): " + "; ".join(f"{n} {m}" for n, m in maps.items()), ""]
     return "\n".join(lines)
 

@@ -271,10 +271,15 @@ HEADLINE_DECISIONS, ABLATION_UPDATES = SCALE_DECISIONS, 24
 FETCH_GROUP = {**GROUP, "n_steps": "256"}
 
 
+def hybrid_steps(sft: Path) -> dict[str, Any]:
+    """What ``sb3-dvla select-k`` chose for an SFT zip: its ``hybrid_steps.json`` (written by
+    ``benchmarks/sft_results.py``): ``by_task``, ``denoising_steps`` (task index -> K) and ``policy_kwargs``."""
+    return dict(json.loads((sft.with_suffix("") / "hybrid_steps.json").read_text()))
+
+
 def hybrid(sft: Path) -> str:
-    """The ``policy_kwargs`` of the per-task K that ``sb3-dvla select-k`` chose for an SFT zip (its
-    ``hybrid_steps.json``, written by ``benchmarks/sft_results.py``)."""
-    return str(json.loads((sft.with_suffix("") / "hybrid_steps.json").read_text())["policy_kwargs"])
+    """The ``policy_kwargs`` of the per-task K that ``sb3-dvla select-k`` chose for an SFT zip."""
+    return str(hybrid_steps(sft)["policy_kwargs"])
 
 
 def headline(name: str, env_id: str, decisions: int, **kwargs: Any) -> Group:
