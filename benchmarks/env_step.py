@@ -44,22 +44,30 @@ from sb3_dvla.envs.metaworld_fast import (
     tolerance,
     touching_object,
 )
+from sb3_dvla.experts.base import Expert
 from sb3_dvla.experts.metaworld import MetaWorldExpert
 
 
-def episodes(env: MetaWorldTask, expert: MetaWorldExpert, n: int, steps: int) -> tuple[float, list[Any]]:
-    """Seconds per step over ``n`` expert episodes (variation seeds 0..n-1) and their trace."""
+def fingerprint(obs: Any) -> Any:
+    """An observation's bytes (each entry's, for a ``Dict`` observation)."""
+    return tuple((k, v.tobytes()) for k, v in obs.items()) if isinstance(obs, dict) else obs.tobytes()
+
+
+def episodes(env: Any, expert: Expert, n: int, steps: int) -> tuple[float, list[Any]]:
+    """Seconds per ``env.step`` over ``n`` expert episodes (variation seeds 0..n-1) and their trace (each step's
+    observation bytes, reward and info)."""
     trace: list[Any] = []
     elapsed, count = 0.0, 0
     for seed in range(n):
         obs, _ = env.reset(seed=seed)
+        expert.reset()
         for _ in range(steps):
             action = expert.act(obs)
             start = time.perf_counter()
             obs, reward, _, _, info = env.step(action)
             elapsed += time.perf_counter() - start
             count += 1
-            trace.append((obs.tobytes(), reward, sorted(info.items())))
+            trace.append((fingerprint(obs), reward, sorted(info.items())))
     return elapsed / count, trace
 
 

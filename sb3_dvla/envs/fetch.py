@@ -3,7 +3,8 @@
 Observations stay a ``Dict`` (``observation``, ``achieved_goal``, ``desired_goal``), which ``DVLAPolicy`` reads
 with SB3's ``CombinedExtractor``, so the goal structure is kept. Fetch's ``reset(seed=v)`` already selects a
 reproducible goal and object placement; the seed pool picks ``v``. ``reward="dense"`` uses the ``...Dense-v4``
-variant's shaped reward.
+variant's shaped reward. :func:`make_fetch` installs :func:`sb3_dvla.envs.fetch_fast.robot_get_obs` (the same
+observations, a fifth of a step faster).
 """
 
 from __future__ import annotations
@@ -40,7 +41,10 @@ def make_fetch(
         raise ValueError(f"unknown Fetch task {task!r}; valid tasks: {', '.join(TASKS)}")
     import gymnasium_robotics  # imported here: it is slow and prints a notice, and only Fetch ids need it
 
+    from sb3_dvla.envs import fetch_fast  # imports gymnasium_robotics' mujoco_utils
+
     gym.register_envs(gymnasium_robotics)
+    fetch_fast.install()  # the robot observation without its per-joint Python, the same arrays to the bit
     variant = "Dense" if reward == "dense" else ""
     # max_episode_steps=-1: no TimeLimit from gymnasium; compose() puts ours inside the chunk wrapper.
     base = gym.make(f"{task}{variant}-v4", max_episode_steps=-1, disable_env_checker=True, **kwargs)
