@@ -5,6 +5,8 @@ from __future__ import annotations
 import platform
 from pathlib import Path
 
+from sb3_dvla.callbacks.resume import CHECKPOINT_FILE
+
 ROOT = Path(__file__).resolve().parents[1]  #: the repository
 RESULTS = ROOT / "benchmarks" / "results"
 RL_RESULTS = RESULTS / "rl"  #: rl_results.py's records, logs, curves and reports
@@ -15,6 +17,11 @@ def checkpoint_folder(log_dir: Path) -> Path:
     """Where a resumable run keeps ``checkpoint.pt`` and its start log (``sb3-dvla train --checkpoint``): inside its
     log folder ``logs/<run>/``, beside rl-zoo's ``ppo/``."""
     return log_dir / "checkpoint"
+
+
+def checkpoint_file(log_dir: Path) -> Path:
+    """A resumable run's checkpoint: ``checkpoint_folder(log_dir) / CHECKPOINT_FILE``."""
+    return checkpoint_folder(log_dir) / CHECKPOINT_FILE
 
 
 def machine() -> dict[str, str]:

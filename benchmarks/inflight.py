@@ -17,7 +17,7 @@ import argparse
 import tarfile
 from pathlib import Path
 
-from common import RL_RESULTS, checkpoint_folder  # benchmarks/common.py
+from common import RL_RESULTS, checkpoint_file  # benchmarks/common.py
 
 
 def pack_path(name: str, out: Path = RL_RESULTS) -> Path:
@@ -30,13 +30,13 @@ def unfinished(out: Path = RL_RESULTS) -> list[str]:
     return sorted(
         d.name
         for d in (logs.iterdir() if logs.exists() else [])
-        if (checkpoint_folder(d) / "checkpoint.pt").exists() and not (out / "runs" / f"{d.name}.json").exists()
+        if checkpoint_file(d).exists() and not (out / "runs" / f"{d.name}.json").exists()
     )
 
 
 def saved(name: str, out: Path = RL_RESULTS) -> bool:
     """Whether a run has progress to resume: a checkpoint under ``logs/`` or a packed tarball."""
-    return (checkpoint_folder(out / "logs" / name) / "checkpoint.pt").exists() or pack_path(name, out).exists()
+    return checkpoint_file(out / "logs" / name).exists() or pack_path(name, out).exists()
 
 
 def pack(out: Path = RL_RESULTS) -> list[Path]:

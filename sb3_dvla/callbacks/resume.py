@@ -50,6 +50,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
+CHECKPOINT_FILE = "checkpoint.pt"  #: the file a checkpoint folder holds (:attr:`Resumable.file`)
 ENV_STATES = ("reset", "pickle")
 MODEL_ATTRS = (
     "num_timesteps",
@@ -132,7 +133,7 @@ class Resumable(CallbackList):
 
     @property
     def file(self) -> Path:
-        return self.path / "checkpoint.pt"
+        return self.path / CHECKPOINT_FILE
 
     # ------------------------------------------------------------------ events
     def _on_training_start(self) -> None:
