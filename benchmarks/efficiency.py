@@ -47,11 +47,12 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from experiments import MT10_DEFAULTS, hybrid_steps  # benchmarks/experiments.py
+from experiments import MT10_DEFAULTS, MT10_SFT, hybrid_steps  # benchmarks/experiments.py
 
 RESULTS = Path(__file__).parent / "results"
 ENV_ID = "sb3_dvla/MetaWorld-MT10-v3"
-HYBRID = {0: 1, 1: 1, 2: 2, 3: 2, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1}  # zoo_configs/ppo.yml, MT10 entry
+#: the full table's hybrid row: select-k's map for the earlier 50-demo MT10 SFT zip (the history groups' map)
+HYBRID = {int(k): v for k, v in hybrid_steps(MT10_SFT)["denoising_steps"].items()}
 ARCHS = {"default": {}, "large": dict(embed_dim=256, n_layers=4, n_heads=8)}
 STEPS: dict[str, Any] = {"K=1": 1, "K=2": 2, "K=4": 4, "hybrid": HYBRID}
 DEFAULT_STEPS = tuple(STEPS)  #: the full table's K configs

@@ -227,7 +227,14 @@ class Group:
 
 
 def mt10(only: str, name: str, decisions: int = MT10_DECISIONS, **kwargs: Any) -> Group:
-    """The MT10 env (all tasks, or one with ``env_kwargs={"fixed_task": ...}``) from the 50-demo MT10 SFT zip."""
+    """The MT10 env (all tasks, or one with ``env_kwargs={"fixed_task": ...}``) from the 50-demo MT10 SFT zip.
+
+    A group that sets no ``denoising_steps`` runs ``sb3-dvla select-k``'s map for that zip (:func:`hybrid`), which
+    ``zoo_configs/ppo.yml``'s MT10 entry held when these groups ran; it is pinned here because the YAML now holds
+    the map of the 50-demo defaults SFT (the headline runs' start)."""
+    given = kwargs.get("policy_kwargs")
+    if given is None or "denoising_steps" not in given:
+        kwargs["policy_kwargs"] = hybrid(MT10_SFT) if given is None else f"{{**{hybrid(MT10_SFT)}, **{given}}}"
     return Group(only, name, MT10, decisions, MT10_SFT, **kwargs)
 
 

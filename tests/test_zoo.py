@@ -107,3 +107,17 @@ def test_ppo_kwargs_are_the_yaml_entry_s_ppo_arguments(tmp_path):
     assert "n_envs" not in robot and "policy_kwargs" not in robot and "n_steps" in robot
     with pytest.raises(FileNotFoundError, match="zoo_configs"):
         ppo_kwargs("sb3_dvla/TargetChunk-v0", config=tmp_path / "none.yml")
+
+
+def test_the_mt10_entry_holds_the_defaults_sfts_hybrid_map():
+    """The YAML's per-task K is the one ``sb3-dvla select-k`` chose for the 50-demo defaults SFT zip."""
+    import importlib
+    import json
+
+    from sb3_dvla.zoo import zoo_entry
+
+    entry = zoo_entry(ROOT / "zoo_configs" / "ppo.yml", "sb3_dvla/MetaWorld-MT10-v3")
+    kwargs = eval(entry["policy_kwargs"], {"importlib": importlib})  # as rl-zoo evaluates it
+    chosen = ROOT / "benchmarks/results/sft/defaults/MetaWorld-MT10-v3-50demos/hybrid_steps.json"
+    mapping = {int(k): v for k, v in json.loads(chosen.read_text())["denoising_steps"].items()}
+    assert kwargs["denoising_steps"] == mapping and kwargs["task_slice"] == (39, 49)

@@ -91,13 +91,13 @@ recipe/paper-group:
         window: 100
 
 # MT10 as one env (task id in the observation; `--env-kwargs fixed_task:3` pins one task). The per-task K is the
-# hybrid mapping `sb3-dvla select-k` wrote for the 50-demo SFT model
-# (benchmarks/results/sft/MetaWorld-MT10-v3-50demos/hybrid_steps.json); `--policy-kwargs "dict(denoising_steps=1)"`
-# overrides it.
+# hybrid mapping `sb3-dvla select-k` wrote for the 50-demo defaults SFT model
+# (benchmarks/results/sft/defaults/MetaWorld-MT10-v3-50demos/hybrid_steps.json; tests/test_zoo.py keeps them equal);
+# `--policy-kwargs "dict(denoising_steps=1)"` overrides it.
 sb3_dvla/MetaWorld-MT10-v3:
   <<: *metaworld
   monitor_kwargs: "dict(info_keywords=('is_success', 'inner_steps', 'task_id'))"
-  policy_kwargs: "dict(denoising_steps={0: 1, 1: 1, 2: 2, 3: 2, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1},
+  policy_kwargs: "dict(denoising_steps={0: 4, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, 6: 1, 7: 2, 8: 1, 9: 1},
     task_slice=(39, 49), value_learning_rate=2e-3,
     optimizer_class=importlib.import_module('sb3_dvla').ScaledLRAdamW,
     optimizer_kwargs=dict(betas=(0.9, 0.95), eps=1e-8, weight_decay=0.01))"
