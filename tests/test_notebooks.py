@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 import pytest
 import torch as th
 
@@ -41,4 +42,14 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
             points, stats = runs[0]
             assert points[0, 0] == 0 and points[-1, 0] >= 256 and "time/total_timesteps" in stats
         assert {"ablation_committed.png", "ablation_live.png"} <= {p.name for p in tmp_path.rglob("*.png")}
-        assert len(namespace["table"]) == 12  # the committed records: 2 tasks x 2 K x (SFT, two objectives)
+        # the committed headline cells: one row per recorded objective, its mean greedy success over the seeds
+        cells = json.loads((path.parents[1] / "benchmarks/results/rl/summary_headline.json").read_text())["ablation"]
+        recorded = {
+            (t, k, m): np.mean(runs["success"]["deterministic"])
+            for t in ("push", "pick-place")
+            for k in (2, 4)
+            for m in ("trajectory", "final_step")
+            if (runs := cells[f"{t} K={k}"].get(f"hl-{t}-sft10-k{k}-{m}"))
+        }
+        shown = {(r["task"], r["K"], r["objective"]): r["greedy_success"] for r in namespace["table"] if r["seeds"]}
+        assert recorded and {key: shown[key] for key in recorded} == recorded
