@@ -27,6 +27,7 @@ import json
 import sys
 import time
 import types
+from collections.abc import Callable
 from datetime import date
 from typing import Any
 
@@ -71,6 +72,24 @@ def episodes(env: Any, expert: Expert, n: int, steps: int) -> tuple[float, list[
     return elapsed / count, trace
 
 
+def alternate(
+    env: Any, expert: Expert, variants: dict[str, Callable[[], None]], rounds: int, n: int, steps: int
+) -> tuple[dict[str, float], bool]:
+    """Rounds that bind each variant in turn (``variants[name]()``) and replay the same :func:`episodes`: the
+    median over rounds of each variant's ms per step, and whether every round gave every variant the same trace."""
+    times: dict[str, list[float]] = {v: [] for v in variants}
+    identical = True
+    for _ in range(rounds):
+        traces = []
+        for name, bind in variants.items():
+            bind()
+            seconds, trace = episodes(env, expert, n, steps)
+            times[name].append(seconds)
+            traces.append(trace)
+        identical &= all(t == traces[0] for t in traces[1:])
+    return {v: round(float(np.median(t)) * 1e3, 4) for v, t in times.items()}, identical
+
+
 def measure(task: str, rounds: int, n: int, steps: int) -> dict[str, Any]:
     env, expert = MetaWorldTask(task), MetaWorldExpert([task])
     raw = env._env
@@ -80,37 +99,38 @@ def measure(task: str, rounds: int, n: int, steps: int) -> dict[str, Any]:
         types.MethodType(cls.touching_object, raw),
         types.MethodType(cls._get_curr_obs_combined_no_goal, raw),
     )
-    variants = {  # touching_object, the module's Rotation (if it uses one), _get_curr_obs_combined_no_goal, tolerance
-        "meta-world": (slow_touch, Rotation, slow_obs, meta_world_tolerance),
-        "+ touching_object": (fast_touch, Rotation, slow_obs, meta_world_tolerance),
-        "+ quaternion": (fast_touch, DirectRotation, slow_obs, meta_world_tolerance),
-        "+ observation": (fast_touch, DirectRotation, fast_obs, meta_world_tolerance),
-        "+ tolerance": (fast_touch, DirectRotation, fast_obs, tolerance),
-    }
-    times: dict[str, list[float]] = {v: [] for v in variants}
-    identical = True
-    for _ in range(rounds):
-        traces = []
-        for name, (touch, rotation, observation, shaping) in variants.items():
+
+    def variant(touch: Any, rotation: Any, observation: Any, shaping: Any) -> Callable[[], None]:
+        def bind() -> None:
             raw.touching_object, raw._get_curr_obs_combined_no_goal = touch, observation
             reward_utils.tolerance = shaping  # type: ignore[assignment]
             if hasattr(module, "Rotation"):
                 setattr(module, "Rotation", rotation)  # noqa: B010
-            seconds, trace = episodes(env, expert, n, steps)
-            times[name].append(seconds)
-            traces.append(trace)
-        identical &= all(t == traces[0] for t in traces[1:])
-    ms = {v: round(float(np.median(t)) * 1e3, 4) for v, t in times.items()}
+
+        return bind
+
+    variants = {  # touching_object, the module's Rotation (if it uses one), _get_curr_obs_combined_no_goal, tolerance
+        "meta-world": variant(slow_touch, Rotation, slow_obs, meta_world_tolerance),
+        "+ touching_object": variant(fast_touch, Rotation, slow_obs, meta_world_tolerance),
+        "+ quaternion": variant(fast_touch, DirectRotation, slow_obs, meta_world_tolerance),
+        "+ observation": variant(fast_touch, DirectRotation, fast_obs, meta_world_tolerance),
+        "+ tolerance": variant(fast_touch, DirectRotation, fast_obs, tolerance),
+    }
+    ms, identical = alternate(env, expert, variants, rounds, n, steps)
     ratios = {v: round(ms[v] / ms["meta-world"], 3) for v in variants if v != "meta-world"}
     return dict(task=task, ms_per_step=ms, ratios=ratios, identical=identical)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", default="push-v3,pick-place-v3,reach-v3")
+def cli(doc: str, measure: Callable[[str, int, int, int], dict[str, Any]], record: str, tasks: str, n: int,
+        steps: int) -> None:  # fmt: skip
+    """The step-time scripts' command line (``--tasks --rounds --episodes --steps``, the given defaults): one
+    ``measure(task, rounds, episodes, steps)`` row per task, printed and written to ``benchmarks/results/<record>``
+    with the commit and date; exits non-zero when a task's variants gave different episodes."""
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", default=tasks)
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--episodes", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--episodes", type=int, default=n)
+    parser.add_argument("--steps", type=int, default=steps)
     args = parser.parse_args()
     rows = []
     for task in args.tasks.split(","):
@@ -118,9 +138,13 @@ def main() -> None:
         print(rows[-1], flush=True)
     out = dict(commit=git_commit(), date=str(date.today()), rounds=args.rounds, episodes=args.episodes,
                steps=args.steps, rows=rows)  # fmt: skip
-    (RESULTS / "env_step.json").write_text(json.dumps(out, indent=1) + "\n")
+    (RESULTS / record).write_text(json.dumps(out, indent=1) + "\n")
     if not all(r["identical"] for r in rows):
         raise SystemExit("the variants gave different episodes")
+
+
+def main() -> None:
+    cli(__doc__, measure, "env_step.json", "push-v3,pick-place-v3,reach-v3", 2, 500)
 
 
 if __name__ == "__main__":

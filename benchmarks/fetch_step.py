@@ -19,15 +19,10 @@ Writes ``benchmarks/results/fetch_step.json``. Run it on idle cores: it times wa
 
 from __future__ import annotations
 
-import argparse
-import json
-from datetime import date
+from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-from common import RESULTS  # benchmarks/common.py
-from efficiency import git_commit  # benchmarks/efficiency.py
-from env_step import episodes  # benchmarks/env_step.py
+from env_step import alternate, cli  # benchmarks/env_step.py
 from gymnasium_robotics.utils import mujoco_utils
 
 from sb3_dvla.envs import fetch_fast
@@ -39,40 +34,23 @@ VARIANTS = {"gymnasium-robotics": fetch_fast.robot_get_obs.__wrapped__, "+ robot
 
 def measure(task: str, rounds: int, n: int, steps: int) -> dict[str, Any]:
     env, expert = make_fetch(task).unwrapped, make_expert(f"{task}-v4")
-    times: dict[str, list[float]] = {v: [] for v in VARIANTS}
-    identical = True
+
+    def variant(function: Any) -> Callable[[], None]:
+        def bind() -> None:
+            mujoco_utils.robot_get_obs = function
+
+        return bind
+
     try:
-        for _ in range(rounds):
-            traces = []
-            for name, function in VARIANTS.items():
-                mujoco_utils.robot_get_obs = function
-                seconds, trace = episodes(env, expert, n, steps)
-                times[name].append(seconds)
-                traces.append(trace)
-            identical &= all(t == traces[0] for t in traces[1:])
+        ms, identical = alternate(env, expert, {v: variant(f) for v, f in VARIANTS.items()}, rounds, n, steps)
     finally:
         fetch_fast.install()
-    ms = {v: round(float(np.median(t)) * 1e3, 4) for v, t in times.items()}
     return dict(task=task, ms_per_step=ms, ratio=round(ms["+ robot_get_obs"] / ms["gymnasium-robotics"], 3),
                 identical=identical)  # fmt: skip
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tasks", default="FetchReach,FetchPush,FetchPickAndPlace")
-    parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--steps", type=int, default=EPISODE_STEPS)
-    args = parser.parse_args()
-    rows = []
-    for task in args.tasks.split(","):
-        rows.append(measure(task, args.rounds, args.episodes, args.steps))
-        print(rows[-1], flush=True)
-    out = dict(commit=git_commit(), date=str(date.today()), rounds=args.rounds, episodes=args.episodes,
-               steps=args.steps, rows=rows)  # fmt: skip
-    (RESULTS / "fetch_step.json").write_text(json.dumps(out, indent=1) + "\n")
-    if not all(r["identical"] for r in rows):
-        raise SystemExit("the variants gave different episodes")
+    cli(__doc__, measure, "fetch_step.json", "FetchReach,FetchPush,FetchPickAndPlace", 10, EPISODE_STEPS)
 
 
 if __name__ == "__main__":
