@@ -4,7 +4,7 @@ Observations stay a ``Dict`` (``observation``, ``achieved_goal``, ``desired_goal
 with SB3's ``CombinedExtractor``, so the goal structure is kept. Fetch's ``reset(seed=v)`` already selects a
 reproducible goal and object placement; the seed pool picks ``v``. ``reward="dense"`` uses the ``...Dense-v4``
 variant's shaped reward. :func:`make_fetch` installs :func:`sb3_dvla.envs.fetch_fast.robot_get_obs` (the same
-observations, a fifth of a step faster).
+observations; a step takes about 0.76× the time).
 """
 
 from __future__ import annotations

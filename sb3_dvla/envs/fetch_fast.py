@@ -3,9 +3,10 @@
 Every Fetch step's observation calls ``mujoco_utils.robot_get_obs(model, data, joint_names)``, which stacks
 ``qpos[a_j : a_j + w_j]`` and ``qvel[b_j : b_j + v_j]`` over the joints ``j`` whose name starts with ``"robot"``
 (15 on Fetch), looking each joint's id, type and address up again on every call (``mj_name2id`` and fresh
-views of ``jnt_type`` / ``jnt_qposadr`` / ``jnt_dofadr`` per joint). That took about a fifth of a
-FetchPickAndPlace-v4 step (0.42 of 2.2 ms, one core). :func:`robot_get_obs` looks the joints up once per
-``(model, joint_names)`` and then gathers the same numbers with one fancy index per array:
+views of ``jnt_type`` / ``jnt_qposadr`` / ``jnt_dofadr`` per joint). That took about a quarter of a Fetch step
+(FetchPickAndPlace-v4: 1.29 → 0.99 ms per step without it, idle cores, ``benchmarks/fetch_step.py``).
+:func:`robot_get_obs` looks the joints up once per ``(model, joint_names)`` and then gathers the same numbers with
+one fancy index per array:
 
 ``robot_qpos = squeeze(qpos[I].reshape(n, w))``, ``I = concat_j [a_j, a_j + w_j)``, and likewise for ``qvel``,
 
