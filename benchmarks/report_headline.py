@@ -173,22 +173,36 @@ def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, st
     """Rows (label, group) on one task unit: greedy and sampled success, RL − SFT paired (runs from an SFT zip)."""
     head = f"| method | seeds | greedy | sampled | greedy Δ vs SFT | sampled Δ vs SFT | {EFFICIENCY_HEADER} |"
     lines = [head, "|---" * 10 + "|"]
-    sft_done = False
+    shown: list[float] | None = None  # the SFT start's (greedy, sampled) success on the table's one row
     for label, group in labelled:
         records = groups.get(group)
         if not records:
             continue
-        if not sft_done and rows(records[0], GREEDY, "sft_rows"):
+        if rows(records[0], GREEDY, "sft_rows"):
             sft = [joined(rows(records[0], m, "sft_rows")).success_rate for m in MODES]
-            lines.append(f"| SFT start | - | {sft[0]:.3f} | {sft[1]:.3f} | - | - | 0 | - | - | - |")
-            summary.setdefault("SFT", dict(zip(MODES, sft, strict=True)))
-            sft_done = True
+            if shown is None:
+                shown = sft
+                lines.append(f"| SFT start | - | {sft[0]:.3f} | {sft[1]:.3f} | - | - | 0 | - | - | - |")
+                summary.setdefault("SFT", dict(zip(MODES, sft, strict=True)))
+            elif sft != shown:
+                raise ValueError(f"{group} starts from another SFT ({sft}) than the table's row ({shown}): "
+                                 "give each start its own table")  # fmt: skip
         rates = {m: [joined(rows(r, m)).success_rate for r in records] for m in MODES}
         pairs = {m: vs_sft(records, m) for m in MODES}
         summary[group] = dict(success=rates, delta=pairs, seeds=[r["run"]["seed"] for r in records])
         cells = [spread(rates[m], ".3f") for m in MODES] + [delta(pairs[m]) if pairs[m] else "-" for m in MODES]
         lines.append(f"| {label} | {len(records)} | {' | '.join(cells)} | {' | '.join(efficiency_cells(records))} |")
     return lines if len(lines) > 2 else ["No run recorded yet."]
+
+
+def fetch_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """One table per Fetch task (each from its own SFT zip, so each has its own SFT start row): SFT → RL, K = 2."""
+    sections = []
+    for group in FIGURES["headline-fetch"]:
+        task = group.removeprefix("hl-").split("-")[0]  # fetchpickandplace, fetchpush
+        lines = one_task_section(groups, [("SFT → RL K=2", group)], summary.setdefault(task, {}))
+        sections += [f"### {task}", "", *lines, ""]
+    return sections
 
 
 def ablation_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
@@ -327,7 +341,7 @@ def mt10_targets(summary: dict) -> list[str]:
 def targets(summary: dict) -> list[str]:
     """The issue's targets, each met / not met from the summary's measured rows, or not run yet."""
     lines = mt10_targets(summary)
-    pick = summary["Fetch"].get("hl-fetchpickandplace-sft50-k2")
+    pick = summary["Fetch"]["fetchpickandplace"].get("hl-fetchpickandplace-sft50-k2")
     rate = pick and float(np.mean(pick["success"][GREEDY]))
     n = len(pick["success"][GREEDY]) if pick else 0
     lines.append(verdict("FetchPickAndPlace ≥ 0.90", pick and f"greedy {rate:.3f}", bool(pick) and rate >= 0.90, n))
@@ -379,8 +393,7 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
         for mode in MODES:
             sections += mt10_section(groups, demos, mode, summary)
     sections += ["## Fetch (200 evaluation episodes; target: FetchPickAndPlace ≥ 0.90)", ""]
-    fetch = [(f"SFT → RL K=2, {g.removeprefix('hl-')}", g) for g in FIGURES["headline-fetch"]]
-    sections += [*one_task_section(groups, fetch, summary.setdefault("Fetch", {})), ""]
+    sections += fetch_section(groups, summary.setdefault("Fetch", {}))
     sections += [f"## Trajectory vs final-step ({ABLATION_UPDATES} updates, 200 evaluation episodes; target: "
                  "trajectory ≥ final-step at K = 2 and > at K = 4 on both tasks)", ""]  # fmt: skip
     sections += ablation_section(groups, summary.setdefault("ablation", {}))

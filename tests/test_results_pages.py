@@ -151,6 +151,7 @@ def test_headline_targets_follow_the_records(tmp_path):
     half, sixty = "1" * 10 + "0" * 10, "1" * 12 + "0" * 8
     records = [
         _record("hl-fetchpickandplace-sft50-k2", 0, [("FetchPickAndPlace-v4", fetch, None)], 2, "1" * 19 + "0", sixty),
+        _record("hl-fetchpush-sft50-k2", 0, [("FetchPush-v4", "sb3_dvla/FetchPush-v4", None)], 2, sixty, half),
         _record("hl-push-sft10-k2-trajectory", 0, push, 2, sixty, half),
         _record("hl-push-sft10-k2-final_step", 0, push, 2, half, half),
         _record("hl-mt10-sft10-k1", 0, tasks, 1, "1" * 8 + "00", "1" * 7 + "000"),  # +0.10 on every task
@@ -165,9 +166,28 @@ def test_headline_targets_follow_the_records(tmp_path):
     lift = lines["- MT10 from 10 demos, ≥ +0.15 average over SFT (greedy)"]
     assert "not met (best RL k1: +0.100; 1 seed, provisional: 3 asked)" in lift
     assert lines["- MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 (greedy)"].endswith("not run yet")
-    assert "| SFT → RL K=2, fetchpickandplace-sft50-k2 | 1 | 0.950 | 0.950 | +0.350 ± 0.109 |" in text
+    # each Fetch task's table has its own SFT start (they start from different zips)
+    pick, push_table = text.split("### fetchpickandplace")[1].split("### fetchpush")
+    assert "| SFT start | - | 0.600 | 0.600 |" in pick
+    assert "| SFT → RL K=2 | 1 | 0.950 | 0.950 | +0.350 ± 0.109 |" in pick
+    assert "| SFT start | - | 0.500 | 0.500 |" in push_table.split("## ")[0]
+    assert "| SFT → RL K=2 | 1 | 0.600 | 0.600 | +0.100 ± 0." in push_table
     # efficiency by K: 100 s of training over 48 updates and 1M simulator steps
     assert "| K=1 | hl-mt10-sft10-k1 | 1 | 1.00M | 48 | 2 | 100 |" in text
+
+
+def test_one_table_refuses_rows_from_different_sft_starts():
+    """A table has one SFT start row, so rows that start from another SFT cannot share it."""
+    from report_headline import one_task_section
+
+    unit = [("FetchPush-v4", "sb3_dvla/FetchPush-v4", None)]
+    groups = {
+        "a": [_record("hl-fetchpush-sft50-k2", 0, unit, 2, "1" * 10, "1" * 5 + "0" * 5)],
+        "b": [_record("hl-fetchpickandplace-sft50-k2", 0, unit, 2, "1" * 10, "1" * 6 + "0" * 4)],
+    }
+    with pytest.raises(ValueError, match="own table"):
+        one_task_section(groups, [("A", "a"), ("B", "b")], {})
+    assert len(one_task_section(groups, [("A", "a")], {})) == 4  # header, rule, SFT start, A
 
 
 WITHIN = ["1" * 7 + "000", "1" * 9 + "0"]  # hybrid 0.80 ± 0.10 against K = 1's 0.85 ± 0.05
