@@ -5,11 +5,12 @@ from __future__ import annotations
 import platform
 from pathlib import Path
 
-from sb3_dvla.callbacks.resume import CHECKPOINT_FILE
-
 ROOT = Path(__file__).resolve().parents[1]  #: the repository
 RESULTS = ROOT / "benchmarks" / "results"
 RL_RESULTS = RESULTS / "rl"  #: rl_results.py's records, logs, curves and reports
+#: ``sb3_dvla.callbacks.resume.CHECKPOINT_FILE``, not imported: that loads torch and SB3 into every script that
+#: needs only paths (``inflight.py``: 0.14 s -> 2.9 s); ``tests/test_inflight.py`` keeps the two equal
+CHECKPOINT_FILE = "checkpoint.pt"
 SFT_RESULTS = RESULTS / "sft"  #: the committed SFT zips and their evaluations
 
 

@@ -43,3 +43,14 @@ def test_pack_and_unpack_restore_an_unfinished_run(inflight, tmp_path):
     inflight.discard("run-s0", tmp_path)
     assert not inflight.pack_path("run-s0", tmp_path).exists() and not inflight.unpack("run-s0", tmp_path)
     assert inflight.saved("run-s0", tmp_path)  # its checkpoint, unpacked
+
+
+def test_the_benchmarks_name_the_checkpoint_file_as_resumable_writes_it(tmp_path):
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        from common import checkpoint_file, checkpoint_folder
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    from sb3_dvla.callbacks.resume import Resumable
+
+    assert checkpoint_file(tmp_path) == Resumable(checkpoint_folder(tmp_path)).file
