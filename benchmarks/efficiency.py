@@ -47,17 +47,17 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from experiments import MT10_DEFAULTS, MT10_SFT, hybrid_steps  # benchmarks/experiments.py
+from experiments import MT10_DEFAULTS, MT10_SFT, hybrid_map  # benchmarks/experiments.py
 
 RESULTS = Path(__file__).parent / "results"
 ENV_ID = "sb3_dvla/MetaWorld-MT10-v3"
 #: the full table's hybrid row: select-k's map for the earlier 50-demo MT10 SFT zip (the history groups' map)
-HYBRID = {int(k): v for k, v in hybrid_steps(MT10_SFT)["denoising_steps"].items()}
+HYBRID = hybrid_map(MT10_SFT)
 ARCHS = {"default": {}, "large": dict(embed_dim=256, n_layers=4, n_heads=8)}
 STEPS: dict[str, Any] = {"K=1": 1, "K=2": 2, "K=4": 4, "hybrid": HYBRID}
 DEFAULT_STEPS = tuple(STEPS)  #: the full table's K configs
 for _demos, _sft in MT10_DEFAULTS.items():  # the per-task K of the headline runs' SFT zips
-    STEPS[f"hybrid-sft{_demos}"] = {int(k): v for k, v in hybrid_steps(_sft)["denoising_steps"].items()}
+    STEPS[f"hybrid-sft{_demos}"] = hybrid_map(_sft)
 BATCHES = ("pinned", "recipe")  #: every task in every batch / the paper-group recipe's sampled tasks and groups
 MINIBATCH = 512
 CHUNK = 8  #: simulator steps per DVLA decision (the MT10 id's chunk size)

@@ -284,6 +284,12 @@ def hybrid_steps(sft: Path) -> dict[str, Any]:
     return dict(json.loads((sft.with_suffix("") / "hybrid_steps.json").read_text()))
 
 
+def hybrid_map(sft: Path) -> dict[int, int]:
+    """The per-task K of :func:`hybrid_steps` as ``DVLAPolicy(denoising_steps=...)`` takes it: task index (an int;
+    the JSON keys are strings) -> K."""
+    return {int(k): v for k, v in hybrid_steps(sft)["denoising_steps"].items()}
+
+
 def hybrid(sft: Path) -> str:
     """The ``policy_kwargs`` of the per-task K that ``sb3-dvla select-k`` chose for an SFT zip."""
     return str(hybrid_steps(sft)["policy_kwargs"])
