@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import ast
+import configparser
+import importlib.metadata
 import json
+import re
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -53,3 +58,37 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
         }
         shown = {(r["task"], r["K"], r["objective"]): r["greedy_success"] for r in namespace["table"] if r["seeds"]}
         assert recorded and {key: shown[key] for key in recorded} == recorded
+
+
+def _declared_distributions() -> set[str]:
+    """The distributions ``setup.cfg`` installs (``install_requires``), names normalised as in PEP 503."""
+    config = configparser.ConfigParser()
+    config.read(Path(__file__).resolve().parents[1] / "setup.cfg")
+    lines = config["options"]["install_requires"].split("\n")
+    return {_normalise(re.split(r"[\[<>=!~; ]", line.strip(), maxsplit=1)[0]) for line in lines if line.strip()}
+
+
+def _normalise(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebooks_import_only_what_the_package_installs(path):
+    """A clean install (``.ci/run``) has no IPython or Jupyter: a notebook that imports a module no declared
+    dependency provides runs here, where they happen to be installed, and fails there."""
+    declared = _declared_distributions()
+    providers = importlib.metadata.packages_distributions()  # top-level module -> distributions that ship it
+    imported = set()
+    for cell in json.loads(path.read_text())["cells"]:
+        if cell["cell_type"] == "code":
+            for node in ast.walk(ast.parse("".join(cell["source"]))):
+                if isinstance(node, ast.Import):
+                    imported |= {alias.name.split(".")[0] for alias in node.names}
+                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    imported.add(node.module.split(".")[0])
+    undeclared = {
+        module
+        for module in imported - set(sys.stdlib_module_names) - {"sb3_dvla"}
+        if not declared & {_normalise(d) for d in providers.get(module, [])}
+    }
+    assert imported and not undeclared, f"{path.name} imports {sorted(undeclared)}: add them to setup.cfg or drop them"
