@@ -169,6 +169,29 @@ def mt10_section(groups: dict[str, list[dict]], demos: int, mode: str, summary: 
     return [f"### {demos} demos, {DECODING[mode]} (target: {target})", "", *lines, ""]
 
 
+def mt10_training_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+    """Where the MT10 runs' training success moved, per task: its mean over seeds in the first and the last
+    quarter of each run's simulator steps (``train_success_by_task`` of the records, rolled over each quarter's
+    finished episodes of that task, sampled decoding as trained)."""
+    names = [f"hl-mt10-sft{d}-{k}" for d in MT10_DEFAULTS for k in ("k1", "k2", "hybrid")]
+    shown = [g for g in names if any("train_success_by_task" in r for r in groups.get(g, []))]
+    if not shown:
+        return []
+    head = [f"| task | {' | '.join(g.removeprefix('hl-mt10-') for g in shown)} |", "|---" * (len(shown) + 1) + "|"]
+    lines = []
+    for index, task in enumerate(MT10_TASKS):
+        cells = []
+        for group in shown:
+            spans = [r["train_success_by_task"]["by_task"].get(str(index)) for r in groups[group]
+                     if "train_success_by_task" in r]  # fmt: skip
+            first, last = (float(np.mean([s[j] for s in spans if s and s[j] is not None])) for j in (0, -1))
+            summary.setdefault(group, {})[task] = dict(first_quarter=first, last_quarter=last, seeds=len(spans))
+            cells.append(f"{first:.2f} → {last:.2f}")
+        lines.append(f"| {task.removeprefix('MT10/').removesuffix('-v3')} | {' | '.join(cells)} |")
+    return ["### Training success by task, first → last quarter of each run (mean over its recorded seeds)", "",
+            *head, *lines, ""]  # fmt: skip
+
+
 def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, str]], summary: dict) -> list[str]:
     """Rows (label, group) on one task unit: greedy and sampled success, RL − SFT paired (runs from an SFT zip)."""
     head = f"| method | seeds | greedy | sampled | greedy Δ vs SFT | sampled Δ vs SFT | {EFFICIENCY_HEADER} |"
@@ -392,6 +415,7 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     for demos in MT10_DEFAULTS:
         for mode in MODES:
             sections += mt10_section(groups, demos, mode, summary)
+    sections += mt10_training_section(groups, summary.setdefault("MT10 training by task", {}))
     sections += ["## Fetch (200 evaluation episodes; target: FetchPickAndPlace ≥ 0.90)", ""]
     sections += fetch_section(groups, summary.setdefault("Fetch", {}))
     sections += [f"## Trajectory vs final-step ({ABLATION_UPDATES} updates, 200 evaluation episodes; target: "

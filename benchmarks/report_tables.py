@@ -191,15 +191,44 @@ def train_wall_seconds(out: Path, record: dict) -> float | None:
     return round(float(resumed_episodes(name, folders, out)["t"].iloc[-1]), 1) if folders else None
 
 
+def train_success_by_task(out: Path, record: dict, parts: int = 4) -> dict | None:
+    """Each task's training success over ``parts`` equal spans of a multi-task run's simulator steps.
+
+    With ``S`` the steps of the run's finished episodes, span ``j`` (0-based) holds the episodes that finished
+    after ``j S / parts`` and up to ``(j + 1) S / parts`` steps; a task's entry is the mean ``is_success`` of its
+    episodes there (None where it finished none). Returns ``{"parts", "sim_steps": S, "by_task": {task_id:
+    [rate per span]}}``, or None when the logs are not on disk or their monitors record fewer than two tasks.
+    """
+    name = record["run"]["name"]
+    folders = [f for f in run_folders(name, out) if any(f.glob("*.monitor.csv"))]
+    if not folders:
+        return None
+    episodes = resumed_episodes(name, folders, out)
+    if "task_id" not in episodes or episodes["task_id"].nunique() < 2:
+        return None
+    steps = episodes["env_steps"].to_numpy()  # (episodes,) cumulative, increasing
+    span = np.clip(np.ceil(steps * parts / steps[-1]).astype(int) - 1, 0, parts - 1)  # (episodes,)
+    success, task = episodes["is_success"].to_numpy(), episodes["task_id"].to_numpy()
+    by_task = {
+        str(t): [round(float(success[m].mean()), 4) if (m := (task == t) & (span == j)).any() else None
+                 for j in range(parts)]
+        for t in sorted(set(task.tolist()))
+    }  # fmt: skip
+    return {"parts": parts, "sim_steps": float(steps[-1]), "by_task": by_task}
+
+
 def store_log_facts(out: Path, records: list[dict]) -> None:
-    """Keep in each run record, and its file, what only its git-ignored logs hold (the post-update statistics and
-    the training wall time), so that a page rebuilds from the committed records alone."""
+    """Keep in each run record, and its file, what only its git-ignored logs hold (the post-update statistics,
+    the training wall time, a multi-task run's training success by task), so that a page rebuilds from the
+    committed records alone."""
     for record in records:
         facts: dict[str, object] = {}
         if "update_stats" not in record and (stats := update_stats(out, [record])):
             facts["update_stats"] = stats
         if "train_wall_seconds" not in record and (wall := train_wall_seconds(out, record)) is not None:
             facts["train_wall_seconds"] = wall
+        if "train_success_by_task" not in record and (by_task := train_success_by_task(out, record)) is not None:
+            facts["train_success_by_task"] = by_task
         if facts:
             record.update(facts)
             (out / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record, indent=1))

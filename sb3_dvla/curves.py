@@ -22,7 +22,8 @@ import pandas as pd
 
 def load_episodes(run: str | Path) -> pd.DataFrame:
     """All episodes of a run folder, by finishing time, with columns ``t`` (seconds since the folder's first
-    monitor started), ``time`` (Unix time), ``is_success`` and ``env_steps``.
+    monitor started), ``time`` (Unix time), ``is_success`` and ``env_steps``, and ``task_id`` where the monitors
+    record it (multi-task envs: ``info["task_id"]`` in ``info_keywords``).
 
     :raises FileNotFoundError: if the folder has no monitor file.
     :raises ValueError: if the monitor files hold episodes but no ``is_success`` column.
@@ -39,10 +40,11 @@ def load_episodes(run: str | Path) -> pd.DataFrame:
         raise ValueError(f"{run}: monitor files have no is_success; set monitor_kwargs info_keywords=('is_success',)")
     t_start = min(_monitor_header(f)["t_start"] for f in files)  # what load_results subtracted from every t
     steps = frame["inner_steps"] if "inner_steps" in frame else frame["l"]
-    return pd.DataFrame(
-        {"t": frame["t"], "time": frame["t"] + t_start, "is_success": frame["is_success"].astype(float),
-         "env_steps": steps.cumsum()}
-    ).reset_index(drop=True)  # fmt: skip
+    columns = {"t": frame["t"], "time": frame["t"] + t_start, "is_success": frame["is_success"].astype(float),
+               "env_steps": steps.cumsum()}  # fmt: skip
+    if "task_id" in frame:
+        columns["task_id"] = frame["task_id"].astype(int)
+    return pd.DataFrame(columns).reset_index(drop=True)
 
 
 def _monitor_header(path: Path) -> dict:

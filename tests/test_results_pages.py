@@ -125,6 +125,35 @@ def test_a_figure_keeps_the_committed_curve_of_a_group_whose_logs_are_gone(tmp_p
     assert set(json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]) == {"old", "new"}
 
 
+def test_training_success_by_task_counts_each_quarters_episodes_of_each_task(tmp_path):
+    """``train_success_by_task``: a multi-task run's episodes split by the quarter of its simulator steps they
+    finished in, one success rate per task and quarter (resumed folders joined), None for a task with no episode
+    there; a one-task run or a run without logs gives None."""
+    from report_tables import train_success_by_task
+
+    header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps,task_id\n'
+    ppo = tmp_path / "logs" / "run" / "ppo"
+    # 16 episodes of 10 steps (160 steps): task 0 fails in the first half and succeeds after; task 1 succeeds
+    # every other episode; task 2 finishes only in the last quarter
+    episodes = [(i, [(0, i >= 8), (1, i % 4 == 1)][i % 2] if i < 12 else (2, True)) for i in range(16)]
+    for part, chunk in enumerate((episodes[:6], episodes[6:])):  # a resumed run: two rl-zoo folders
+        (ppo / f"env_{part + 1}").mkdir(parents=True)
+        rows = "".join(f"0,1,{i}.0,{ok},10,{task}\n" for i, (task, ok) in chunk)
+        (ppo / f"env_{part + 1}" / "0.monitor.csv").write_text(header + rows)
+    found = train_success_by_task(tmp_path, {"run": {"name": "run"}})
+    # quarters of 40 steps: episodes 0-3, 4-7, 8-11, 12-15
+    assert found == {
+        "parts": 4,
+        "sim_steps": 160.0,
+        "by_task": {"0": [0.0, 0.0, 1.0, None], "1": [0.5, 0.5, 0.5, None], "2": [None, None, None, 1.0]},
+    }
+    one_task = "".join(f"0,1,{i}.0,True,10,3\n" for i in range(8))
+    (ppo / "env_1" / "0.monitor.csv").write_text(header + one_task)
+    (ppo / "env_2" / "0.monitor.csv").unlink()
+    assert train_success_by_task(tmp_path, {"run": {"name": "run"}}) is None
+    assert train_success_by_task(tmp_path, {"run": {"name": "gone"}}) is None
+
+
 def _row(task: str, env_id: str, fixed: int | None, k: int, mode: str, outcomes: str) -> dict:
     n, s = len(outcomes), outcomes.count("1")
     return dict(task=task, env_id=env_id, fixed_task=fixed, denoising_steps=k, mode=mode, episodes=n, successes=s,
