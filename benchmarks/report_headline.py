@@ -314,6 +314,19 @@ def verdict(name: str, measured: str | None, met: bool | None, seeds: int = 0) -
     return f"- {name}: {state} ({measured}; {count})"
 
 
+def short_of_lift(summary: dict, best: str, decoding: str) -> str:
+    """Why a 10-demo lift stayed under +0.15, as measured: the most the SFT start left to gain (``1 - SFT``
+    average) and the tasks whose training success in the best run's last quarter stayed under 0.90."""
+    sft = summary[f"MT10 10 demos {decoding}"].get(best.replace("RL", "SFT"))
+    text = f", ceiling over its SFT start +{1 - sft['avg']:.3f}" if sft else ""
+    trained = summary.get("MT10 training by task", {}).get(f"hl-mt10-sft10-{best.removeprefix('RL ')}", {})
+    low = {t: v["last_quarter"] for t, v in trained.items() if v["last_quarter"] < 0.90}
+    if low:
+        cells = ", ".join(f"{t.removeprefix('MT10/').removesuffix('-v3')} {v:.2f}" for t, v in low.items())
+        text += f"; training success in its last quarter under 0.90 on {cells}"
+    return text
+
+
 def mt10_targets(summary: dict) -> list[str]:
     """MT10: the 10-demo lift and the 50-demo level in each decoding, and hybrid K against the best fixed K."""
     lines = []
@@ -323,6 +336,8 @@ def mt10_targets(summary: dict) -> list[str]:
         lifts = {k: mean_delta(v["delta"]) for k, v in rl[10, decoding].items() if v["delta"]}
         best = max(lifts, key=lifts.__getitem__, default=None)
         measured = best and f"best {best}: {lifts[best]:+.3f}"
+        if best and lifts[best] < 0.15:
+            measured = f"{measured}{short_of_lift(summary, best, decoding)}"
         name = f"MT10 from 10 demos, ≥ +0.15 average over SFT ({decoding})"
         n = len(rl[10, decoding][best]["delta"]) if best else 0
         lines.append(verdict(name, measured, bool(best) and lifts[best] >= 0.15, n))

@@ -185,6 +185,8 @@ def test_headline_targets_follow_the_records(tmp_path):
         _record("hl-push-sft10-k2-final_step", 0, push, 2, half, half),
         _record("hl-mt10-sft10-k1", 0, tasks, 1, "1" * 8 + "00", "1" * 7 + "000"),  # +0.10 on every task
     ]
+    by_task = {str(i): [0.3, 0.5] if i == 0 else [0.9, 1.0] for i in range(len(MT10_TASKS))}  # reach ends at 0.5
+    records[-1]["train_success_by_task"] = dict(parts=2, sim_steps=1e6, by_task=by_task)
     for record in records:
         (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
     text, summary = headline_page(tmp_path)
@@ -193,7 +195,12 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert lines["- trajectory ≥ final-step at K = 2 on both tasks"].endswith("not run yet")  # pick-place missing
     assert summary["ablation"]["push K=2"]["trajectory - final_step"][0][0] == pytest.approx(0.1)
     lift = lines["- MT10 from 10 demos, ≥ +0.15 average over SFT (greedy)"]
-    assert "not met (best RL k1: +0.100; 1 seed, provisional: 3 asked)" in lift
+    sft = 1 - summary["MT10 10 demos greedy"]["SFT k1"]["avg"]  # what the SFT row (committed eval) leaves to gain
+    reason = (
+        f"+0.100, ceiling over its SFT start +{sft:.3f}; training success in its last quarter under 0.90 on reach 0.50"
+    )
+    assert f"not met (best RL k1: {reason}; 1 seed, provisional: 3 asked)" in lift
+    assert "| reach | 0.30 → 0.50 |" in text and "| push | 0.90 → 1.00 |" in text
     assert lines["- MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 (greedy)"].endswith("not run yet")
     # each Fetch task's table has its own SFT start (they start from different zips)
     pick, push_table = text.split("### fetchpickandplace")[1].split("### fetchpush")
@@ -247,6 +254,8 @@ def test_hybrid_target_is_decided_by_the_seed_spread(tmp_path, monkeypatch, hybr
     fixed = ["1" * 8 + "00", "1" * 9 + "0"][: len(hybrid)]
     records = [_record("hl-mt10-sft10-k1", s, tasks, 1, rl, "1" * 5 + "0" * 5) for s, rl in enumerate(fixed)]
     records += [_record("hl-mt10-sft10-hybrid", s, tasks, 1, rl, "1" * 5 + "0" * 5) for s, rl in enumerate(hybrid)]
+    by_task = {str(i): [0.3, 0.5] if i == 0 else [0.9, 1.0] for i in range(len(MT10_TASKS))}  # reach ends at 0.5
+    records[-1]["train_success_by_task"] = dict(parts=2, sim_steps=1e6, by_task=by_task)
     for record in records:
         (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
     text, summary = headline_page(tmp_path)
