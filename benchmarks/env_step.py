@@ -121,10 +121,10 @@ def measure(task: str, rounds: int, n: int, steps: int) -> dict[str, Any]:
     return dict(task=task, ms_per_step=ms, ratios=ratios, identical=identical)
 
 
-def cli(doc: str, measure: Callable[[str, int, int, int], dict[str, Any]], record: str, tasks: str, n: int,
+def cli(doc: str, row_of: Callable[[str, int, int, int], dict[str, Any]], record: str, tasks: str, n: int,
         steps: int) -> None:  # fmt: skip
     """The step-time scripts' command line (``--tasks --rounds --episodes --steps``, the given defaults): one
-    ``measure(task, rounds, episodes, steps)`` row per task, printed and written to ``benchmarks/results/<record>``
+    ``row_of(task, rounds, episodes, steps)`` row per task, printed and written to ``benchmarks/results/<record>``
     with the commit and date; exits non-zero when a task's variants gave different episodes."""
     parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", default=tasks)
@@ -134,7 +134,7 @@ def cli(doc: str, measure: Callable[[str, int, int, int], dict[str, Any]], recor
     args = parser.parse_args()
     rows = []
     for task in args.tasks.split(","):
-        rows.append(measure(task, args.rounds, args.episodes, args.steps))
+        rows.append(row_of(task, args.rounds, args.episodes, args.steps))
         print(rows[-1], flush=True)
     out = dict(commit=git_commit(), date=str(date.today()), rounds=args.rounds, episodes=args.episodes,
                steps=args.steps, rows=rows)  # fmt: skip

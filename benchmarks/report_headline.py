@@ -303,6 +303,11 @@ def efficiency_section(groups: dict[str, list[dict]], summary: dict) -> list[str
 SEEDS_ASKED = 3  #: seeds per row that the issue asks for
 
 
+def both(a: bool | None, b: bool | None) -> bool | None:
+    """Three-valued AND (None: undecided): False if either is False, else None if either is None, else True."""
+    return False if False in (a, b) else None if None in (a, b) else True
+
+
 def verdict(name: str, measured: str | None, met: bool | None, seeds: int = 0) -> str:
     """One target's line: not run yet (nothing measured), or met / not met / undecided (``met=None``: the
     criterion needs more seeds) with what was measured on how many seeds (provisional below
@@ -370,7 +375,7 @@ def mt10_targets(summary: dict) -> list[str]:
                 measured += f"; timed update hybrid {hybrid_s:.1f} s, K=4 {k4_s:.1f} s ({RECIPE_TIMING.name})"
                 faster = hybrid_s < k4_s
             within = fixed[best_k] - avg["hybrid"] <= spread_ if n > 1 else None
-            met = False if False in (within, faster) else None if None in (within, faster) else True
+            met = both(within, faster)
         name = f"hybrid K within the best fixed K's seed spread, faster per update than K = 4 ({demos} demos, greedy)"
         lines.append(verdict(name, measured, met, n))
     return lines
