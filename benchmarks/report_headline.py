@@ -185,7 +185,11 @@ def mt10_training_section(groups: dict[str, list[dict]], summary: dict) -> list[
             spans = [r["train_success_by_task"]["by_task"].get(str(index)) for r in groups[group]
                      if "train_success_by_task" in r]  # fmt: skip
             first, last = (float(np.mean([s[j] for s in spans if s and s[j] is not None])) for j in (0, -1))
-            summary.setdefault(group, {})[task] = dict(first_quarter=first, last_quarter=last, seeds=len(spans))
+            steps = [r["train_success_by_task"].get("sim_steps_by_task", {}).get(str(index)) for r in groups[group]
+                     if "train_success_by_task" in r]  # fmt: skip
+            sim_steps = float(np.mean(steps)) if steps and None not in steps else None
+            summary.setdefault(group, {})[task] = dict(first_quarter=first, last_quarter=last, seeds=len(spans),
+                                                       sim_steps=sim_steps)  # fmt: skip
             cells.append(f"{first:.2f} → {last:.2f}")
         lines.append(f"| {task.removeprefix('MT10/').removesuffix('-v3')} | {' | '.join(cells)} |")
     return ["### Training success by task, first → last quarter of each run (mean over its recorded seeds)", "",
@@ -325,9 +329,13 @@ def short_of_lift(summary: dict, best: str, decoding: str) -> str:
     sft = summary[f"MT10 10 demos {decoding}"].get(best.replace("RL", "SFT"))
     text = f", ceiling over its SFT start +{1 - sft['avg']:.3f}" if sft else ""
     trained = summary.get("MT10 training by task", {}).get(f"hl-mt10-sft10-{best.removeprefix('RL ')}", {})
-    low = {t: v["last_quarter"] for t, v in trained.items() if v["last_quarter"] < 0.90}
+    low = {t: v for t, v in trained.items() if v["last_quarter"] < 0.90}
     if low:
-        cells = ", ".join(f"{t.removeprefix('MT10/').removesuffix('-v3')} {v:.2f}" for t, v in low.items())
+        cells = ", ".join(
+            f"{t.removeprefix('MT10/').removesuffix('-v3')} {v['last_quarter']:.2f}"
+            + (f" ({v['sim_steps'] / 1e6:.2f}M steps on it)" if v.get("sim_steps") else "")
+            for t, v in low.items()
+        )
         text += f"; training success in its last quarter under 0.90 on {cells}"
     return text
 

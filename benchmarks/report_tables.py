@@ -197,7 +197,8 @@ def train_success_by_task(out: Path, record: dict, parts: int = 4) -> dict | Non
     With ``S`` the steps of the run's finished episodes, span ``j`` (0-based) holds the episodes that finished
     after ``j S / parts`` and up to ``(j + 1) S / parts`` steps; a task's entry is the mean ``is_success`` of its
     episodes there (None where it finished none). Returns ``{"parts", "sim_steps": S, "by_task": {task_id:
-    [rate per span]}}``, or None when the logs are not on disk or their monitors record fewer than two tasks.
+    [rate per span]}, "sim_steps_by_task": {task_id: the simulator steps of its episodes}}``, or None when the
+    logs are not on disk or their monitors record fewer than two tasks.
     """
     name = record["run"]["name"]
     folders = [f for f in run_folders(name, out) if any(f.glob("*.monitor.csv"))]
@@ -214,7 +215,9 @@ def train_success_by_task(out: Path, record: dict, parts: int = 4) -> dict | Non
                  for j in range(parts)]
         for t in sorted(set(task.tolist()))
     }  # fmt: skip
-    return {"parts": parts, "sim_steps": float(steps[-1]), "by_task": by_task}
+    own = np.diff(steps, prepend=0.0)  # (episodes,) each episode's simulator steps
+    steps_by_task = {str(t): float(own[task == t].sum()) for t in sorted(set(task.tolist()))}
+    return {"parts": parts, "sim_steps": float(steps[-1]), "by_task": by_task, "sim_steps_by_task": steps_by_task}
 
 
 def store_log_facts(out: Path, records: list[dict]) -> None:
@@ -227,7 +230,8 @@ def store_log_facts(out: Path, records: list[dict]) -> None:
             facts["update_stats"] = stats
         if "train_wall_seconds" not in record and (wall := train_wall_seconds(out, record)) is not None:
             facts["train_wall_seconds"] = wall
-        if "train_success_by_task" not in record and (by_task := train_success_by_task(out, record)) is not None:
+        stored = record.get("train_success_by_task", {})
+        if "sim_steps_by_task" not in stored and (by_task := train_success_by_task(out, record)) is not None:
             facts["train_success_by_task"] = by_task
         if facts:
             record.update(facts)

@@ -146,6 +146,7 @@ def test_training_success_by_task_counts_each_quarters_episodes_of_each_task(tmp
         "parts": 4,
         "sim_steps": 160.0,
         "by_task": {"0": [0.0, 0.0, 1.0, None], "1": [0.5, 0.5, 0.5, None], "2": [None, None, None, 1.0]},
+        "sim_steps_by_task": {"0": 60.0, "1": 60.0, "2": 40.0},
     }
     one_task = "".join(f"0,1,{i}.0,True,10,3\n" for i in range(8))
     (ppo / "env_1" / "0.monitor.csv").write_text(header + one_task)
@@ -186,7 +187,8 @@ def test_headline_targets_follow_the_records(tmp_path):
         _record("hl-mt10-sft10-k1", 0, tasks, 1, "1" * 8 + "00", "1" * 7 + "000"),  # +0.10 on every task
     ]
     by_task = {str(i): [0.3, 0.5] if i == 0 else [0.9, 1.0] for i in range(len(MT10_TASKS))}  # reach ends at 0.5
-    records[-1]["train_success_by_task"] = dict(parts=2, sim_steps=1e6, by_task=by_task)
+    steps = {str(i): 2e5 if i == 0 else 1e5 for i in range(len(MT10_TASKS))}
+    records[-1]["train_success_by_task"] = dict(parts=2, sim_steps=1.1e6, by_task=by_task, sim_steps_by_task=steps)
     for record in records:
         (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
     text, summary = headline_page(tmp_path)
@@ -196,9 +198,8 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert summary["ablation"]["push K=2"]["trajectory - final_step"][0][0] == pytest.approx(0.1)
     lift = lines["- MT10 from 10 demos, ≥ +0.15 average over SFT (greedy)"]
     sft = 1 - summary["MT10 10 demos greedy"]["SFT k1"]["avg"]  # what the SFT row (committed eval) leaves to gain
-    reason = (
-        f"+0.100, ceiling over its SFT start +{sft:.3f}; training success in its last quarter under 0.90 on reach 0.50"
-    )
+    reason = f"+0.100, ceiling over its SFT start +{sft:.3f}; training success in its last quarter under 0.90 on "
+    reason += "reach 0.50 (0.20M steps on it)"
     assert f"not met (best RL k1: {reason}; 1 seed, provisional: 3 asked)" in lift
     assert "| reach | 0.30 → 0.50 |" in text and "| push | 0.90 → 1.00 |" in text
     assert lines["- MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 (greedy)"].endswith("not run yet")
@@ -254,8 +255,6 @@ def test_hybrid_target_is_decided_by_the_seed_spread(tmp_path, monkeypatch, hybr
     fixed = ["1" * 8 + "00", "1" * 9 + "0"][: len(hybrid)]
     records = [_record("hl-mt10-sft10-k1", s, tasks, 1, rl, "1" * 5 + "0" * 5) for s, rl in enumerate(fixed)]
     records += [_record("hl-mt10-sft10-hybrid", s, tasks, 1, rl, "1" * 5 + "0" * 5) for s, rl in enumerate(hybrid)]
-    by_task = {str(i): [0.3, 0.5] if i == 0 else [0.9, 1.0] for i in range(len(MT10_TASKS))}  # reach ends at 0.5
-    records[-1]["train_success_by_task"] = dict(parts=2, sim_steps=1e6, by_task=by_task)
     for record in records:
         (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
     text, summary = headline_page(tmp_path)
