@@ -534,15 +534,25 @@ def continuation(
                resumable=True)  # fmt: skip
 
 
+def headline_rank(run: Run) -> int:
+    """Where a headline run comes in launch order: every DVLA and BC-Gaussian group at seeds 0 and 1 first (the
+    runs the issue's targets are decided on), then the from-scratch Gaussian groups at seed 0 (the costliest,
+    about 1.5-2 h each, and no target of their own), the DVLA and BC groups at seed 2, and the from-scratch
+    groups at seeds 1 and 2; seeds above 2 after all of them."""
+    scratch = run.group.startswith("hl-gauss-") and not run.group.startswith("hl-gauss-bc-")
+    return ((2, 4, 5) if scratch else (0, 1, 3))[run.seed] if run.seed < 3 else run.seed + 3
+
+
 def runs(seeds: list[int], only: set[str], out: Path = RL_RESULTS) -> list[Run]:
     """The runs of the ``only`` sets (:data:`GROUPS`, then the continuations of finished runs), seed 0 of every
-    group before the other seeds."""
+    group before the other seeds; the headline set alone in :func:`headline_rank` order (groups in their order
+    within a rank)."""
     table: list[Run] = []
     for seed in seeds:
         table += [g.run(seed) for g in GROUPS if g.only in only and (g.max_seed is None or seed < g.max_seed)]
         if "continue" in only:
             table += [run for start, t, *v in CONTINUATIONS if (run := continuation(start, t, seed, out, *v))]
-    return table
+    return sorted(table, key=headline_rank) if only == {"headline"} else table
 
 
 def run_folders(name: str, out: Path = RL_RESULTS) -> list[Path]:

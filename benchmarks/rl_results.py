@@ -29,7 +29,9 @@ Protocol:
   paper-group recipe from the ``sb3-dvla sft`` defaults zips (MT10 10 / 50 demos at K = 1, 2, hybrid; Fetch;
   trajectory vs final-step on push-v3 / pick-place-v3 pinned in MT10) and the Gaussian baselines (from scratch,
   dense and sparse reward; from the BC anchor), resumable; each DVLA run also records its SFT start's rows on the
-  same evaluation episodes (``benchmarks/sft_pairs.py``).
+  same evaluation episodes (``benchmarks/sft_pairs.py``). They launch in ``experiments.headline_rank`` order: the
+  DVLA and BC-Gaussian groups at seeds 0 and 1, the from-scratch Gaussians at seed 0, seed 2, then the
+  from-scratch Gaussians at seeds 1 and 2.
 - Evaluation: ``sb3_dvla.evaluation`` on the evaluation seed pool (held out from training's pool), ``--episodes``
   per task (a run's ``eval_episodes`` where set), 10 parallel envs, seed 0, each model's own K per task; success =
   first success within the 500 (Meta-World) / 50 (Fetch) step episode. Both greedy (deterministic) and sampled

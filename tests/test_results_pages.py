@@ -275,3 +275,26 @@ def test_every_headline_run_starts_from_a_committed_file():
     tracked = set(subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split())
     starts = {str(p.relative_to(ROOT)) for g in headline_groups() for p in (g.sft, g.bc) if p is not None}
     assert len(starts) == 6 and starts <= tracked, starts - tracked
+
+
+def test_headline_runs_launch_the_targets_seeds_first():
+    """``--only headline`` launches every headline run once: the DVLA and BC-Gaussian groups at seeds 0 and 1
+    before any from-scratch Gaussian run, the scratch ones at seed 0 before seed 2 of the others, and each group
+    in its declared order within a rank; other sets keep seed-major order."""
+    from experiments import headline_groups, runs
+
+    table = runs([0, 1, 2], {"headline"})
+    groups = [g.name for g in headline_groups()]
+    assert sorted(r.name for r in table) == sorted(f"{g}-s{s}" for g in groups for s in (0, 1, 2))
+
+    def scratch(group: str) -> bool:
+        return group.startswith("hl-gauss-") and not group.startswith("hl-gauss-bc-")
+
+    tiers = [(scratch(r.group), r.seed) for r in table]
+    expected = [(False, 0), (False, 1), (True, 0), (False, 2), (True, 1), (True, 2)]
+    assert [t for i, t in enumerate(tiers) if i == 0 or tiers[i - 1] != t] == expected
+    for tier in expected:  # within a tier, the groups' declared order
+        names = [r.group for r, t in zip(table, tiers, strict=True) if t == tier]
+        assert names == [g for g in groups if scratch(g) == tier[0]]
+    mt10 = runs([0, 1], {"mt10"})
+    assert [r.seed for r in mt10] == sorted(r.seed for r in mt10)
