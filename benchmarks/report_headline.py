@@ -273,6 +273,14 @@ def mean_delta(pairs: list[tuple[float, float]]) -> float:
     return float(np.mean([d for d, _ in pairs]))
 
 
+def standard_error(pairs: list[tuple[float, float]]) -> float:
+    """The standard error of :func:`mean_delta`: one seed's paired standard error, or over ``n > 1`` seeds
+    ``std(d, ddof=1) / √n`` of their differences (which includes the training's seed-to-seed noise)."""
+    if len(pairs) == 1:
+        return float(pairs[0][1])
+    return float(np.std([d for d, _ in pairs], ddof=1) / np.sqrt(len(pairs)))
+
+
 RECIPE_TIMING = RESULTS / "efficiency_recipe.json"  #: efficiency.py --update-only --batches recipe
 
 
@@ -400,9 +408,10 @@ def targets(summary: dict) -> list[str]:
         found = {t: summary["ablation"][f"{t} K={k}"].get("trajectory - final_step") for t in ("push", "pick-place")}
         done = {t: v for t, v in found.items() if v}
         measured = ", ".join(f"{t} {delta(v)}" for t, v in done.items()) if len(done) == len(found) else None
-        met = all(mean_delta(v) > 0 if strict else mean_delta(v) >= 0 for v in done.values())
+        met = all(mean_delta(v) > standard_error(v) if strict else mean_delta(v) >= 0 for v in done.values())
         n = min((len(v) for v in done.values()), default=0)
         name = f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks"
+        name += " (by more than its standard error)" if strict else ""
         lines.append(verdict(name, measured, met, n))
     for task in ONE_TASK_DVLA:
         bc = summary["gaussian"][task].get(f"DVLA - hl-gauss-bc-{task}")

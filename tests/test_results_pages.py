@@ -298,3 +298,25 @@ def test_headline_runs_launch_the_targets_seeds_first():
         assert names == [g for g in groups if scratch(g) == tier[0]]
     mt10 = runs([0, 1], {"mt10"})
     assert [r.seed for r in mt10] == sorted(r.seed for r in mt10)
+
+
+@pytest.mark.parametrize(
+    ("pick_trajectory", "state"), [("1" * 12 + "0" * 8, "**met**"), ("1" * 10 + "0" * 10, "not met")]
+)
+def test_trajectory_beats_final_step_only_by_more_than_its_standard_error(tmp_path, pick_trajectory, state):
+    """At K = 4 the target is strict: trajectory − final-step must exceed its standard error on both tasks (a
+    difference of 0 ± 0 on pick-place-v3 is not met, even with push-v3 ahead)."""
+    from report_headline import headline_page
+
+    (tmp_path / "runs").mkdir()
+    mt10, half = "sb3_dvla/MetaWorld-MT10-v3", "1" * 10 + "0" * 10
+    records = []
+    for task, index, trajectory in (("push", 1, "1" * 12 + "0" * 8), ("pick-place", 2, pick_trajectory)):
+        unit = [(f"MT10/{task}-v3", mt10, index)]
+        records += [_record(f"hl-{task}-sft10-k4-trajectory", 0, unit, 4, trajectory, half),
+                    _record(f"hl-{task}-sft10-k4-final_step", 0, unit, 4, half, half)]  # fmt: skip
+    for record in records:
+        (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
+    text, _ = headline_page(tmp_path)
+    line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
+    assert f"(by more than its standard error): {state} (push +0.100 ± " in line
