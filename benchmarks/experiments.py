@@ -534,11 +534,20 @@ def continuation(
                resumable=True)  # fmt: skip
 
 
+#: the BC-Gaussian groups launch last until zoo_configs/ppo_gaussian_bc.yml is re-tuned: at its settings the
+#: first push-v3 run (seed 0, 2026-12-18) stopped 1,511 of its 1,536 updates on target_kl in epoch 0 and fell from
+#: the anchor's 0.605 to 0.005 greedy success, so a run now would spend about 70 min measuring a broken baseline
+BC_LAST = True
+
+
 def headline_rank(run: Run) -> int:
     """Where a headline run comes in launch order: every DVLA and BC-Gaussian group at seeds 0 and 1 first (the
     runs the issue's targets are decided on), then the from-scratch Gaussian groups at seed 0 (the costliest,
     about 1.5-2 h each, and no target of their own), the DVLA and BC groups at seed 2, and the from-scratch
-    groups at seeds 1 and 2; seeds above 2 after all of them."""
+    groups at seeds 1 and 2; seeds above 2 after all of them. With :data:`BC_LAST` the BC-Gaussian groups come
+    after everything else."""
+    if BC_LAST and run.group.startswith("hl-gauss-bc-"):
+        return 100 + run.seed
     scratch = run.group.startswith("hl-gauss-") and not run.group.startswith("hl-gauss-bc-")
     return ((2, 4, 5) if scratch else (0, 1, 3))[run.seed] if run.seed < 3 else run.seed + 3
 

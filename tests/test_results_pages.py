@@ -277,12 +277,14 @@ def test_every_headline_run_starts_from_a_committed_file():
     assert len(starts) == 6 and starts <= tracked, starts - tracked
 
 
-def test_headline_runs_launch_the_targets_seeds_first():
+def test_headline_runs_launch_the_targets_seeds_first(monkeypatch):
     """``--only headline`` launches every headline run once: the DVLA and BC-Gaussian groups at seeds 0 and 1
     before any from-scratch Gaussian run, the scratch ones at seed 0 before seed 2 of the others, and each group
     in its declared order within a rank; other sets keep seed-major order."""
+    import experiments
     from experiments import headline_groups, runs
 
+    monkeypatch.setattr(experiments, "BC_LAST", False)
     table = runs([0, 1, 2], {"headline"})
     groups = [g.name for g in headline_groups()]
     assert sorted(r.name for r in table) == sorted(f"{g}-s{s}" for g in groups for s in (0, 1, 2))
@@ -296,6 +298,9 @@ def test_headline_runs_launch_the_targets_seeds_first():
     for tier in expected:  # within a tier, the groups' declared order
         names = [r.group for r, t in zip(table, tiers, strict=True) if t == tier]
         assert names == [g for g in groups if scratch(g) == tier[0]]
+    monkeypatch.setattr(experiments, "BC_LAST", True)  # until the BC-Gaussian recipe is re-tuned: those last
+    last = [r.group for r in runs([0, 1, 2], {"headline"})][-6:]
+    assert all(g.startswith("hl-gauss-bc-") for g in last)
     mt10 = runs([0, 1], {"mt10"})
     assert [r.seed for r in mt10] == sorted(r.seed for r in mt10)
 
