@@ -7,6 +7,10 @@
 # policy with the anchor's statistics (so no VecNormalize on observations); rewards are normalised (training only).
 # Not tuned: a smaller step than the from-scratch baseline's (lr 1e-4, 4 epochs, target_kl 0.02) and a narrow
 # initial spread (log_std -1 before the tanh), so the first updates stay near the anchor.
+# Measured on push-v3 (seed 0, 786k decisions, 2026-12-18): these settings destroy the anchor. From about the
+# fourth update the approx KL after the first minibatch step exceeds 1.5 x target_kl (median 2.6e4), so 1,511 of
+# 1,536 updates stopped in epoch 0, and success fell from 0.605 to 0.005 greedy (training 0.39 -> 0.10 within the
+# first ~100 updates). Re-tune before using it (benchmarks/experiments.BC_LAST holds its headline runs back).
 
 default: &bc
   policy: 'SquashedGaussianPolicy'
