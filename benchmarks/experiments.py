@@ -546,9 +546,10 @@ def headline_rank(run: Run) -> int:
     about 1.5-2 h each, and no target of their own), the DVLA and BC groups at seed 2, and the from-scratch
     groups at seeds 1 and 2; seeds above 2 after all of them. With :data:`BC_LAST` the BC-Gaussian groups come
     after everything else."""
-    if BC_LAST and run.group.startswith("hl-gauss-bc-"):
+    from_bc = run.group.startswith("hl-gauss-bc-")
+    if BC_LAST and from_bc:
         return 100 + run.seed
-    scratch = run.group.startswith("hl-gauss-") and not run.group.startswith("hl-gauss-bc-")
+    scratch = run.group.startswith("hl-gauss-") and not from_bc
     return ((2, 4, 5) if scratch else (0, 1, 3))[run.seed] if run.seed < 3 else run.seed + 3
 
 

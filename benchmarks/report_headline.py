@@ -127,11 +127,16 @@ WALL_NOTE = (
 )
 
 
+def short_task(task: str) -> str:
+    """An MT10 unit's task name as the tables show it: ``MT10/pick-place-v3`` -> ``pick-place``."""
+    return task.removeprefix("MT10/").removesuffix("-v3")
+
+
 def mt10_section(groups: dict[str, list[dict]], demos: int, mode: str, summary: dict) -> list[str]:
     """MT10 from the ``demos``-demo joint SFT: SFT and RL at K = 1, 2 and hybrid, per task, in decoding ``mode``."""
     model = f"defaults/{MT10_DEFAULTS[demos].stem}"
     hybrid = json.loads((MT10_DEFAULTS[demos].with_suffix("") / "hybrid_steps.json").read_text())["by_task"]
-    short = [t.removeprefix("MT10/").removesuffix("-v3") for t in MT10_TASKS]
+    short = [short_task(t) for t in MT10_TASKS]
     lines = [
         f"| method | seeds | {' | '.join(short)} | **avg** | min | Δ avg vs SFT | {EFFICIENCY_HEADER} |",
         "|---" * (len(short) + 10) + "|",
@@ -174,24 +179,24 @@ def mt10_training_section(groups: dict[str, list[dict]], summary: dict) -> list[
     quarter of each run's simulator steps (``train_success_by_task`` of the records, rolled over each quarter's
     finished episodes of that task, sampled decoding as trained)."""
     names = [f"hl-mt10-sft{d}-{k}" for d in MT10_DEFAULTS for k in ("k1", "k2", "hybrid")]
-    shown = [g for g in names if any("train_success_by_task" in r for r in groups.get(g, []))]
-    if not shown:
+    stored = {
+        g: facts for g in names if (facts := [f for r in groups.get(g, []) if (f := r.get("train_success_by_task"))])
+    }
+    if not stored:
         return []
-    head = [f"| task | {' | '.join(g.removeprefix('hl-mt10-') for g in shown)} |", "|---" * (len(shown) + 1) + "|"]
+    head = [f"| task | {' | '.join(g.removeprefix('hl-mt10-') for g in stored)} |", "|---" * (len(stored) + 1) + "|"]
     lines = []
     for index, task in enumerate(MT10_TASKS):
         cells = []
-        for group in shown:
-            spans = [r["train_success_by_task"]["by_task"].get(str(index)) for r in groups[group]
-                     if "train_success_by_task" in r]  # fmt: skip
+        for group, facts in stored.items():
+            spans = [f["by_task"].get(str(index)) for f in facts]
             first, last = (float(np.mean([s[j] for s in spans if s and s[j] is not None])) for j in (0, -1))
-            steps = [r["train_success_by_task"].get("sim_steps_by_task", {}).get(str(index)) for r in groups[group]
-                     if "train_success_by_task" in r]  # fmt: skip
-            sim_steps = float(np.mean(steps)) if steps and None not in steps else None
+            steps = [f["sim_steps_by_task"].get(str(index)) for f in facts]
+            sim_steps = float(np.mean(steps)) if None not in steps else None
             summary.setdefault(group, {})[task] = dict(first_quarter=first, last_quarter=last, seeds=len(spans),
                                                        sim_steps=sim_steps)  # fmt: skip
             cells.append(f"{first:.2f} → {last:.2f}")
-        lines.append(f"| {task.removeprefix('MT10/').removesuffix('-v3')} | {' | '.join(cells)} |")
+        lines.append(f"| {short_task(task)} | {' | '.join(cells)} |")
     return ["### Training success by task, first → last quarter of each run (mean over its recorded seeds)", "",
             *head, *lines, ""]  # fmt: skip
 
@@ -340,7 +345,7 @@ def short_of_lift(summary: dict, best: str, decoding: str) -> str:
     low = {t: v for t, v in trained.items() if v["last_quarter"] < 0.90}
     if low:
         cells = ", ".join(
-            f"{t.removeprefix('MT10/').removesuffix('-v3')} {v['last_quarter']:.2f}"
+            f"{short_task(t)} {v['last_quarter']:.2f}"
             + (f" ({v['sim_steps'] / 1e6:.2f}M steps on it)" if v.get("sim_steps") else "")
             for t, v in low.items()
         )

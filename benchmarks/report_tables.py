@@ -10,6 +10,7 @@ import json
 from collections import defaultdict
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from common import SFT_RESULTS  # benchmarks/common.py
@@ -21,6 +22,9 @@ from experiments import (  # benchmarks/experiments.py
 )
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SFT = SFT_RESULTS
 Row = tuple[str, str, str | None, str, int]  # label, group ('' for an SFT row), SFT model or None, task, K
@@ -183,56 +187,59 @@ def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
     return {k: round(float(np.mean(v)), 4) for k, v in values.items()}
 
 
-def train_wall_seconds(out: Path, record: dict) -> float | None:
-    """Training wall time of a run from its monitor files, summed over the folders of a resumed run (the gaps
-    between processes and the redone part of an interrupted one excluded); None when its logs are not on disk."""
+def run_episodes(out: Path, record: dict) -> pd.DataFrame | None:
+    """A run's finished episodes from its monitor files, the folders of a resumed run joined (the gaps between
+    processes and the redone part of an interrupted one excluded: ``resumed_episodes``); None when its logs are
+    not on disk."""
     name = record["run"]["name"]
     folders = [f for f in run_folders(name, out) if any(f.glob("*.monitor.csv"))]
-    return round(float(resumed_episodes(name, folders, out)["t"].iloc[-1]), 1) if folders else None
+    return resumed_episodes(name, folders, out) if folders else None
 
 
-def train_success_by_task(out: Path, record: dict, parts: int = 4) -> dict | None:
+def train_wall_seconds(episodes: pd.DataFrame) -> float:
+    """Training wall time of a run: the monitors' time of its last finished episode (:func:`run_episodes`)."""
+    return round(float(episodes["t"].iloc[-1]), 1)
+
+
+def train_success_by_task(episodes: pd.DataFrame | None, parts: int = 4) -> dict | None:
     """Each task's training success over ``parts`` equal spans of a multi-task run's simulator steps.
 
-    With ``S`` the steps of the run's finished episodes, span ``j`` (0-based) holds the episodes that finished
-    after ``j S / parts`` and up to ``(j + 1) S / parts`` steps; a task's entry is the mean ``is_success`` of its
-    episodes there (None where it finished none). Returns ``{"parts", "sim_steps": S, "by_task": {task_id:
-    [rate per span]}, "sim_steps_by_task": {task_id: the simulator steps of its episodes}}``, or None when the
-    logs are not on disk or their monitors record fewer than two tasks.
+    With ``S`` the steps of the run's finished episodes (:func:`run_episodes`), span ``j`` (0-based) holds the
+    episodes that finished after ``j S / parts`` and up to ``(j + 1) S / parts`` steps; a task's entry is the mean
+    ``is_success`` of its episodes there (None where it finished none). Returns ``{"parts", "sim_steps": S,
+    "by_task": {task_id: [rate per span]}, "sim_steps_by_task": {task_id: the simulator steps of its episodes}}``,
+    or None when there are no logs or their monitors record fewer than two tasks.
     """
-    name = record["run"]["name"]
-    folders = [f for f in run_folders(name, out) if any(f.glob("*.monitor.csv"))]
-    if not folders:
-        return None
-    episodes = resumed_episodes(name, folders, out)
-    if "task_id" not in episodes or episodes["task_id"].nunique() < 2:
+    if episodes is None or "task_id" not in episodes or episodes["task_id"].nunique() < 2:
         return None
     steps = episodes["env_steps"].to_numpy()  # (episodes,) cumulative, increasing
     span = np.clip(np.ceil(steps * parts / steps[-1]).astype(int) - 1, 0, parts - 1)  # (episodes,)
     success, task = episodes["is_success"].to_numpy(), episodes["task_id"].to_numpy()
+    own = np.diff(steps, prepend=0.0)  # (episodes,) each episode's simulator steps
+    tasks = sorted(set(task.tolist()))
     by_task = {
         str(t): [round(float(success[m].mean()), 4) if (m := (task == t) & (span == j)).any() else None
                  for j in range(parts)]
-        for t in sorted(set(task.tolist()))
+        for t in tasks
     }  # fmt: skip
-    own = np.diff(steps, prepend=0.0)  # (episodes,) each episode's simulator steps
-    steps_by_task = {str(t): float(own[task == t].sum()) for t in sorted(set(task.tolist()))}
+    steps_by_task = {str(t): float(own[task == t].sum()) for t in tasks}
     return {"parts": parts, "sim_steps": float(steps[-1]), "by_task": by_task, "sim_steps_by_task": steps_by_task}
 
 
 def store_log_facts(out: Path, records: list[dict]) -> None:
     """Keep in each run record, and its file, what only its git-ignored logs hold (the post-update statistics,
-    the training wall time, a multi-task run's training success by task), so that a page rebuilds from the
-    committed records alone."""
+    the training wall time, a multi-task run's training success by task: None for a one-task run), so that a
+    page rebuilds from the committed records alone; a run's monitor files are read once."""
     for record in records:
         facts: dict[str, object] = {}
         if "update_stats" not in record and (stats := update_stats(out, [record])):
             facts["update_stats"] = stats
-        if "train_wall_seconds" not in record and (wall := train_wall_seconds(out, record)) is not None:
-            facts["train_wall_seconds"] = wall
-        stored = record.get("train_success_by_task", {})
-        if "sim_steps_by_task" not in stored and (by_task := train_success_by_task(out, record)) is not None:
-            facts["train_success_by_task"] = by_task
+        missing = {"train_wall_seconds", "train_success_by_task"} - set(record)
+        if missing and (episodes := run_episodes(out, record)) is not None:
+            if "train_wall_seconds" in missing:
+                facts["train_wall_seconds"] = train_wall_seconds(episodes)
+            if "train_success_by_task" in missing:
+                facts["train_success_by_task"] = train_success_by_task(episodes)
         if facts:
             record.update(facts)
             (out / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record, indent=1))

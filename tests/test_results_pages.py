@@ -129,7 +129,7 @@ def test_training_success_by_task_counts_each_quarters_episodes_of_each_task(tmp
     """``train_success_by_task``: a multi-task run's episodes split by the quarter of its simulator steps they
     finished in, one success rate per task and quarter (resumed folders joined), None for a task with no episode
     there; a one-task run or a run without logs gives None."""
-    from report_tables import train_success_by_task
+    from report_tables import run_episodes, train_success_by_task
 
     header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps,task_id\n'
     ppo = tmp_path / "logs" / "run" / "ppo"
@@ -140,7 +140,7 @@ def test_training_success_by_task_counts_each_quarters_episodes_of_each_task(tmp
         (ppo / f"env_{part + 1}").mkdir(parents=True)
         rows = "".join(f"0,1,{i}.0,{ok},10,{task}\n" for i, (task, ok) in chunk)
         (ppo / f"env_{part + 1}" / "0.monitor.csv").write_text(header + rows)
-    found = train_success_by_task(tmp_path, {"run": {"name": "run"}})
+    found = train_success_by_task(run_episodes(tmp_path, {"run": {"name": "run"}}))
     # quarters of 40 steps: episodes 0-3, 4-7, 8-11, 12-15
     assert found == {
         "parts": 4,
@@ -151,8 +151,8 @@ def test_training_success_by_task_counts_each_quarters_episodes_of_each_task(tmp
     one_task = "".join(f"0,1,{i}.0,True,10,3\n" for i in range(8))
     (ppo / "env_1" / "0.monitor.csv").write_text(header + one_task)
     (ppo / "env_2" / "0.monitor.csv").unlink()
-    assert train_success_by_task(tmp_path, {"run": {"name": "run"}}) is None
-    assert train_success_by_task(tmp_path, {"run": {"name": "gone"}}) is None
+    assert train_success_by_task(run_episodes(tmp_path, {"run": {"name": "run"}})) is None
+    assert run_episodes(tmp_path, {"run": {"name": "gone"}}) is None and train_success_by_task(None) is None
 
 
 def _row(task: str, env_id: str, fixed: int | None, k: int, mode: str, outcomes: str) -> dict:
