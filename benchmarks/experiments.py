@@ -350,6 +350,29 @@ def headline_groups() -> tuple[Group, ...]:
 
 
 #: every group, in launch order within a seed (the ``--only`` set first)
+# Re-tuning the BC-Gaussian recipe (``--only bctune --out benchmarks/results/bc_tune``, page
+# benchmarks/report_bc_tune.py): zoo_configs/ppo_gaussian_bc.yml from the push-v3 10-demo BC anchor for 192
+# updates of 512 decisions (about 0.79M simulator steps, 1/8 of the headline budget), each with one change.
+BC_TUNE_DECISIONS = 192 * 512
+BC_TUNE: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params over the YAML entry
+    ("yaml", {}),  # the recipe as it is (lr 1e-4): the failure at the short budget
+    ("lr1e-5", {"learning_rate": "1e-5"}),
+    ("lr3e-6", {"learning_rate": "3e-6"}),
+    ("lr1e-5-b2048", {"learning_rate": "1e-5", "n_steps": "256", "batch_size": "512"}),
+)
+
+
+def bc_tune_groups() -> tuple[Group, ...]:
+    """The :data:`BC_TUNE` groups ``bct-push-<label>``: 200 evaluation episodes, resumable."""
+    bc = ONE_TASK_DEFAULTS[PUSH_MT1][1]
+    config = "zoo_configs/ppo_gaussian_bc.yml"
+    return tuple(
+        Group("bctune", f"bct-push-{label}", PUSH_MT1, BC_TUNE_DECISIONS, config=config, bc=bc, hyperparams=params,
+              eval_episodes=MT1_EPISODES, resumable_from=0)
+        for label, params in BC_TUNE
+    )  # fmt: skip
+
+
 GROUPS: tuple[Group, ...] = (
     mt10("mt10", "mt10-hybrid"),
     mt10("mt10", "mt10-k1", policy_kwargs=K1),
@@ -488,6 +511,7 @@ GROUPS: tuple[Group, ...] = (
         )
     ),
     *headline_groups(),
+    *bc_tune_groups(),
 )
 
 

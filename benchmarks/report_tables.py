@@ -177,14 +177,20 @@ def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
     """Mean of the post-update statistics DVLAMetrics printed in the runs' logs (empty for Gaussian runs)."""
     values: dict[str, list[float]] = defaultdict(list)
     for record in records:
-        log = out / "logs" / record["run"]["name"] / "job.log"
-        if not log.exists():
-            continue
-        for line in log.read_text().splitlines():
-            parts = [p.strip() for p in line.strip().strip("|").split("|")]
-            if len(parts) == 2 and parts[0] in UPDATE_KEYS:
-                values[parts[0]].append(float(parts[1]))
+        for key, logged in logged_values(out / "logs" / record["run"]["name"] / "job.log", UPDATE_KEYS).items():
+            values[key] += logged
     return {k: round(float(np.mean(v)), 4) for k, v in values.items()}
+
+
+def logged_values(log: Path, keys: tuple[str, ...]) -> dict[str, list[float]]:
+    """The values of ``keys`` in the SB3 stdout tables (``| key | value |``) of a job log, in order; empty when
+    the log is not on disk."""
+    values: dict[str, list[float]] = defaultdict(list)
+    for line in log.read_text().splitlines() if log.exists() else []:
+        parts = [p.strip() for p in line.strip().strip("|").split("|")]
+        if len(parts) == 2 and parts[0] in keys:
+            values[parts[0]].append(float(parts[1]))
+    return dict(values)
 
 
 def run_episodes(out: Path, record: dict) -> pd.DataFrame | None:
@@ -201,6 +207,20 @@ def train_wall_seconds(episodes: pd.DataFrame) -> float:
     return round(float(episodes["t"].iloc[-1]), 1)
 
 
+def step_span(steps: np.ndarray, parts: int) -> np.ndarray:
+    """For cumulative simulator steps ``steps`` (episodes,) ending at ``S``: the 0-based span ``j`` of ``parts``
+    equal spans that each episode finished in, ``j S / parts < steps ≤ (j + 1) S / parts``."""
+    return np.clip(np.ceil(steps * parts / steps[-1]).astype(int) - 1, 0, parts - 1)
+
+
+def train_success_by_span(episodes: pd.DataFrame, parts: int = 4) -> list[float | None]:
+    """A run's training success in ``parts`` equal spans of its simulator steps (:func:`step_span`): the mean
+    ``is_success`` of the episodes that finished in each (None where none did)."""
+    span = step_span(episodes["env_steps"].to_numpy(), parts)
+    success = episodes["is_success"].to_numpy()
+    return [round(float(success[span == j].mean()), 4) if (span == j).any() else None for j in range(parts)]
+
+
 def train_success_by_task(episodes: pd.DataFrame | None, parts: int = 4) -> dict | None:
     """Each task's training success over ``parts`` equal spans of a multi-task run's simulator steps.
 
@@ -213,7 +233,7 @@ def train_success_by_task(episodes: pd.DataFrame | None, parts: int = 4) -> dict
     if episodes is None or "task_id" not in episodes or episodes["task_id"].nunique() < 2:
         return None
     steps = episodes["env_steps"].to_numpy()  # (episodes,) cumulative, increasing
-    span = np.clip(np.ceil(steps * parts / steps[-1]).astype(int) - 1, 0, parts - 1)  # (episodes,)
+    span = step_span(steps, parts)  # (episodes,)
     success, task = episodes["is_success"].to_numpy(), episodes["task_id"].to_numpy()
     own = np.diff(steps, prepend=0.0)  # (episodes,) each episode's simulator steps
     tasks = sorted(set(task.tolist()))

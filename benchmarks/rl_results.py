@@ -178,6 +178,9 @@ def main() -> None:
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
         def launch(run: Run) -> None:
+            if not args.reevaluate and evaluated(OUT / "runs" / f"{run.name}.json"):
+                print(f"{run.name}: done meanwhile (another orchestrator), skipped", flush=True)
+                return
             if unpack(run.name, OUT):  # a run packed by benchmarks/inflight.py on another checkout
                 print(f"{run.name}: restored logs/ from its in-flight tarball", flush=True)
             run_dir(run).mkdir(parents=True, exist_ok=True)
@@ -210,6 +213,10 @@ def main() -> None:
     only = set(args.only.split(","))
     if only == {"headline"}:
         write_headline_report(OUT)
+    elif only == {"bctune"}:
+        from report_bc_tune import write_bc_tune_report  # benchmarks/report_bc_tune.py
+
+        write_bc_tune_report(OUT)
     else:
         write_scale_report(OUT) if only <= {"scale", "continue", "compare"} else write_report(OUT)
 

@@ -325,3 +325,59 @@ def test_trajectory_beats_final_step_only_by_more_than_its_standard_error(tmp_pa
     text, _ = headline_page(tmp_path)
     line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
     assert f"(by more than its standard error): {state} (push +0.100 ± " in line
+
+
+def _bc_tune_logs(out: Path, name: str, successes: list[bool], stops: int, kls: list[float]) -> None:
+    """Monitor rows (10 steps each) and an SB3 stdout log with ``stops`` early stops and one table per ``kls``."""
+    ppo = out / "logs" / name / "ppo" / "env_1"
+    ppo.mkdir(parents=True)
+    rows = "".join(f"0,1,{i}.0,{ok},10\n" for i, ok in enumerate(successes))
+    (ppo / "0.monitor.csv").write_text('#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n' + rows)
+    tables = [f"| iterations | {10 * (i + 1)} |\n| approx_kl | {kl} |\n| std | 0.3 |" for i, kl in enumerate(kls)]
+    early = ["Early stopping at step 0 due to reaching max kl: 9.00"] * stops
+    (out / "logs" / name / "job.log").write_text("\n".join(early + tables) + "\n")
+
+
+def test_bc_tune_page_pairs_each_recipe_with_the_anchor_and_reads_its_logs(tmp_path, monkeypatch):
+    """``report_bc_tune``: each run's greedy success paired with the anchor's on the same episodes, its training
+    success by quarter, early stops and logged approx KL from its logs (kept in the record), and the pass test:
+    a recipe that falls below the anchor, or whose training success drops, does not pass."""
+    import report_bc_tune
+    from experiments import GROUPS
+
+    monkeypatch.setattr(report_bc_tune, "draw_figure", lambda *a, **k: None)
+    (tmp_path / "runs").mkdir()
+    anchor = _row("push-v3", "sb3_dvla/MetaWorld-push-v3", None, 0, "deterministic", "1111100000")
+    (tmp_path / "anchor_rows.json").write_text(json.dumps({"anchor": "bc.pt", "rows": [anchor]}))
+    cases = {  # group: greedy outcomes, training successes (8 episodes: two per quarter), early stops, logged KLs
+        "bct-push-yaml": ("0000000000", [True, True, True, False, False, False, False, False], 18, [0.03, 5.0, 7.0]),
+        "bct-push-lr1e-5": ("1111110000", [False, True, True, True, True, True, True, False], 1, [0.01, 0.02]),
+    }
+    for group, (greedy, train, stops, kls) in cases.items():
+        run = next(g for g in GROUPS if g.name == group).run(0)
+        rows = [_row("push-v3", run.env_id, None, 0, m, greedy) for m in ("deterministic", "stochastic")]
+        (tmp_path / "runs" / f"{run.name}.json").write_text(json.dumps(dict(run=run.__dict__, rows=rows)))
+        _bc_tune_logs(tmp_path, run.name, train, stops, kls)
+    text, summary = report_bc_tune.bc_tune_page(tmp_path, update=True)
+    bad, good = summary["bct-push-yaml-s0"], summary["bct-push-lr1e-5-s0"]
+    assert bad["greedy_vs_anchor"][0] == pytest.approx(-0.5) and good["greedy_vs_anchor"][0] == pytest.approx(0.1)
+    assert bad["train_success_by_quarter"] == [1.0, 0.5, 0.0, 0.0] and bad["early_stops"] == 18
+    assert bad["updates"] == 30 and bad["median_logged_approx_kl"] == pytest.approx(5.0)
+    assert good["train_success_by_quarter"] == [0.5, 1.0, 1.0, 0.5] and (bad["passes"], good["passes"]) == (False, True)
+    assert "| bct-push-yaml-s0 | none | 0.500 | 0.000 (-0.500 ± 0.167) |" in text and "18 of 30" in text
+    # the facts live in the records now: the page rebuilds without the logs
+    import shutil
+
+    shutil.rmtree(tmp_path / "logs")
+    assert report_bc_tune.bc_tune_page(tmp_path) == (text, summary)
+
+
+@pytest.mark.parametrize(
+    "greedy, quarters, ok",
+    [((-0.02, 0.03), [0.4, 0.38, 0.5, 0.6], True), ((-0.04, 0.03), [0.4, 0.5], False),
+     ((0.1, 0.03), [0.4, 0.5, 0.34, 0.6], False), ((0.0, 0.0), [None, None], False)],
+)  # fmt: skip
+def test_a_bc_recipe_passes_only_near_the_anchor_without_a_training_drop(greedy, quarters, ok):
+    from report_bc_tune import passes
+
+    assert passes(greedy, quarters) is ok

@@ -1,0 +1,146 @@
+"""The page of the BC-Gaussian re-tuning runs (``experiments.BC_TUNE``): ``results/bc_tune/results.md``.
+
+Each group is ``zoo_configs/ppo_gaussian_bc.yml`` from the push-v3 10-demo BC anchor with one change, 192 updates
+of 512 decisions (``-n 98304``, about 0.79M simulator steps), evaluated on 200 episodes (greedy and sampled). The
+anchor is evaluated greedily on the same episodes, so each run's greedy success is paired with it
+(``paired_difference``). From the git-ignored logs each record keeps (``tune_facts``): its training success in the
+four quarters of its simulator steps, how many of its updates ``target_kl`` stopped early (SB3's "Early stopping at
+step {epoch}" lines) and the approx KL of every tenth update (SB3's log interval). A recipe passes when its greedy
+success is not below the anchor's by more than one paired standard error and its training success never falls
+below its first quarter's by more than 0.05.
+
+    python benchmarks/rl_results.py --only bctune --seeds 0 --workers 1 --out benchmarks/results/bc_tune
+    python benchmarks/report_bc_tune.py          # the page again from the records (and logs, where on disk)
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from common import ROOT  # benchmarks/common.py
+from experiments import BC_TUNE, ONE_TASK_DEFAULTS, PUSH_MT1  # benchmarks/experiments.py
+from report_tables import draw_figure, load_groups, logged_values, run_episodes, run_specs, train_success_by_span
+
+from sb3_dvla.evaluation import EvalRow, paired_difference
+
+BC_TUNE_OUT = ROOT / "benchmarks" / "results" / "bc_tune"
+GROUPS = tuple(f"bct-push-{label}" for label, _params in BC_TUNE)
+EARLY_STOP = "Early stopping at step"
+
+
+def tune_facts(out: Path, record: dict) -> dict | None:
+    """What only a run's logs hold: training success by quarter, early stops, logged approx KL; None without
+    logs."""
+    episodes = run_episodes(out, record)
+    if episodes is None:
+        return None
+    log = out / "logs" / record["run"]["name"] / "job.log"
+    lines = log.read_text().splitlines() if log.exists() else []
+    logged = logged_values(log, ("approx_kl", "iterations", "std"))
+    return dict(
+        train_success_by_quarter=train_success_by_span(episodes),
+        train_episodes=len(episodes),
+        early_stops=sum(line.startswith(EARLY_STOP) for line in lines),
+        updates=int(max(logged.get("iterations", [0]))),
+        approx_kl_logged=[round(v, 5) for v in logged.get("approx_kl", [])],
+        std_last=logged["std"][-1] if logged.get("std") else None,
+    )
+
+
+def anchor_row(out: Path, rl_row: EvalRow, evaluate: bool) -> EvalRow | None:
+    """The BC anchor's greedy row on ``rl_row``'s episodes: stored in ``anchor_rows.json``, else (with
+    ``evaluate``; None without) evaluated now with the runs' harness (evaluation pool, 10 envs, seed 0, chunks of
+    the anchor's length) and stored."""
+    path = out / "anchor_rows.json"
+    stored = {r["episodes"]: r for r in json.loads(path.read_text())["rows"]} if path.exists() else {}
+    if rl_row.episodes not in stored:
+        if not evaluate:
+            return None
+        import torch as th
+
+        from sb3_dvla.bc import load_bc
+        from sb3_dvla.evaluation import evaluate_units, task_units
+
+        th.set_num_threads(1)
+        anchor = ONE_TASK_DEFAULTS[PUSH_MT1][1]
+        agent = load_bc(anchor)
+        (row,) = evaluate_units(lambda _k: agent, task_units([PUSH_MT1]), [0], rl_row.episodes,
+                                modes=["deterministic"], n_envs=10, seed=0, chunk_size=agent.chunk_size)  # fmt: skip
+        stored[row.episodes] = asdict(row)
+        record = dict(anchor=str(anchor.relative_to(ROOT)), rows=list(stored.values()))
+        path.write_text(json.dumps(record, indent=1))
+    return EvalRow(**stored[rl_row.episodes])
+
+
+def passes(greedy: tuple[float, float], quarters: list[float | None]) -> bool:
+    """The page's test of a recipe: greedy success within one paired standard error of the anchor's (or above)
+    and training success never more than 0.05 below its first quarter's."""
+    held = [q for q in quarters if q is not None]
+    return greedy[0] >= -greedy[1] and bool(held) and min(held) >= held[0] - 0.05
+
+
+def bc_tune_page(out: Path = BC_TUNE_OUT, update: bool = False) -> tuple[str, dict]:
+    """The text of ``results.md`` and its summary from the committed records; ``update``: first store the log
+    facts in the records and redraw the curve (nothing is written without it)."""
+    groups = load_groups(out)
+    params = dict(BC_TUNE)
+    lines = [
+        "| group | -params over the YAML | anchor greedy | greedy (Δ paired ± SE) | sampled | training success "
+        "by quarter | early-stopped updates | median logged approx KL | std at the end | passes |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    summary: dict = {}
+    for group in GROUPS:
+        for record in groups.get(group, []):
+            if update and "tune_facts" not in record and (facts := tune_facts(out, record)):
+                record["tune_facts"] = facts
+                (out / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record, indent=1))
+            facts = record.get("tune_facts")
+            rows = {r["mode"]: EvalRow(**r) for r in record["rows"]}
+            anchor = anchor_row(out, rows["deterministic"], evaluate=update)
+            if facts is None or anchor is None:
+                continue
+            greedy = paired_difference(anchor, rows["deterministic"])
+            quarters = facts["train_success_by_quarter"]
+            kl = float(np.median(facts["approx_kl_logged"])) if facts["approx_kl_logged"] else float("nan")
+            ok = passes(greedy, quarters)
+            over = ", ".join(f"{k} {v}" for k, v in params[group.removeprefix("bct-push-")].items()) or "none"
+            cells = [
+                f"{record['run']['name']}",
+                over,
+                f"{anchor.success_rate:.3f}",
+                f"{rows['deterministic'].success_rate:.3f} ({greedy[0]:+.3f} ± {greedy[1]:.3f})",
+                f"{rows['stochastic'].success_rate:.3f}",
+                " → ".join("n/a" if q is None else f"{q:.2f}" for q in quarters),
+                f"{facts['early_stops']} of {facts['updates']}",
+                f"{kl:.3g}",
+                f"{facts['std_last']:.3f}" if facts["std_last"] is not None else "n/a",
+                "yes" if ok else "no",
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+            summary[record["run"]["name"]] = dict(
+                greedy=rows["deterministic"].success_rate, sampled=rows["stochastic"].success_rate,
+                anchor_greedy=anchor.success_rate, greedy_vs_anchor=list(greedy), train_success_by_quarter=quarters,
+                early_stops=facts["early_stops"], updates=facts["updates"], median_logged_approx_kl=kl, passes=ok,
+            )  # fmt: skip
+    specs = run_specs(out, groups, GROUPS)
+    if update and specs:
+        draw_figure(out, "bc-tune", specs, title="BC-Gaussian on push-v3 from its anchor", window=200)
+    figure = ["", "![training success](curves/bc-tune.png)"] if (out / "curves" / "bc-tune.png").exists() else []
+    title = "# BC-Gaussian recipe re-tuning (rl_results.py --only bctune; report: benchmarks/report_bc_tune.py)"
+    intro = __doc__.split("\n\n")[1].replace("\n", " ")
+    return "\n".join([title, "", intro, "", *lines, *figure, ""]), summary
+
+
+def write_bc_tune_report(out: Path = BC_TUNE_OUT) -> None:
+    text, summary = bc_tune_page(out, update=True)
+    (out / "results.md").write_text(text)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    print(text)
+
+
+if __name__ == "__main__":
+    write_bc_tune_report()
