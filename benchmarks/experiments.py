@@ -355,7 +355,7 @@ def headline_groups() -> tuple[Group, ...]:
 # updates of 512 decisions (about 0.79M simulator steps, 1/8 of the headline budget), each with one change.
 BC_TUNE_DECISIONS = 192 * 512
 BC_TUNE: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params over the YAML entry
-    ("yaml", {}),  # the recipe as it is (lr 1e-4): the failure at the short budget
+    ("lr1e-4", {"learning_rate": "1e-4"}),  # the YAML's step before the re-tuning: the failure at this budget
     ("lr1e-5", {"learning_rate": "1e-5"}),
     ("lr3e-6", {"learning_rate": "3e-6"}),
     ("lr1e-5-b2048", {"learning_rate": "1e-5", "n_steps": "256", "batch_size": "512"}),
@@ -561,7 +561,7 @@ def continuation(
 #: the BC-Gaussian groups launch last until zoo_configs/ppo_gaussian_bc.yml is re-tuned: at its settings the
 #: first push-v3 run (seed 0, 2026-12-18) stopped 1,511 of its 1,536 updates on target_kl in epoch 0 and fell from
 #: the anchor's 0.605 to 0.005 greedy success, so a run now would spend about 70 min measuring a broken baseline
-BC_LAST = True
+BC_LAST = False
 
 
 def headline_rank(run: Run) -> int:

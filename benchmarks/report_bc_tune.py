@@ -20,6 +20,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+import yaml
 from common import ROOT  # benchmarks/common.py
 from experiments import BC_TUNE, ONE_TASK_DEFAULTS, PUSH_MT1  # benchmarks/experiments.py
 from report_tables import draw_figure, load_groups, logged_values, run_episodes, run_specs, train_success_by_span
@@ -39,15 +40,23 @@ def tune_facts(out: Path, record: dict) -> dict | None:
         return None
     log = out / "logs" / record["run"]["name"] / "job.log"
     lines = log.read_text().splitlines() if log.exists() else []
-    logged = logged_values(log, ("approx_kl", "iterations", "std"))
+    logged = logged_values(log, ("approx_kl", "std"))
     return dict(
         train_success_by_quarter=train_success_by_span(episodes),
         train_episodes=len(episodes),
         early_stops=sum(line.startswith(EARLY_STOP) for line in lines),
-        updates=int(max(logged.get("iterations", [0]))),
+        updates=updates(record),
         approx_kl_logged=[round(v, 5) for v in logged.get("approx_kl", [])],
         std_last=logged["std"][-1] if logged.get("std") else None,
     )
+
+
+def updates(record: dict) -> int:
+    """A run's PPO updates: its decisions over ``n_envs × n_steps`` (its YAML entry under its ``-params``)."""
+    run = record["run"]
+    entry = yaml.safe_load((ROOT / run["config"]).read_text())[run["env_id"]]
+    n_steps = int(run["hyperparams"].get("n_steps", entry["n_steps"]))
+    return int(record["decisions"]) // (int(entry["n_envs"]) * n_steps)
 
 
 def anchor_row(out: Path, rl_row: EvalRow, evaluate: bool) -> EvalRow | None:

@@ -350,21 +350,21 @@ def test_bc_tune_page_pairs_each_recipe_with_the_anchor_and_reads_its_logs(tmp_p
     anchor = _row("push-v3", "sb3_dvla/MetaWorld-push-v3", None, 0, "deterministic", "1111100000")
     (tmp_path / "anchor_rows.json").write_text(json.dumps({"anchor": "bc.pt", "rows": [anchor]}))
     cases = {  # group: greedy outcomes, training successes (8 episodes: two per quarter), early stops, logged KLs
-        "bct-push-yaml": ("0000000000", [True, True, True, False, False, False, False, False], 18, [0.03, 5.0, 7.0]),
+        "bct-push-lr1e-4": ("0000000000", [True, True, True, False, False, False, False, False], 18, [0.03, 5.0, 7.0]),
         "bct-push-lr1e-5": ("1111110000", [False, True, True, True, True, True, True, False], 1, [0.01, 0.02]),
     }
     for group, (greedy, train, stops, kls) in cases.items():
         run = next(g for g in GROUPS if g.name == group).run(0)
         rows = [_row("push-v3", run.env_id, None, 0, m, greedy) for m in ("deterministic", "stochastic")]
-        (tmp_path / "runs" / f"{run.name}.json").write_text(json.dumps(dict(run=run.__dict__, rows=rows)))
+        (tmp_path / "runs" / f"{run.name}.json").write_text(json.dumps(dict(run=run.__dict__, rows=rows, decisions=30 * 512)))
         _bc_tune_logs(tmp_path, run.name, train, stops, kls)
     text, summary = report_bc_tune.bc_tune_page(tmp_path, update=True)
-    bad, good = summary["bct-push-yaml-s0"], summary["bct-push-lr1e-5-s0"]
+    bad, good = summary["bct-push-lr1e-4-s0"], summary["bct-push-lr1e-5-s0"]
     assert bad["greedy_vs_anchor"][0] == pytest.approx(-0.5) and good["greedy_vs_anchor"][0] == pytest.approx(0.1)
     assert bad["train_success_by_quarter"] == [1.0, 0.5, 0.0, 0.0] and bad["early_stops"] == 18
     assert bad["updates"] == 30 and bad["median_logged_approx_kl"] == pytest.approx(5.0)
     assert good["train_success_by_quarter"] == [0.5, 1.0, 1.0, 0.5] and (bad["passes"], good["passes"]) == (False, True)
-    assert "| bct-push-yaml-s0 | none | 0.500 | 0.000 (-0.500 ± 0.167) |" in text and "18 of 30" in text
+    assert "| bct-push-lr1e-4-s0 | learning_rate 1e-4 | 0.500 | 0.000 (-0.500 ± 0.167) |" in text and "18 of 30" in text
     # the facts live in the records now: the page rebuilds without the logs
     import shutil
 

@@ -5,12 +5,12 @@
 #     -n 100000 --seed 0 -f logs --eval-freq -1
 # Sparse 0/1 success reward (the suite default, as the DVLA recipe); observations are standardised inside the
 # policy with the anchor's statistics (so no VecNormalize on observations); rewards are normalised (training only).
-# Not tuned: a smaller step than the from-scratch baseline's (lr 1e-4, 4 epochs, target_kl 0.02) and a narrow
-# initial spread (log_std -1 before the tanh), so the first updates stay near the anchor.
-# Measured on push-v3 (seed 0, 786k decisions, 2026-12-18): these settings destroy the anchor. From about the
-# fourth update the approx KL after the first minibatch step exceeds 1.5 x target_kl (median 2.6e4), so 1,511 of
-# 1,536 updates stopped in epoch 0, and success fell from 0.605 to 0.005 greedy (training 0.39 -> 0.10 within the
-# first ~100 updates). Re-tune before using it (benchmarks/experiments.BC_LAST holds its headline runs back).
+# Step size re-tuned on push-v3 (benchmarks/results/bc_tune/results.md; seed 0, 192 updates = 0.78M simulator
+# steps, 200 evaluation episodes paired with the anchor's): lr 1e-5. At the first guess's lr 1e-4 one Adam step
+# moved the 32-dim chunk distribution far past target_kl (every update stopped early; greedy 0.585 -> 0.015, the
+# full-budget run 0.605 -> 0.005); lr 1e-5 lifts it to 0.815 greedy (+0.230 +- 0.030 paired), lr 3e-6 to 0.700,
+# lr 1e-5 with 2048-decision updates to 0.795. 4 epochs, target_kl 0.02 and log_std -1 (narrow initial spread
+# before the tanh) are the first guess's.
 
 default: &bc
   policy: 'SquashedGaussianPolicy'
@@ -21,7 +21,7 @@ default: &bc
   n_steps: 64
   batch_size: 256
   n_epochs: 4
-  learning_rate: !!float 1e-4
+  learning_rate: !!float 1e-5
   target_kl: 0.02
   gamma: 0.99
   gae_lambda: 0.95
