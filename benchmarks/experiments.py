@@ -558,9 +558,10 @@ def continuation(
                resumable=True)  # fmt: skip
 
 
-#: the BC-Gaussian groups launch last until zoo_configs/ppo_gaussian_bc.yml is re-tuned: at its settings the
-#: first push-v3 run (seed 0, 2026-12-18) stopped 1,511 of its 1,536 updates on target_kl in epoch 0 and fell from
-#: the anchor's 0.605 to 0.005 greedy success, so a run now would spend about 70 min measuring a broken baseline
+#: whether the BC-Gaussian groups launch after all others (a baseline whose recipe is in doubt): True while
+#: zoo_configs/ppo_gaussian_bc.yml was at lr 1e-4, which destroyed the anchor (first push-v3 run, seed 0,
+#: 2026-12-18: 1,511 of 1,536 updates stopped on target_kl in epoch 0, greedy success 0.605 -> 0.005); False since
+#: its re-tuning to lr 1e-5 (benchmarks/results/bc_tune/results.md)
 BC_LAST = False
 
 
