@@ -381,3 +381,11 @@ def test_a_bc_recipe_passes_only_near_the_anchor_without_a_training_drop(greedy,
     from report_bc_tune import passes
 
     assert passes(greedy, quarters) is ok
+
+
+def test_bc_tune_page_rebuilds():
+    from report_bc_tune import BC_TUNE_OUT, bc_tune_page
+
+    text, summary = bc_tune_page(BC_TUNE_OUT)  # reads the committed records only, writes nothing
+    assert text == (BC_TUNE_OUT / "results.md").read_text()
+    assert json.dumps(summary, indent=1) == (BC_TUNE_OUT / "summary.json").read_text()
