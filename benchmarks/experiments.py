@@ -297,10 +297,11 @@ def hybrid(sft: Path) -> str:
 
 def headline(name: str, env_id: str, decisions: int, **kwargs: Any) -> Group:
     """A resumable ``--only headline`` group ``hl-<name>``; one-task units get 200 evaluation episodes; a run from
-    an SFT zip records the zip's rows on its evaluation episodes."""
+    an SFT zip (or a BC anchor) records its start's rows on its evaluation episodes."""
     all_tasks = env_id == MT10 and "fixed_task" not in kwargs.get("env_kwargs", {})
     kwargs.setdefault("eval_episodes", None if all_tasks else MT1_EPISODES)
-    return Group("headline", f"hl-{name}", env_id, decisions, resumable_from=0, paired_sft="sft" in kwargs, **kwargs)
+    paired = "sft" in kwargs or "bc" in kwargs
+    return Group("headline", f"hl-{name}", env_id, decisions, resumable_from=0, paired_sft=paired, **kwargs)
 
 
 def headline_groups() -> tuple[Group, ...]:

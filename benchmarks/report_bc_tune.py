@@ -2,12 +2,12 @@
 
 Each group is ``zoo_configs/ppo_gaussian_bc.yml`` from the push-v3 10-demo BC anchor with one change, 192 updates
 of 512 decisions (``-n 98304``, about 0.79M simulator steps), evaluated on 200 episodes (greedy and sampled). The
-anchor is evaluated greedily on the same episodes, so each run's greedy success is paired with it
-(``paired_difference``). From the git-ignored logs each record keeps (``tune_facts``): its training success in the
-four quarters of its simulator steps, how many of its updates ``target_kl`` stopped early (SB3's "Early stopping at
-step {epoch}" lines) and the approx KL of every tenth update (SB3's log interval). A recipe passes when its greedy
-success is not below the anchor's by more than one paired standard error and its training success never falls
-below its first quarter's by more than 0.05.
+anchor's rows on the same episodes come from ``benchmarks/sft_pairs.py`` (``results/rl/sft_pairs``), so each
+run's greedy success is paired with the anchor's (``paired_difference``). From the git-ignored logs each record
+keeps (``tune_facts``): its training success in the four quarters of its simulator steps, how many of its
+updates ``target_kl`` stopped early (SB3's "Early stopping at step {epoch}" lines) and the approx KL of every
+tenth update (SB3's log interval). A recipe passes when its greedy success is not below the anchor's by more than
+one paired standard error and its training success never falls below its first quarter's by more than 0.05.
 
     python benchmarks/rl_results.py --only bctune --seeds 0 --workers 1 --out benchmarks/results/bc_tune
     python benchmarks/report_bc_tune.py          # the page again from the records (and logs, where on disk)
@@ -16,14 +16,14 @@ below its first quarter's by more than 0.05.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import yaml
 from common import ROOT  # benchmarks/common.py
-from experiments import BC_TUNE, ONE_TASK_DEFAULTS, PUSH_MT1  # benchmarks/experiments.py
+from experiments import BC_TUNE  # benchmarks/experiments.py
 from report_tables import draw_figure, load_groups, logged_values, run_episodes, run_specs, train_success_by_span
+from sft_pairs import PAIRS, sft_rows_for  # benchmarks/sft_pairs.py
 
 from sb3_dvla.evaluation import EvalRow, paired_difference
 
@@ -59,31 +59,6 @@ def updates(record: dict) -> int:
     return int(record["decisions"]) // (int(entry["n_envs"]) * n_steps)
 
 
-def anchor_row(out: Path, rl_row: EvalRow, evaluate: bool) -> EvalRow | None:
-    """The BC anchor's greedy row on ``rl_row``'s episodes: stored in ``anchor_rows.json``, else (with
-    ``evaluate``; None without) evaluated now with the runs' harness (evaluation pool, 10 envs, seed 0, chunks of
-    the anchor's length) and stored."""
-    path = out / "anchor_rows.json"
-    stored = {r["episodes"]: r for r in json.loads(path.read_text())["rows"]} if path.exists() else {}
-    if rl_row.episodes not in stored:
-        if not evaluate:
-            return None
-        import torch as th
-
-        from sb3_dvla.bc import load_bc
-        from sb3_dvla.evaluation import evaluate_units, task_units
-
-        th.set_num_threads(1)
-        anchor = ONE_TASK_DEFAULTS[PUSH_MT1][1]
-        agent = load_bc(anchor)
-        (row,) = evaluate_units(lambda _k: agent, task_units([PUSH_MT1]), [0], rl_row.episodes,
-                                modes=["deterministic"], n_envs=10, seed=0, chunk_size=agent.chunk_size)  # fmt: skip
-        stored[row.episodes] = asdict(row)
-        record = dict(anchor=str(anchor.relative_to(ROOT)), rows=list(stored.values()))
-        path.write_text(json.dumps(record, indent=1))
-    return EvalRow(**stored[rl_row.episodes])
-
-
 def passes(greedy: tuple[float, float], quarters: list[float | None]) -> bool:
     """The page's test of a recipe: greedy success within one paired standard error of the anchor's (or above)
     and training success never more than 0.05 below its first quarter's."""
@@ -91,9 +66,10 @@ def passes(greedy: tuple[float, float], quarters: list[float | None]) -> bool:
     return greedy[0] >= -greedy[1] and bool(held) and min(held) >= held[0] - 0.05
 
 
-def bc_tune_page(out: Path = BC_TUNE_OUT, update: bool = False) -> tuple[str, dict]:
-    """The text of ``results.md`` and its summary from the committed records; ``update``: first store the log
-    facts in the records and redraw the curve (nothing is written without it)."""
+def bc_tune_page(out: Path = BC_TUNE_OUT, update: bool = False, pairs: Path = PAIRS) -> tuple[str, dict]:
+    """The text of ``results.md`` and its summary from the committed records and the anchor's rows in ``pairs``
+    (``benchmarks/sft_pairs.py``); ``update``: first store the log facts in the records, evaluate the anchor where
+    ``pairs`` lacks its rows and redraw the curve (nothing is written without it)."""
     groups = load_groups(out)
     params = dict(BC_TUNE)
     lines = [
@@ -109,9 +85,10 @@ def bc_tune_page(out: Path = BC_TUNE_OUT, update: bool = False) -> tuple[str, di
                 (out / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record, indent=1))
             facts = record.get("tune_facts")
             rows = {r["mode"]: EvalRow(**r) for r in record["rows"]}
-            anchor = anchor_row(out, rows["deterministic"], evaluate=update)
-            if facts is None or anchor is None:
+            found = sft_rows_for(ROOT / record["run"]["bc"], [rows["deterministic"]], pairs, evaluate=update)
+            if facts is None or not found:
                 continue
+            anchor = found[0]
             greedy = paired_difference(anchor, rows["deterministic"])
             quarters = facts["train_success_by_quarter"]
             kl = float(np.median(facts["approx_kl_logged"])) if facts["approx_kl_logged"] else float("nan")

@@ -41,13 +41,14 @@ def rows(record: dict, mode: str, key: str = "rows") -> list[EvalRow]:
 
 
 def with_sft_rows(records: list[dict], out: Path) -> None:
-    """Give each record from an SFT zip that holds no ``sft_rows`` (made before runs recorded them) its SFT start's
-    rows on the same episodes, from the zip's published ``eval.json`` or ``out/sft_pairs`` (nothing is evaluated
-    here; in memory only)."""
+    """Give each record from an SFT zip (or a BC anchor) that holds no ``sft_rows`` (made before runs recorded them)
+    its start's rows on the same episodes, from the zip's published ``eval.json`` or ``out/sft_pairs`` (nothing is
+    evaluated here; in memory only)."""
     for record in records:
-        if "sft_rows" not in record and record["run"]["sft"]:
-            found = sft_rows_for(ROOT / record["run"]["sft"], [EvalRow(**r) for r in record["rows"]],
-                                 out / "sft_pairs", evaluate=False)  # fmt: skip
+        start = record["run"]["sft"] or record["run"].get("bc")
+        if "sft_rows" not in record and start:
+            rl_rows = [EvalRow(**r) for r in record["rows"]]
+            found = sft_rows_for(ROOT / start, rl_rows, out / "sft_pairs", evaluate=False)
             record["sft_rows"] = [asdict(r) for r in found]
 
 

@@ -10,6 +10,10 @@ row of an RL run, :func:`sft_rows_for` returns the SFT zip's row with those keys
 2. else from ``benchmarks/results/rl/sft_pairs/<model>/<task>-k<K>-<episodes>.json`` (committed: a few kB);
 3. else evaluated now, with the same harness and protocol, and written there.
 
+The start may also be a continuous BC anchor (``sb3-dvla bc``, a ``.pt`` file: the start of the BC-initialised
+Gaussian runs), evaluated with the same harness on chunks of its length; it is deterministic, so its sampled row
+is its greedy one.
+
 ``python benchmarks/sft_pairs.py SFT.zip --env sb3_dvla/MetaWorld-MT10-v3 --fixed-task 1 --k 2 --episodes 200``
 fills one entry by hand.
 """
@@ -54,9 +58,17 @@ def evaluate_sft(sft: Path, row: EvalRow, pairs: Path = PAIRS) -> list[EvalRow]:
     from sb3_dvla.evaluation import evaluate_model
 
     th.set_num_threads(1)
-    model = PPO.load(sft, device="cpu")
     unit = TaskUnit(row.env_id, row.fixed_task)
-    rows = evaluate_model(model, [unit], [row.denoising_steps], row.episodes, modes=MODES, n_envs=10, seed=0)
+    if sft.suffix == ".pt":  # a BC anchor: the start of a BC-initialised Gaussian run (K 0)
+        from sb3_dvla.bc import load_bc
+        from sb3_dvla.evaluation import evaluate_units
+
+        agent = load_bc(sft)
+        rows = evaluate_units(lambda _k: agent, [unit], [row.denoising_steps], row.episodes, modes=MODES, n_envs=10,
+                              seed=0, chunk_size=agent.chunk_size)  # fmt: skip
+    else:
+        model = PPO.load(sft, device="cpu")
+        rows = evaluate_model(model, [unit], [row.denoising_steps], row.episodes, modes=MODES, n_envs=10, seed=0)
     path = _entry(sft, row.task, row.denoising_steps, row.episodes, pairs)
     path.parent.mkdir(parents=True, exist_ok=True)
     name = str(sft.relative_to(ROOT)) if sft.is_relative_to(ROOT) else str(sft)
@@ -69,7 +81,7 @@ def evaluate_sft(sft: Path, row: EvalRow, pairs: Path = PAIRS) -> list[EvalRow]:
 
 
 def sft_rows_for(sft: Path, rl_rows: list[EvalRow], pairs: Path = PAIRS, evaluate: bool = True) -> list[EvalRow]:
-    """The SFT zip's row for every row of ``rl_rows`` (same task, K, mode, episodes), in their order.
+    """The SFT zip's (or BC anchor's) row for every row of ``rl_rows`` (same task, K, mode, episodes), in order.
 
     :param evaluate: evaluate what neither the published ``eval.json`` nor the stored entries hold; else skip it.
     """
@@ -80,7 +92,11 @@ def sft_rows_for(sft: Path, rl_rows: list[EvalRow], pairs: Path = PAIRS, evaluat
         if key not in found:
             entry = _entry(sft, row.task, row.denoising_steps, row.episodes, pairs)
             if entry.exists():
-                found |= {_key(r): EvalRow(**r) for r in json.loads(entry.read_text())["rows"]}
+                stored = json.loads(entry.read_text())
+                if (ROOT / stored["sft"]).resolve() != sft.resolve():
+                    raise ValueError(f"{entry} holds the rows of {stored['sft']}, not of {sft}: two starts share the "
+                                     "file name; rename one of them")  # fmt: skip
+                found |= {_key(r): EvalRow(**r) for r in stored["rows"]}
             elif evaluate:
                 found |= {_key(r): r for r in evaluate_sft(sft, row, pairs)}
         if key in found:

@@ -347,18 +347,22 @@ def test_bc_tune_page_pairs_each_recipe_with_the_anchor_and_reads_its_logs(tmp_p
 
     monkeypatch.setattr(report_bc_tune, "draw_figure", lambda *a, **k: None)
     (tmp_path / "runs").mkdir()
-    anchor = _row("push-v3", "sb3_dvla/MetaWorld-push-v3", None, 0, "deterministic", "1111100000")
-    (tmp_path / "anchor_rows.json").write_text(json.dumps({"anchor": "bc.pt", "rows": [anchor]}))
+    task, env_id, bc = "MetaWorld-push-v3", "sb3_dvla/MetaWorld-push-v3", "MetaWorld-push-v3-10demos-bc"
+    anchor = [_row(task, env_id, None, 0, m, "1111100000") for m in ("deterministic", "stochastic")]
+    (tmp_path / "pairs" / bc).mkdir(parents=True)  # the anchor's rows as benchmarks/sft_pairs.py stores them
+    entry = dict(sft=f"benchmarks/results/sft/defaults/{bc}.pt", rows=anchor)
+    (tmp_path / "pairs" / bc / f"{task}-k0-10.json").write_text(json.dumps(entry))
     cases = {  # group: greedy outcomes, training successes (8 episodes: two per quarter), early stops, logged KLs
         "bct-push-lr1e-4": ("0000000000", [True, True, True, False, False, False, False, False], 18, [0.03, 5.0, 7.0]),
         "bct-push-lr1e-5": ("1111110000", [False, True, True, True, True, True, True, False], 1, [0.01, 0.02]),
     }
     for group, (greedy, train, stops, kls) in cases.items():
         run = next(g for g in GROUPS if g.name == group).run(0)
-        rows = [_row("push-v3", run.env_id, None, 0, m, greedy) for m in ("deterministic", "stochastic")]
-        (tmp_path / "runs" / f"{run.name}.json").write_text(json.dumps(dict(run=run.__dict__, rows=rows, decisions=30 * 512)))
+        rows = [_row(task, run.env_id, None, 0, m, greedy) for m in ("deterministic", "stochastic")]
+        record = dict(run=run.__dict__, rows=rows, decisions=30 * 512)
+        (tmp_path / "runs" / f"{run.name}.json").write_text(json.dumps(record))
         _bc_tune_logs(tmp_path, run.name, train, stops, kls)
-    text, summary = report_bc_tune.bc_tune_page(tmp_path, update=True)
+    text, summary = report_bc_tune.bc_tune_page(tmp_path, update=True, pairs=tmp_path / "pairs")
     bad, good = summary["bct-push-lr1e-4-s0"], summary["bct-push-lr1e-5-s0"]
     assert bad["greedy_vs_anchor"][0] == pytest.approx(-0.5) and good["greedy_vs_anchor"][0] == pytest.approx(0.1)
     assert bad["train_success_by_quarter"] == [1.0, 0.5, 0.0, 0.0] and bad["early_stops"] == 18
@@ -369,7 +373,7 @@ def test_bc_tune_page_pairs_each_recipe_with_the_anchor_and_reads_its_logs(tmp_p
     import shutil
 
     shutil.rmtree(tmp_path / "logs")
-    assert report_bc_tune.bc_tune_page(tmp_path) == (text, summary)
+    assert report_bc_tune.bc_tune_page(tmp_path, pairs=tmp_path / "pairs") == (text, summary)
 
 
 @pytest.mark.parametrize(

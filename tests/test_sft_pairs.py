@@ -55,3 +55,29 @@ def test_sft_rows_are_evaluated_once_on_the_runs_episodes_then_read_back(tmp_pat
     other = [r for r in rl_rows if r.mode == MODES[0]]
     other[0].episodes = 10
     assert sft_pairs.sft_rows_for(tmp_path / "sft.zip", other, pairs, evaluate=False) == []
+
+
+def test_a_bc_anchor_start_is_evaluated_on_the_runs_episodes_and_a_name_clash_raises(tmp_path):
+    """A BC anchor (``.pt``, the BC-initialised Gaussian's start) gives its rows on the run's episodes (both modes:
+    the anchor is deterministic, so they agree), evaluated as the harness runs it; an entry written for another
+    start of the same file name is refused, not read as this one's."""
+    import sft_pairs
+
+    from sb3_dvla.bc import BCConfig, train_bc
+    from sb3_dvla.data import collect_demos
+    from sb3_dvla.evaluation import evaluate_units, task_units
+
+    root = tmp_path / "datasets"
+    dataset_id = collect_demos(ENV, 8, root=root, progress_bar=False).dataset_id
+    anchor = train_bc([dataset_id], tmp_path / "bc.pt", root=root, config=BCConfig(epochs=20, chunk_size=8))
+    units = task_units([ENV])
+    # the run's rows: a Gaussian's evaluation (K 0); any rows with outcomes of the same episodes pair up
+    rl_rows = evaluate_units(lambda _k: anchor, units, [0], 20, modes=MODES, n_envs=10, seed=0, chunk_size=8)
+    pairs = tmp_path / "pairs"
+    got = sft_pairs.sft_rows_for(tmp_path / "bc.pt", rl_rows, pairs)
+    assert [(r.mode, r.denoising_steps, r.episodes) for r in got] == [(m, 0, 20) for m in MODES]
+    assert got[0].outcomes == got[1].outcomes == rl_rows[0].outcomes  # the same agent on the same episodes
+    (tmp_path / "other").mkdir()
+    (tmp_path / "bc.pt").rename(tmp_path / "other" / "bc.pt")
+    with pytest.raises(ValueError, match="share the file name"):
+        sft_pairs.sft_rows_for(tmp_path / "other" / "bc.pt", rl_rows, pairs, evaluate=False)
