@@ -203,23 +203,26 @@ def mt10_training_section(groups: dict[str, list[dict]], summary: dict) -> list[
 
 
 def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, str]], summary: dict) -> list[str]:
-    """Rows (label, group) on one task unit: greedy and sampled success, RL − SFT paired (runs from an SFT zip)."""
-    head = f"| method | seeds | greedy | sampled | greedy Δ vs SFT | sampled Δ vs SFT | {EFFICIENCY_HEADER} |"
+    """Rows (label, group) on one task unit: greedy and sampled success, RL − start paired (runs from an SFT zip or
+    a BC anchor). Each kind of start has one row: the table's SFT start (a run from another SFT zip raises: give it
+    its own table) and the BC anchor of a BC-initialised Gaussian."""
+    head = f"| method | seeds | greedy | sampled | greedy Δ vs start | sampled Δ vs start | {EFFICIENCY_HEADER} |"
     lines = [head, "|---" * 10 + "|"]
-    shown: list[float] | None = None  # the SFT start's (greedy, sampled) success on the table's one row
+    shown: dict[str, list[float]] = {}  # "SFT" / "BC anchor" -> that start's (greedy, sampled) success
     for label, group in labelled:
         records = groups.get(group)
         if not records:
             continue
         if rows(records[0], GREEDY, "sft_rows"):
-            sft = [joined(rows(records[0], m, "sft_rows")).success_rate for m in MODES]
-            if shown is None:
-                shown = sft
-                lines.append(f"| SFT start | - | {sft[0]:.3f} | {sft[1]:.3f} | - | - | 0 | - | - | - |")
-                summary.setdefault("SFT", dict(zip(MODES, sft, strict=True)))
-            elif sft != shown:
-                raise ValueError(f"{group} starts from another SFT ({sft}) than the table's row ({shown}): "
-                                 "give each start its own table")  # fmt: skip
+            kind = "SFT" if records[0]["run"]["sft"] else "BC anchor"
+            start = [joined(rows(records[0], m, "sft_rows")).success_rate for m in MODES]
+            if kind not in shown:
+                shown[kind] = start
+                lines.append(f"| {kind} start | - | {start[0]:.3f} | {start[1]:.3f} | - | - | 0 | - | - | - |")
+                summary.setdefault(kind, dict(zip(MODES, start, strict=True)))
+            elif start != shown[kind]:
+                raise ValueError(f"{group} starts from another {kind} ({start}) than the table's row "
+                                 f"({shown[kind]}): give each start its own table")  # fmt: skip
         rates = {m: [joined(rows(r, m)).success_rate for r in records] for m in MODES}
         pairs = {m: vs_sft(records, m) for m in MODES}
         summary[group] = dict(success=rates, delta=pairs, seeds=[r["run"]["seed"] for r in records])
@@ -403,6 +406,17 @@ def mt10_targets(summary: dict) -> list[str]:
     return lines
 
 
+def starts_and_lifts(entry: dict, ours: str, gaussian: str) -> str:
+    """The starts of a DVLA − BC-Gaussian comparison on the same episodes, and each run's lift over its own start
+    (greedy; from a one-task section's summary ``entry``); empty where a start's rows are not recorded."""
+    if "SFT" not in entry or "BC anchor" not in entry:
+        return ""
+    lifts = [f"{name} {delta(pairs)}" for name, group in (("DVLA", ours), ("Gaussian", gaussian))
+             if (pairs := entry[group]["delta"][GREEDY])]  # fmt: skip
+    return (f"; starts on the same episodes: SFT {entry['SFT'][GREEDY]:.3f}, BC anchor "
+            f"{entry['BC anchor'][GREEDY]:.3f}; lift over its own start: {', '.join(lifts)}")  # fmt: skip
+
+
 def targets(summary: dict) -> list[str]:
     """The issue's targets, each met / not met from the summary's measured rows, or not run yet."""
     lines = mt10_targets(summary)
@@ -419,9 +433,10 @@ def targets(summary: dict) -> list[str]:
         name = f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks"
         name += " (by more than its standard error)" if strict else ""
         lines.append(verdict(name, measured, met, n))
-    for task in ONE_TASK_DVLA:
-        bc = summary["gaussian"][task].get(f"DVLA - hl-gauss-bc-{task}")
-        measured = bc and f"DVLA - Gaussian {delta(bc)}"
+    for task, ours in ONE_TASK_DVLA.items():
+        entry = summary["gaussian"][task]
+        bc = entry.get(f"DVLA - hl-gauss-bc-{task}")
+        measured = bc and f"DVLA - Gaussian {delta(bc)}" + starts_and_lifts(entry, ours, f"hl-gauss-bc-{task}")
         name = f"DVLA ≥ the BC-initialised Gaussian on {task}-v3"
         lines.append(verdict(name, measured, bool(bc) and mean_delta(bc) >= 0, len(bc) if bc else 0))
     return ["## The issue's targets", "", *lines, ""]

@@ -179,16 +179,20 @@ def test_headline_targets_follow_the_records(tmp_path):
     fetch, mt10 = "sb3_dvla/FetchPickAndPlace-v4", "sb3_dvla/MetaWorld-MT10-v3"
     push, tasks = [("MT10/push-v3", mt10, 1)], [(t, mt10, i) for i, t in enumerate(MT10_TASKS)]
     half, sixty = "1" * 10 + "0" * 10, "1" * 12 + "0" * 8
+    one_push = [("MetaWorld-push-v3", "sb3_dvla/MetaWorld-push-v3", None)]
     records = [
         _record("hl-fetchpickandplace-sft50-k2", 0, [("FetchPickAndPlace-v4", fetch, None)], 2, "1" * 19 + "0", sixty),
         _record("hl-fetchpush-sft50-k2", 0, [("FetchPush-v4", "sb3_dvla/FetchPush-v4", None)], 2, sixty, half),
         _record("hl-push-sft10-k2-trajectory", 0, push, 2, sixty, half),
         _record("hl-push-sft10-k2-final_step", 0, push, 2, half, half),
         _record("hl-mt10-sft10-k1", 0, tasks, 1, "1" * 8 + "00", "1" * 7 + "000"),  # +0.10 on every task
+        # push-v3: DVLA 0.35 -> 0.50 from its SFT, the BC-initialised Gaussian 0.55 -> 0.60 from its anchor
+        _record("mt1-push-sft10-k2-paper-group", 0, one_push, 2, half, "1" * 7 + "0" * 13),
+        _record("hl-gauss-bc-push", 0, one_push, 0, sixty, "1" * 11 + "0" * 9),
     ]
     by_task = {str(i): [0.3, 0.5] if i == 0 else [0.9, 1.0] for i in range(len(MT10_TASKS))}  # reach ends at 0.5
     steps = {str(i): 2e5 if i == 0 else 1e5 for i in range(len(MT10_TASKS))}
-    records[-1]["train_success_by_task"] = dict(parts=2, sim_steps=1.1e6, by_task=by_task, sim_steps_by_task=steps)
+    records[4]["train_success_by_task"] = dict(parts=2, sim_steps=1.1e6, by_task=by_task, sim_steps_by_task=steps)
     for record in records:
         (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
     text, summary = headline_page(tmp_path)
@@ -209,6 +213,15 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert "| SFT → RL K=2 | 1 | 0.950 | 0.950 | +0.350 ± 0.109 |" in pick
     assert "| SFT start | - | 0.500 | 0.500 |" in push_table.split("## ")[0]
     assert "| SFT → RL K=2 | 1 | 0.600 | 0.600 | +0.100 ± 0." in push_table
+    # DVLA against the BC-initialised Gaussian: each start has its row, the verdict names both starts and lifts
+    gauss = lines["- DVLA ≥ the BC-initialised Gaussian on push-v3"]
+    assert "not met (DVLA - Gaussian -0.100 ± 0.0" in gauss
+    assert "starts on the same episodes: SFT 0.350, BC anchor 0.550; lift over its own start: DVLA +0.150" in gauss
+    assert ", Gaussian +0.050 ± " in gauss and lines["- DVLA ≥ the BC-initialised Gaussian on reach-v3"].endswith(
+        "not run yet"
+    )
+    push_gauss = text.split("### push\n")[1].split("## ")[0]
+    assert "| SFT start | - | 0.350 | 0.350 |" in push_gauss and "| BC anchor start | - | 0.550 | 0.550 |" in push_gauss
     # efficiency by K: 100 s of training over 48 updates and 1M simulator steps
     assert "| K=1 | hl-mt10-sft10-k1 | 1 | 1.00M | 48 | 2 | 100 |" in text
 
