@@ -22,7 +22,15 @@ import numpy as np
 import yaml
 from common import ROOT  # benchmarks/common.py
 from experiments import BC_TUNE  # benchmarks/experiments.py
-from report_tables import draw_figure, load_groups, logged_values, run_episodes, run_specs, train_success_by_span
+from report_tables import (  # benchmarks/report_tables.py
+    draw_figure,
+    load_groups,
+    logged_values,
+    run_episodes,
+    run_specs,
+    train_success_by_span,
+    write_page,
+)
 from sft_pairs import PAIRS, sft_rows_for  # benchmarks/sft_pairs.py
 
 from sb3_dvla.evaluation import EvalRow, paired_difference
@@ -122,10 +130,7 @@ def bc_tune_page(out: Path = BC_TUNE_OUT, update: bool = False, pairs: Path = PA
 
 
 def write_bc_tune_report(out: Path = BC_TUNE_OUT) -> None:
-    text, summary = bc_tune_page(out, update=True)
-    (out / "results.md").write_text(text)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    print(text)
+    write_page(out / "results.md", *bc_tune_page(out, update=True), out / "summary.json")
 
 
 if __name__ == "__main__":

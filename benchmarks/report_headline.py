@@ -19,7 +19,14 @@ from pathlib import Path
 import numpy as np
 from common import RESULTS, RL_RESULTS, ROOT  # benchmarks/common.py
 from experiments import ABLATION_UPDATES, MT10_DEFAULTS, headline_groups  # benchmarks/experiments.py
-from report_tables import draw_figure, load_groups, run_specs, sft_success, store_log_facts  # report_tables.py
+from report_tables import (  # benchmarks/report_tables.py
+    draw_figure,
+    load_groups,
+    run_specs,
+    sft_success,
+    store_log_facts,
+    write_page,
+)
 from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
@@ -504,10 +511,7 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
 
 
 def write_headline_report(out: Path = RL_RESULTS) -> None:
-    text, summary = headline_page(out, update=True)
-    (out / "headline.md").write_text(text)
-    (out / "summary_headline.json").write_text(json.dumps(summary, indent=1))
-    print(text)
+    write_page(out / "headline.md", *headline_page(out, update=True), out / "summary_headline.json")
 
 
 if __name__ == "__main__":

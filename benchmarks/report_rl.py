@@ -31,6 +31,7 @@ from report_tables import (  # benchmarks/report_tables.py
     single_table,
     store_log_facts,
     update_stats_rows,
+    write_page,
 )
 
 MT10_TASKS = (
@@ -225,10 +226,7 @@ def write_report(out: Path) -> None:
     groups = load_groups(out)
     store_log_facts(out, [r for g in on_this_page(groups) for r in groups[g]])
     draw_figures(out, groups)
-    text, summary = results_page(out)
-    (out / "results.md").write_text(text)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    print(text)
+    write_page(out / "results.md", *results_page(out), out / "summary.json")
 
 
 if __name__ == "__main__":

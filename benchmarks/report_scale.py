@@ -23,6 +23,7 @@ from report_tables import (  # benchmarks/report_tables.py
     single_table,
     store_log_facts,
     update_stats_rows,
+    write_page,
 )
 
 from sb3_dvla.evaluation import MODES
@@ -170,10 +171,7 @@ def variation_section(out: Path, groups: dict[str, list[dict]], summary: dict) -
 def write_scale_report(out: Path) -> None:
     """``scale.md`` / ``summary_scale.json``: the paper-scale runs (``rl_results.py --only scale``) with their
     curves (against simulator steps and wall time) and post-update statistics."""
-    text, summary = scale_page(out, update=True)
-    (out / "scale.md").write_text(text)
-    (out / "summary_scale.json").write_text(json.dumps(summary, indent=1))
-    print(text)
+    write_page(out / "scale.md", *scale_page(out, update=True), out / "summary_scale.json")
 
 
 def scale_page(out: Path, update: bool = False) -> tuple[str, dict]:

@@ -311,3 +311,10 @@ def draw_figure(out: Path, name: str, specs: list[str], *, window: int = 50, tit
                 points[label] = saved[label]
     if points:
         draw_curves(points, path, window=window, title=title)
+
+
+def write_page(page: Path, text: str, summary: dict, summary_path: Path) -> None:
+    """Write a results page and its JSON summary (what the page-rebuild tests compare), and print the page."""
+    page.write_text(text)
+    summary_path.write_text(json.dumps(summary, indent=1))
+    print(text)

@@ -120,8 +120,8 @@ def execute(run: Run, episodes: int) -> dict:
             lambda _k: model, units, [0], run.eval_episodes or episodes, chunk_size=chunk_size, **eval_kwargs
         )
     # the SFT start on the same episodes (paired differences): published, stored, or evaluated now
-    start = run.sft or run.bc  # an SFT zip, or the BC anchor of a BC-initialised Gaussian
-    sft_rows = sft_rows_for(ROOT / start, rows, OUT / "sft_pairs") if start and run.paired_sft else []
+    origin = run.sft or run.bc  # the run's start: an SFT zip, or the BC anchor of a BC-initialised Gaussian
+    sft_rows = sft_rows_for(ROOT / origin, rows, OUT / "sft_pairs") if origin and run.paired_sft else []
     eval_s = time.perf_counter() - start
     if run.resumable:  # keep the policy (not the optimizer state) in git: a continuation can start from it
         model.policy.optimizer.state.clear()
