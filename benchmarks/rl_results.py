@@ -84,6 +84,17 @@ def run_dir(run: Run) -> Path:
     return OUT / "logs" / run.name
 
 
+def running(run: Run) -> int | None:
+    """The PID of a live ``--job`` process of ``run`` (its ``running.pid`` file), else None: two orchestrators on
+    one checkout must not train the same run into the same folders."""
+    try:
+        pid = int((run_dir(run) / "running.pid").read_text())
+        os.kill(pid, 0)  # signal 0: only whether the process exists
+    except (FileNotFoundError, ValueError, ProcessLookupError):
+        return None
+    return pid
+
+
 def execute(run: Run, episodes: int) -> dict:
     """Train (through `sb3-dvla train`), then evaluate the final model; returns the result record."""
     import torch as th
@@ -168,7 +179,12 @@ def main() -> None:
     (OUT / "runs").mkdir(parents=True, exist_ok=True)
     if args.job:
         run = next(r for r in table if r.name == args.job)
-        record = execute(run, args.episodes)
+        run_dir(run).mkdir(parents=True, exist_ok=True)
+        (run_dir(run) / "running.pid").write_text(str(os.getpid()))
+        try:
+            record = execute(run, args.episodes)
+        finally:
+            (run_dir(run) / "running.pid").unlink(missing_ok=True)
         (OUT / "runs" / f"{run.name}.json").write_text(json.dumps(record, indent=1))
         discard(run.name, OUT)  # a packed unfinished state of it is obsolete
         return
@@ -181,6 +197,9 @@ def main() -> None:
         def launch(run: Run) -> None:
             if not args.reevaluate and evaluated(OUT / "runs" / f"{run.name}.json"):
                 print(f"{run.name}: done meanwhile (another orchestrator), skipped", flush=True)
+                return
+            if pid := running(run):
+                print(f"{run.name}: being trained by process {pid} (another orchestrator), skipped", flush=True)
                 return
             if unpack(run.name, OUT):  # a run packed by benchmarks/inflight.py on another checkout
                 print(f"{run.name}: restored logs/ from its in-flight tarball", flush=True)
