@@ -364,12 +364,14 @@ BC_TUNE: tuple[tuple[str, dict[str, str]], ...] = (  # label, -params over the Y
 
 
 def bc_tune_groups() -> tuple[Group, ...]:
-    """The :data:`BC_TUNE` groups ``bct-push-<label>``: 200 evaluation episodes, resumable."""
+    """The :data:`BC_TUNE` groups ``bct-push-<label>``: 200 evaluation episodes, resumable. They ran before
+    ``SquashedGaussianPolicy`` clipped its mean (``clip_mean``, now 5 by default and in the YAML), so they pin the
+    unclipped policy they ran with (``clip_mean=None``): a re-run repeats them."""
     bc = ONE_TASK_DEFAULTS[PUSH_MT1][1]
     config = "zoo_configs/ppo_gaussian_bc.yml"
     return tuple(
         Group("bctune", f"bct-push-{label}", PUSH_MT1, BC_TUNE_DECISIONS, config=config, bc=bc, hyperparams=params,
-              eval_episodes=MT1_EPISODES, resumable_from=0)
+              policy_kwargs="dict(clip_mean=None)", eval_episodes=MT1_EPISODES, resumable_from=0)
         for label, params in BC_TUNE
     )  # fmt: skip
 

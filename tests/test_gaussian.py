@@ -104,3 +104,40 @@ def test_sb3_dvla_train_starts_from_the_anchor(anchor, tmp_path):
         zoo_train_argv(config, ENV, sft=str(anchor), bc=str(anchor))
     with pytest.raises(FileNotFoundError, match="sb3-dvla bc"):
         zoo_train_argv(config, ENV, bc=str(tmp_path / "missing.pt"))
+
+
+def test_the_mean_is_clipped_so_that_sampled_actions_replay_from_their_tanh():
+    """``clip_mean`` bounds μ before the tanh: with the mean layer pushed far out (bias 20) the greedy action is
+    ``tanh(5)``, and a sampled ``u`` comes back from the stored float32 ``a = tanh(u)`` (SB3's replay: atanh of the
+    clamped action) to within 0.05; unclipped, the replay lands at the clamp, several units from the sampled ``u``.
+    The setting survives save/load; a bound ≤ 0 is refused."""
+    from stable_baselines3.common.distributions import TanhBijector
+
+    gaps = {}
+    for clip in (5.0, None):
+        policy = chunked_model(clip_mean=clip).policy
+        assert isinstance(policy, SquashedGaussianPolicy) and policy.clip_mean == clip
+        with th.no_grad():
+            policy.mean_layer().bias.fill_(20.0)
+            obs = th.as_tensor(np.eye(4, dtype=np.float32))
+            dist = policy.get_distribution(obs)
+            mean = dist.distribution.mean  # (4, H·D)
+            u = dist.distribution.rsample()  # (4, H·D) the pre-tanh sample
+            replayed = TanhBijector.inverse(th.tanh(u))  # what evaluate_actions sees
+        gaps[clip] = float((replayed - u).abs().max())
+        if clip:
+            assert float(mean.max()) == clip
+            np.testing.assert_allclose(policy.predict(np.eye(4, dtype=np.float32), deterministic=True)[0].max(),
+                                       np.tanh(np.float32(clip)) , rtol=1e-6)  # fmt: skip
+    assert gaps[5.0] < 0.05 and gaps[None] > 5.0
+    with pytest.raises(ValueError, match="clip_mean"):
+        chunked_model(clip_mean=0.0)
+
+
+def test_clip_mean_survives_save_and_load(tmp_path):
+    model = chunked_model(clip_mean=3.0)
+    model.save(tmp_path / "gauss.zip")
+    again = PPO.load(tmp_path / "gauss.zip")
+    assert isinstance(again.policy, SquashedGaussianPolicy) and again.policy.clip_mean == 3.0
+    obs = np.eye(4, dtype=np.float32)
+    np.testing.assert_array_equal(again.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])

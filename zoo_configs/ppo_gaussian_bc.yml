@@ -11,6 +11,10 @@
 # full-budget run 0.605 -> 0.005); lr 1e-5 lifts it to 0.815 greedy (+0.230 +- 0.030 paired), lr 3e-6 to 0.700,
 # lr 1e-5 with 2048-decision updates to 0.795. 4 epochs, target_kl 0.02 and log_std -1 (narrow initial spread
 # before the tanh) are the first guess's.
+# clip_mean 5 (the mean before the tanh, sb3_dvla.SquashedGaussianPolicy's default): at lr 1e-5 alone the first
+# full-budget push-v3 run still drifted after ~250 updates (training success 0.61 -> 0.45, approx KL up to 0.6,
+# max |mean| 27): the samples with an action entry at the tanh's float32 clamp carried the approx KL (3.4 per
+# sample against 6e-4 without one, after one Adam step). That run was stopped at update ~440 and not recorded.
 
 default: &bc
   policy: 'SquashedGaussianPolicy'
@@ -28,7 +32,7 @@ default: &bc
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.0)"
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.0, clip_mean=5.0)"
 
 sb3_dvla/MetaWorld-reach-v3: *bc
 sb3_dvla/MetaWorld-push-v3: *bc
