@@ -13,8 +13,9 @@
 # before the tanh) are the first guess's.
 # clip_mean 5 (the mean before the tanh, sb3_dvla.SquashedGaussianPolicy's default): at lr 1e-5 alone the first
 # full-budget push-v3 run still drifted after ~250 updates (training success 0.61 -> 0.45, approx KL up to 0.6,
-# max |mean| 27): the samples with an action entry at the tanh's float32 clamp carried the approx KL (3.4 per
-# sample against 6e-4 without one, after one Adam step). That run was stopped at update ~440 and not recorded.
+# max |mean| 27): the samples with an action entry at the tanh's float32 clamp carried the approx KL (1.83 per
+# sample against 8e-4 without one, after one Adam step; with clip_mean 5 on the same weights 0.0012 over all:
+# benchmarks/bc_saturation.py, results/bc_tune/saturation.json). That run was stopped at update 522, not recorded.
 
 default: &bc
   policy: 'SquashedGaussianPolicy'
