@@ -24,8 +24,9 @@ approx KL (1.8 per sample against 8e-4 for samples without a saturated entry, af
 ``target_kl`` cuts the updates short and the policy drifts. With ``|μ| ≤ 5`` a sample stays below ``|u| ≈ 6.5``,
 where ``atanh`` recovers ``u`` closely.
 
-Entropy has no closed form under the squash; SB3's PPO then uses ``−mean log π`` for its entropy term. Use it as ``PPO("SquashedGaussianPolicy", env)`` and start from an
-anchor with the :class:`~sb3_dvla.callbacks.init_from.InitFromBC` callback.
+Entropy has no closed form under the squash; SB3's PPO then uses ``−mean log π`` for its entropy term. Use it as
+``PPO("SquashedGaussianPolicy", env)`` and start from an anchor with the
+:class:`~sb3_dvla.callbacks.init_from.InitFromBC` callback.
 """
 
 from __future__ import annotations
