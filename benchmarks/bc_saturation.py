@@ -63,7 +63,9 @@ def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) 
     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     saturated = (actions.abs() >= SATURATED).any(1)  # (N,) any entry at the clamp
     with th.no_grad():
-        mean = model.policy.get_distribution(obs).distribution.mean  # (N, H·D) after the clip
+        normal = model.policy.get_distribution(obs).distribution
+        assert isinstance(normal, th.distributions.Normal)  # the Gaussian before the tanh
+        mean = normal.mean  # (N, H·D) after the clip
     batch = th.randperm(n)[: args.batch]
     _, log_prob, _ = model.policy.evaluate_actions(obs[batch], actions[batch])
     ratio = th.exp(log_prob - old[batch])
