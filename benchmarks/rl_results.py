@@ -85,14 +85,15 @@ def run_dir(run: Run) -> Path:
 
 
 def running(run: Run) -> int | None:
-    """The PID of a live ``--job`` process of ``run`` (its ``running.pid`` file), else None: two orchestrators on
-    one checkout must not train the same run into the same folders."""
+    """The PID of a live ``--job`` process of ``run`` (its ``running.pid`` file, and a process of that PID whose
+    command line names the run), else None: two orchestrators on one checkout must not train the same run into the
+    same folders. A stale file (a killed job, or one unpacked on another machine) names no such process."""
     try:
         pid = int((run_dir(run) / "running.pid").read_text())
-        os.kill(pid, 0)  # signal 0: only whether the process exists
+        command = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
     except (FileNotFoundError, ValueError, ProcessLookupError):
         return None
-    return pid
+    return pid if run.name.encode() in command else None
 
 
 def execute(run: Run, episodes: int) -> dict:

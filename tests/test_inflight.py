@@ -54,3 +54,29 @@ def test_the_benchmarks_name_the_checkpoint_file_as_resumable_writes_it(tmp_path
     from sb3_dvla.callbacks.resume import Resumable
 
     assert checkpoint_file(tmp_path) == Resumable(checkpoint_folder(tmp_path)).file
+
+
+def test_a_run_counts_as_running_only_while_a_process_of_it_lives(inflight, tmp_path, monkeypatch):
+    """``rl_results.running``: the PID in ``logs/<run>/running.pid`` must be alive *and* name the run on its command
+    line, so a stale file (a killed job, a tarball from another machine, a reused PID) blocks nothing."""
+    import subprocess
+
+    import rl_results
+    from experiments import Run
+
+    monkeypatch.setattr(rl_results, "OUT", tmp_path)
+    run = Run("hl-x-s0", "hl-x", "sb3_dvla/TargetChunk-v0", 0, 512)
+    assert rl_results.running(run) is None  # no file
+    rl_results.run_dir(run).mkdir(parents=True)
+    job = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "--job", run.name])
+    try:
+        (rl_results.run_dir(run) / "running.pid").write_text(str(job.pid))
+        assert rl_results.running(run) == job.pid
+        other = Run("hl-y-s0", "hl-y", run.env_id, 0, 512)
+        rl_results.run_dir(other).mkdir(parents=True)
+        (rl_results.run_dir(other) / "running.pid").write_text(str(job.pid))  # alive, but another run's process
+        assert rl_results.running(other) is None
+    finally:
+        job.kill()
+        job.wait()
+    assert rl_results.running(run) is None  # the process is gone
