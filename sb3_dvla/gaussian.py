@@ -16,8 +16,8 @@ action once :func:`load_bc_weights` has copied it in (exactly where ``|m_θ| ≤
 
 Why the mean is clipped (as SB3's SAC does with ``clip_mean`` under gSDE): PPO replays an action from the stored
 ``a``, as ``u = atanh(a)``, and float32 ``tanh`` reaches 1 near ``|u| ≈ 9`` (SB3 clamps ``a`` to ``1 − ε``, so the
-replayed ``|u|`` is at most about 8.3). A mean far past that (PPO drove the push-v3 anchor's from 6.8 to 27
-within 522 updates at lr 1e-5) replays every such entry at the clamp, where ``log N(u; μ, σ²)`` moves by
+replayed ``|u|`` is at most about 8.3). A mean far past that (PPO drove the push-v3 policy's to 27 within 522
+updates at lr 1e-5) replays every such entry at the clamp, where ``log N(u; μ, σ²)`` moves by
 ``(u − μ)/σ²`` per unit of ``μ``: over 100 per unit at σ = 0.37. Those samples then carry nearly all of PPO's
 approx KL (1.8 per sample against 8e-4 for samples without a saturated entry, after one Adam step at lr 1e-5;
 0.0012 over all with the clip on the same weights: ``benchmarks/bc_saturation.py``), so
