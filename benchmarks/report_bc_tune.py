@@ -21,7 +21,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import yaml
 from common import ROOT  # benchmarks/common.py
 from experiments import BC_TUNE  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
@@ -31,6 +30,7 @@ from report_tables import (  # benchmarks/report_tables.py
     run_episodes,
     run_specs,
     train_success_by_span,
+    updates,
     write_page,
 )
 from sft_pairs import PAIRS, sft_rows_for  # benchmarks/sft_pairs.py
@@ -55,18 +55,10 @@ def tune_facts(out: Path, record: dict) -> dict | None:
         train_success_by_quarter=train_success_by_span(episodes),
         train_episodes=len(episodes),
         early_stops=sum(line.startswith(EARLY_STOP) for line in lines),
-        updates=updates(record),
+        updates=int(updates(record)),
         approx_kl_logged=[round(v, 5) for v in logged.get("approx_kl", [])],
         std_last=logged["std"][-1] if logged.get("std") else None,
     )
-
-
-def updates(record: dict) -> int:
-    """A run's PPO updates: its decisions over ``n_envs × n_steps`` (its YAML entry under its ``-params``)."""
-    run = record["run"]
-    entry = yaml.safe_load((ROOT / run["config"]).read_text())[run["env_id"]]
-    n_steps = int(run["hyperparams"].get("n_steps", entry["n_steps"]))
-    return int(record["decisions"]) // (int(entry["n_envs"]) * n_steps)
 
 
 def passes(greedy: tuple[float, float], quarters: list[float | None]) -> bool:

@@ -25,12 +25,12 @@ from report_tables import (  # benchmarks/report_tables.py
     run_specs,
     sft_success,
     store_log_facts,
+    updates,
     write_page,
 )
 from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
-from sb3_dvla.zoo import zoo_entry
 
 MT10_TASKS = tuple(json.loads((MT10_DEFAULTS[10].with_suffix("") / "hybrid_steps.json").read_text())["by_task"])
 GREEDY, SAMPLED = MODES  # "deterministic", "stochastic"
@@ -105,13 +105,6 @@ def between(a: list[dict], b: list[dict], mode: str) -> list[tuple[float, float]
         paired_difference(joined(rows(seeds_a[s], mode)), joined(rows(seeds_b[s], mode)))
         for s in sorted(set(seeds_a) & set(seeds_b))
     ]
-
-
-def updates(record: dict) -> float:
-    """PPO updates of a run: its decisions / (n_envs × n_steps) of its YAML entry and overrides."""
-    run = record["run"]
-    entry = {**zoo_entry(ROOT / run["config"], run["env_id"]), **run["hyperparams"]}
-    return run["timesteps"] / (int(entry["n_envs"]) * int(entry["n_steps"]))
 
 
 def efficiency_cells(records: list[dict]) -> list[str]:

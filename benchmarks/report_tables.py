@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from common import SFT_RESULTS  # benchmarks/common.py
+from common import ROOT, SFT_RESULTS  # benchmarks/common.py
 from experiments import (  # benchmarks/experiments.py
     algorithm_folder_starts,
     continuation_groups,
@@ -22,6 +22,7 @@ from experiments import (  # benchmarks/experiments.py
 )
 
 from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
+from sb3_dvla.zoo import zoo_entry
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -311,6 +312,13 @@ def draw_figure(out: Path, name: str, specs: list[str], *, window: int = 50, tit
                 points[label] = saved[label]
     if points:
         draw_curves(points, path, window=window, title=title)
+
+
+def updates(record: dict) -> float:
+    """PPO updates of a run: its decisions / (n_envs × n_steps) of its YAML entry and overrides."""
+    run = record["run"]
+    entry = {**zoo_entry(ROOT / run["config"], run["env_id"]), **run["hyperparams"]}
+    return run["timesteps"] / (int(entry["n_envs"]) * int(entry["n_steps"]))
 
 
 def write_page(page: Path, text: str, summary: dict, summary_path: Path) -> None:

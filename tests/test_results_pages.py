@@ -372,7 +372,8 @@ def test_bc_tune_page_pairs_each_recipe_with_the_anchor_and_reads_its_logs(tmp_p
     for group, (greedy, train, stops, kls) in cases.items():
         run = next(g for g in GROUPS if g.name == group).run(0)
         rows = [_row(task, run.env_id, None, 0, m, greedy) for m in ("deterministic", "stochastic")]
-        record = dict(run=run.__dict__, rows=rows, decisions=30 * 512)
+        run.timesteps = 30 * 512  # a run's decisions, as rl_results records them (run and record agree)
+        record = dict(run=run.__dict__, rows=rows, decisions=run.timesteps)
         (tmp_path / "runs" / f"{run.name}.json").write_text(json.dumps(record))
         _bc_tune_logs(tmp_path, run.name, train, stops, kls)
     text, summary = report_bc_tune.bc_tune_page(tmp_path, update=True, pairs=tmp_path / "pairs")
