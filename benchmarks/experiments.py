@@ -350,7 +350,6 @@ def headline_groups() -> tuple[Group, ...]:
     return (*mt10, *fetch, *ablation, *from_bc, *scratch)
 
 
-#: every group, in launch order within a seed (the ``--only`` set first)
 # Re-tuning the BC-Gaussian recipe (``--only bctune --out benchmarks/results/bc_tune``, page
 # benchmarks/report_bc_tune.py): zoo_configs/ppo_gaussian_bc.yml from the push-v3 10-demo BC anchor for 192
 # updates of 512 decisions (about 0.79M simulator steps, 1/8 of the headline budget), each with one change.
@@ -376,6 +375,7 @@ def bc_tune_groups() -> tuple[Group, ...]:
     )  # fmt: skip
 
 
+#: every group, in launch order within a seed (the ``--only`` set first)
 GROUPS: tuple[Group, ...] = (
     mt10("mt10", "mt10-hybrid"),
     mt10("mt10", "mt10-k1", policy_kwargs=K1),

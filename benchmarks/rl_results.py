@@ -91,7 +91,7 @@ def running(run: Run) -> int | None:
     try:
         pid = int((run_dir(run) / "running.pid").read_text())
         command = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except (FileNotFoundError, ValueError, ProcessLookupError):
+    except (FileNotFoundError, ValueError):  # no file, or no process of that PID (no /proc entry)
         return None
     return pid if run.name.encode() in command else None
 
@@ -190,13 +190,17 @@ def main() -> None:
         discard(run.name, OUT)  # a packed unfinished state of it is obsolete
         return
     if not args.report:
-        todo = [r for r in table if args.reevaluate or not evaluated(OUT / "runs" / f"{r.name}.json")]
+
+        def wanted(run: Run) -> bool:
+            return args.reevaluate or not evaluated(OUT / "runs" / f"{run.name}.json")
+
+        todo = [r for r in table if wanted(r)]
         todo.sort(key=lambda r: not saved(r.name, OUT))  # runs with progress to resume first, else in order
         print(f"{len(todo)} runs to do: {[r.name for r in todo]}", flush=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
         def launch(run: Run) -> None:
-            if not args.reevaluate and evaluated(OUT / "runs" / f"{run.name}.json"):
+            if not wanted(run):
                 print(f"{run.name}: done meanwhile (another orchestrator), skipped", flush=True)
                 return
             if pid := running(run):
