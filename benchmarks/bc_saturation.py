@@ -33,15 +33,10 @@ SATURATED = 1 - 1e-6
 def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) -> dict:
     """Steps 1–3 of the module docstring for the weights ``state`` under ``clip_mean``."""
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
     from sb3_dvla.gaussian import SquashedGaussianPolicy
-
-    class Nothing(BaseCallback):
-        def _on_step(self) -> bool:
-            return True
 
     th.manual_seed(args.seed)
     env = VecNormalize(make_vec_env(ENV, n_envs=args.n_envs, seed=args.seed, env_kwargs=dict(chunk_size=8)),
@@ -52,7 +47,7 @@ def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) 
     if clip_mean is not None:  # the saved weights are an unclipped policy's: its mean layer is action_net.0 here
         state = {k.replace("action_net.", "action_net.0."): v for k, v in state.items()}
     model.policy.load_state_dict(state)
-    _, callback = model._setup_learn(args.n_envs * args.n_steps, Nothing())
+    _, callback = model._setup_learn(args.n_envs * args.n_steps)  # SB3's no-op callback (ConvertCallback(None))
     model.collect_rollouts(env, callback, model.rollout_buffer, args.n_steps)
     buffer = model.rollout_buffer
     n = args.n_envs * args.n_steps
