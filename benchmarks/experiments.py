@@ -195,6 +195,15 @@ class Run:
         return args
 
 
+def start_of(run: dict[str, Any]) -> tuple[str, str] | None:
+    """A run's start as ``(kind, path)``: its SFT zip (``"SFT"``) or, for a BC-initialised Gaussian, its BC anchor
+    (``"BC anchor"``); ``None`` from scratch. ``run``: a :class:`Run` as ``dataclasses.asdict`` gives it, which is
+    also how run records store it (records made before ``bc`` existed lack that key)."""
+    if run.get("sft"):
+        return "SFT", str(run["sft"])
+    return ("BC anchor", str(run["bc"])) if run.get("bc") else None
+
+
 @dataclass(frozen=True)
 class Group:
     """One experiment group: the runs that differ only by seed (one table row, one curve).

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from common import RESULTS, RL_RESULTS, ROOT  # benchmarks/common.py
-from experiments import ABLATION_UPDATES, MT10_DEFAULTS, headline_groups  # benchmarks/experiments.py
+from experiments import ABLATION_UPDATES, MT10_DEFAULTS, headline_groups, start_of  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
     draw_figure,
     load_groups,
@@ -52,10 +52,10 @@ def with_sft_rows(records: list[dict], out: Path) -> None:
     its start's rows on the same episodes, from the zip's published ``eval.json`` or ``out/sft_pairs`` (nothing is
     evaluated here; in memory only)."""
     for record in records:
-        start = record["run"]["sft"] or record["run"].get("bc")
+        start = start_of(record["run"])
         if "sft_rows" not in record and start:
             rl_rows = [EvalRow(**r) for r in record["rows"]]
-            found = sft_rows_for(ROOT / start, rl_rows, out / "sft_pairs", evaluate=False)
+            found = sft_rows_for(ROOT / start[1], rl_rows, out / "sft_pairs", evaluate=False)
             record["sft_rows"] = [asdict(r) for r in found]
 
 
@@ -213,8 +213,9 @@ def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, st
         records = groups.get(group)
         if not records:
             continue
-        if rows(records[0], GREEDY, "sft_rows"):
-            kind = "SFT" if records[0]["run"]["sft"] else "BC anchor"
+        origin = start_of(records[0]["run"])
+        if origin and rows(records[0], GREEDY, "sft_rows"):
+            kind = origin[0]
             start = [joined(rows(records[0], m, "sft_rows")).success_rate for m in MODES]
             if kind not in shown:
                 shown[kind] = start

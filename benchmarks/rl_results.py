@@ -66,6 +66,7 @@ from experiments import (  # benchmarks/experiments.py
     resumed_episodes,
     run_folders,
     runs,
+    start_of,
 )
 from inflight import discard, saved, unpack  # benchmarks/inflight.py
 from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
@@ -132,8 +133,8 @@ def execute(run: Run, episodes: int) -> dict:
             lambda _k: model, units, [0], run.eval_episodes or episodes, chunk_size=chunk_size, **eval_kwargs
         )
     # the SFT start on the same episodes (paired differences): published, stored, or evaluated now
-    origin = run.sft or run.bc  # the run's start: an SFT zip, or the BC anchor of a BC-initialised Gaussian
-    sft_rows = sft_rows_for(ROOT / origin, rows, OUT / "sft_pairs") if origin and run.paired_sft else []
+    origin = start_of(asdict(run))
+    sft_rows = sft_rows_for(ROOT / origin[1], rows, OUT / "sft_pairs") if origin and run.paired_sft else []
     eval_s = time.perf_counter() - start
     if run.resumable:  # keep the policy (not the optimizer state) in git: a continuation can start from it
         model.policy.optimizer.state.clear()

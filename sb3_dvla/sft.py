@@ -139,7 +139,8 @@ def build_model(env_id: str, env_kwargs: dict[str, Any], config: SFTConfig, init
     :raises ValueError: if ``init``'s chunk layout differs from the data's.
     """
     # the model's env only fixes the spaces: drop the per-task pin of one-env-per-task datasets
-    make_kwargs = {k: v for k, v in env_kwargs.items() if k != "fixed_task"} | {"chunk_size": config.chunk_size}
+    make_kwargs: dict[str, Any] = {k: v for k, v in env_kwargs.items() if k != "fixed_task"}
+    make_kwargs["chunk_size"] = config.chunk_size
     venv = DummyVecEnv([lambda: gym.make(env_id, **make_kwargs)])
     if init is None:
         return PPO("DVLAPolicy", venv, seed=config.seed, policy_kwargs=sft_policy_kwargs(config), verbose=0)
