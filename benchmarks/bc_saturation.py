@@ -1,7 +1,9 @@
 """Where a BC-initialised Gaussian's approx KL comes from: samples whose action sits at the tanh's clamp.
 
 From a ``SquashedGaussianPolicy``'s weights (a ``sb3_dvla.Resumable`` checkpoint, or the committed policy state
-this script saves from one), for ``clip_mean`` None (unclipped) and 5 on the *same* weights:
+this script saves from one), for ``clip_mean`` None (unclipped) and 5 on the *same* weights, with the push-v3 entry
+of ``zoo_configs/ppo_gaussian_bc.yml`` (its ``policy_kwargs``, ``n_envs``, ``n_steps``, ``batch_size``,
+``learning_rate`` and ``clip_range``; the options below override the sizes and the step):
 
 1. one rollout of ``n_envs × n_steps`` decisions on push-v3 (seeded);
 2. one Adam step at ``--lr`` on PPO's clipped surrogate over one minibatch of ``--batch`` (advantages normalised);
@@ -22,12 +24,14 @@ import json
 from pathlib import Path
 
 import torch as th
+import yaml
 from common import ROOT, machine  # benchmarks/common.py
 
 STATE = ROOT / "benchmarks" / "results" / "bc_tune" / "drifted_policy.pt"
 OUT = ROOT / "benchmarks" / "results" / "bc_tune" / "saturation.json"
 ENV = "sb3_dvla/MetaWorld-push-v3"
 SATURATED = 1 - 1e-6
+RECIPE = yaml.safe_load((ROOT / "zoo_configs" / "ppo_gaussian_bc.yml").read_text())[ENV]
 
 
 def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) -> dict:
@@ -41,7 +45,7 @@ def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) 
     th.manual_seed(args.seed)
     env = VecNormalize(make_vec_env(ENV, n_envs=args.n_envs, seed=args.seed, env_kwargs=dict(chunk_size=8)),
                        norm_obs=False, norm_reward=True)  # fmt: skip
-    kwargs = dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.0, clip_mean=clip_mean)
+    kwargs = {**eval(RECIPE["policy_kwargs"]), "clip_mean": clip_mean}  # a "dict(...)" string, as rl-zoo evals it
     model = PPO(SquashedGaussianPolicy, env, n_steps=args.n_steps, learning_rate=args.lr, seed=args.seed,
                 policy_kwargs=kwargs, verbose=0)  # fmt: skip
     if clip_mean is not None:  # the saved weights are an unclipped policy's: its mean layer is action_net.0 here
@@ -64,7 +68,8 @@ def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) 
     batch = th.randperm(n)[: args.batch]
     _, log_prob, _ = model.policy.evaluate_actions(obs[batch], actions[batch])
     ratio = th.exp(log_prob - old[batch])
-    clipped = th.clamp(ratio, 1 - 0.2, 1 + 0.2)
+    clip = RECIPE["clip_range"]
+    clipped = th.clamp(ratio, 1 - clip, 1 + clip)
     loss = -th.min(ratio * advantages[batch], clipped * advantages[batch]).mean()
     model.policy.optimizer.zero_grad()
     loss.backward()
@@ -87,10 +92,10 @@ def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", type=Path, default=None, help="a Resumable checkpoint.pt to save first")
-    parser.add_argument("--lr", type=float, default=1e-5)
-    parser.add_argument("--n-envs", type=int, default=8)
-    parser.add_argument("--n-steps", type=int, default=64)
-    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--lr", type=float, default=RECIPE["learning_rate"])
+    parser.add_argument("--n-envs", type=int, default=RECIPE["n_envs"])
+    parser.add_argument("--n-steps", type=int, default=RECIPE["n_steps"])
+    parser.add_argument("--batch", type=int, default=RECIPE["batch_size"])
     parser.add_argument("--seed", type=int, default=5)
     args = parser.parse_args()
     th.set_num_threads(1)
