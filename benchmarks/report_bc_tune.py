@@ -25,6 +25,7 @@ from common import ROOT  # benchmarks/common.py
 from experiments import BC_TUNE  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
     draw_figure,
+    job_log_lines,
     load_groups,
     logged_values,
     run_episodes,
@@ -48,9 +49,8 @@ def tune_facts(out: Path, record: dict) -> dict | None:
     episodes = run_episodes(out, record)
     if episodes is None:
         return None
-    log = out / "logs" / record["run"]["name"] / "job.log"
-    lines = log.read_text().splitlines() if log.exists() else []
-    logged = logged_values(log, ("approx_kl", "std"))
+    lines = job_log_lines(out, record)
+    logged = logged_values(lines, ("approx_kl", "std"))
     return dict(
         train_success_by_quarter=train_success_by_span(episodes),
         train_episodes=len(episodes),

@@ -178,16 +178,21 @@ def update_stats(out: Path, records: list[dict]) -> dict[str, float]:
     """Mean of the post-update statistics DVLAMetrics printed in the runs' logs (empty for Gaussian runs)."""
     values: dict[str, list[float]] = defaultdict(list)
     for record in records:
-        for key, logged in logged_values(out / "logs" / record["run"]["name"] / "job.log", UPDATE_KEYS).items():
+        for key, logged in logged_values(job_log_lines(out, record), UPDATE_KEYS).items():
             values[key] += logged
     return {k: round(float(np.mean(v)), 4) for k, v in values.items()}
 
 
-def logged_values(log: Path, keys: tuple[str, ...]) -> dict[str, list[float]]:
-    """The values of ``keys`` in the SB3 stdout tables (``| key | value |``) of a job log, in order; empty when
-    the log is not on disk."""
+def job_log_lines(out: Path, record: dict) -> list[str]:
+    """The lines of a run's ``logs/<run>/job.log`` (its stdout); empty when the log is not on disk."""
+    log = out / "logs" / record["run"]["name"] / "job.log"
+    return log.read_text().splitlines() if log.exists() else []
+
+
+def logged_values(lines: list[str], keys: tuple[str, ...]) -> dict[str, list[float]]:
+    """The values of ``keys`` in the SB3 stdout tables (``| key | value |``) of a job log's lines, in order."""
     values: dict[str, list[float]] = defaultdict(list)
-    for line in log.read_text().splitlines() if log.exists() else []:
+    for line in lines:
         parts = [p.strip() for p in line.strip().strip("|").split("|")]
         if len(parts) == 2 and parts[0] in keys:
             values[parts[0]].append(float(parts[1]))
