@@ -25,11 +25,11 @@ from common import ROOT  # benchmarks/common.py
 from experiments import BC_TUNE  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
     draw_figure,
+    figure_runs,
     job_log_lines,
     load_groups,
     logged_values,
     run_episodes,
-    run_specs,
     train_success_by_span,
     updates,
     write_page,
@@ -114,9 +114,9 @@ def bc_tune_page(out: Path = BC_TUNE_OUT, update: bool = False, pairs: Path = PA
                 anchor_greedy=anchor.success_rate, greedy_vs_anchor=list(greedy), train_success_by_quarter=quarters,
                 early_stops=facts["early_stops"], updates=facts["updates"], median_logged_approx_kl=kl, passes=ok,
             )  # fmt: skip
-    specs = run_specs(out, groups, GROUPS)
-    if update and specs:
-        draw_figure(out, "bc-tune", specs, title="BC-Gaussian on push-v3 from its anchor", window=200)
+    runs = figure_runs(groups, GROUPS)
+    if update and runs:
+        draw_figure(out, "bc-tune", runs, title="BC-Gaussian on push-v3 from its anchor", window=200)
     figure = ["", "![training success](curves/bc-tune.png)"] if (out / "curves" / "bc-tune.png").exists() else []
     title = "# BC-Gaussian recipe re-tuning (rl_results.py --only bctune; report: benchmarks/report_bc_tune.py)"
     intro = __doc__.split("\n\n")[1].replace("\n", " ")

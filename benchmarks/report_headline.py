@@ -20,9 +20,10 @@ import numpy as np
 from common import RESULTS, RL_RESULTS, ROOT  # benchmarks/common.py
 from experiments import ABLATION_UPDATES, MT10_DEFAULTS, headline_groups, start_of  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
+    CURVE_WINDOW,
     draw_figure,
+    figure_runs,
     load_groups,
-    run_specs,
     sft_success,
     store_log_facts,
     updates,
@@ -484,16 +485,16 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     sections += gaussian_section(groups, summary.setdefault("gaussian", {}))
     sections += ["## Efficiency by K (timed per K on idle cores: benchmarks/results/efficiency.md)", ""]
     sections += [*efficiency_section(groups, summary.setdefault("efficiency", {})), ""]
-    sections += ["## Learning curves (rolling training success over 500 episodes)", ""]
+    sections += [f"## Learning curves (rolling training success over {CURVE_WINDOW} episodes)", ""]
     for figure, names in FIGURES.items():
-        specs = run_specs(out, groups, names)
-        if update and specs:
-            draw_figure(out, figure, specs, title=figure, window=500)
-            draw_figure(out, f"{figure}-wall", specs, title=f"{figure} (wall time)", x="t", window=500)
+        runs = figure_runs(groups, names)
+        if update and runs:
+            draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW)
+            draw_figure(out, f"{figure}-wall", runs, title=f"{figure} (wall time)", x="t", window=CURVE_WINDOW)
         sections += [
             f"![{n}](curves/{n}.png)"
             for n in (figure, f"{figure}-wall")
-            if specs and (out / "curves" / f"{n}.png").exists()
+            if runs and (out / "curves" / f"{n}.png").exists()
         ]
     missing = [g.name for g in headline_groups() if g.name not in groups]
     sections += (

@@ -23,10 +23,10 @@ from report_tables import (  # benchmarks/report_tables.py
     _budget,
     _cell,
     draw_figure,
+    figure_runs,
     load_groups,
     paired_table,
     per_task,
-    run_specs,
     sft_success,
     single_table,
     store_log_facts,
@@ -174,8 +174,7 @@ def figures() -> list[tuple[str, tuple[str, ...]]]:
 def draw_figures(out: Path, groups: dict[str, list[dict]]) -> None:
     """Redraw each figure from its runs' logs when all are on disk, else from its committed points."""
     for figure, names in figures():
-        specs = run_specs(out, groups, names, "ppo/*_1")  # a group with a run not on disk keeps its committed curve
-        draw_figure(out, figure, specs, title=figure)
+        draw_figure(out, figure, figure_runs(groups, names), title=figure, folder="ppo/*_1")
 
 
 def figure_links(out: Path, groups: dict[str, list[dict]]) -> list[str]:

@@ -11,15 +11,16 @@ from pathlib import Path
 
 from experiments import VARIANTS  # benchmarks/experiments.py
 from report_tables import (  # benchmarks/report_tables.py
+    CURVE_WINDOW,
     CURVES,
     RESUMABLE_FIGURES,
     UPDATE_HEADER,
     EvalRow,
     draw_figure,
+    figure_runs,
     load_groups,
     paired_difference,
     paired_table,
-    run_specs,
     single_table,
     store_log_facts,
     update_stats_rows,
@@ -192,12 +193,12 @@ def scale_page(out: Path, update: bool = False) -> tuple[str, dict]:
         lines += rows
         if stats:
             summary.setdefault("update_stats", {}).update(stats)
-        specs = run_specs(out, groups, CURVES[figure])  # a resumed run's folders are joined
-        if update:  # thousands of episodes per run: a 500-episode window (≈ one update) instead of 50
-            draw_figure(out, figure, specs, title=figure, window=500)
-            draw_figure(out, f"{figure}-wall", specs, title=f"{figure} (wall time)", x="t", window=500)
+        runs = figure_runs(groups, CURVES[figure])  # a resumed run's folders are joined
+        if update:  # thousands of episodes per run: a CURVE_WINDOW-episode window (≈ one update) instead of 50
+            draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW)
+            draw_figure(out, f"{figure}-wall", runs, title=f"{figure} (wall time)", x="t", window=CURVE_WINDOW)
         for name in (figure, f"{figure}-wall"):
-            if specs and (out / "curves" / f"{name}.png").exists():
+            if runs and (out / "curves" / f"{name}.png").exists():
                 sections.append(f"![{name}](curves/{name}.png)")
     sections += ["", "## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
     sections += variation_section(out, groups, summary)

@@ -6,6 +6,7 @@ from benchmarks/results/sft/<model>/eval.json (the same harness and protocol), a
 
 from __future__ import annotations
 
+import glob
 import json
 from collections import defaultdict
 from functools import lru_cache
@@ -291,30 +292,78 @@ UPDATE_HEADER = [
 ]
 
 
-def run_specs(out: Path, groups: dict[str, list[dict]], names: tuple[str, ...], folder: str = "ppo") -> list[str]:
-    """``plot`` specs (``LABEL=FOLDER,...``) of the recorded groups among ``names``: each run's ``logs/<run>/<folder>``
-    (the finished runs only: a run in progress has logs but no record)."""
-    return [
-        f"{g}=" + ",".join(f"{out}/logs/{r['run']['name']}/{folder}" for r in groups[g]) for g in names if g in groups
-    ]
+CURVE_WINDOW = 500  #: the headline and scale figures' rolling window: thousands of episodes per run (≈ one update)
 
 
-def draw_figure(out: Path, name: str, specs: list[str], *, window: int = 50, title: str, x: str = "env_steps") -> None:
-    """Draw ``curves/<name>.png``: each group's curve from its runs' monitor files when they are all on disk, else
-    the points the figure's committed ``.json`` holds for it (``logs/`` is git-ignored); a group with neither is
-    left out. Nothing is written when no group has a curve."""
-    from sb3_dvla.curves import draw_curves, group_curve
+def figure_runs(groups: dict[str, list[dict]], names: tuple[str, ...]) -> dict[str, list[str]]:
+    """The recorded groups among ``names`` and their runs' names (the finished runs only: a run in progress has logs
+    but no record), as :func:`draw_figure` takes them."""
+    return {g: [r["run"]["name"] for r in groups[g]] for g in names if g in groups}
+
+
+def run_curve_file(out: Path, run: str) -> Path:
+    """Where a run's compact curves are committed (``logs/`` is not): ``curves/by_run/<run>.json``, ``{window:
+    {x: {x: grid, "success": values}}}`` for ``x`` in ``env_steps`` and ``t`` (:func:`sb3_dvla.curves.run_curve`),
+    with ``"source"`` where they were not computed from the run's monitor files."""
+    return out / "curves" / "by_run" / f"{run}.json"
+
+
+def save_run_curves(out: Path, run: str, window: int, folder: str = "ppo") -> dict | None:
+    """Compute a run's curves at ``window`` on both axes from its monitor files (``logs/<run>/<folder>``, a glob;
+    resumed folders joined, redone work dropped) and store them in :func:`run_curve_file`; None (nothing written)
+    when its logs are not on disk or hold fewer than ``window`` episodes (a smoke-scale run)."""
+    from sb3_dvla.curves import load_run, run_curve
+
+    matches = sorted(glob.glob(str(out / "logs" / run / folder)))
+    try:
+        if len(matches) != 1:
+            raise FileNotFoundError(f"{len(matches)} folders match logs/{run}/{folder}")
+        episodes = load_run(matches[0], algorithm_folder_starts(Path(matches[0])))
+        curves = {x: run_curve(episodes, window, x) for x in ("env_steps", "t")}
+    except (FileNotFoundError, ValueError):
+        return None
+    path = run_curve_file(out, run)
+    stored = json.loads(path.read_text()) if path.exists() else {}
+    stored[str(window)] = curves
+    stored.pop("source", None)  # computed from the monitor files now
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(stored, separators=(",", ":")))
+    return stored[str(window)]
+
+
+def draw_figure(
+    out: Path, name: str, runs: dict[str, list[str]], *, window: int = 50, title: str, x: str = "env_steps",
+    folder: str = "ppo",
+) -> None:  # fmt: skip
+    """Draw ``curves/<name>.png`` of the groups ``runs`` (label -> run names; :func:`figure_runs`): the mean ± std
+    over a group's runs (:func:`sb3_dvla.curves.mean_curve`) of each run's compact curve, recomputed from its monitor
+    files where they are on disk (:func:`save_run_curves`), else read from its committed :func:`run_curve_file`. A
+    group with a run that has neither keeps the points the figure's committed ``.json`` holds for it (its runs'
+    logs were lost before runs kept their own curves; a warning names it), or is left out. Nothing is written when
+    no group has a curve."""
+    import sys
+
+    from sb3_dvla.curves import draw_curves, mean_curve
 
     path = out / "curves" / f"{name}.png"
     saved = json.loads(path.with_suffix(".json").read_text())["groups"] if path.with_suffix(".json").exists() else {}
     points = {}
-    for spec in specs:
-        label = spec.partition("=")[0]
-        try:
-            points[label] = group_curve(spec, window=window, x=x, starts_of=algorithm_folder_starts)[1]
-        except FileNotFoundError:  # no run folder or no monitor file of some run
-            if label in saved:
-                points[label] = saved[label]
+    for label, names in runs.items():
+        curves, lost = [], []
+        for run in names:
+            curve = save_run_curves(out, run, window, folder)
+            if curve is None and run_curve_file(out, run).exists():
+                curve = json.loads(run_curve_file(out, run).read_text()).get(str(window))
+            if curve is None:
+                lost.append(run)
+            else:
+                curves.append(curve[x])
+        if not lost:
+            points[label] = mean_curve(curves, x)
+        elif label in saved:
+            points[label] = saved[label]
+            print(f"{name}: {label} keeps its committed points (no curve at window {window}, from logs or a curve "
+                  f"file: {lost})", file=sys.stderr)  # fmt: skip
     if points:
         draw_curves(points, path, window=window, title=title)
 

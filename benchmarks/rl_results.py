@@ -69,6 +69,7 @@ from experiments import (  # benchmarks/experiments.py
     start_of,
 )
 from inflight import discard, saved, unpack  # benchmarks/inflight.py
+from report_tables import CURVE_WINDOW, save_run_curves  # benchmarks/report_tables.py
 from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
 
 from sb3_dvla.evaluation import MODES
@@ -140,6 +141,7 @@ def execute(run: Run, episodes: int) -> dict:
         model.policy.optimizer.state.clear()
         model.save(committed_model(run.name, OUT))
     episodes_frame = resumed_episodes(run.name, folders[: folders.index(folder) + 1], OUT)
+    save_run_curves(OUT, run.name, CURVE_WINDOW)  # committed: the figures need it once logs/ is gone
     return dict(
         run=asdict(run),
         train_seconds=round(train_s, 1),  # this process only; a resumed run's sum is train_wall_seconds

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import glob
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -101,22 +102,46 @@ def load_run(folder: str | Path, starts: Starts = ()) -> pd.DataFrame:
     return load_resumed_episodes(ordered, starts)
 
 
-def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.ndarray:
-    """Rolling success over ``window`` finished episodes, interpolated at ``grid`` simulator steps.
+def rolling_success(episodes: pd.DataFrame, window: int, x: str = "env_steps") -> tuple[np.ndarray, np.ndarray]:
+    """A run's rolling success at full resolution: ``(xs, ys)``, one point per finished episode from the
+    ``window``-th on, ``xs`` its column ``x`` (``env_steps`` or ``t``), ``ys`` the mean of ``is_success`` over the
+    last ``window`` episodes.
 
     The curve starts at the ``window``-th finished episode: earlier averages would over-weight the successes,
     which finish first when success ends an episode.
+
+    :raises ValueError: with fewer than ``window`` finished episodes.
     """
     rolling = episodes["is_success"].rolling(window, min_periods=window).mean().to_numpy()
     valid = ~np.isnan(rolling)
     if not valid.any():
         raise ValueError(f"fewer than window={window} finished episodes; pass a smaller --window")
-    return np.interp(grid, episodes["env_steps"].to_numpy()[valid], rolling[valid])
+    return episodes[x].to_numpy(dtype=float)[valid], rolling[valid]
 
 
-def first_full_window(episodes: pd.DataFrame, window: int) -> float:
-    """Simulator steps at which the ``window``-th episode finished (where :func:`success_curve` starts)."""
-    return float(episodes["env_steps"].iloc[min(window, len(episodes)) - 1])
+def success_curve(episodes: pd.DataFrame, grid: np.ndarray, window: int) -> np.ndarray:
+    """Rolling success over ``window`` finished episodes (:func:`rolling_success`), interpolated at ``grid``
+    simulator steps."""
+    return np.interp(grid, *rolling_success(episodes, window))
+
+
+def run_curve(episodes: pd.DataFrame, window: int, x: str = "env_steps", n_points: int = 300) -> dict[str, list]:
+    """One run's curve, small enough to keep per run: :func:`rolling_success` interpolated at ``n_points`` evenly
+    spaced values of ``x`` from its first to its last point, as ``{x: grid, "success": values}`` (``x`` rounded to
+    0.1, success to 1e-5). :func:`mean_curve` averages such curves over seeds."""
+    xs, ys = rolling_success(episodes, window, x)
+    grid = np.linspace(xs[0], xs[-1], n_points)
+    return {x: np.round(grid, 1).tolist(), "success": np.round(np.interp(grid, xs, ys), 5).tolist()}
+
+
+def mean_curve(curves: Sequence[Mapping[str, Any]], x: str = "env_steps", n_points: int = 200) -> dict:
+    """Runs' curves ``{x: values, "success": values}`` (x increasing) as one group's points: each run linearly
+    interpolated onto the grid of ``n_points`` from the latest first x to the earliest last x (up to the shortest
+    run), then ``{x: grid, "mean", "std", "n_runs"}`` over runs (std with ``ddof=0``)."""
+    first, last = max(c[x][0] for c in curves), min(c[x][-1] for c in curves)
+    grid = np.linspace(first, last, n_points)
+    values = np.stack([np.interp(grid, c[x], c["success"]) for c in curves])  # (runs, n_points)
+    return {x: grid.tolist(), "mean": values.mean(0).tolist(), "std": values.std(0).tolist(), "n_runs": len(curves)}
 
 
 def parse_group(spec: str) -> tuple[str, list[Path]]:
@@ -173,14 +198,8 @@ def group_curve(
         raise ValueError(f"x must be 'env_steps' or 't', got {x!r}")
     label, runs = parse_group(str(spec))
     episodes = [load_run(r, starts_of(r) if starts_of else ()) for r in runs]
-    if x == "t":  # the curve's x axis is the wall time: put it where success_curve reads the x values
-        episodes = [e.assign(env_steps=e["t"]) for e in episodes]
-    first = max(first_full_window(e, window) for e in episodes)
-    last = min(float(e["env_steps"].iloc[-1]) for e in episodes)
-    grid = np.linspace(first, last, n_points)
-    curves = np.stack([success_curve(e, grid, window) for e in episodes])  # (seeds, n_points)
-    mean, std = curves.mean(0), curves.std(0)
-    return label, {x: grid.tolist(), "mean": mean.tolist(), "std": std.tolist(), "n_runs": len(runs)}
+    full = [dict(zip((x, "success"), rolling_success(e, window, x), strict=True)) for e in episodes]
+    return label, mean_curve(full, x, n_points)
 
 
 def draw_curves(

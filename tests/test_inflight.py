@@ -60,6 +60,7 @@ def test_a_run_counts_as_running_only_while_a_process_of_it_lives(inflight, tmp_
     """``rl_results.running``: the PID in ``logs/<run>/running.pid`` must be alive *and* name the run on its command
     line, so a stale file (a killed job, a tarball from another machine, a reused PID) blocks nothing."""
     import subprocess
+    import time
 
     import rl_results
     from experiments import Run
@@ -69,6 +70,10 @@ def test_a_run_counts_as_running_only_while_a_process_of_it_lives(inflight, tmp_
     assert rl_results.running(run) is None  # no file
     rl_results.run_dir(run).mkdir(parents=True)
     job = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "--job", run.name])
+    for _ in range(200):  # until the child has exec'd (before, /proc shows the forked parent's command line)
+        if run.name.encode() in Path(f"/proc/{job.pid}/cmdline").read_bytes():
+            break
+        time.sleep(0.05)
     try:
         (rl_results.run_dir(run) / "running.pid").write_text(str(job.pid))
         assert rl_results.running(run) == job.pid

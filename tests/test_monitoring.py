@@ -107,6 +107,22 @@ def test_success_curve_is_the_rolling_mean_at_simulator_steps():
         success_curve(episodes, np.array([20.0]), window=5)
 
 
+def test_a_runs_compact_curve_averages_with_others_on_their_common_span():
+    """``run_curve`` keeps a run's rolling success at evenly spaced x from its window-th episode to its last;
+    ``mean_curve`` interpolates runs onto the span they share (latest start, earliest end) and averages them."""
+    from sb3_dvla.curves import mean_curve, run_curve
+
+    episodes = pd.DataFrame({"is_success": [0.0, 1.0, 1.0, 0.0], "env_steps": [10, 20, 30, 40], "t": [1, 2, 3, 4.0]})
+    curve = run_curve(episodes, window=2, n_points=3)
+    assert curve == {"env_steps": [20.0, 30.0, 40.0], "success": [0.5, 1.0, 0.5]}
+    assert run_curve(episodes, window=2, x="t", n_points=2) == {"t": [2.0, 4.0], "success": [0.5, 0.5]}
+    other = {"env_steps": [10.0, 30.0], "success": [1.0, 1.0]}  # ends at 30: the common span is [20, 30]
+    points = mean_curve([curve, other], n_points=3)
+    assert points["env_steps"] == [20.0, 25.0, 30.0] and points["n_runs"] == 2
+    assert points["mean"] == pytest.approx([0.75, 0.875, 1.0])  # curve at 20, 25, 30: 0.5, 0.75, 1.0; other 1.0
+    assert points["std"] == pytest.approx([0.25, 0.125, 0.0])
+
+
 def test_plot_command_averages_seeds(tmp_path):
     for seed in (0, 1):
         train_logged(tmp_path / f"run_{seed}", 3e-4, 1, updates=2)

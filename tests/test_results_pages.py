@@ -72,6 +72,32 @@ def test_rl_headline_page_rebuilds():
     assert json.dumps(summary, indent=1) == (out / "summary_headline.json").read_text()
 
 
+def test_headline_figures_are_the_mean_of_their_runs_committed_curves():
+    """Each group of a committed headline figure is :func:`mean_curve` of its recorded runs' committed curve files
+    (``curves/by_run/<run>.json``): the figure can be redrawn, and a new seed averaged in, without ``logs/``."""
+    from report_headline import FIGURES
+    from report_tables import CURVE_WINDOW, figure_runs, load_groups, run_curve_file
+
+    from sb3_dvla.curves import mean_curve
+
+    out = RESULTS / "rl"
+    groups, checked = load_groups(out), 0
+    for figure, names in FIGURES.items():
+        for x, suffix in (("env_steps", ""), ("t", "-wall")):
+            path = out / "curves" / f"{figure}{suffix}.json"
+            saved = json.loads(path.read_text())["groups"] if path.exists() else {}
+            for group, runs in figure_runs(groups, names).items():
+                if group not in saved:
+                    continue
+                curves = [json.loads(run_curve_file(out, r).read_text())[str(CURVE_WINDOW)][x] for r in runs]
+                drawn = mean_curve(curves, x)
+                assert saved[group]["n_runs"] == len(runs), (figure, group)
+                for key in (x, "mean", "std"):
+                    assert saved[group][key] == pytest.approx(drawn[key], abs=1e-9), (figure, group, key)
+                checked += 1
+    assert checked >= 2 * 17  # every headline figure's recorded groups, both axes
+
+
 def test_every_published_sft_zip_is_committed():
     """Each model on the SFT defaults page is in the repository (RL starts from these zips)."""
     defaults = RESULTS / "sft" / "defaults"
@@ -101,28 +127,45 @@ def test_sft_defaults_page_rebuilds():
     assert page(json.loads((defaults / "summary.json").read_text()), EPISODES) == (defaults / "results.md").read_text()
 
 
-def test_a_figure_keeps_the_committed_curve_of_a_group_whose_logs_are_gone(tmp_path):
-    """``draw_figure``: groups with monitor files are drawn from them, the others from the figure's committed
-    points, so a new run's curve joins a figure whose older runs' logs were never committed."""
-    from report_tables import draw_figure
+def test_a_figure_draws_each_run_from_its_logs_or_its_committed_curve(tmp_path, capsys):
+    """``draw_figure``: a run with monitor files gets its compact curve recomputed and committed
+    (``curves/by_run/<run>.json``); a run whose logs are gone is drawn from that file, so a new seed joins a group
+    whose older seeds' logs were never committed; a group with a run that has neither keeps the figure's points."""
+    from report_tables import draw_figure, run_curve_file
 
     header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
-    for name in ("old", "new"):
-        (tmp_path / "logs" / name).mkdir(parents=True)
-        rows = "\n".join(f"{i % 2},8,{i}.0,{bool(i % (3 if name == 'old' else 2))},8" for i in range(40))
-        (tmp_path / "logs" / name / "0.monitor.csv").write_text(header + rows)
-    specs = [f"{name}={tmp_path}/logs/{name}" for name in ("old", "new")]
-    draw_figure(tmp_path, "fig", specs, window=10, title="fig")
-    both = json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]
-    (tmp_path / "logs" / "old" / "0.monitor.csv").unlink()  # the old run's logs are gone
-    (tmp_path / "logs" / "new" / "0.monitor.csv").write_text(header + "1,8,1.0,True,8\n" * 40)  # the new one changed
-    draw_figure(tmp_path, "fig", specs, window=10, title="fig")
-    again = json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]
-    assert again["old"] == both["old"]  # kept from the committed points
-    assert again["new"] != both["new"] and again["new"]["mean"][-1] == 1.0  # redrawn from its logs
-    (tmp_path / "logs" / "new" / "0.monitor.csv").unlink()
-    draw_figure(tmp_path, "fig", [*specs, f"none={tmp_path}/logs/none"], window=10, title="fig")
-    assert set(json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]) == {"old", "new"}
+
+    def write(run: str, success: str) -> None:
+        (tmp_path / "logs" / run / "ppo").mkdir(parents=True, exist_ok=True)
+        rows = "\n".join(f"1,8,{i + 1}.0,{success[i % len(success)]},8" for i in range(40))
+        (tmp_path / "logs" / run / "ppo" / "0.monitor.csv").write_text(header + rows)
+
+    write("a-s0", ["True", "False"])  # rolling success 0.5 throughout
+    draw_figure(tmp_path, "fig", {"a": ["a-s0"]}, window=10, title="fig")
+    alone = json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]["a"]
+    stored = json.loads(run_curve_file(tmp_path, "a-s0").read_text())["10"]
+    assert stored["env_steps"]["env_steps"][0] == 80.0 and stored["env_steps"]["env_steps"][-1] == 320.0
+    assert stored["t"]["t"][-1] == 40.0 and set(stored["env_steps"]["success"]) == {0.5}
+    assert alone["n_runs"] == 1 and alone["mean"] == pytest.approx([0.5] * 200)
+    (tmp_path / "logs" / "a-s0" / "ppo" / "0.monitor.csv").unlink()  # its logs are gone (a fresh clone)
+    write("a-s1", ["True"])  # a new seed, always successful
+    draw_figure(tmp_path, "fig", {"a": ["a-s0", "a-s1"]}, window=10, title="fig")
+    both = json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]["a"]
+    assert (
+        both["n_runs"] == 2
+        and both["mean"] == pytest.approx([0.75] * 200)
+        and both["std"] == pytest.approx([0.25] * 200)
+    )
+    draw_figure(tmp_path, "fig", {"a": ["a-s0", "a-s1"]}, window=10, title="fig", x="t")  # the wall-time axis
+    assert json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]["a"]["t"][-1] == 40.0
+    draw_figure(tmp_path, "fig", {"a": ["a-s0", "a-s1", "a-s2"]}, window=10, title="fig", x="t")  # a-s2: nothing
+    assert json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]["a"]["n_runs"] == 2  # kept
+    warning = "fig: a keeps its committed points (no curve at window 10, from logs or a curve file: ['a-s2'])"
+    assert warning in capsys.readouterr().err
+    draw_figure(tmp_path, "other", {"b": ["b-s0"]}, window=10, title="other")  # no curve at all: nothing drawn
+    write("c-s0", ["True"])
+    draw_figure(tmp_path, "other", {"c": ["c-s0"]}, window=50, title="other")  # 40 episodes < window: none either
+    assert not (tmp_path / "curves" / "other.png").exists()
 
 
 def test_training_success_by_task_counts_each_quarters_episodes_of_each_task(tmp_path):
