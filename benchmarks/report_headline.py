@@ -192,11 +192,11 @@ def mt10_training_section(groups: dict[str, list[dict]], summary: dict) -> list[
         cells = []
         for group, facts in stored.items():
             spans = [f["by_task"].get(str(index)) for f in facts]
-            first, last = (float(np.mean([s[j] for s in spans if s and s[j] is not None])) for j in (0, -1))
+            first, before, last = (float(np.mean([s[j] for s in spans if s and s[j] is not None])) for j in (0, -2, -1))
             steps = [f["sim_steps_by_task"].get(str(index)) for f in facts]
             sim_steps = float(np.mean(steps)) if None not in steps else None
-            summary.setdefault(group, {})[task] = dict(first_quarter=first, last_quarter=last, seeds=len(spans),
-                                                       sim_steps=sim_steps)  # fmt: skip
+            summary.setdefault(group, {})[task] = dict(first_quarter=first, third_quarter=before, last_quarter=last,
+                                                       seeds=len(spans), sim_steps=sim_steps)  # fmt: skip
             cells.append(f"{first:.2f} → {last:.2f}")
         lines.append(f"| {short_task(task)} | {' | '.join(cells)} |")
     return ["### Training success by task, first → last quarter of each run (mean over its recorded seeds)", "",
@@ -344,15 +344,16 @@ def verdict(name: str, measured: str | None, met: bool | None, seeds: int = 0) -
 
 def short_of_lift(summary: dict, best: str, decoding: str) -> str:
     """Why a 10-demo lift stayed under +0.15, as measured: the most the SFT start left to gain (``1 - SFT``
-    average) and the tasks whose training success in the best run's last quarter stayed under 0.90."""
+    average) and the tasks whose training success in the best run's last quarter stayed under 0.90, each with its
+    third quarter's (still rising, or flat)."""
     sft = summary[f"MT10 10 demos {decoding}"].get(best.replace("RL", "SFT"))
     text = f", ceiling over its SFT start +{1 - sft['avg']:.3f}" if sft else ""
     trained = summary.get("MT10 training by task", {}).get(f"hl-mt10-sft10-{best.removeprefix('RL ')}", {})
     low = {t: v for t, v in trained.items() if v["last_quarter"] < 0.90}
     if low:
         cells = ", ".join(
-            f"{short_task(t)} {v['last_quarter']:.2f}"
-            + (f" ({v['sim_steps'] / 1e6:.2f}M steps on it)" if v.get("sim_steps") else "")
+            f"{short_task(t)} {v['last_quarter']:.2f} (third quarter {v['third_quarter']:.2f}"
+            + (f"; {v['sim_steps'] / 1e6:.2f}M steps on it)" if v.get("sim_steps") else ")")
             for t, v in low.items()
         )
         text += f"; training success in its last quarter under 0.90 on {cells}"

@@ -233,9 +233,9 @@ def test_headline_targets_follow_the_records(tmp_path):
         _record("mt1-push-sft10-k2-paper-group", 0, one_push, 2, half, "1" * 7 + "0" * 13),
         _record("hl-gauss-bc-push", 0, one_push, 0, sixty, "1" * 11 + "0" * 9),
     ]
-    by_task = {str(i): [0.3, 0.5] if i == 0 else [0.9, 1.0] for i in range(len(MT10_TASKS))}  # reach ends at 0.5
+    by_task = {str(i): [0.3, 0.3, 0.4, 0.5] if i == 0 else [0.9, 1.0, 1.0, 1.0] for i in range(len(MT10_TASKS))}
     steps = {str(i): 2e5 if i == 0 else 1e5 for i in range(len(MT10_TASKS))}
-    records[4]["train_success_by_task"] = dict(parts=2, sim_steps=1.1e6, by_task=by_task, sim_steps_by_task=steps)
+    records[4]["train_success_by_task"] = dict(parts=4, sim_steps=1.1e6, by_task=by_task, sim_steps_by_task=steps)
     for record in records:
         (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
     text, summary = headline_page(tmp_path)
@@ -246,7 +246,7 @@ def test_headline_targets_follow_the_records(tmp_path):
     lift = lines["- MT10 from 10 demos, ≥ +0.15 average over SFT (greedy)"]
     sft = 1 - summary["MT10 10 demos greedy"]["SFT k1"]["avg"]  # what the SFT row (committed eval) leaves to gain
     reason = f"+0.100, ceiling over its SFT start +{sft:.3f}; training success in its last quarter under 0.90 on "
-    reason += "reach 0.50 (0.20M steps on it)"
+    reason += "reach 0.50 (third quarter 0.40; 0.20M steps on it)"  # still rising
     assert f"not met (best RL k1: {reason}; 1 seed, provisional: 3 asked)" in lift
     assert "| reach | 0.30 → 0.50 |" in text and "| push | 0.90 → 1.00 |" in text
     assert lines["- MT10 from 50 demos, ≥ 0.95 average and every task ≥ 0.85 (greedy)"].endswith("not run yet")
