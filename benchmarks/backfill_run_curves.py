@@ -2,8 +2,8 @@
 
 The figures of ``report_headline.py`` average per-run curves (``report_tables.run_curve_file``), so that a new seed
 joins a group whose older seeds' ``logs/`` are gone (``logs/`` is not committed; this checkout lost the logs of
-the 19 headline runs recorded before). This script writes those 19 runs' files from the figure points committed in
-git, marking each with its ``"source"``:
+the 19 headline runs recorded before). This script writes those 19 runs' files from the figure points committed at
+:data:`DRAWN`, marking each window's entry with its ``"source"``:
 
 - a group drawn from one run: that run's curve is the group's mean (its std is 0), on the figure's own grid;
 - ``hl-mt10-sft10-k1`` and ``-k2`` (two seeds): at each point of the two-seed grid the two runs' values are
@@ -27,10 +27,11 @@ from report_headline import FIGURES  # benchmarks/report_headline.py
 from report_tables import CURVE_WINDOW, load_groups, run_curve_file  # benchmarks/report_tables.py
 
 SEED0 = "90b212b"  #: the commit whose hl-mt10-sft10 figures hold the k1 and k2 groups' seed 0 alone
+DRAWN = "9f12a8f"  #: the last commit whose figures were drawn from the runs' logs (every group of the 19 runs)
 AXES = {"env_steps": "", "t": "-wall"}  #: x -> the figure name's suffix
 
 
-def committed(figure: str, rev: str = "HEAD") -> dict:
+def committed(figure: str, rev: str = DRAWN) -> dict:
     """A figure's committed group points at ``rev``."""
     path = (RL_RESULTS / "curves" / f"{figure}.json").relative_to(ROOT)
     text = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True, text=True, check=True)
@@ -48,7 +49,7 @@ def main() -> None:
     for figure, names in FIGURES.items():
         for x, suffix in AXES.items():
             if not (RL_RESULTS / "curves" / f"{figure}{suffix}.json").exists():
-                continue  # no group of it recorded yet
+                continue  # no group of it recorded yet (none was at DRAWN either)
             points = committed(figure + suffix)
             for group in names:
                 runs = [r["run"]["name"] for r in groups.get(group, [])]
@@ -58,8 +59,9 @@ def main() -> None:
                 if p["n_runs"] != len(runs):
                     raise ValueError(f"{figure}{suffix}: {group} drawn from {p['n_runs']} runs, {len(runs)} recorded")
                 if len(runs) == 1:
-                    entry = files.setdefault(runs[0], {"source": f"the group's points in {figure} (one run)"})
-                    entry.setdefault(str(CURVE_WINDOW), {})[x] = rounded(x, p[x], p["mean"])
+                    source = f"the group's points in {figure} (one run)"
+                    entry = files.setdefault(runs[0], {}).setdefault(str(CURVE_WINDOW), {"source": source})
+                    entry[x] = rounded(x, p[x], p["mean"])
                     continue
                 first = committed(figure + suffix, SEED0)[group]
                 if first["n_runs"] != 1 or len(runs) != 2:
@@ -75,15 +77,15 @@ def main() -> None:
                         f"the two-seed points (mean ± std) of {figure}, each point's pair assigned by seed 0's own "
                         f"points at {SEED0}"
                     )
-                    entry = files.setdefault(run, {"source": source})
-                    entry.setdefault(str(CURVE_WINDOW), {})[x] = rounded(x, p[x], curve)
+                    entry = files.setdefault(run, {}).setdefault(str(CURVE_WINDOW), {"source": source})
+                    entry[x] = rounded(x, p[x], curve)
                     if i == 0:
                         entry.setdefault("seed0_gap", {})[x] = gap
     for run, entry in files.items():
         path = run_curve_file(RL_RESULTS, run)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(entry, separators=(",", ":")))
-        print(f"{path.relative_to(ROOT)}: {entry['source']}")
+        print(f"{path.relative_to(ROOT)}: {entry[str(CURVE_WINDOW)]['source']}")
 
 
 if __name__ == "__main__":

@@ -304,7 +304,7 @@ def figure_runs(groups: dict[str, list[dict]], names: tuple[str, ...]) -> dict[s
 def run_curve_file(out: Path, run: str) -> Path:
     """Where a run's compact curves are committed (``logs/`` is not): ``curves/by_run/<run>.json``, ``{window:
     {x: {x: grid, "success": values}}}`` for ``x`` in ``env_steps`` and ``t`` (:func:`sb3_dvla.curves.run_curve`),
-    with ``"source"`` where they were not computed from the run's monitor files."""
+    a window's entry with a ``"source"`` where it was not computed from the run's monitor files."""
     return out / "curves" / "by_run" / f"{run}.json"
 
 
@@ -325,7 +325,6 @@ def save_run_curves(out: Path, run: str, window: int, folder: str = "ppo") -> di
     path = run_curve_file(out, run)
     stored = json.loads(path.read_text()) if path.exists() else {}
     stored[str(window)] = curves
-    stored.pop("source", None)  # computed from the monitor files now
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(stored, separators=(",", ":")))
     return stored[str(window)]
