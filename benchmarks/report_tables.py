@@ -330,6 +330,24 @@ def save_run_curves(out: Path, run: str, window: int, folder: str = "ppo") -> di
     return stored[str(window)]
 
 
+def committed_points(out: Path, name: str, window: int, x: str) -> dict[str, dict]:
+    """The group points committed in ``curves/*.json`` at ``window`` on axis ``x``, by group: figure ``name``'s
+    own, and for a group it lacks, another figure's (the one drawn from the most runs; ties: the first by file
+    name), so a figure can show a group first drawn on another page."""
+
+    def groups_of(path: Path) -> dict[str, dict]:
+        figure = json.loads(path.read_text())
+        return {g: p for g, p in figure["groups"].items() if x in p} if figure.get("window") == window else {}
+
+    own = out / "curves" / f"{name}.json"
+    others: dict[str, dict] = {}
+    for path in sorted((out / "curves").glob("*.json")):
+        for group, p in groups_of(path).items() if path != own else ():
+            if group not in others or p["n_runs"] > others[group]["n_runs"]:
+                others[group] = p
+    return {**others, **(groups_of(own) if own.exists() else {})}
+
+
 def draw_figure(
     out: Path, name: str, runs: dict[str, list[str]], *, window: int = 50, title: str, x: str = "env_steps",
     folder: str = "ppo",
@@ -337,15 +355,15 @@ def draw_figure(
     """Draw ``curves/<name>.png`` of the groups ``runs`` (label -> run names; :func:`figure_runs`): the mean ± std
     over a group's runs (:func:`sb3_dvla.curves.mean_curve`) of each run's compact curve, recomputed from its monitor
     files where they are on disk (:func:`save_run_curves`), else read from its committed :func:`run_curve_file`. A
-    group with a run that has neither keeps the points the figure's committed ``.json`` holds for it (its runs'
-    logs were lost before runs kept their own curves; a warning names it), or is left out. Nothing is written when
-    no group has a curve."""
+    group with a run that has neither keeps its committed points (:func:`committed_points`: its runs' logs were
+    lost before runs kept their own curves; a warning names it), or is left out. Nothing is written when no group
+    has a curve."""
     import sys
 
     from sb3_dvla.curves import draw_curves, mean_curve
 
     path = out / "curves" / f"{name}.png"
-    saved = json.loads(path.with_suffix(".json").read_text())["groups"] if path.with_suffix(".json").exists() else {}
+    saved = committed_points(out, name, window, x)
     points = {}
     for label, names in runs.items():
         curves, lost = [], []

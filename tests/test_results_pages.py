@@ -74,7 +74,9 @@ def test_rl_headline_page_rebuilds():
 
 def test_headline_figures_are_the_mean_of_their_runs_committed_curves():
     """Each group of a committed headline figure is :func:`mean_curve` of its recorded runs' committed curve files
-    (``curves/by_run/<run>.json``): the figure can be redrawn, and a new seed averaged in, without ``logs/``."""
+    (``curves/by_run/<run>.json``): the figure can be redrawn, and a new seed averaged in, without ``logs/``. The
+    only groups without such files are the one-task DVLA rows recorded before them, drawn as another page's figure
+    holds them."""
     from report_headline import FIGURES
     from report_tables import CURVE_WINDOW, figure_runs, load_groups, run_curve_file
 
@@ -88,6 +90,11 @@ def test_headline_figures_are_the_mean_of_their_runs_committed_curves():
             saved = json.loads(path.read_text())["groups"] if path.exists() else {}
             for group, runs in figure_runs(groups, names).items():
                 if group not in saved:
+                    continue
+                if not all(run_curve_file(out, r).exists() for r in runs):
+                    assert group in ("mt1-push-sft10-k2-paper-group", "mt1-reach-sft50-k2-paper-group"), group
+                    scale = json.loads((out / "curves" / f"mt1-{group.split('-')[1]}-scale{suffix}.json").read_text())
+                    assert saved[group] == scale["groups"][group]
                     continue
                 curves = [json.loads(run_curve_file(out, r).read_text())[str(CURVE_WINDOW)][x] for r in runs]
                 drawn = mean_curve(curves, x)
@@ -130,7 +137,8 @@ def test_sft_defaults_page_rebuilds():
 def test_a_figure_draws_each_run_from_its_logs_or_its_committed_curve(tmp_path, capsys):
     """``draw_figure``: a run with monitor files gets its compact curve recomputed and committed
     (``curves/by_run/<run>.json``); a run whose logs are gone is drawn from that file, so a new seed joins a group
-    whose older seeds' logs were never committed; a group with a run that has neither keeps the figure's points."""
+    whose older seeds' logs were never committed; a group with a run that has neither keeps its committed points,
+    the figure's own or another figure's at the same window."""
     from report_tables import draw_figure, run_curve_file
 
     header = '#{"t_start": 0.0, "env_id": "x"}\nr,l,t,is_success,inner_steps\n'
@@ -162,6 +170,11 @@ def test_a_figure_draws_each_run_from_its_logs_or_its_committed_curve(tmp_path, 
     assert json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]["a"]["n_runs"] == 2  # kept
     warning = "fig: a keeps its committed points (no curve at window 10, from logs or a curve file: ['a-s2'])"
     assert warning in capsys.readouterr().err
+    (tmp_path / "curves" / "by_run" / "a-s0.json").unlink()  # a's points now live in figure "fig" alone
+    draw_figure(tmp_path, "third", {"a": ["a-s0", "a-s1"]}, window=10, title="third", x="t")  # borrows fig's
+    assert json.loads((tmp_path / "curves" / "third.json").read_text())["groups"]["a"]["n_runs"] == 2
+    draw_figure(tmp_path, "fourth", {"a": ["a-s0", "a-s1"]}, window=20, title="fourth", x="t")  # not at window 20
+    assert not (tmp_path / "curves" / "fourth.png").exists()
     draw_figure(tmp_path, "other", {"b": ["b-s0"]}, window=10, title="other")  # no curve at all: nothing drawn
     write("c-s0", ["True"])
     draw_figure(tmp_path, "other", {"c": ["c-s0"]}, window=50, title="other")  # 40 episodes < window: none either
