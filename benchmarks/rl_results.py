@@ -141,7 +141,6 @@ def execute(run: Run, episodes: int) -> dict:
         model.policy.optimizer.state.clear()
         model.save(committed_model(run.name, OUT))
     episodes_frame = resumed_episodes(run.name, folders[: folders.index(folder) + 1], OUT)
-    save_run_curves(OUT, run.name, CURVE_WINDOW)  # committed: the figures need it once logs/ is gone
     return dict(
         run=asdict(run),
         train_seconds=round(train_s, 1),  # this process only; a resumed run's sum is train_wall_seconds
@@ -191,6 +190,7 @@ def main() -> None:
             (run_dir(run) / "running.pid").unlink(missing_ok=True)
         (OUT / "runs" / f"{run.name}.json").write_text(json.dumps(record, indent=1))
         discard(run.name, OUT)  # a packed unfinished state of it is obsolete
+        save_run_curves(OUT, run.name, CURVE_WINDOW)  # committed (logs/ is not): its figures' curves, after the record
         return
     if not args.report:
 
