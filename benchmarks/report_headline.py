@@ -490,8 +490,7 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     for figure, names in FIGURES.items():
         runs = figure_runs(groups, names)
         if update and runs:
-            draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW)
-            draw_figure(out, f"{figure}-wall", runs, title=f"{figure} (wall time)", x="t", window=CURVE_WINDOW)
+            draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW, axes=("env_steps", "t"))
         sections += [
             f"![{n}](curves/{n}.png)"
             for n in (figure, f"{figure}-wall")

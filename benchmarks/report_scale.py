@@ -195,8 +195,7 @@ def scale_page(out: Path, update: bool = False) -> tuple[str, dict]:
             summary.setdefault("update_stats", {}).update(stats)
         runs = figure_runs(groups, CURVES[figure])  # a resumed run's folders are joined
         if update:  # thousands of episodes per run: a CURVE_WINDOW-episode window (≈ one update) instead of 50
-            draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW)
-            draw_figure(out, f"{figure}-wall", runs, title=f"{figure} (wall time)", x="t", window=CURVE_WINDOW)
+            draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW, axes=("env_steps", "t"))
         for name in (figure, f"{figure}-wall"):
             if runs and (out / "curves" / f"{name}.png").exists():
                 sections.append(f"![{name}](curves/{name}.png)")

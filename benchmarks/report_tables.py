@@ -349,40 +349,43 @@ def committed_points(out: Path, name: str, window: int, x: str) -> dict[str, dic
 
 
 def draw_figure(
-    out: Path, name: str, runs: dict[str, list[str]], *, window: int = 50, title: str, x: str = "env_steps",
-    folder: str = "ppo",
+    out: Path, name: str, runs: dict[str, list[str]], *, window: int = 50, title: str,
+    axes: tuple[str, ...] = ("env_steps",), folder: str = "ppo",
 ) -> None:  # fmt: skip
-    """Draw ``curves/<name>.png`` of the groups ``runs`` (label -> run names; :func:`figure_runs`): the mean ± std
-    over a group's runs (:func:`sb3_dvla.curves.mean_curve`) of each run's compact curve, recomputed from its monitor
-    files where they are on disk (:func:`save_run_curves`), else read from its committed :func:`run_curve_file`. A
-    group with a run that has neither keeps its committed points (:func:`committed_points`: its runs' logs were
-    lost before runs kept their own curves; a warning names it), or is left out. Nothing is written when no group
-    has a curve."""
+    """Draw ``curves/<name>.png`` (``axes`` with ``"env_steps"``) and ``curves/<name>-wall.png`` (with ``"t"``) of
+    the groups ``runs`` (label -> run names; :func:`figure_runs`): the mean ± std over a group's runs
+    (:func:`sb3_dvla.curves.mean_curve`) of each run's compact curve, recomputed from its monitor files where they
+    are on disk (:func:`save_run_curves`, once for all axes), else read from its committed :func:`run_curve_file`.
+    A group with a run that has neither keeps its committed points (:func:`committed_points`: its runs' logs were
+    lost before runs kept their own curves; a warning names it), or is left out. Nothing is written for an axis on
+    which no group has a curve."""
     import sys
 
     from sb3_dvla.curves import draw_curves, mean_curve
 
-    path = out / "curves" / f"{name}.png"
-    saved = committed_points(out, name, window, x)
-    points = {}
-    for label, names in runs.items():
-        curves, lost = [], []
-        for run in names:
-            curve = save_run_curves(out, run, window, folder)
-            if curve is None and run_curve_file(out, run).exists():
-                curve = json.loads(run_curve_file(out, run).read_text()).get(str(window))
-            if curve is None:
-                lost.append(run)
-            else:
-                curves.append(curve[x])
-        if not lost:
-            points[label] = mean_curve(curves, x)
-        elif label in saved:
-            points[label] = saved[label]
-            print(f"{name}: {label} keeps its committed points (no curve at window {window}, from logs or a curve "
-                  f"file: {lost})", file=sys.stderr)  # fmt: skip
-    if points:
-        draw_curves(points, path, window=window, title=title)
+    curves: dict[str, dict] = {}  # run -> its curves at `window` on both axes (none: neither logs nor file)
+    for run in {r for names in runs.values() for r in names}:
+        curve = save_run_curves(out, run, window, folder)
+        if curve is None and run_curve_file(out, run).exists():
+            curve = json.loads(run_curve_file(out, run).read_text()).get(str(window))
+        if curve is not None:
+            curves[run] = curve
+    for x in axes:
+        figure, label_title = (name, title) if x == "env_steps" else (f"{name}-wall", f"{title} (wall time)")
+        saved: dict[str, dict] | None = None  # read only for a group that needs it
+        points = {}
+        for label, names in runs.items():
+            lost = [r for r in names if r not in curves]
+            if not lost:
+                points[label] = mean_curve([curves[r][x] for r in names], x)
+                continue
+            saved = committed_points(out, figure, window, x) if saved is None else saved
+            if label in saved:
+                points[label] = saved[label]
+                print(f"{figure}: {label} keeps its committed points (no curve at window {window}, from logs or a "
+                      f"curve file: {lost})", file=sys.stderr)  # fmt: skip
+        if points:
+            draw_curves(points, out / "curves" / f"{figure}.png", window=window, title=label_title)
 
 
 def updates(record: dict) -> float:

@@ -164,17 +164,17 @@ def test_a_figure_draws_each_run_from_its_logs_or_its_committed_curve(tmp_path, 
         and both["mean"] == pytest.approx([0.75] * 200)
         and both["std"] == pytest.approx([0.25] * 200)
     )
-    draw_figure(tmp_path, "fig", {"a": ["a-s0", "a-s1"]}, window=10, title="fig", x="t")  # the wall-time axis
-    assert json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]["a"]["t"][-1] == 40.0
-    draw_figure(tmp_path, "fig", {"a": ["a-s0", "a-s1", "a-s2"]}, window=10, title="fig", x="t")  # a-s2: nothing
-    assert json.loads((tmp_path / "curves" / "fig.json").read_text())["groups"]["a"]["n_runs"] == 2  # kept
-    warning = "fig: a keeps its committed points (no curve at window 10, from logs or a curve file: ['a-s2'])"
+    draw_figure(tmp_path, "fig", {"a": ["a-s0", "a-s1"]}, window=10, title="fig", axes=("t",))  # wall time
+    assert json.loads((tmp_path / "curves" / "fig-wall.json").read_text())["groups"]["a"]["t"][-1] == 40.0
+    draw_figure(tmp_path, "fig", {"a": ["a-s0", "a-s1", "a-s2"]}, window=10, title="fig", axes=("t",))  # a-s2: none
+    assert json.loads((tmp_path / "curves" / "fig-wall.json").read_text())["groups"]["a"]["n_runs"] == 2  # kept
+    warning = "fig-wall: a keeps its committed points (no curve at window 10, from logs or a curve file: ['a-s2'])"
     assert warning in capsys.readouterr().err
     (tmp_path / "curves" / "by_run" / "a-s0.json").unlink()  # a's points now live in figure "fig" alone
-    draw_figure(tmp_path, "third", {"a": ["a-s0", "a-s1"]}, window=10, title="third", x="t")  # borrows fig's
-    assert json.loads((tmp_path / "curves" / "third.json").read_text())["groups"]["a"]["n_runs"] == 2
-    draw_figure(tmp_path, "fourth", {"a": ["a-s0", "a-s1"]}, window=20, title="fourth", x="t")  # not at window 20
-    assert not (tmp_path / "curves" / "fourth.png").exists()
+    draw_figure(tmp_path, "third", {"a": ["a-s0", "a-s1"]}, window=10, title="third", axes=("t",))  # fig-wall's
+    assert json.loads((tmp_path / "curves" / "third-wall.json").read_text())["groups"]["a"]["n_runs"] == 2
+    draw_figure(tmp_path, "fourth", {"a": ["a-s0", "a-s1"]}, window=20, title="fourth", axes=("t",))  # not at 20
+    assert not (tmp_path / "curves" / "fourth-wall.png").exists()
     draw_figure(tmp_path, "other", {"b": ["b-s0"]}, window=10, title="other")  # no curve at all: nothing drawn
     write("c-s0", ["True"])
     draw_figure(tmp_path, "other", {"c": ["c-s0"]}, window=50, title="other")  # 40 episodes < window: none either
