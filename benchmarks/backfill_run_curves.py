@@ -13,6 +13,9 @@ the 19 headline runs recorded before). This script writes those 19 runs' files f
   seed 0's interpolated curve to its assigned value is printed and kept in the file (``seed0_gap``). An average
   over more seeds needs each point's sum and sum of squares only, which the assignment does not change.
 
+A group any of whose runs already has a file is skipped, so a re-run writes only what is missing (a group that has
+since gained a seed drawn from its logs is left as it is).
+
     python benchmarks/backfill_run_curves.py    # writes benchmarks/results/rl/curves/by_run/<run>.json
 """
 
@@ -26,21 +29,18 @@ from common import RL_RESULTS, ROOT  # benchmarks/common.py
 from report_headline import FIGURES  # benchmarks/report_headline.py
 from report_tables import CURVE_WINDOW, load_groups, run_curve_file  # benchmarks/report_tables.py
 
+from sb3_dvla.curves import rounded_curve
+
 SEED0 = "90b212b"  #: the commit whose hl-mt10-sft10 figures hold the k1 and k2 groups' seed 0 alone
 DRAWN = "9f12a8f"  #: the last commit whose figures were drawn from the runs' logs (every group of the 19 runs)
 AXES = {"env_steps": "", "t": "-wall"}  #: x -> the figure name's suffix
 
 
 def committed(figure: str, rev: str = DRAWN) -> dict:
-    """A figure's committed group points at ``rev``."""
+    """A figure's committed group points at ``rev``; empty where the figure did not exist there."""
     path = (RL_RESULTS / "curves" / f"{figure}.json").relative_to(ROOT)
-    text = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True, text=True, check=True)
-    return dict(json.loads(text.stdout)["groups"])
-
-
-def rounded(x: str, grid: np.ndarray | list, success: np.ndarray | list) -> dict:
-    """A curve as ``sb3_dvla.curves.run_curve`` writes one (x to 0.1, success to 1e-5)."""
-    return {x: np.round(np.asarray(grid, float), 1).tolist(), "success": np.round(np.asarray(success), 5).tolist()}
+    text = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True, text=True)
+    return dict(json.loads(text.stdout)["groups"]) if text.returncode == 0 else {}
 
 
 def main() -> None:
@@ -48,9 +48,7 @@ def main() -> None:
     files: dict[str, dict] = {}
     for figure, names in FIGURES.items():
         for x, suffix in AXES.items():
-            if not (RL_RESULTS / "curves" / f"{figure}{suffix}.json").exists():
-                continue  # no group of it recorded yet (none was at DRAWN either)
-            points = committed(figure + suffix)
+            points = committed(figure + suffix)  # empty for a figure first drawn after DRAWN
             for group in names:
                 runs = [r["run"]["name"] for r in groups.get(group, [])]
                 if group not in points or any(run_curve_file(RL_RESULTS, r).exists() for r in runs):
@@ -61,7 +59,7 @@ def main() -> None:
                 if len(runs) == 1:
                     source = f"the group's points in {figure} (one run)"
                     entry = files.setdefault(runs[0], {}).setdefault(str(CURVE_WINDOW), {"source": source})
-                    entry[x] = rounded(x, p[x], p["mean"])
+                    entry[x] = rounded_curve(x, p[x], p["mean"])
                     continue
                 first = committed(figure + suffix, SEED0)[group]
                 if first["n_runs"] != 1 or len(runs) != 2:
@@ -72,13 +70,13 @@ def main() -> None:
                 seeds = (np.where(zero_low, low, high), np.where(zero_low, high, low))
                 gap = round(float(np.max(np.abs(seeds[0] - s0))), 5)
                 print(f"{group} {x}: seed 0's values at most {gap} from its own curve interpolated")
+                source = (
+                    f"the two-seed points (mean ± std) of {figure}, each point's pair assigned by seed 0's own "
+                    f"points at {SEED0}"
+                )
                 for i, (run, curve) in enumerate(zip(runs, seeds, strict=True)):
-                    source = (
-                        f"the two-seed points (mean ± std) of {figure}, each point's pair assigned by seed 0's own "
-                        f"points at {SEED0}"
-                    )
                     entry = files.setdefault(run, {}).setdefault(str(CURVE_WINDOW), {"source": source})
-                    entry[x] = rounded(x, p[x], curve)
+                    entry[x] = rounded_curve(x, p[x], curve)
                     if i == 0:
                         entry.setdefault("seed0_gap", {})[x] = gap
     for run, entry in files.items():

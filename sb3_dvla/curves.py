@@ -131,7 +131,13 @@ def run_curve(episodes: pd.DataFrame, window: int, x: str = "env_steps", n_point
     0.1, success to 1e-5). :func:`mean_curve` averages such curves over seeds."""
     xs, ys = rolling_success(episodes, window, x)
     grid = np.linspace(xs[0], xs[-1], n_points)
-    return {x: np.round(grid, 1).tolist(), "success": np.round(np.interp(grid, xs, ys), 5).tolist()}
+    return rounded_curve(x, grid, np.interp(grid, xs, ys))
+
+
+def rounded_curve(x: str, grid: Sequence[float] | np.ndarray, success: Sequence[float] | np.ndarray) -> dict:
+    """A curve as :func:`run_curve` stores one: ``{x: grid, "success": values}``, x rounded to 0.1, success to
+    1e-5."""
+    return {x: np.round(np.asarray(grid, float), 1).tolist(), "success": np.round(np.asarray(success), 5).tolist()}
 
 
 def mean_curve(curves: Sequence[Mapping[str, Any]], x: str = "env_steps", n_points: int = 200) -> dict:
