@@ -264,6 +264,10 @@ def reach(only: str, name: str, decisions: int, hyperparams: dict[str, str], **k
 K1, K2 = "dict(denoising_steps=1)", "dict(denoising_steps=2)"
 PUSH_TASK, PICK_TASK, REACH_TASK = {"fixed_task": "1"}, {"fixed_task": "2"}, {"fixed_task": "0"}
 BIG_UPDATES = dict(n_steps="256", batch_size="2048", n_epochs="4", target_kl="0.05", callback=warmup(2))
+#: the BC-Gaussian's PPO step (zoo_configs/ppo_gaussian_bc.yml) over the DVLA Meta-World entry's 8 envs x 64
+#: decisions: 4 epochs of 2 minibatches at lr 1e-5, target_kl 0.02, rewards normalised (training only)
+GAUSS_STEP = dict(batch_size="256", n_epochs="4", learning_rate="1e-5", target_kl="0.02",
+                  normalize="dict(norm_obs=False, norm_reward=True)")  # fmt: skip
 K4_TRAJECTORY = "dict(denoising_steps=4, log_prob_mode='trajectory', value_learning_rate=2e-3)"
 
 
@@ -448,6 +452,12 @@ GROUPS: tuple[Group, ...] = (
     ),
     # the same two cells on push-v3 (from its 10-demo SFT, at the paper-group run's decisions)
     push("compare", "-yaml", SCALE_DECISIONS, eval_episodes=MT1_EPISODES, resumable_from=0),
+    # the BC-initialised Gaussian's PPO step (zoo_configs/ppo_gaussian_bc.yml: 1,536 updates of 512 decisions, 4
+    # epochs of 2 minibatches = 12,288 gradient steps at lr 1e-5, target_kl 0.02, normalised reward, critic) on the
+    # DVLA policy: is the update count the gap of the headline's DVLA vs BC-Gaussian target on push-v3?
+    push(
+        "compare", "-gaussrecipe", SCALE_DECISIONS, hyperparams=GAUSS_STEP, eval_episodes=MT1_EPISODES, resumable_from=0
+    ),
     push(
         "compare",
         "-paper-group-mean",

@@ -44,6 +44,11 @@ def scale_sections(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         (f"SFT → RL K=2, {paper}, group baseline, mean path log-prob, lr 1e-5", "-paper-group-mean"),
         ("SFT → RL K=2, the suite's YAML recipe (512 decisions per update), same decisions", "-yaml"),
         (f"SFT → RL K=2, {paper}, group baseline, rollout T = 1.6 from the start", "-paper-group-T1.6"),
+        (
+            "SFT → RL K=2, the BC-Gaussian's PPO step (512 decisions per update, 4 epochs of 2 minibatches, lr 1e-5, "
+            "target_kl 0.02, normalised reward), same decisions",
+            "-gaussrecipe",
+        ),
     )
 
     Row = tuple[str, str, str | None, str, int]  # label, group, SFT model, task, K

@@ -52,7 +52,8 @@ CURVES = {  # figure -> its groups (label = group)
     "mt1-reach-continue": continuation_groups("mt1-reach"),
     "mt1-push-continue": continuation_groups("mt1-push"),
     "mt1-push-scale": tuple(
-        f"mt1-push-sft10-k2{v}" for v in ("-paper", "-paper-group", "-paper-group-mean", "-yaml", "-paper-group-T1.6")
+        f"mt1-push-sft10-k2{v}"
+        for v in ("-paper", "-paper-group", "-paper-group-mean", "-yaml", "-paper-group-T1.6", "-gaussrecipe")
     ),
     "mt1-reach": ("mt1-reach-k1", *(f"mt1-reach-k1-{label}" for label in REACH_SWEEP)),
     "fetchpush": ("fetchpush-k2", "gauss-fetchpush-dense", "gauss-fetchpush-sparse"),
