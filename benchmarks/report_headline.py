@@ -40,6 +40,14 @@ ONE_TASK_DVLA = {  # the one-task cells of rl_at_scale.md (issue 16's SFT zips, 
     "reach": "mt1-reach-sft50-k2-paper-group",
     "push": "mt1-push-sft10-k2-paper-group",
 }
+#: task -> (label, group): the DVLA cells of scale.md that probe the DVLA vs BC-Gaussian gap (same SFT zip as the
+#: task's ONE_TASK_DVLA cell, same decisions, another PPO step)
+GAP_PROBES = {
+    "push": (
+        "DVLA at the BC-Gaussian's PPO step (1,536 updates of 512 decisions, 4 epochs of 2 minibatches, lr 1e-5)",
+        "mt1-push-sft10-k2-gaussrecipe",
+    ),
+}
 
 
 def rows(record: dict, mode: str, key: str = "rows") -> list[EvalRow]:
@@ -271,11 +279,18 @@ def gaussian_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         gaussians = [("Gaussian PPO from the BC anchor", f"hl-gauss-bc-{task}")] if task in ONE_TASK_DVLA else []
         gaussians += [(f"Gaussian PPO from scratch, {r} reward", f"hl-gauss-{task}-{r}") for r in ("dense", "sparse")]
         entry = summary.setdefault(task, {})
-        lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *gaussians], entry)
+        probes = [GAP_PROBES[task]] if task in GAP_PROBES else []
+        lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *probes, *gaussians], entry)
         for label, group in gaussians:
             if pairs := between(groups.get(group, []), groups.get(ours, []), GREEDY):
                 entry[f"DVLA - {group}"] = pairs
                 lines.append(f"\nDVLA - {label}, greedy, paired per seed: {delta(pairs)} ({n_seeds(len(pairs))}).")
+        for label, probe in probes:
+            bc = f"hl-gauss-bc-{task}"
+            if pairs := between(groups.get(bc, []), groups.get(probe, []), GREEDY):
+                entry[f"{probe} - {bc}"] = pairs
+                lines.append(f"\n{label} - the BC-Gaussian, greedy, paired per seed: {delta(pairs)} "
+                             f"({n_seeds(len(pairs))}).")  # fmt: skip
         sections += [f"### {task}", "", *lines, ""]
     return sections
 
@@ -440,6 +455,10 @@ def targets(summary: dict) -> list[str]:
         entry = summary["gaussian"][task]
         bc = entry.get(f"DVLA - hl-gauss-bc-{task}")
         measured = bc and f"DVLA - Gaussian {delta(bc)}" + starts_and_lifts(entry, ours, f"hl-gauss-bc-{task}")
+        if measured and task in GAP_PROBES and (probe := entry.get(f"{GAP_PROBES[task][1]} - hl-gauss-bc-{task}")):
+            lift = entry[GAP_PROBES[task][1]]["delta"][GREEDY]
+            measured += (f"; {GAP_PROBES[task][0]}: DVLA - Gaussian {delta(probe)}, lift over its SFT start "
+                         f"{delta(lift) if lift else '-'}")  # fmt: skip
         name = f"DVLA ≥ the BC-initialised Gaussian on {task}-v3"
         lines.append(verdict(name, measured, bool(bc) and mean_delta(bc) >= 0, len(bc) if bc else 0))
     return ["## The issue's targets", "", *lines, ""]
@@ -469,7 +488,8 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     groups = load_groups(out)
     if update:
         store_log_facts(out, [r for g in groups if g.startswith("hl-") for r in groups[g]])
-    on_page = [g for g in groups if g.startswith("hl-") or g in ONE_TASK_DVLA.values()]
+    probes = [group for _, group in GAP_PROBES.values()]
+    on_page = [g for g in groups if g.startswith("hl-") or g in ONE_TASK_DVLA.values() or g in probes]
     with_sft_rows([r for g in on_page for r in groups[g]], out)
     summary: dict = {}
     sections = ["## MT10 (success, 50 evaluation episodes per task)", ""]

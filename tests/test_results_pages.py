@@ -245,6 +245,8 @@ def test_headline_targets_follow_the_records(tmp_path):
         # push-v3: DVLA 0.35 -> 0.50 from its SFT, the BC-initialised Gaussian 0.55 -> 0.60 from its anchor
         _record("mt1-push-sft10-k2-paper-group", 0, one_push, 2, half, "1" * 7 + "0" * 13),
         _record("hl-gauss-bc-push", 0, one_push, 0, sixty, "1" * 11 + "0" * 9),
+        # the gap probe (the DVLA policy at the Gaussian's PPO step): 0.35 -> 0.65 from the same SFT
+        _record("mt1-push-sft10-k2-gaussrecipe", 0, one_push, 2, "1" * 13 + "0" * 7, "1" * 7 + "0" * 13),
     ]
     by_task = {str(i): [0.3, 0.3, 0.4, 0.5] if i == 0 else [0.9, 1.0, 1.0, 1.0] for i in range(len(MT10_TASKS))}
     steps = {str(i): 2e5 if i == 0 else 1e5 for i in range(len(MT10_TASKS))}
@@ -276,8 +278,13 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert ", Gaussian +0.050 ± " in gauss and lines["- DVLA ≥ the BC-initialised Gaussian on reach-v3"].endswith(
         "not run yet"
     )
+    probe = "; DVLA at the BC-Gaussian's PPO step (1,536 updates of 512 decisions, 4 epochs of 2 minibatches, lr 1e-5)"
+    assert f"{probe}: DVLA - Gaussian +0.050 ± 0." in gauss and ", lift over its SFT start +0.300 ± 0." in gauss
+    assert gauss.startswith("- DVLA ≥ the BC-initialised Gaussian on push-v3: not met (")  # decided on the recipe's
     push_gauss = text.split("### push\n")[1].split("## ")[0]
     assert "| SFT start | - | 0.350 | 0.350 |" in push_gauss and "| BC anchor start | - | 0.550 | 0.550 |" in push_gauss
+    assert f"| {probe[2:]} | 1 | 0.650 |" in push_gauss  # its own row under the same SFT start
+    assert f"{probe[2:]} - the BC-Gaussian, greedy, paired per seed: +0.050 ± 0." in push_gauss
     # efficiency by K: 100 s of training over 48 updates and 1M simulator steps
     assert "| K=1 | hl-mt10-sft10-k1 | 1 | 1.00M | 48 | 2 | 100 |" in text
 
