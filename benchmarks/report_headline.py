@@ -458,7 +458,7 @@ def targets(summary: dict) -> list[str]:
         if measured and task in GAP_PROBES and (probe := entry.get(f"{GAP_PROBES[task][1]} - hl-gauss-bc-{task}")):
             lift = entry[GAP_PROBES[task][1]]["delta"][GREEDY]
             measured += (f"; {GAP_PROBES[task][0]}: DVLA - Gaussian {delta(probe)}, lift over its SFT start "
-                         f"{delta(lift) if lift else '-'}")  # fmt: skip
+                         f"{delta(lift) if lift else '-'} ({n_seeds(len(probe))})")  # fmt: skip
         name = f"DVLA ≥ the BC-initialised Gaussian on {task}-v3"
         lines.append(verdict(name, measured, bool(bc) and mean_delta(bc) >= 0, len(bc) if bc else 0))
     return ["## The issue's targets", "", *lines, ""]
@@ -476,6 +476,7 @@ for _task in ("push", "pick-place"):
 for _task, _dvla in ONE_TASK_DVLA.items():
     FIGURES[f"headline-gauss-{_task}"] = (
         _dvla,
+        *([GAP_PROBES[_task][1]] if _task in GAP_PROBES else []),
         f"hl-gauss-bc-{_task}",
         f"hl-gauss-{_task}-dense",
         f"hl-gauss-{_task}-sparse",

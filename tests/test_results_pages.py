@@ -279,7 +279,10 @@ def test_headline_targets_follow_the_records(tmp_path):
         "not run yet"
     )
     probe = "; DVLA at the BC-Gaussian's PPO step (1,536 updates of 512 decisions, 4 epochs of 2 minibatches, lr 1e-5)"
-    assert f"{probe}: DVLA - Gaussian +0.050 ± 0." in gauss and ", lift over its SFT start +0.300 ± 0." in gauss
+    assert (
+        f"{probe}: DVLA - Gaussian +0.050 ± 0." in gauss
+        and ", lift over its SFT start +0.300 ± 0.105 (1 seed)" in gauss
+    )
     assert gauss.startswith("- DVLA ≥ the BC-initialised Gaussian on push-v3: not met (")  # decided on the recipe's
     push_gauss = text.split("### push\n")[1].split("## ")[0]
     assert "| SFT start | - | 0.350 | 0.350 |" in push_gauss and "| BC anchor start | - | 0.550 | 0.550 |" in push_gauss
