@@ -116,7 +116,8 @@ def test_every_published_sft_zip_is_committed():
 @pytest.mark.parametrize(
     ("script", "record"),
     [("throughput", "throughput"), ("efficiency", "efficiency"), ("efficiency", "efficiency_recipe"),
-     ("rollout_throughput", "rollout_throughput"), ("sampler_bias", "sampler_bias")],
+     ("rollout_throughput", "rollout_throughput"), ("sampler_bias", "sampler_bias"),
+     ("exploration_spread", "exploration_spread")],
 )  # fmt: skip
 def test_benchmark_pages_rebuild(script, record):
     """Each benchmark's markdown page is its ``markdown()`` of the committed JSON record."""
@@ -125,6 +126,30 @@ def test_benchmark_pages_rebuild(script, record):
     markdown = importlib.import_module(script).markdown
     data = json.loads((RESULTS / f"{record}.json").read_text())
     assert markdown(data) == (RESULTS / f"{record}.md").read_text()
+
+
+def test_exploration_spread_measures_each_entrys_draws_around_the_greedy_chunk():
+    """``spread_of``: a deterministic policy spreads 0 with every entry frozen; a policy that draws ±0.1 around its
+    greedy chunk on half its entries spreads 0.05 with half of them frozen and lies 0.05 off greedy on average."""
+    import numpy as np
+    from exploration_spread import spread_of
+
+    obs = np.zeros((5, 3), dtype=np.float32)
+    rng = np.random.default_rng(0)
+
+    def greedy_only(o, deterministic):
+        return np.full((len(o), 2, 2), 0.3)
+
+    def half_noisy(o, deterministic):
+        chunk = np.full((len(o), 2, 2), 0.3)
+        if not deterministic:
+            chunk[:, 0] += rng.choice([-0.1, 0.1], size=(len(o), 2))
+        return chunk
+
+    assert spread_of(greedy_only, obs, draws=8) == dict(spread=0.0, frozen=1.0, off_greedy=0.0)
+    noisy = spread_of(half_noisy, obs, draws=400)
+    assert noisy["frozen"] == 0.5 and noisy["off_greedy"] == pytest.approx(0.05)
+    assert noisy["spread"] == pytest.approx(0.05, abs=2e-3)  # std of ±0.1 draws is 0.1 on half the entries
 
 
 def test_sft_defaults_page_rebuilds():
