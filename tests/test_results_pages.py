@@ -117,7 +117,7 @@ def test_every_published_sft_zip_is_committed():
     ("script", "record"),
     [("throughput", "throughput"), ("efficiency", "efficiency"), ("efficiency", "efficiency_recipe"),
      ("rollout_throughput", "rollout_throughput"), ("sampler_bias", "sampler_bias"),
-     ("exploration_spread", "exploration_spread")],
+     ("exploration_spread", "exploration_spread"), ("gradient_agreement", "gradient_agreement")],
 )  # fmt: skip
 def test_benchmark_pages_rebuild(script, record):
     """Each benchmark's markdown page is its ``markdown()`` of the committed JSON record."""
@@ -150,6 +150,19 @@ def test_exploration_spread_measures_each_entrys_draws_around_the_greedy_chunk()
     noisy = spread_of(half_noisy, obs, draws=400)
     assert noisy["frozen"] == 0.5 and noisy["off_greedy"] == pytest.approx(0.05)
     assert noisy["spread"] == pytest.approx(0.05, abs=2e-3)  # std of ±0.1 draws is 0.1 on half the entries
+
+
+def test_returns_to_go_stop_at_episode_starts():
+    """``gradient_agreement.returns_to_go``: the discounted sum of each episode's later rewards, in SB3's (T, E)
+    buffer layout; an episode start cuts the sum, and an episode cut by the rollout's end counts what it saw."""
+    import numpy as np
+    from gradient_agreement import returns_to_go
+
+    rewards = np.array([[0.0, 1.0], [1.0, 0.0], [0.0, 0.0], [1.0, 1.0]])
+    starts = np.array([[1.0, 1.0], [0.0, 1.0], [1.0, 0.0], [0.0, 0.0]])  # env 0: episodes at t = 0 and 2
+    out = returns_to_go(rewards, starts, gamma=0.5)
+    np.testing.assert_allclose(out[:, 0], [0.5, 1.0, 0.5, 1.0])  # t = 0 sees t = 1's reward, not t = 3's
+    np.testing.assert_allclose(out[:, 1], [1.0, 0.25, 0.5, 1.0])  # env 1: a new episode from t = 1 on
 
 
 def test_sft_defaults_page_rebuilds():
