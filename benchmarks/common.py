@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import platform
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]  #: the repository
@@ -33,3 +35,12 @@ def machine() -> dict[str, str]:
 
     return dict(torch=th.__version__, cpu=th.backends.cpu.get_cpu_capability(), processor=platform.processor(),
                 platform=platform.platform())  # fmt: skip
+
+
+def publish(name: str, record: dict, page: Callable[[dict], str]) -> None:
+    """A benchmark's output: ``record`` as ``results/<name>.json``, ``page(record)`` as ``results/<name>.md``
+    (``tests/test_results_pages.py`` rebuilds the page from the JSON), the page printed."""
+    (RESULTS / f"{name}.json").write_text(json.dumps(record, indent=1))
+    text = page(record)
+    (RESULTS / f"{name}.md").write_text(text)
+    print(text)

@@ -22,13 +22,12 @@ run's final model (``hl-gauss-bc-push-s0``).
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch as th
-from common import RESULTS, RL_RESULTS, SFT_RESULTS  # benchmarks/common.py
+from common import RL_RESULTS, SFT_RESULTS, publish  # benchmarks/common.py
 
 SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"
 ANCHOR = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos-bc.pt"
@@ -138,10 +137,7 @@ def main() -> None:
         rows.append(dict(policy=name, **spread_of(sample, obs)))
         print(rows[-1], flush=True)
     record = dict(env=ENV, states=len(obs), draws=DRAWS, episodes=EPISODES, rows=rows)
-    (RESULTS / "exploration_spread.json").write_text(json.dumps(record, indent=1))
-    text = markdown(record)
-    (RESULTS / "exploration_spread.md").write_text(text)
-    print(text)
+    publish("exploration_spread", record, markdown)
 
 
 if __name__ == "__main__":

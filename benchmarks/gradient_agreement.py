@@ -31,7 +31,6 @@ the scale-free columns, not norms across policies.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from functools import partial
 from typing import Any
@@ -39,7 +38,7 @@ from typing import Any
 import numpy as np
 import torch as th
 import yaml
-from common import RESULTS, ROOT, SFT_RESULTS, machine  # benchmarks/common.py
+from common import ROOT, SFT_RESULTS, machine, publish  # benchmarks/common.py
 
 ENV = "sb3_dvla/MetaWorld-push-v3"
 SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"
@@ -177,10 +176,7 @@ def main() -> None:
             print(rows[-1], flush=True)
     record = dict(env=ENV, n_envs=N_ENVS, n_steps=N_STEPS, splits=SPLITS, per_sample=PER_SAMPLE, gamma=GAMMA,
                   seeds=list(SEEDS), machine=machine(), rows=rows)  # fmt: skip
-    (RESULTS / "gradient_agreement.json").write_text(json.dumps(record, indent=1))
-    text = markdown(record)
-    (RESULTS / "gradient_agreement.md").write_text(text)
-    print(text)
+    publish("gradient_agreement", record, markdown)
 
 
 if __name__ == "__main__":

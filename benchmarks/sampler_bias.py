@@ -11,10 +11,8 @@ drawn token's probability) does not.
 
 from __future__ import annotations
 
-import json
-
 import torch as th
-from common import RESULTS  # benchmarks/common.py
+from common import publish  # benchmarks/common.py
 
 from sb3_dvla.diffusion.diagnostics import random_denoiser, temperature_score_t
 
@@ -52,10 +50,7 @@ def main() -> None:
         for seed in SEEDS
     ]
     record = dict(paths_per_row=PATHS, rows=6, cells=cells)
-    (RESULTS / "sampler_bias.json").write_text(json.dumps(record, indent=1))
-    text = markdown(record)
-    (RESULTS / "sampler_bias.md").write_text(text)
-    print(text)
+    publish("sampler_bias", record, markdown)
 
 
 if __name__ == "__main__":
