@@ -281,16 +281,13 @@ def gaussian_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         entry = summary.setdefault(task, {})
         probes = [GAP_PROBES[task]] if task in GAP_PROBES else []
         lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *probes, *gaussians], entry)
-        for label, group in gaussians:
-            if pairs := between(groups.get(group, []), groups.get(ours, []), GREEDY):
-                entry[f"DVLA - {group}"] = pairs
-                lines.append(f"\nDVLA - {label}, greedy, paired per seed: {delta(pairs)} ({n_seeds(len(pairs))}).")
-        for label, probe in probes:
-            bc = f"hl-gauss-bc-{task}"
-            if pairs := between(groups.get(bc, []), groups.get(probe, []), GREEDY):
-                entry[f"{probe} - {bc}"] = pairs
-                lines.append(f"\n{label} - the BC-Gaussian, greedy, paired per seed: {delta(pairs)} "
-                             f"({n_seeds(len(pairs))}).")  # fmt: skip
+        # (DVLA label, its summary key, its group, Gaussian label, Gaussian group): DVLA − Gaussian on the same episodes
+        compared = [("DVLA", "DVLA", ours, label, group) for label, group in gaussians]
+        compared += [(label, probe, probe, "the BC-Gaussian", f"hl-gauss-bc-{task}") for label, probe in probes]
+        for name, key, row, label, group in compared:
+            if pairs := between(groups.get(group, []), groups.get(row, []), GREEDY):
+                entry[f"{key} - {group}"] = pairs
+                lines.append(f"\n{name} - {label}, greedy, paired per seed: {delta(pairs)} ({n_seeds(len(pairs))}).")
         sections += [f"### {task}", "", *lines, ""]
     return sections
 
