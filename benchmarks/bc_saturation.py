@@ -24,30 +24,25 @@ import json
 from pathlib import Path
 
 import torch as th
-import yaml
-from common import ROOT, machine  # benchmarks/common.py
+from common import ROOT, bc_gaussian, bc_gaussian_recipe, machine  # benchmarks/common.py
 
 STATE = ROOT / "benchmarks" / "results" / "bc_tune" / "drifted_policy.pt"
 OUT = ROOT / "benchmarks" / "results" / "bc_tune" / "saturation.json"
 ENV = "sb3_dvla/MetaWorld-push-v3"
 SATURATED = 1 - 1e-6
-RECIPE = yaml.safe_load((ROOT / "zoo_configs" / "ppo_gaussian_bc.yml").read_text())[ENV]
+RECIPE = bc_gaussian_recipe(ENV)
 
 
 def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) -> dict:
     """Steps 1–3 of the module docstring for the weights ``state`` under ``clip_mean``."""
-    from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
-
-    from sb3_dvla.gaussian import SquashedGaussianPolicy
 
     th.manual_seed(args.seed)
     env = VecNormalize(make_vec_env(ENV, n_envs=args.n_envs, seed=args.seed, env_kwargs=dict(chunk_size=8)),
                        norm_obs=False, norm_reward=True)  # fmt: skip
-    kwargs = {**eval(RECIPE["policy_kwargs"]), "clip_mean": clip_mean}  # a "dict(...)" string, as rl-zoo evals it
-    model = PPO(SquashedGaussianPolicy, env, n_steps=args.n_steps, learning_rate=args.lr, seed=args.seed,
-                policy_kwargs=kwargs, verbose=0)  # fmt: skip
+    model = bc_gaussian(env, ENV, seed=args.seed, policy_overrides=dict(clip_mean=clip_mean), n_steps=args.n_steps,
+                        learning_rate=args.lr)  # fmt: skip
     if clip_mean is not None:  # the saved weights are an unclipped policy's: its mean layer is action_net.0 here
         state = {k.replace("action_net.", "action_net.0."): v for k, v in state.items()}
     model.policy.load_state_dict(state)

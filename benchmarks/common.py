@@ -6,6 +6,7 @@ import json
 import platform
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]  #: the repository
 RESULTS = ROOT / "benchmarks" / "results"
@@ -14,6 +15,7 @@ RL_RESULTS = RESULTS / "rl"  #: rl_results.py's records, logs, curves and report
 #: needs only paths (``inflight.py``: 0.14 s -> 2.9 s); ``tests/test_inflight.py`` keeps the two equal
 CHECKPOINT_FILE = "checkpoint.pt"
 SFT_RESULTS = RESULTS / "sft"  #: the committed SFT zips and their evaluations
+BC_GAUSSIAN_CONFIG = ROOT / "zoo_configs" / "ppo_gaussian_bc.yml"  #: the BC-initialised Gaussian baseline's recipe
 
 
 def checkpoint_folder(log_dir: Path) -> Path:
@@ -44,3 +46,31 @@ def publish(name: str, record: dict, page: Callable[[dict], str]) -> None:
     text = page(record)
     (RESULTS / f"{name}.md").write_text(text)
     print(text)
+
+
+def bc_gaussian_recipe(env_id: str) -> dict[str, Any]:
+    """``env_id``'s entry of ``zoo_configs/ppo_gaussian_bc.yml`` (hyperparameters as rl-zoo reads them; its
+    ``policy_kwargs`` is a ``"dict(...)"`` string)."""
+    import yaml
+
+    return yaml.safe_load(BC_GAUSSIAN_CONFIG.read_text())[env_id]
+
+
+def bc_gaussian(env: Any, env_id: str, *, seed: int, anchor: Path | None = None, policy_overrides: dict | None = None,
+                **ppo: Any) -> Any:  # fmt: skip
+    """The BC-Gaussian baseline's model as its runs build it: SB3's ``PPO`` with
+    ``sb3_dvla.gaussian.SquashedGaussianPolicy`` and ``env_id``'s ``policy_kwargs`` (updated by
+    ``policy_overrides``) on ``env``, on the CPU; with ``anchor`` (a ``sb3-dvla bc`` file) its weights copied in as
+    the runs' ``--bc`` does (``load_bc_weights``: the deterministic policy is the anchor, ``log_std`` stays at
+    ``log_std_init``). ``ppo``: PPO's other arguments (``n_steps``, ``learning_rate``, ...)."""
+    from stable_baselines3 import PPO
+
+    from sb3_dvla.bc import load_bc
+    from sb3_dvla.gaussian import SquashedGaussianPolicy, load_bc_weights
+
+    kwargs = {**eval(bc_gaussian_recipe(env_id)["policy_kwargs"]), **(policy_overrides or {})}  # as rl-zoo evals it
+    model = PPO(SquashedGaussianPolicy, env, seed=seed, policy_kwargs=kwargs, device="cpu", verbose=0, **ppo)
+    assert isinstance(model.policy, SquashedGaussianPolicy)
+    if anchor is not None:
+        load_bc_weights(model.policy, load_bc(anchor))
+    return model

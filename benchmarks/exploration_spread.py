@@ -24,16 +24,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch as th
-from common import RL_RESULTS, SFT_RESULTS, publish  # benchmarks/common.py
+from common import RL_RESULTS, SFT_RESULTS, bc_gaussian, publish  # benchmarks/common.py
 
 SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"
 ANCHOR = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos-bc.pt"
 DVLA_RL = RL_RESULTS / "models" / "mt1-push-sft10-k2-gaussrecipe-s0.zip"
 GAUSS_RL = RL_RESULTS / "models" / "hl-gauss-bc-push-s0.zip"
-ENV, EPISODES, DRAWS, LOG_STD_INIT = "sb3_dvla/MetaWorld-push-v3", 8, 64, -1.0
+ENV, EPISODES, DRAWS = "sb3_dvla/MetaWorld-push-v3", 8, 64
 HOT = 1.6  #: SimpleVLA-RL's rollout temperature, the scale.md push-v3 cell "rollout T = 1.6 from the start"
 
 Sampler = Callable[[np.ndarray, bool], np.ndarray]  # (S, obs_dim), deterministic -> (S, H, D)
@@ -61,9 +62,18 @@ def states(sft: Path, episodes: int = EPISODES) -> np.ndarray:
     return np.stack(seen)
 
 
+def model_sampler(model: Any) -> Sampler:
+    """An SB3 model's ``predict``, as chunks."""
+    shape = tuple(model.action_space.shape or ())
+
+    def sample(obs: np.ndarray, deterministic: bool) -> np.ndarray:
+        return np.asarray(model.predict(obs, deterministic=deterministic)[0]).reshape(len(obs), *shape)
+
+    return sample
+
+
 def sb3_sampler(path: Path, temperature: float | None = None) -> Sampler:
-    """A saved SB3 model's ``predict``, as chunks; ``temperature``: a DVLA policy's rollout temperature instead of
-    its own."""
+    """A saved SB3 model's ``predict``; ``temperature``: a DVLA policy's rollout temperature instead of its own."""
     from stable_baselines3 import PPO
 
     model = PPO.load(path, device="cpu")
@@ -73,30 +83,15 @@ def sb3_sampler(path: Path, temperature: float | None = None) -> Sampler:
         if not isinstance(model.policy, DVLAPolicy):
             raise ValueError(f"{path} holds a {type(model.policy).__name__}: only a DVLAPolicy has a temperature")
         model.policy.temperature = temperature
-    shape = tuple(model.action_space.shape or ())
-
-    def sample(obs: np.ndarray, deterministic: bool) -> np.ndarray:
-        return np.asarray(model.predict(obs, deterministic=deterministic)[0]).reshape(len(obs), *shape)
-
-    return sample
+    return model_sampler(model)
 
 
-def anchor_sampler(path: Path, log_std: float = LOG_STD_INIT) -> Sampler:
-    """The BC anchor as a BC-initialised ``SquashedGaussianPolicy`` samples it before its first update: mean
-    ``μ = clip(net(s), ±5)`` (the anchor's output layer is the policy's mean layer, ``clip_mean`` 5), draw
-    ``tanh(μ + exp(log_std) ε)`` in ``[-1, 1]`` (Meta-World's bounds)."""
-    from sb3_dvla.bc import load_bc
+def anchor_sampler(path: Path) -> Sampler:
+    """The BC-Gaussian before its first update: the YAML's policy with the anchor's weights copied in
+    (``common.bc_gaussian``), sampled by ``predict``."""
+    import gymnasium as gym
 
-    agent = load_bc(path)
-    scale = float(np.exp(log_std))
-
-    def sample(obs: np.ndarray, deterministic: bool) -> np.ndarray:
-        with th.no_grad():
-            mean = agent.net(agent.normalizer(th.as_tensor(obs))).clamp(-5.0, 5.0)
-            pre = mean if deterministic else mean + scale * th.randn_like(mean)
-            return th.tanh(pre).reshape(len(obs), agent.chunk_size, agent.action_dim).numpy()
-
-    return sample
+    return model_sampler(bc_gaussian(gym.make(ENV), ENV, seed=0, anchor=path))
 
 
 def spread_of(sample: Sampler, obs: np.ndarray, draws: int = DRAWS) -> dict[str, float]:

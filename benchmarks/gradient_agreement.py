@@ -16,11 +16,18 @@ policy and rollout:
 - the control: the same cosine with the advantages shuffled across the batch (they then carry no information,
   so an unbiased, light-tailed estimate gives cosines near 0; large ones say that a few decisions set the
   direction whatever their advantage);
-- over ``PER_SAMPLE`` decisions: the share of ``Σ_i |∇ log π_i|²`` held by the top 1 % of decisions (1 % if all
-  were equal) and ``max_i |∇ log π_i| / median_i``.
+- over every decision: the share of ``Σ_i |∇ log π_i|²`` held by the top 1 % of decisions (1 % if all were
+  equal) and ``max_i |∇ log π_i| / median_i``;
+- the two cosines again with per-decision gradient clipping: each decision's contribution ``Â_i ∇ log π_i``
+  scaled to norm at most the batch's median ``τ`` of ``|Â_i| |∇ log π_i|``, which is the advantage
+  ``Â_i min(1, τ / (|Â_i| |∇ log π_i|))`` (DP-SGD-style clipping, a candidate remedy for a heavy tail: if a few
+  decisions set the direction regardless of reward, clipping should bring the shuffled control to near 0);
+- on ``RANK_SAMPLE`` decisions, how few directions the per-decision gradients ``∇ log π_i`` share
+  (``direction_shares``): the top principal direction's share of ``Σ_i |∇ log π_i|²``, the top five's, and the
+  mean ``|cos|`` between two decisions' gradients (near 0 for unrelated directions in a large parameter space).
 
 Protocol: push-v3 (``sb3_dvla/MetaWorld-push-v3``, chunk 8 × 4, sparse success reward), 8 envs × 256 decisions
-= 2,048 decisions per policy and rollout seed (env and torch seeds 0, 1, 2), ``R`` = 32, ``PER_SAMPLE`` = 400,
+= 2,048 decisions per policy and rollout seed (env and torch seeds 0, 1, 2), ``R`` = 32, ``RANK_SAMPLE`` = 256,
 one thread. Policies: the DVLA SFT zip the one-task DVLA rows start from (K = 2, T = 1; and at K = 1, where no
 unmasking choice is made) and the BC-Gaussian at its start (``zoo_configs/ppo_gaussian_bc.yml``'s policy with the
 push-v3 BC anchor's weights copied in, ``log_std`` −1). The parameter vectors differ in size and meaning: compare
@@ -37,14 +44,12 @@ from typing import Any
 
 import numpy as np
 import torch as th
-import yaml
-from common import ROOT, SFT_RESULTS, machine, publish  # benchmarks/common.py
+from common import SFT_RESULTS, bc_gaussian, machine, publish  # benchmarks/common.py
 
 ENV = "sb3_dvla/MetaWorld-push-v3"
 SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"
 ANCHOR = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos-bc.pt"
-GAUSS_RECIPE = yaml.safe_load((ROOT / "zoo_configs" / "ppo_gaussian_bc.yml").read_text())[ENV]
-N_ENVS, N_STEPS, SPLITS, GAMMA, SEEDS, PER_SAMPLE = 8, 256, 32, 0.99, (0, 1, 2), 400
+N_ENVS, N_STEPS, SPLITS, GAMMA, SEEDS, RANK_SAMPLE = 8, 256, 32, 0.99, (0, 1, 2), 256
 
 
 def dvla_model(env: Any, seed: int, k: int = 2) -> Any:
@@ -60,17 +65,8 @@ def dvla_model(env: Any, seed: int, k: int = 2) -> Any:
 
 
 def gaussian_model(env: Any, seed: int) -> Any:
-    from stable_baselines3 import PPO
-
-    from sb3_dvla.bc import load_bc
-    from sb3_dvla.gaussian import SquashedGaussianPolicy, load_bc_weights
-
-    kwargs = eval(GAUSS_RECIPE["policy_kwargs"])  # a "dict(...)" string, as rl-zoo evals it
-    model = PPO(SquashedGaussianPolicy, env, n_steps=N_STEPS, gamma=GAMMA, gae_lambda=1.0, seed=seed,
-                policy_kwargs=kwargs, device="cpu", verbose=0)  # fmt: skip
-    assert isinstance(model.policy, SquashedGaussianPolicy)
-    load_bc_weights(model.policy, load_bc(ANCHOR))
-    return model
+    """The BC-Gaussian as its run's first rollout samples it: the YAML's policy with the anchor's weights."""
+    return bc_gaussian(env, ENV, seed=seed, anchor=ANCHOR, n_steps=N_STEPS, gamma=GAMMA, gae_lambda=1.0)
 
 
 def returns_to_go(rewards: np.ndarray, starts: np.ndarray, gamma: float = GAMMA) -> np.ndarray:
@@ -83,6 +79,28 @@ def returns_to_go(rewards: np.ndarray, starts: np.ndarray, gamma: float = GAMMA)
         out[t] = running
         running = running * (1.0 - starts[t])  # a new episode starts at t: nothing before it sees t's returns
     return out
+
+
+def clip_contributions(weights: th.Tensor, norms: th.Tensor) -> th.Tensor:
+    """Per-decision gradient clipping done on the advantages: ``(N,)`` advantages ``Â`` and ``(N,)`` norms
+    ``|∇ log π_i|`` -> ``Â_i min(1, τ / (|Â_i| |∇ log π_i|))``, ``τ`` the median of ``|Â_i| |∇ log π_i|``, so that
+    no decision's ``Â_i ∇ log π_i`` is longer than ``τ`` and those at or below it are unchanged."""
+    size = weights.abs() * norms
+    return weights * th.clamp(size.median() / (size + 1e-30), max=1.0)
+
+
+def direction_shares(scores: th.Tensor) -> dict[str, float]:
+    """``(M, P)`` per-decision gradients ``s_i`` -> how few directions hold them: ``top_direction_share``, the
+    largest eigenvalue of ``Σ_i s_i s_iᵀ`` over its trace (the share of ``Σ_i |s_i|²`` along one direction; ``1/M``
+    for ``M`` orthogonal equal vectors, 1 if all are parallel), ``top5_direction_share`` for five, and
+    ``mean_abs_pair_cosine``, the mean ``|cos(s_i, s_j)|`` over pairs ``i ≠ j``."""
+    gram = scores.double() @ scores.double().T  # (M, M): the same nonzero eigenvalues as Σ_i s_i s_iᵀ
+    eig = th.linalg.eigvalsh(gram).flip(0).clamp(min=0)
+    unit = scores.double() / (scores.double().norm(dim=1, keepdim=True) + 1e-30)
+    pair = (unit @ unit.T).abs()
+    m = len(scores)
+    return dict(top_direction_share=float(eig[0] / eig.sum()), top5_direction_share=float(eig[:5].sum() / eig.sum()),
+                mean_abs_pair_cosine=float((pair.sum() - pair.diagonal().sum()) / (m * (m - 1))))  # fmt: skip
 
 
 def cosine(a: th.Tensor, b: th.Tensor) -> float:
@@ -116,44 +134,65 @@ def agreement(model: Any, seed: int, splits: int = SPLITS) -> dict[str, float]:
     n = len(adv)
     generator = th.Generator().manual_seed(seed)
     shuffled = adv[th.randperm(n, generator=generator)]  # the control: advantages carry no information
-    full = gradient(th.arange(n), adv)
-    found: dict[str, list[float]] = {"cosine": [], "relative": [], "shuffled": []}
-    for _ in range(splits):
-        perm = th.randperm(n, generator=generator)
-        halves = perm[: n // 2], perm[n // 2 :]
-        g1, g2 = (gradient(h, adv) for h in halves)
-        found["cosine"].append(cosine(g1, g2))
-        found["relative"].append(float((g1 - g2).norm() / ((g1 + g2).norm() + 1e-30)))
-        found["shuffled"].append(cosine(*(gradient(h, shuffled) for h in halves)))
-    # per-decision log-prob gradients (advantage 1) on PER_SAMPLE decisions: how concentrated the batch gradient's
-    # mass is, sum_i |∇ log π_i|², in its top 1 % of decisions
-    norms = th.tensor([float(gradient(perm[i : i + 1], th.ones(n)).norm()) for i in range(PER_SAMPLE)])
+    perms = [th.randperm(n, generator=generator) for _ in range(splits)]
+    halves = [(perm[: n // 2], perm[n // 2 :]) for perm in perms]
+    # ∇ log π_i of every decision (advantage 1): how concentrated the gradient's mass sum_i |∇ log π_i|² is, over
+    # decisions (norms) and, on the batch's first RANK_SAMPLE decisions (get() shuffled it), over directions
+    norms, kept = th.zeros(n), []
+    for i in range(n):
+        g = gradient(th.tensor([i]), th.ones(n))
+        norms[i] = g.norm()
+        if i < RANK_SAMPLE:
+            kept.append(g)
+    directions = direction_shares(th.stack(kept))
+
+    def cosines(weights: th.Tensor) -> list[float]:
+        return [cosine(gradient(h1, weights), gradient(h2, weights)) for h1, h2 in halves]
+
+    pairs = [(gradient(h1, adv), gradient(h2, adv)) for h1, h2 in halves]
+    full = (pairs[0][0] + pairs[0][1]) / 2  # the whole batch's: the mean of two equal halves' means
+    assert n % 2 == 0, "the halves must be equal for their mean to be the batch's"
+    found = dict(cosine=[cosine(g1, g2) for g1, g2 in pairs], shuffled=cosines(shuffled),
+                 clipped=cosines(clip_contributions(adv, norms)),
+                 clipped_shuffled=cosines(clip_contributions(shuffled, norms)),
+                 relative=[float((g1 - g2).norm() / ((g1 + g2).norm() + 1e-30)) for g1, g2 in pairs])  # fmt: skip
     squares = (norms**2).sort(descending=True).values
-    top = max(1, PER_SAMPLE // 100)
+    top = max(1, n // 100)
     return dict(seed=seed, decisions=n, top1_share=float(squares[:top].sum() / squares.sum()),
                 norm_max_over_median=float(norms.max() / norms.median()),
                 rewarded_decisions=float((buffer.rewards > 0).sum()),
                 grad_norm=float(full.norm()), parameters=int(full.numel()),
                 cosine_mean=float(np.mean(found["cosine"])), cosine_std=float(np.std(found["cosine"])),
                 relative_difference=float(np.mean(found["relative"])),
-                shuffled_cosine_mean=float(np.mean(found["shuffled"])))  # fmt: skip
+                shuffled_cosine_mean=float(np.mean(found["shuffled"])),
+                clipped_cosine_mean=float(np.mean(found["clipped"])),
+                clipped_cosine_std=float(np.std(found["clipped"])),
+                clipped_shuffled_cosine_mean=float(np.mean(found["clipped_shuffled"])), **directions)  # fmt: skip
 
 
 def markdown(record: dict) -> str:
     head = ("| policy | rollout seed | rewarded decisions | split-half cosine (mean ± std) | "
             "abs(g1 - g2) / abs(g1 + g2) | cosine, advantages shuffled | top 1 % share of sum abs(grad log π)² | "
-            "max / median abs(grad log π) |")  # fmt: skip
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+            "max / median abs(grad log π) | cosine, clipped | cosine, shuffled and clipped | top direction's share | "
+            "top 5 directions' share | mean abs pair cosine |")  # fmt: skip
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in record["rows"]:
         lines.append(f"| {row['policy']} | {row['seed']} | {row['rewarded_decisions']:.0f} of {row['decisions']} | "
                      f"{row['cosine_mean']:.3f} ± {row['cosine_std']:.3f} | {row['relative_difference']:.2f} | "
                      f"{row['shuffled_cosine_mean']:.3f} | {row['top1_share']:.3f} | "
-                     f"{row['norm_max_over_median']:.1f} |")  # fmt: skip
+                     f"{row['norm_max_over_median']:.1f} | "
+                     f"{row['clipped_cosine_mean']:.3f} ± {row['clipped_cosine_std']:.3f} | "
+                     f"{row['clipped_shuffled_cosine_mean']:.3f} | {row['top_direction_share']:.3f} | "
+                     f"{row['top5_direction_share']:.3f} | {row['mean_abs_pair_cosine']:.3f} |")  # fmt: skip
     intro = __doc__.split("\n\n")[0].replace("\n", " ")
     return (f"# Split-half agreement of the policy gradient on push-v3 (benchmarks/gradient_agreement.py)\n\n"
             f"{intro}\n\n{record['splits']} random splits of one rollout per policy and seed; the control "
             "shuffles the advantages across the batch first (no information: its cosine is what the log-prob "
-            "gradients share regardless of reward).\n\n" + "\n".join(lines) + "\n")  # fmt: skip
+            "gradients share regardless of reward). *Clipped*: each decision's `abs(Â_i ∇ log π_i)` capped at "
+            "the batch's median (per-decision gradient clipping, done as a rescaled advantage). *Directions*: on "
+            f"{record['rank_sample']} decisions, the share of sum abs(grad log π_i)² along the top principal "
+            "direction(s), and the mean abs cosine between two decisions' gradients.\n\n"
+            + "\n".join(lines) + "\n")  # fmt: skip
 
 
 def main() -> None:
@@ -174,7 +213,7 @@ def main() -> None:
             rows.append(dict(policy=name, **agreement(build(env, seed), seed)))
             env.close()
             print(rows[-1], flush=True)
-    record = dict(env=ENV, n_envs=N_ENVS, n_steps=N_STEPS, splits=SPLITS, per_sample=PER_SAMPLE, gamma=GAMMA,
+    record = dict(env=ENV, n_envs=N_ENVS, n_steps=N_STEPS, splits=SPLITS, rank_sample=RANK_SAMPLE, gamma=GAMMA,
                   seeds=list(SEEDS), machine=machine(), rows=rows)  # fmt: skip
     publish("gradient_agreement", record, markdown)
 

@@ -165,6 +165,34 @@ def test_returns_to_go_stop_at_episode_starts():
     np.testing.assert_allclose(out[:, 1], [1.0, 0.25, 0.5, 1.0])  # env 1: a new episode from t = 1 on
 
 
+def test_clip_contributions_caps_each_decision_at_the_median():
+    """``gradient_agreement.clip_contributions``: ``|Â_i| |∇ log π_i|`` above the batch's median is scaled down to
+    it (sign kept), the rest is unchanged, so a heavy-tailed decision no longer outweighs the others."""
+    import torch as th
+    from gradient_agreement import clip_contributions
+
+    adv = th.tensor([1.0, -2.0, 0.5, 3.0, -1.0])
+    norms = th.tensor([1.0, 1.0, 2.0, 10.0, 0.5])  # contributions 1, 2, 1, 30, 0.5: median 1
+    out = clip_contributions(adv, norms)
+    th.testing.assert_close(out, th.tensor([1.0, -1.0, 0.5, 0.1, -1.0]))
+    assert bool(((out.abs() * norms) <= 1.0 + 1e-6).all()) and bool((th.sign(out) == th.sign(adv)).all())
+
+
+def test_direction_shares_tell_parallel_from_unrelated_gradients():
+    """``gradient_agreement.direction_shares``: M orthogonal equal gradients put 1/M of their energy on the top
+    direction and have pair cosines 0; gradients along one axis (random signs and lengths) put all of it there."""
+    import torch as th
+    from gradient_agreement import direction_shares
+
+    orthogonal = direction_shares(th.eye(8, 20) * 3.0)
+    assert orthogonal["top_direction_share"] == pytest.approx(1 / 8) and orthogonal["mean_abs_pair_cosine"] == 0
+    assert orthogonal["top5_direction_share"] == pytest.approx(5 / 8)
+    axis = th.randn(20)
+    parallel = direction_shares(th.tensor([2.0, -1.0, 0.5, -3.0])[:, None] * axis)
+    assert parallel["top_direction_share"] == pytest.approx(1.0)
+    assert parallel["mean_abs_pair_cosine"] == pytest.approx(1.0)
+
+
 def test_sft_defaults_page_rebuilds():
     from sft_results import page
 
