@@ -345,6 +345,19 @@ def headline_groups() -> tuple[Group, ...]:
         for k in (2, 4)
         for mode in ("trajectory", "final_step")
     )
+    # DVLA against the BC-initialised Gaussian: each from its defaults file of the same demos (the SFT zip
+    # standardises observations with the demos' statistics, as the anchor does), at the same decisions
+    one_task = tuple(
+        headline(
+            f"dvla-{short[env]}-sft{demos}-k2",
+            env,
+            HEADLINE_DECISIONS,
+            sft=ONE_TASK_DEFAULTS[env][0],
+            policy_kwargs=K2,
+            hyperparams=GROUP,
+        )
+        for env, demos in ((PUSH_MT1, 10), (REACH_MT1, 50))  # push-v3 first: the earlier cells' larger gap
+    )
     from_bc = tuple(
         headline(f"gauss-bc-{short[env]}", env, HEADLINE_DECISIONS, config="zoo_configs/ppo_gaussian_bc.yml", bc=bc)
         for env, (_sft, bc) in ONE_TASK_DEFAULTS.items()
@@ -360,7 +373,7 @@ def headline_groups() -> tuple[Group, ...]:
         for env in (MT10, REACH_MT1, PUSH_MT1)  # Fetch: the old 140k-step rows of results.md (cost, see above)
         for reward in ("dense", "sparse")
     )
-    return (*mt10, *fetch, *ablation, *from_bc, *scratch)
+    return (*mt10, *fetch, *ablation, *one_task, *from_bc, *scratch)
 
 
 # Re-tuning the BC-Gaussian recipe (``--only bctune --out benchmarks/results/bc_tune``, page

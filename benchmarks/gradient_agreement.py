@@ -28,18 +28,20 @@ policy and rollout:
 
 Protocol: push-v3 (``sb3_dvla/MetaWorld-push-v3``, chunk 8 × 4, sparse success reward), 8 envs × 256 decisions
 = 2,048 decisions per policy and rollout seed (env and torch seeds 0, 1, 2), ``R`` = 32, ``RANK_SAMPLE`` = 256,
-one thread. Policies: the DVLA SFT zip the one-task DVLA rows start from (K = 2, T = 1; and at K = 1, where no
-unmasking choice is made) and the BC-Gaussian at its start (``zoo_configs/ppo_gaussian_bc.yml``'s policy with the
-push-v3 BC anchor's weights copied in, ``log_std`` −1). The parameter vectors differ in size and meaning: compare
-the scale-free columns, not norms across policies.
+one thread. Policies: the DVLA SFT zip the earlier one-task DVLA cells start from (issue 16's, raw observations;
+K = 2, T = 1; and at K = 1, where no unmasking choice is made), the defaults SFT zip of the anchor's demos (which
+standardises observations, as the anchor does; K = 2) and the BC-Gaussian at its start
+(``zoo_configs/ppo_gaussian_bc.yml``'s policy with the push-v3 BC anchor's weights copied in, ``log_std`` −1).
+The parameter vectors differ in size and meaning: compare the scale-free columns, not norms across policies.
 
     python benchmarks/gradient_agreement.py   # writes benchmarks/results/gradient_agreement.{json,md}
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -47,19 +49,22 @@ import torch as th
 from common import SFT_RESULTS, bc_gaussian, machine, publish  # benchmarks/common.py
 
 ENV = "sb3_dvla/MetaWorld-push-v3"
-SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"
+SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"  #: issue 16's, raw observations (the earlier one-task cells)
+DEFAULT_SFT = (
+    SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos.zip"
+)  #: standardised observations (the anchor's demos)
 ANCHOR = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos-bc.pt"
 N_ENVS, N_STEPS, SPLITS, GAMMA, SEEDS, RANK_SAMPLE = 8, 256, 32, 0.99, (0, 1, 2), 256
 
 
-def dvla_model(env: Any, seed: int, k: int = 2) -> Any:
-    """The SFT zip at ``K = k`` denoising steps (at K = 1 every token is revealed at once: no unmasking choice)."""
+def dvla_model(env: Any, seed: int, k: int = 2, sft: Path = SFT) -> Any:
+    """An SFT zip at ``K = k`` denoising steps (at K = 1 every token is revealed at once: no unmasking choice)."""
     from stable_baselines3 import PPO
 
-    model = PPO.load(SFT, env=env, device="cpu", n_steps=N_STEPS, gamma=GAMMA, gae_lambda=1.0, seed=seed)
+    model = PPO.load(sft, env=env, device="cpu", n_steps=N_STEPS, gamma=GAMMA, gae_lambda=1.0, seed=seed)
     from sb3_dvla import DVLAPolicy
 
-    assert isinstance(model.policy, DVLAPolicy), f"{SFT} holds a {type(model.policy).__name__}"
+    assert isinstance(model.policy, DVLAPolicy), f"{sft} holds a {type(model.policy).__name__}"
     model.policy.set_denoising_steps(k)
     return model
 
@@ -89,18 +94,33 @@ def clip_contributions(weights: th.Tensor, norms: th.Tensor) -> th.Tensor:
     return weights * th.clamp(size.median() / (size + 1e-30), max=1.0)
 
 
-def direction_shares(scores: th.Tensor) -> dict[str, float]:
+def direction_shares(scores: th.Tensor, parts: Sequence[tuple[str, int]] = ()) -> dict[str, Any]:
     """``(M, P)`` per-decision gradients ``s_i`` -> how few directions hold them: ``top_direction_share``, the
     largest eigenvalue of ``Σ_i s_i s_iᵀ`` over its trace (the share of ``Σ_i |s_i|²`` along one direction; ``1/M``
     for ``M`` orthogonal equal vectors, 1 if all are parallel), ``top5_direction_share`` for five, and
-    ``mean_abs_pair_cosine``, the mean ``|cos(s_i, s_j)|`` over pairs ``i ≠ j``."""
+    ``mean_abs_pair_cosine``, the mean ``|cos(s_i, s_j)|`` over pairs ``i ≠ j``. With ``parts`` (each parameter
+    tensor's name and size, in the order of the ``P`` entries): ``top_direction_part``, the tensor that holds most
+    of the top direction's unit vector ``u``, and ``top_direction_part_share``, its ``Σ u_j²`` there."""
     gram = scores.double() @ scores.double().T  # (M, M): the same nonzero eigenvalues as Σ_i s_i s_iᵀ
-    eig = th.linalg.eigvalsh(gram).flip(0).clamp(min=0)
+    eigenvalues, vectors = th.linalg.eigh(gram)
+    eig = eigenvalues.flip(0).clamp(min=0)
     unit = scores.double() / (scores.double().norm(dim=1, keepdim=True) + 1e-30)
     pair = (unit @ unit.T).abs()
     m = len(scores)
-    return dict(top_direction_share=float(eig[0] / eig.sum()), top5_direction_share=float(eig[:5].sum() / eig.sum()),
-                mean_abs_pair_cosine=float((pair.sum() - pair.diagonal().sum()) / (m * (m - 1))))  # fmt: skip
+    found: dict[str, Any] = dict(
+        top_direction_share=float(eig[0] / eig.sum()),
+        top5_direction_share=float(eig[:5].sum() / eig.sum()),
+        mean_abs_pair_cosine=float((pair.sum() - pair.diagonal().sum()) / (m * (m - 1))),
+    )
+    if parts:
+        u = scores.double().T @ vectors[:, -1]  # (P,): the top eigenvector of Σ_i s_i s_iᵀ, unnormalised
+        energy = (u / u.norm()) ** 2
+        bounds = np.cumsum([0] + [size for _, size in parts])
+        shares = [
+            (float(energy[a:b].sum()), name) for (name, _), a, b in zip(parts, bounds[:-1], bounds[1:], strict=True)
+        ]
+        found["top_direction_part_share"], found["top_direction_part"] = max(shares)
+    return found
 
 
 def cosine(a: th.Tensor, b: th.Tensor) -> float:
@@ -121,7 +141,8 @@ def agreement(model: Any, seed: int, splits: int = SPLITS) -> dict[str, float]:
     batch = next(buffer.get(batch_size=None))  # every decision (in a shuffled order)
     obs, actions, adv = batch.observations, batch.actions, batch.advantages  # (N, F), (N, ...), (N,)
     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    params = [p for p in model.policy.parameters() if p.requires_grad]
+    named = [(name, p) for name, p in model.policy.named_parameters() if p.requires_grad]
+    params = [p for _, p in named]
     model.policy.set_training_mode(True)
 
     def gradient(index: th.Tensor, weights: th.Tensor) -> th.Tensor:
@@ -144,7 +165,7 @@ def agreement(model: Any, seed: int, splits: int = SPLITS) -> dict[str, float]:
         norms[i] = g.norm()
         if i < RANK_SAMPLE:
             kept.append(g)
-    directions = direction_shares(th.stack(kept))
+    directions = direction_shares(th.stack(kept), [(name, p.numel()) for name, p in named])
 
     def cosines(weights: th.Tensor) -> list[float]:
         return [cosine(gradient(h1, weights), gradient(h2, weights)) for h1, h2 in halves]
@@ -174,8 +195,8 @@ def markdown(record: dict) -> str:
     head = ("| policy | rollout seed | rewarded decisions | split-half cosine (mean ± std) | "
             "abs(g1 - g2) / abs(g1 + g2) | cosine, advantages shuffled | top 1 % share of sum abs(grad log π)² | "
             "max / median abs(grad log π) | cosine, clipped | cosine, shuffled and clipped | top direction's share | "
-            "top 5 directions' share | mean abs pair cosine |")  # fmt: skip
-    lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "top 5 directions' share | mean abs pair cosine | where the top direction lies |")  # fmt: skip
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in record["rows"]:
         lines.append(f"| {row['policy']} | {row['seed']} | {row['rewarded_decisions']:.0f} of {row['decisions']} | "
                      f"{row['cosine_mean']:.3f} ± {row['cosine_std']:.3f} | {row['relative_difference']:.2f} | "
@@ -183,7 +204,8 @@ def markdown(record: dict) -> str:
                      f"{row['norm_max_over_median']:.1f} | "
                      f"{row['clipped_cosine_mean']:.3f} ± {row['clipped_cosine_std']:.3f} | "
                      f"{row['clipped_shuffled_cosine_mean']:.3f} | {row['top_direction_share']:.3f} | "
-                     f"{row['top5_direction_share']:.3f} | {row['mean_abs_pair_cosine']:.3f} |")  # fmt: skip
+                     f"{row['top5_direction_share']:.3f} | {row['mean_abs_pair_cosine']:.3f} | "
+                     f"{row['top_direction_part']} ({row['top_direction_part_share']:.2f}) |")  # fmt: skip
     intro = __doc__.split("\n\n")[0].replace("\n", " ")
     return (f"# Split-half agreement of the policy gradient on push-v3 (benchmarks/gradient_agreement.py)\n\n"
             f"{intro}\n\n{record['splits']} random splits of one rollout per policy and seed; the control "
@@ -191,7 +213,8 @@ def markdown(record: dict) -> str:
             "gradients share regardless of reward). *Clipped*: each decision's `abs(Â_i ∇ log π_i)` capped at "
             "the batch's median (per-decision gradient clipping, done as a rescaled advantage). *Directions*: on "
             f"{record['rank_sample']} decisions, the share of sum abs(grad log π_i)² along the top principal "
-            "direction(s), and the mean abs cosine between two decisions' gradients.\n\n"
+            "direction(s), the mean abs cosine between two decisions' gradients, and the parameter tensor holding most "
+            "of the top direction (its share of the unit vector's squared entries).\n\n"
             + "\n".join(lines) + "\n")  # fmt: skip
 
 
@@ -205,6 +228,10 @@ def main() -> None:
     builds: list[tuple[str, Callable[[Any, int], Any]]] = [
         (f"DVLA SFT ({SFT.name}, K = 2)", dvla_model),
         (f"DVLA SFT ({SFT.name}, K = 1)", partial(dvla_model, k=1)),
+        (
+            f"DVLA SFT, defaults ({DEFAULT_SFT.name}: standardised observations), K = 2",
+            partial(dvla_model, sft=DEFAULT_SFT),
+        ),
         (f"BC-Gaussian at its start ({ANCHOR.name})", gaussian_model),
     ]
     for name, build in builds:

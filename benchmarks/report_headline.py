@@ -36,17 +36,24 @@ from sb3_dvla.evaluation import MODES, EvalRow, paired_difference
 MT10_TASKS = tuple(json.loads((MT10_DEFAULTS[10].with_suffix("") / "hybrid_steps.json").read_text())["by_task"])
 GREEDY, SAMPLED = MODES  # "deterministic", "stochastic"
 DECODING = {GREEDY: "greedy", SAMPLED: "sampled"}
-ONE_TASK_DVLA = {  # the one-task cells of rl_at_scale.md (issue 16's SFT zips, paper-group recipe, 48 updates)
-    "reach": "mt1-reach-sft50-k2-paper-group",
-    "push": "mt1-push-sft10-k2-paper-group",
+ONE_TASK_DVLA = {  # the DVLA side of "DVLA ≥ the BC-initialised Gaussian": from the defaults SFT zip of the anchor's
+    # demos (observations standardised with their statistics, as the anchor's), paper-group recipe, 48 updates
+    "reach": "hl-dvla-reach-sft50-k2",
+    "push": "hl-dvla-push-sft10-k2",
 }
-#: task -> (label, group): the DVLA cells of scale.md that probe the DVLA vs BC-Gaussian gap (same SFT zip as the
-#: task's ONE_TASK_DVLA cell, same decisions, another PPO step)
-GAP_PROBES = {
-    "push": (
-        "DVLA at the BC-Gaussian's PPO step (1,536 updates of 512 decisions, 4 epochs of 2 minibatches, lr 1e-5)",
-        "mt1-push-sft10-k2-gaussrecipe",
-    ),
+#: task -> (label, group) of the earlier DVLA cells of scale.md (rl_at_scale.md) against the same Gaussian: from
+#: issue 16's SFT zips, which feed the denoiser raw observations (``normalize_observations=False``), same decisions;
+#: each task's own table (another SFT start), with its DVLA − BC-Gaussian
+EARLIER_DVLA = {
+    "reach": [("DVLA, issue 16's SFT (raw observations), paper-group recipe", "mt1-reach-sft50-k2-paper-group")],
+    "push": [
+        ("DVLA, issue 16's SFT (raw observations), paper-group recipe", "mt1-push-sft10-k2-paper-group"),
+        (
+            "DVLA, issue 16's SFT, at the BC-Gaussian's PPO step (1,536 updates of 512 decisions, 4 epochs of 2 "
+            "minibatches, lr 1e-5)",
+            "mt1-push-sft10-k2-gaussrecipe",
+        ),
+    ],
 }
 
 
@@ -272,24 +279,35 @@ def ablation_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
 
 
 def gaussian_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
-    """DVLA against the Gaussian baselines on each task, and DVLA − Gaussian on the same episodes, greedy."""
+    """DVLA against the Gaussian baselines on each task, and DVLA − Gaussian on the same episodes, greedy; under a
+    one-task comparison, the :data:`EARLIER_DVLA` cells in their own table (their own SFT start)."""
     dvla = {"mt10": "hl-mt10-sft50-hybrid", **ONE_TASK_DVLA}
     sections = []
     for task, ours in dvla.items():
-        gaussians = [("Gaussian PPO from the BC anchor", f"hl-gauss-bc-{task}")] if task in ONE_TASK_DVLA else []
+        from_bc = f"hl-gauss-bc-{task}"
+        gaussians = [("Gaussian PPO from the BC anchor", from_bc)] if task in ONE_TASK_DVLA else []
         gaussians += [(f"Gaussian PPO from scratch, {r} reward", f"hl-gauss-{task}-{r}") for r in ("dense", "sparse")]
         entry = summary.setdefault(task, {})
-        probes = [GAP_PROBES[task]] if task in GAP_PROBES else []
-        lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *probes, *gaussians], entry)
-        # (DVLA label, its summary key, its group, Gaussian label, Gaussian group): DVLA − Gaussian on the same episodes
-        compared = [("DVLA", "DVLA", ours, label, group) for label, group in gaussians]
-        compared += [(label, probe, probe, "the BC-Gaussian", f"hl-gauss-bc-{task}") for label, probe in probes]
-        for name, key, row, label, group in compared:
-            if pairs := between(groups.get(group, []), groups.get(row, []), GREEDY):
-                entry[f"{key} - {group}"] = pairs
-                lines.append(f"\n{name} - {label}, greedy, paired per seed: {delta(pairs)} ({n_seeds(len(pairs))}).")
+        lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *gaussians], entry)
+        lines += paired_lines(groups, [("DVLA", "DVLA", ours, label, group) for label, group in gaussians], entry)
+        if earlier := EARLIER_DVLA.get(task):
+            early = entry.setdefault("earlier", {})
+            lines += ["", f"Earlier DVLA cells against the same BC-Gaussian ({from_bc}):", ""]
+            lines += one_task_section(groups, earlier, early)
+            lines += paired_lines(groups, [(lab, g, g, "the BC-Gaussian", from_bc) for lab, g in earlier], early)
         sections += [f"### {task}", "", *lines, ""]
     return sections
+
+
+def paired_lines(groups: dict[str, list[dict]], compared: list[tuple[str, ...]], entry: dict) -> list[str]:
+    """For each (DVLA label, its summary key, its group, Gaussian label, Gaussian group): DVLA − Gaussian on the
+    same episodes, greedy, paired per seed (stored in ``entry`` as ``"<key> - <Gaussian group>"``)."""
+    lines = []
+    for name, key, row, label, group in compared:
+        if pairs := between(groups.get(group, []), groups.get(row, []), GREEDY):
+            entry[f"{key} - {group}"] = pairs
+            lines.append(f"\n{name} - {label}, greedy, paired per seed: {delta(pairs)} ({n_seeds(len(pairs))}).")
+    return lines
 
 
 def mean_delta(pairs: list[tuple[float, float]]) -> float:
@@ -452,12 +470,17 @@ def targets(summary: dict) -> list[str]:
         entry = summary["gaussian"][task]
         bc = entry.get(f"DVLA - hl-gauss-bc-{task}")
         measured = bc and f"DVLA - Gaussian {delta(bc)}" + starts_and_lifts(entry, ours, f"hl-gauss-bc-{task}")
-        if measured and task in GAP_PROBES and (probe := entry.get(f"{GAP_PROBES[task][1]} - hl-gauss-bc-{task}")):
-            lift = entry[GAP_PROBES[task][1]]["delta"][GREEDY]
-            measured += (f"; {GAP_PROBES[task][0]}: DVLA - Gaussian {delta(probe)}, lift over its SFT start "
-                         f"{delta(lift) if lift else '-'} ({n_seeds(len(probe))})")  # fmt: skip
         name = f"DVLA ≥ the BC-initialised Gaussian on {task}-v3"
-        lines.append(verdict(name, measured, bool(bc) and mean_delta(bc) >= 0, len(bc) if bc else 0))
+        line = verdict(name, measured, bool(bc) and mean_delta(bc) >= 0, len(bc) if bc else 0)
+        early = entry.get("earlier", {})
+        cells = [(label, pairs, group) for label, group in EARLIER_DVLA.get(task, [])
+                 if (pairs := early.get(f"{group} - hl-gauss-bc-{task}"))]  # fmt: skip
+        if cells:
+            clauses = [f"{label}: DVLA - Gaussian {delta(pairs)}, lift over its SFT start "
+                       f"{delta(lift) if (lift := early[group]['delta'][GREEDY]) else '-'} ({n_seeds(len(pairs))})"
+                       for label, pairs, group in cells]  # fmt: skip
+            line += f"; earlier cells: {'; '.join(clauses)}"
+        lines.append(line)
     return ["## The issue's targets", "", *lines, ""]
 
 
@@ -473,7 +496,7 @@ for _task in ("push", "pick-place"):
 for _task, _dvla in ONE_TASK_DVLA.items():
     FIGURES[f"headline-gauss-{_task}"] = (
         _dvla,
-        *([GAP_PROBES[_task][1]] if _task in GAP_PROBES else []),
+        *(group for _, group in EARLIER_DVLA.get(_task, [])),
         f"hl-gauss-bc-{_task}",
         f"hl-gauss-{_task}-dense",
         f"hl-gauss-{_task}-sparse",
@@ -486,8 +509,8 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     groups = load_groups(out)
     if update:
         store_log_facts(out, [r for g in groups if g.startswith("hl-") for r in groups[g]])
-    probes = [group for _, group in GAP_PROBES.values()]
-    on_page = [g for g in groups if g.startswith("hl-") or g in ONE_TASK_DVLA.values() or g in probes]
+    earlier = [group for cells in EARLIER_DVLA.values() for _, group in cells]
+    on_page = [g for g in groups if g.startswith("hl-") or g in earlier]
     with_sft_rows([r for g in on_page for r in groups[g]], out)
     summary: dict = {}
     sections = ["## MT10 (success, 50 evaluation episodes per task)", ""]
@@ -500,7 +523,12 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     sections += [f"## Trajectory vs final-step ({ABLATION_UPDATES} updates, 200 evaluation episodes; target: "
                  "trajectory ≥ final-step at K = 2 and > at K = 4 on both tasks)", ""]  # fmt: skip
     sections += ablation_section(groups, summary.setdefault("ablation", {}))
-    sections += ["## DVLA vs Gaussian PPO at equal simulator steps (target: DVLA ≥ the BC-initialised Gaussian)", ""]
+    sections += ["## DVLA vs Gaussian PPO at equal simulator steps (target: DVLA ≥ the BC-initialised Gaussian)", "",
+                 "On reach-v3 and push-v3 the DVLA row starts from the defaults SFT zip of the BC anchor's demos, "
+                 "which standardises observations with their statistics as the anchor does. The earlier cells start "
+                 "from issue 16's SFT zips, which feed the denoiser raw observations "
+                 "(benchmarks/results/gradient_agreement.md measures what that does to the policy gradient).",
+                 ""]  # fmt: skip
     sections += gaussian_section(groups, summary.setdefault("gaussian", {}))
     sections += ["## Efficiency by K (timed per K on idle cores: benchmarks/results/efficiency.md)", ""]
     sections += [*efficiency_section(groups, summary.setdefault("efficiency", {})), ""]

@@ -187,10 +187,11 @@ def test_direction_shares_tell_parallel_from_unrelated_gradients():
     orthogonal = direction_shares(th.eye(8, 20) * 3.0)
     assert orthogonal["top_direction_share"] == pytest.approx(1 / 8) and orthogonal["mean_abs_pair_cosine"] == 0
     assert orthogonal["top5_direction_share"] == pytest.approx(5 / 8)
-    axis = th.randn(20)
-    parallel = direction_shares(th.tensor([2.0, -1.0, 0.5, -3.0])[:, None] * axis)
+    axis = th.cat([th.zeros(12), th.randn(8)])  # the shared axis lies in the second of two tensors
+    parallel = direction_shares(th.tensor([2.0, -1.0, 0.5, -3.0])[:, None] * axis, [("a", 12), ("b", 8)])
     assert parallel["top_direction_share"] == pytest.approx(1.0)
     assert parallel["mean_abs_pair_cosine"] == pytest.approx(1.0)
+    assert parallel["top_direction_part"] == "b" and parallel["top_direction_part_share"] == pytest.approx(1.0)
 
 
 def test_sft_defaults_page_rebuilds():
@@ -309,10 +310,11 @@ def test_headline_targets_follow_the_records(tmp_path):
         _record("hl-push-sft10-k2-final_step", 0, push, 2, half, half),
         _record("hl-mt10-sft10-k1", 0, tasks, 1, "1" * 8 + "00", "1" * 7 + "000"),  # +0.10 on every task
         # push-v3: DVLA 0.35 -> 0.50 from its SFT, the BC-initialised Gaussian 0.55 -> 0.60 from its anchor
-        _record("mt1-push-sft10-k2-paper-group", 0, one_push, 2, half, "1" * 7 + "0" * 13),
+        _record("hl-dvla-push-sft10-k2", 0, one_push, 2, half, "1" * 7 + "0" * 13),
         _record("hl-gauss-bc-push", 0, one_push, 0, sixty, "1" * 11 + "0" * 9),
-        # the gap probe (the DVLA policy at the Gaussian's PPO step): 0.35 -> 0.65 from the same SFT
-        _record("mt1-push-sft10-k2-gaussrecipe", 0, one_push, 2, "1" * 13 + "0" * 7, "1" * 7 + "0" * 13),
+        # earlier cells from another SFT (0.25): the paper-group recipe 0.25 -> 0.40, the Gaussian's PPO step -> 0.65
+        _record("mt1-push-sft10-k2-paper-group", 0, one_push, 2, "1" * 8 + "0" * 12, "1" * 5 + "0" * 15),
+        _record("mt1-push-sft10-k2-gaussrecipe", 0, one_push, 2, "1" * 13 + "0" * 7, "1" * 5 + "0" * 15),
     ]
     by_task = {str(i): [0.3, 0.3, 0.4, 0.5] if i == 0 else [0.9, 1.0, 1.0, 1.0] for i in range(len(MT10_TASKS))}
     steps = {str(i): 2e5 if i == 0 else 1e5 for i in range(len(MT10_TASKS))}
@@ -344,16 +346,20 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert ", Gaussian +0.050 ± " in gauss and lines["- DVLA ≥ the BC-initialised Gaussian on reach-v3"].endswith(
         "not run yet"
     )
-    probe = "; DVLA at the BC-Gaussian's PPO step (1,536 updates of 512 decisions, 4 epochs of 2 minibatches, lr 1e-5)"
-    assert (
-        f"{probe}: DVLA - Gaussian +0.050 ± 0." in gauss
-        and ", lift over its SFT start +0.300 ± 0.105 (1 seed)" in gauss
+    # the earlier cells (their own SFT start, their own table) in the verdict's clause, not deciding it
+    from report_headline import EARLIER_DVLA
+
+    probe = EARLIER_DVLA["push"][1][0]  # the DVLA policy at the BC-Gaussian's PPO step, from the earlier SFT
+    earlier = (
+        "; earlier cells: DVLA, issue 16's SFT (raw observations), paper-group recipe: DVLA - Gaussian -0.200 ± 0."
     )
-    assert gauss.startswith("- DVLA ≥ the BC-initialised Gaussian on push-v3: not met (")  # decided on the recipe's
-    push_gauss = text.split("### push\n")[1].split("## ")[0]
-    assert "| SFT start | - | 0.350 | 0.350 |" in push_gauss and "| BC anchor start | - | 0.550 | 0.550 |" in push_gauss
-    assert f"| {probe[2:]} | 1 | 0.650 |" in push_gauss  # its own row under the same SFT start
-    assert f"{probe[2:]} - the BC-Gaussian, greedy, paired per seed: +0.050 ± 0." in push_gauss
+    assert earlier in gauss and ", lift over its SFT start +0.150 ± 0." in gauss
+    assert f"; {probe}: DVLA - Gaussian +0.050 ± 0." in gauss and ", lift over its SFT start +0.400 ± 0." in gauss
+    assert gauss.startswith("- DVLA ≥ the BC-initialised Gaussian on push-v3: not met (DVLA - Gaussian -0.100")
+    main, early = text.split("### push\n")[1].split("## ")[0].split("Earlier DVLA cells")
+    assert "| SFT start | - | 0.350 | 0.350 |" in main and "| BC anchor start | - | 0.550 | 0.550 |" in main
+    assert "| SFT start | - | 0.250 | 0.250 |" in early and f"| {probe} | 1 | 0.650 |" in early
+    assert f"{probe} - the BC-Gaussian, greedy, paired per seed: +0.050 ± 0." in early
     # efficiency by K: 100 s of training over 48 updates and 1M simulator steps
     assert "| K=1 | hl-mt10-sft10-k1 | 1 | 1.00M | 48 | 2 | 100 |" in text
 
@@ -412,14 +418,15 @@ def test_hybrid_target_is_decided_by_the_seed_spread(tmp_path, monkeypatch, hybr
 
 
 def test_every_headline_run_starts_from_a_committed_file():
-    """A headline run's --sft zip or --bc anchor is in git (a fresh clone can launch every run)."""
+    """A headline run's --sft zip or --bc anchor is in git (a fresh clone can launch every run): the four MT10 and
+    Fetch SFT zips, and the one-task SFT zip and BC anchor of reach-v3 and push-v3."""
     import subprocess
 
     from experiments import ROOT, headline_groups
 
     tracked = set(subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split())
     starts = {str(p.relative_to(ROOT)) for g in headline_groups() for p in (g.sft, g.bc) if p is not None}
-    assert len(starts) == 6 and starts <= tracked, starts - tracked
+    assert len(starts) == 8 and starts <= tracked, starts - tracked
 
 
 def test_headline_runs_launch_the_targets_seeds_first(monkeypatch):
