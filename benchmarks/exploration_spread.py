@@ -12,7 +12,8 @@ reports, averaged over states and the ``H·D`` entries ``j``:
 
 Protocol: the states are every decision of 8 greedy episodes of the push-v3 10-demo SFT zip (evaluation seeds
 0–7 of ``sb3_dvla/MetaWorld-push-v3``, chunk 8 × 4); ``N`` = 64 draws per state, torch seed 0, one thread. The
-policies: that SFT zip (also at rollout temperature 1.6) and the DVLA run trained from it at the BC-Gaussian's PPO step
+policies: that SFT zip (issue 16's, raw observations; also at rollout temperature 1.6), the defaults SFT zip of the
+BC anchor's demos (standardised observations), the DVLA run trained from the first at the BC-Gaussian's PPO step
 (``mt1-push-sft10-k2-gaussrecipe-s0``), the BC anchor as the BC-Gaussian run's first update samples it
 (``σ = exp(log_std_init) = exp(−1)`` before the tanh, ``zoo_configs/ppo_gaussian_bc.yml``) and the BC-Gaussian
 run's final model (``hl-gauss-bc-push-s0``).
@@ -30,7 +31,8 @@ import numpy as np
 import torch as th
 from common import RL_RESULTS, SFT_RESULTS, bc_gaussian, publish  # benchmarks/common.py
 
-SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"
+SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"  #: issue 16's, raw observations (the earlier one-task cells)
+DEFAULT_SFT = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos.zip"  #: standardised observations, as the anchor
 ANCHOR = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos-bc.pt"
 DVLA_RL = RL_RESULTS / "models" / "mt1-push-sft10-k2-gaussrecipe-s0.zip"
 GAUSS_RL = RL_RESULTS / "models" / "hl-gauss-bc-push-s0.zip"
@@ -121,6 +123,7 @@ def main() -> None:
     obs = states(SFT)
     policies: list[tuple[str, Sampler]] = [
         (f"DVLA SFT ({SFT.name}, K = 2)", sb3_sampler(SFT)),
+        (f"DVLA SFT, defaults ({DEFAULT_SFT.name}: standardised observations), K = 2", sb3_sampler(DEFAULT_SFT)),
         (f"DVLA SFT at rollout T = {HOT} (the `-paper-group-T{HOT}` runs' sampling)", sb3_sampler(SFT, HOT)),
         (f"DVLA after RL at the BC-Gaussian's PPO step ({DVLA_RL.stem})", sb3_sampler(DVLA_RL)),
         (f"BC-Gaussian at its start ({ANCHOR.name}, sigma = exp(-1))", anchor_sampler(ANCHOR)),

@@ -41,7 +41,7 @@ ONE_TASK_DVLA = {  # the DVLA side of "DVLA ≥ the BC-initialised Gaussian": fr
     "reach": "hl-dvla-reach-sft50-k2",
     "push": "hl-dvla-push-sft10-k2",
 }
-#: task -> (label, group) of the earlier DVLA cells of scale.md (rl_at_scale.md) against the same Gaussian: from
+#: task -> [(label, group), ...]: the earlier DVLA cells of scale.md (rl_at_scale.md) against the same Gaussian: from
 #: issue 16's SFT zips, which feed the denoiser raw observations (``normalize_observations=False``), same decisions;
 #: each task's own table (another SFT start), with its DVLA − BC-Gaussian
 EARLIER_DVLA = {
