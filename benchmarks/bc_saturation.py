@@ -38,6 +38,8 @@ def one_step_kl(state: dict, clip_mean: float | None, args: argparse.Namespace) 
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
+    import sb3_dvla  # noqa: F401  (registers the env ids)
+
     th.manual_seed(args.seed)
     env = VecNormalize(make_vec_env(ENV, n_envs=args.n_envs, seed=args.seed, env_kwargs=dict(chunk_size=8)),
                        norm_obs=False, norm_reward=True)  # fmt: skip
