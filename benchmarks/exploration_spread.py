@@ -29,14 +29,14 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from common import RL_RESULTS, SFT_RESULTS, bc_gaussian, publish  # benchmarks/common.py
+from common import RL_RESULTS, bc_gaussian, publish  # benchmarks/common.py
+from experiments import ONE_TASK_DEFAULTS, PUSH_MT1, PUSH_MT1_SFT  # benchmarks/experiments.py
 
-SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"  #: issue 16's, raw observations (the earlier one-task cells)
-DEFAULT_SFT = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos.zip"  #: standardised observations, as the anchor
-ANCHOR = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos-bc.pt"
+ENV, SFT = PUSH_MT1, PUSH_MT1_SFT  #: issue 16's SFT zip, raw observations (the earlier one-task cells)
+DEFAULT_SFT, ANCHOR = ONE_TASK_DEFAULTS[PUSH_MT1]  #: standardised observations (hl-dvla-push) and its BC anchor
 DVLA_RL = RL_RESULTS / "models" / "mt1-push-sft10-k2-gaussrecipe-s0.zip"
 GAUSS_RL = RL_RESULTS / "models" / "hl-gauss-bc-push-s0.zip"
-ENV, EPISODES, DRAWS = "sb3_dvla/MetaWorld-push-v3", 8, 64
+EPISODES, DRAWS = 8, 64
 HOT = 1.6  #: SimpleVLA-RL's rollout temperature, the scale.md push-v3 cell "rollout T = 1.6 from the start"
 
 Sampler = Callable[[np.ndarray, bool], np.ndarray]  # (S, obs_dim), deterministic -> (S, H, D)

@@ -46,14 +46,11 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from common import SFT_RESULTS, bc_gaussian, machine, publish  # benchmarks/common.py
+from common import bc_gaussian, machine, publish  # benchmarks/common.py
+from experiments import ONE_TASK_DEFAULTS, PUSH_MT1, PUSH_MT1_SFT  # benchmarks/experiments.py
 
-ENV = "sb3_dvla/MetaWorld-push-v3"
-SFT = SFT_RESULTS / "MetaWorld-push-v3-10demos.zip"  #: issue 16's, raw observations (the earlier one-task cells)
-DEFAULT_SFT = (
-    SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos.zip"
-)  #: standardised observations (the anchor's demos)
-ANCHOR = SFT_RESULTS / "defaults" / "MetaWorld-push-v3-10demos-bc.pt"
+ENV, SFT = PUSH_MT1, PUSH_MT1_SFT  #: issue 16's SFT zip, raw observations (the earlier one-task cells)
+DEFAULT_SFT, ANCHOR = ONE_TASK_DEFAULTS[PUSH_MT1]  #: standardised observations (hl-dvla-push) and its BC anchor
 N_ENVS, N_STEPS, SPLITS, GAMMA, SEEDS, RANK_SAMPLE = 8, 256, 32, 0.99, (0, 1, 2), 256
 
 
@@ -171,8 +168,8 @@ def agreement(model: Any, seed: int, splits: int = SPLITS) -> dict[str, float]:
         return [cosine(gradient(h1, weights), gradient(h2, weights)) for h1, h2 in halves]
 
     pairs = [(gradient(h1, adv), gradient(h2, adv)) for h1, h2 in halves]
-    full = (pairs[0][0] + pairs[0][1]) / 2  # the whole batch's: the mean of two equal halves' means
     assert n % 2 == 0, "the halves must be equal for their mean to be the batch's"
+    full = (pairs[0][0] + pairs[0][1]) / 2  # the whole batch's: the mean of two equal halves' means
     found = dict(cosine=[cosine(g1, g2) for g1, g2 in pairs], shuffled=cosines(shuffled),
                  clipped=cosines(clip_contributions(adv, norms)),
                  clipped_shuffled=cosines(clip_contributions(shuffled, norms)),
