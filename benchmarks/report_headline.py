@@ -218,12 +218,16 @@ def mt10_training_section(groups: dict[str, list[dict]], summary: dict) -> list[
             *head, *lines, ""]  # fmt: skip
 
 
-def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, str]], summary: dict) -> list[str]:
+def one_task_section(
+    groups: dict[str, list[dict]], labelled: list[tuple[str, str]], summary: dict, trained: dict[str, list[float]]
+) -> list[str]:
     """Rows (label, group) on one task unit: greedy and sampled success, RL − start paired (runs from an SFT zip or
-    a BC anchor). Each kind of start has one row: the table's SFT start (a run from another SFT zip raises: give it
-    its own table) and the BC anchor of a BC-initialised Gaussian."""
-    head = f"| method | seeds | greedy | sampled | greedy Δ vs start | sampled Δ vs start | {EFFICIENCY_HEADER} |"
-    lines = [head, "|---" * 10 + "|"]
+    a BC anchor), and the training success where the group's runs began and ended (``trained``:
+    :func:`training_success`). Each kind of start has one row: the table's SFT start (a run from another SFT zip
+    raises: give it its own table) and the BC anchor of a BC-initialised Gaussian."""
+    head = (f"| method | seeds | greedy | sampled | greedy Δ vs start | sampled Δ vs start | training success, first → "
+            f"last {CURVE_WINDOW} episodes | {EFFICIENCY_HEADER} |")  # fmt: skip
+    lines = [head, "|---" * 11 + "|"]
     shown: dict[str, list[float]] = {}  # "SFT" / "BC anchor" -> that start's (greedy, sampled) success
     for label, group in labelled:
         records = groups.get(group)
@@ -235,7 +239,7 @@ def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, st
             start = [joined(rows(records[0], m, "sft_rows")).success_rate for m in MODES]
             if kind not in shown:
                 shown[kind] = start
-                lines.append(f"| {kind} start | - | {start[0]:.3f} | {start[1]:.3f} | - | - | 0 | - | - | - |")
+                lines.append(f"| {kind} start | - | {start[0]:.3f} | {start[1]:.3f} | - | - | - | 0 | - | - | - |")
                 summary.setdefault(kind, dict(zip(MODES, start, strict=True)))
             elif start != shown[kind]:
                 raise ValueError(f"{group} starts from another {kind} ({start}) than the table's row "
@@ -244,21 +248,24 @@ def one_task_section(groups: dict[str, list[dict]], labelled: list[tuple[str, st
         pairs = {m: vs_sft(records, m) for m in MODES}
         summary[group] = dict(success=rates, delta=pairs, seeds=[r["run"]["seed"] for r in records])
         cells = [spread(rates[m], ".3f") for m in MODES] + [delta(pairs[m]) if pairs[m] else "-" for m in MODES]
+        if curve := trained.get(group):
+            summary[group]["training_success_first_last"] = curve
+        cells.append(f"{curve[0]:.2f} → {curve[1]:.2f}" if curve else "-")
         lines.append(f"| {label} | {len(records)} | {' | '.join(cells)} | {' | '.join(efficiency_cells(records))} |")
     return lines if len(lines) > 2 else ["No run recorded yet."]
 
 
-def fetch_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+def fetch_section(groups: dict[str, list[dict]], summary: dict, trained: dict[str, list[float]]) -> list[str]:
     """One table per Fetch task (each from its own SFT zip, so each has its own SFT start row): SFT → RL, K = 2."""
     sections = []
     for group in FIGURES["headline-fetch"]:
         task = group.removeprefix("hl-").split("-")[0]  # fetchpickandplace, fetchpush
-        lines = one_task_section(groups, [("SFT → RL K=2", group)], summary.setdefault(task, {}))
+        lines = one_task_section(groups, [("SFT → RL K=2", group)], summary.setdefault(task, {}), trained)
         sections += [f"### {task}", "", *lines, ""]
     return sections
 
 
-def ablation_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+def ablation_section(groups: dict[str, list[dict]], summary: dict, trained: dict[str, list[float]]) -> list[str]:
     """Trajectory vs final-step at K = 2 and 4 on push-v3 and pick-place-v3 (MT10 pinned, 10-demo SFT)."""
     sections = []
     for task in ("push", "pick-place"):
@@ -266,7 +273,7 @@ def ablation_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
             name = f"hl-{task}-sft10-k{k}"
             entry = summary.setdefault(f"{task} K={k}", {})
             labelled = [(f"RL K={k} {m}", f"{name}-{m}") for m in ("trajectory", "final_step")]
-            lines = one_task_section(groups, labelled, entry)
+            lines = one_task_section(groups, labelled, entry, trained)
             pairs = between(groups.get(f"{name}-final_step", []), groups.get(f"{name}-trajectory", []), GREEDY)
             if pairs:
                 entry["trajectory - final_step"] = pairs
@@ -278,7 +285,7 @@ def ablation_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
     return sections
 
 
-def gaussian_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
+def gaussian_section(groups: dict[str, list[dict]], summary: dict, trained: dict[str, list[float]]) -> list[str]:
     """DVLA against the Gaussian baselines on each task, and DVLA − Gaussian on the same episodes, greedy; under a
     one-task comparison, the :data:`EARLIER_DVLA` cells in their own table (their own SFT start)."""
     dvla = {"mt10": "hl-mt10-sft50-hybrid", **ONE_TASK_DVLA}
@@ -288,12 +295,12 @@ def gaussian_section(groups: dict[str, list[dict]], summary: dict) -> list[str]:
         gaussians = [("Gaussian PPO from the BC anchor", from_bc)] if task in ONE_TASK_DVLA else []
         gaussians += [(f"Gaussian PPO from scratch, {r} reward", f"hl-gauss-{task}-{r}") for r in ("dense", "sparse")]
         entry = summary.setdefault(task, {})
-        lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *gaussians], entry)
+        lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *gaussians], entry, trained)
         lines += paired_lines(groups, [("DVLA", "DVLA", ours, label, group) for label, group in gaussians], entry)
         if earlier := EARLIER_DVLA.get(task):
             early = entry.setdefault("earlier", {})
             lines += ["", f"Earlier DVLA cells against the same BC-Gaussian ({from_bc}):", ""]
-            lines += one_task_section(groups, earlier, early)
+            lines += one_task_section(groups, earlier, early, trained)
             lines += paired_lines(groups, [(lab, g, g, "the BC-Gaussian", from_bc) for lab, g in earlier], early)
         sections += [f"### {task}", "", *lines, ""]
     return sections
@@ -503,6 +510,22 @@ for _task, _dvla in ONE_TASK_DVLA.items():
     )
 
 
+def training_success(out: Path) -> dict[str, list[float]]:
+    """Each drawn group's training success where its runs began and where they ended: the first and the last point
+    of its mean curve over seeds (success of the last :data:`CURVE_WINDOW` finished training episodes, sampled
+    decoding as trained) in the committed ``curves/<figure>.json`` of :data:`FIGURES`."""
+    found = {}
+    for figure in FIGURES:
+        path = out / "curves" / f"{figure}.json"
+        if path.exists():
+            saved = json.loads(path.read_text())
+            if saved["window"] != CURVE_WINDOW:
+                raise ValueError(f"{path} holds curves over {saved['window']} episodes, not {CURVE_WINDOW}: redraw "
+                                 "it with python benchmarks/report_headline.py")  # fmt: skip
+            found.update({group: [curve["mean"][0], curve["mean"][-1]] for group, curve in saved["groups"].items()})
+    return found
+
+
 def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     """The text of ``headline.md`` and its summary from the committed records and figures; ``update``: first store
     what only the logs hold in the records and redraw the curves (nothing is written without it)."""
@@ -512,6 +535,11 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     earlier = [group for cells in EARLIER_DVLA.values() for _, group in cells]
     on_page = [g for g in groups if g.startswith("hl-") or g in earlier]
     with_sft_rows([r for g in on_page for r in groups[g]], out)
+    figures = {figure: runs for figure, names in FIGURES.items() if (runs := figure_runs(groups, names))}
+    if update:
+        for figure, runs in figures.items():
+            draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW, axes=("env_steps", "t"))
+    trained = training_success(out)
     summary: dict = {}
     sections = ["## MT10 (success, 50 evaluation episodes per task)", ""]
     for demos in MT10_DEFAULTS:
@@ -519,28 +547,23 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
             sections += mt10_section(groups, demos, mode, summary)
     sections += mt10_training_section(groups, summary.setdefault("MT10 training by task", {}))
     sections += ["## Fetch (200 evaluation episodes; target: FetchPickAndPlace ≥ 0.90)", ""]
-    sections += fetch_section(groups, summary.setdefault("Fetch", {}))
+    sections += fetch_section(groups, summary.setdefault("Fetch", {}), trained)
     sections += [f"## Trajectory vs final-step ({ABLATION_UPDATES} updates, 200 evaluation episodes; target: "
                  "trajectory ≥ final-step at K = 2 and > at K = 4 on both tasks)", ""]  # fmt: skip
-    sections += ablation_section(groups, summary.setdefault("ablation", {}))
+    sections += ablation_section(groups, summary.setdefault("ablation", {}), trained)
     sections += ["## DVLA vs Gaussian PPO at equal simulator steps (target: DVLA ≥ the BC-initialised Gaussian)", "",
                  "On reach-v3 and push-v3 the DVLA row starts from the defaults SFT zip of the BC anchor's demos, "
                  "which standardises observations with their statistics as the anchor does. The earlier cells start "
                  "from issue 16's SFT zips, which feed the denoiser raw observations "
                  "(benchmarks/results/gradient_agreement.md measures what that does to the policy gradient).",
                  ""]  # fmt: skip
-    sections += gaussian_section(groups, summary.setdefault("gaussian", {}))
+    sections += gaussian_section(groups, summary.setdefault("gaussian", {}), trained)
     sections += ["## Efficiency by K (timed per K on idle cores: benchmarks/results/efficiency.md)", ""]
     sections += [*efficiency_section(groups, summary.setdefault("efficiency", {})), ""]
     sections += [f"## Learning curves (rolling training success over {CURVE_WINDOW} episodes)", ""]
-    for figure, names in FIGURES.items():
-        runs = figure_runs(groups, names)
-        if update and runs:
-            draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW, axes=("env_steps", "t"))
+    for figure in figures:
         sections += [
-            f"![{n}](curves/{n}.png)"
-            for n in (figure, f"{figure}-wall")
-            if runs and (out / "curves" / f"{n}.png").exists()
+            f"![{n}](curves/{n}.png)" for n in (figure, f"{figure}-wall") if (out / "curves" / f"{n}.png").exists()
         ]
     missing = [g.name for g in headline_groups() if g.name not in groups]
     sections += (

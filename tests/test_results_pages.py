@@ -296,7 +296,7 @@ def _record(group: str, seed: int, units: list[tuple[str, str, int | None]], k: 
 
 def test_headline_targets_follow_the_records(tmp_path):
     """The headline page's verdicts come from the records: met, not met, or not run yet when a part is missing."""
-    from report_headline import MT10_TASKS, headline_page
+    from report_headline import CURVE_WINDOW, MT10_TASKS, headline_page
 
     (tmp_path / "runs").mkdir()
     fetch, mt10 = "sb3_dvla/FetchPickAndPlace-v4", "sb3_dvla/MetaWorld-MT10-v3"
@@ -321,8 +321,24 @@ def test_headline_targets_follow_the_records(tmp_path):
     records[4]["train_success_by_task"] = dict(parts=4, sim_steps=1.1e6, by_task=by_task, sim_steps_by_task=steps)
     for record in records:
         (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
+    # the training success column reads the first and last point of each group's committed mean curve
+    (tmp_path / "curves").mkdir()
+    curve = {"env_steps": [1e5, 5e5, 1e6], "mean": [0.35, 0.9, 0.43], "std": [0.0] * 3, "n_runs": 1}
+    saved = {"window": CURVE_WINDOW, "groups": {"hl-dvla-push-sft10-k2": curve}}
+    (tmp_path / "curves" / "headline-gauss-push.json").write_text(json.dumps(saved))
     text, summary = headline_page(tmp_path)
     lines = {line.split(":")[0]: line for line in text.splitlines() if line.startswith("- ")}
+    dvla_row = next(line for line in text.splitlines() if line.startswith("| DVLA (hl-dvla-push-sft10-k2)"))
+    assert "| 0.35 → 0.43 |" in dvla_row and summary["gaussian"]["push"]["hl-dvla-push-sft10-k2"][
+        "training_success_first_last"
+    ] == [0.35, 0.43]
+    gauss_row = next(line for line in text.splitlines() if line.startswith("| Gaussian PPO from the BC anchor"))
+    assert gauss_row.split(" | ")[6] == "-"  # no committed curve: no training cell
+    saved["window"] = CURVE_WINDOW + 1
+    (tmp_path / "curves" / "headline-gauss-push.json").write_text(json.dumps(saved))
+    with pytest.raises(ValueError, match="redraw"):
+        headline_page(tmp_path)
+    (tmp_path / "curves" / "headline-gauss-push.json").unlink()
     assert "**met** (greedy 0.950; 1 seed, provisional: 3 asked)" in lines["- FetchPickAndPlace ≥ 0.90"]
     assert lines["- trajectory ≥ final-step at K = 2 on both tasks"].endswith("not run yet")  # pick-place missing
     assert summary["ablation"]["push K=2"]["trajectory - final_step"][0][0] == pytest.approx(0.1)
@@ -374,8 +390,8 @@ def test_one_table_refuses_rows_from_different_sft_starts():
         "b": [_record("hl-fetchpickandplace-sft50-k2", 0, unit, 2, "1" * 10, "1" * 6 + "0" * 4)],
     }
     with pytest.raises(ValueError, match="own table"):
-        one_task_section(groups, [("A", "a"), ("B", "b")], {})
-    assert len(one_task_section(groups, [("A", "a")], {})) == 4  # header, rule, SFT start, A
+        one_task_section(groups, [("A", "a"), ("B", "b")], {}, {})
+    assert len(one_task_section(groups, [("A", "a")], {}, {})) == 4  # header, rule, SFT start, A
 
 
 WITHIN = ["1" * 7 + "000", "1" * 9 + "0"]  # hybrid 0.80 ± 0.10 against K = 1's 0.85 ± 0.05
