@@ -120,7 +120,7 @@ def markdown(record: dict) -> str:
 def main() -> None:
     th.set_num_threads(1)
     th.manual_seed(0)
-    obs = states(SFT)
+    obs = states(SFT, EPISODES)  # constants read at call time
     policies: list[tuple[str, Sampler]] = [
         (f"DVLA SFT ({SFT.name}, K = 2)", sb3_sampler(SFT)),
         (f"DVLA SFT, defaults ({DEFAULT_SFT.name}: standardised observations), K = 2", sb3_sampler(DEFAULT_SFT)),
@@ -132,7 +132,7 @@ def main() -> None:
     rows = []
     for name, sample in policies:
         th.manual_seed(0)
-        rows.append(dict(policy=name, **spread_of(sample, obs)))
+        rows.append(dict(policy=name, **spread_of(sample, obs, DRAWS)))
         print(rows[-1], flush=True)
     record = dict(env=ENV, states=len(obs), draws=DRAWS, episodes=EPISODES, rows=rows)
     publish("exploration_spread", record, markdown)

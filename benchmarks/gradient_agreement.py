@@ -234,7 +234,7 @@ def main() -> None:
     for name, build in builds:
         for seed in SEEDS:
             env = make_vec_env(ENV, n_envs=N_ENVS, seed=seed)
-            rows.append(dict(policy=name, **agreement(build(env, seed), seed)))
+            rows.append(dict(policy=name, **agreement(build(env, seed), seed, SPLITS)))  # SPLITS read at call time
             env.close()
             print(rows[-1], flush=True)
     record = dict(env=ENV, n_envs=N_ENVS, n_steps=N_STEPS, splits=SPLITS, rank_sample=RANK_SAMPLE, gamma=GAMMA,

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 from stable_baselines3.common.env_util import make_vec_env
@@ -12,6 +14,15 @@ import sb3_dvla  # noqa: F401  (registers the policy alias and env ids)
 from sb3_dvla import ActionChunkWrapper
 
 MakeEnv = Callable[..., VecEnv]
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def benchmarks_on_path() -> Iterator[Path]:
+    """``benchmarks/`` importable for one test module (its scripts import each other as top-level modules)."""
+    sys.path.insert(0, str(BENCHMARKS))
+    yield BENCHMARKS
+    sys.path.remove(str(BENCHMARKS))
 
 
 @pytest.fixture

@@ -9,16 +9,14 @@ from pathlib import Path
 
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+pytestmark = pytest.mark.usefixtures("benchmarks_on_path")
 
 
 @pytest.fixture()
 def inflight():
-    sys.path.insert(0, str(BENCHMARKS))
     import inflight as module
 
-    yield module
-    sys.path.remove(str(BENCHMARKS))
+    return module
 
 
 def test_pack_and_unpack_restore_an_unfinished_run(inflight, tmp_path):
@@ -46,11 +44,8 @@ def test_pack_and_unpack_restore_an_unfinished_run(inflight, tmp_path):
 
 
 def test_the_benchmarks_name_the_checkpoint_file_as_resumable_writes_it(tmp_path):
-    sys.path.insert(0, str(BENCHMARKS))
-    try:
-        from common import checkpoint_file, checkpoint_folder
-    finally:
-        sys.path.remove(str(BENCHMARKS))
+    from common import checkpoint_file, checkpoint_folder
+
     from sb3_dvla.callbacks.resume import Resumable
 
     assert checkpoint_file(tmp_path) == Resumable(checkpoint_folder(tmp_path)).file

@@ -7,7 +7,6 @@ without its page shows up here.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,11 +16,7 @@ RESULTS = BENCHMARKS / "results"
 EPISODES = 50  # the SFT scripts' evaluation episodes per task (their --episodes default, used for every page)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def benchmarks_on_path():
-    sys.path.insert(0, str(BENCHMARKS))
-    yield
-    sys.path.remove(str(BENCHMARKS))
+pytestmark = pytest.mark.usefixtures("benchmarks_on_path")
 
 
 def cells(folder: Path) -> list[dict]:

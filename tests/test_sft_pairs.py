@@ -3,24 +3,17 @@
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import asdict
-from pathlib import Path
 
 import pytest
 from stable_baselines3 import PPO
 
 from sb3_dvla.evaluation import MODES, evaluate_model, paired_difference
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 ENV = "sb3_dvla/TargetChunk-v0"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def benchmarks_on_path():
-    sys.path.insert(0, str(BENCHMARKS))
-    yield
-    sys.path.remove(str(BENCHMARKS))
+pytestmark = pytest.mark.usefixtures("benchmarks_on_path")
 
 
 def test_sft_rows_are_evaluated_once_on_the_runs_episodes_then_read_back(tmp_path, monkeypatch):

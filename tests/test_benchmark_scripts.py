@@ -1,0 +1,64 @@
+"""The diagnostic scripts of ``benchmarks/`` run end to end at toy sizes (their pages' figures are rebuilt from
+their JSON in test_results_pages.py; this checks that the scripts themselves still build their envs and policies
+from the committed files and measure what they say). Nothing under ``benchmarks/results`` is written."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.usefixtures("benchmarks_on_path")
+
+
+def captured(monkeypatch: pytest.MonkeyPatch, module: object) -> dict:
+    """Replace ``module.publish`` so that a script's record lands in the returned dict, not in results/."""
+    out: dict = {}
+
+    def publish(name: str, record: dict, page) -> None:
+        out.update(name=name, record=record, page=page(record))
+
+    monkeypatch.setattr(module, "publish", publish)
+    return out
+
+
+def test_gradient_agreement_runs_on_every_policy(monkeypatch):
+    import gradient_agreement as script
+
+    for name, value in dict(N_ENVS=2, N_STEPS=8, SPLITS=2, RANK_SAMPLE=4, SEEDS=(0,)).items():
+        monkeypatch.setattr(script, name, value)
+    out = captured(monkeypatch, script)
+    script.main()
+    rows = out["record"]["rows"]
+    assert len(rows) == 4 and {row["decisions"] for row in rows} == {16}  # 2 DVLA zips (one at K = 1), Gaussian
+    for row in rows:
+        assert 1 / 16 <= row["top1_share"] <= 1 and row["norm_max_over_median"] >= 1
+        assert 0 < row["top_direction_share"] <= row["top5_direction_share"] <= 1 + 1e-6
+        assert -1 <= row["cosine_mean"] <= 1
+    assert out["name"] == "gradient_agreement" and rows[-1]["policy"] in out["page"]
+
+
+def test_exploration_spread_samples_every_policy(monkeypatch):
+    import exploration_spread as script
+
+    monkeypatch.setattr(script, "EPISODES", 1)
+    monkeypatch.setattr(script, "DRAWS", 3)
+    out = captured(monkeypatch, script)
+    script.main()
+    rows = {row["policy"]: row for row in out["record"]["rows"]}
+    assert len(rows) == 6 and out["record"]["states"] > 0
+    anchor = next(row for name, row in rows.items() if name.startswith("BC-Gaussian at its start"))
+    assert anchor["spread"] > 0 and anchor["frozen"] == 0  # continuous draws never repeat an entry exactly
+    assert all(0 <= row["frozen"] <= 1 and row["spread"] >= 0 for row in rows.values())
+
+
+def test_bc_saturation_clip_bounds_the_mean(monkeypatch, tmp_path):
+    import bc_saturation as script
+
+    monkeypatch.setattr(script, "OUT", tmp_path / "saturation.json")
+    monkeypatch.setattr(sys, "argv", ["bc_saturation.py", "--n-envs", "2", "--n-steps", "8", "--batch", "8"])
+    script.main()
+    unclipped, clipped = json.loads((tmp_path / "saturation.json").read_text())["rows"]
+    assert unclipped["clip_mean"] is None and clipped["clip_mean"] == 5.0
+    assert clipped["max_abs_mean"] <= 5.0 + 1e-6 < unclipped["max_abs_mean"]  # the drifted policy's mean ran past 5
