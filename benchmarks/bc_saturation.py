@@ -94,6 +94,7 @@ def main() -> None:
     parser.add_argument("--n-steps", type=int, default=RECIPE["n_steps"])
     parser.add_argument("--batch", type=int, default=RECIPE["batch_size"])
     parser.add_argument("--seed", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=OUT, help="where the record goes")
     args = parser.parse_args()
     th.set_num_threads(1)
     if args.checkpoint:
@@ -104,7 +105,7 @@ def main() -> None:
     record = dict(state=str(STATE.relative_to(ROOT)), decisions_trained=saved["num_timesteps"], env=ENV,
                   lr=args.lr, n_envs=args.n_envs, n_steps=args.n_steps, batch=args.batch, seed=args.seed,
                   machine=machine(), rows=rows)  # fmt: skip
-    OUT.write_text(json.dumps(record, indent=1))
+    args.out.write_text(json.dumps(record, indent=1))
     for row in rows:
         print(json.dumps(row))
 

@@ -5,6 +5,7 @@ from the committed files and measure what they say). Nothing under ``benchmarks/
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 
 import pytest
@@ -53,12 +54,12 @@ def test_exploration_spread_samples_every_policy(monkeypatch):
     assert all(0 <= row["frozen"] <= 1 and row["spread"] >= 0 for row in rows.values())
 
 
-def test_bc_saturation_clip_bounds_the_mean(monkeypatch, tmp_path):
-    import bc_saturation as script
-
-    monkeypatch.setattr(script, "OUT", tmp_path / "saturation.json")
-    monkeypatch.setattr(sys, "argv", ["bc_saturation.py", "--n-envs", "2", "--n-steps", "8", "--batch", "8"])
-    script.main()
-    unclipped, clipped = json.loads((tmp_path / "saturation.json").read_text())["rows"]
+def test_bc_saturation_clip_bounds_the_mean(benchmarks_on_path, tmp_path):
+    """Run as its command line runs it, in a fresh interpreter (an env made before ``sb3_dvla`` registers its ids
+    fails only there)."""
+    out = tmp_path / "saturation.json"
+    command = [sys.executable, str(benchmarks_on_path / "bc_saturation.py"), "--n-envs", "2", "--n-steps", "8"]
+    subprocess.run([*command, "--batch", "8", "--out", str(out)], check=True, capture_output=True, timeout=300)
+    unclipped, clipped = json.loads(out.read_text())["rows"]
     assert unclipped["clip_mean"] is None and clipped["clip_mean"] == 5.0
     assert clipped["max_abs_mean"] <= 5.0 + 1e-6 < unclipped["max_abs_mean"]  # the drifted policy's mean ran past 5
