@@ -24,6 +24,9 @@ MT10 = "sb3_dvla/MetaWorld-MT10-v3"
 PUSH, PICK = "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchPickAndPlace-v4"
 MT10_SFT = SFT / "MetaWorld-MT10-v3-50demos.zip"
 PUSH_MT1, PUSH_MT1_SFT = "sb3_dvla/MetaWorld-push-v3", SFT / "MetaWorld-push-v3-10demos.zip"
+#: push-v3's 10-demo SFT with the ordinal output head (sft_sweep.py setting soft2-min4000-ordinal, seed 0, copied
+#: from its uncommitted models/): 0.88 greedy on the sweep's 50 episodes, the defaults zip 0.36, the BC anchor 0.56
+PUSH_MT1_ORDINAL_SFT = SFT / "probes" / "MetaWorld-push-v3-10demos-ordinal.zip"
 FETCH_SFT = {PUSH: SFT / "FetchPush-v4-50demos.zip", PICK: SFT / "FetchPickAndPlace-v4-50demos.zip"}
 MT10_DECISIONS, FETCH_DECISIONS, ABLATION_DECISIONS, MT1_DECISIONS = 40_000, 20_000, 20_000, 80_000
 MT1_EPISODES = 200  # one task: 4x the episodes, so that a 0.1 difference is ~2 standard errors
@@ -479,6 +482,22 @@ GROUPS: tuple[Group, ...] = (
         hyperparams={**GROUP, "learning_rate": "1e-5"},
         eval_episodes=MT1_EPISODES,
         resumable_from=0,
+    ),
+    # the headline's hl-dvla-push recipe (paper-group, 48 updates, standardised observations) from the ordinal-head
+    # SFT of the same 10 demos, which starts above the BC anchor: is the DVLA vs BC-Gaussian gap on push-v3 the
+    # start (the defaults SFT's 0.335) or the learner?
+    Group(
+        "compare",
+        "mt1-push-sft10-ordinal-k2-paper-group",
+        PUSH_MT1,
+        SCALE_DECISIONS,
+        PUSH_MT1_ORDINAL_SFT,
+        policy_kwargs=K2,
+        hyperparams=GROUP,
+        eval_episodes=MT1_EPISODES,
+        max_seed=1,
+        resumable_from=0,
+        paired_sft=True,
     ),
     # rollout temperature 1.6 (SimpleVLA-RL's) for the whole group run on push-v3, instead of a continuation: the
     # T = 1.0 / 1.6 continuations of push's group runs need their final models, which were never committed

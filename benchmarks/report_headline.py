@@ -41,10 +41,11 @@ ONE_TASK_DVLA = {  # the DVLA side of "DVLA ≥ the BC-initialised Gaussian": fr
     "reach": "hl-dvla-reach-sft50-k2",
     "push": "hl-dvla-push-sft10-k2",
 }
-#: task -> [(label, group), ...]: the earlier DVLA cells of scale.md (rl_at_scale.md) against the same Gaussian: from
-#: issue 16's SFT zips, which feed the denoiser raw observations (``normalize_observations=False``), same decisions;
-#: each task's own table (another SFT start), with its DVLA − BC-Gaussian
-EARLIER_DVLA = {
+#: task -> [(label, group), ...]: other DVLA cells against the same Gaussian, each from another SFT zip of the same
+#: demos, in a table per start with its DVLA − BC-Gaussian, and in a clause of the verdict (which they do not
+#: decide): the earlier cells of scale.md (rl_at_scale.md), from issue 16's SFT zips, which feed the denoiser raw
+#: observations (``normalize_observations=False``), and the ordinal-head SFT probe (sft_sweep.py), same decisions
+OTHER_DVLA = {
     "reach": [("DVLA, issue 16's SFT (raw observations), paper-group recipe", "mt1-reach-sft50-k2-paper-group")],
     "push": [
         ("DVLA, issue 16's SFT (raw observations), paper-group recipe", "mt1-push-sft10-k2-paper-group"),
@@ -52,6 +53,10 @@ EARLIER_DVLA = {
             "DVLA, issue 16's SFT, at the BC-Gaussian's PPO step (1,536 updates of 512 decisions, 4 epochs of 2 "
             "minibatches, lr 1e-5)",
             "mt1-push-sft10-k2-gaussrecipe",
+        ),
+        (
+            "DVLA, ordinal-head SFT (standardised observations), paper-group recipe",
+            "mt1-push-sft10-ordinal-k2-paper-group",
         ),
     ],
 }
@@ -287,7 +292,7 @@ def ablation_section(groups: dict[str, list[dict]], summary: dict, trained: dict
 
 def gaussian_section(groups: dict[str, list[dict]], summary: dict, trained: dict[str, list[float]]) -> list[str]:
     """DVLA against the Gaussian baselines on each task, and DVLA − Gaussian on the same episodes, greedy; under a
-    one-task comparison, the :data:`EARLIER_DVLA` cells in their own table (their own SFT start)."""
+    one-task comparison, the recorded :data:`OTHER_DVLA` cells in a table per SFT start."""
     dvla = {"mt10": "hl-mt10-sft50-hybrid", **ONE_TASK_DVLA}
     sections = []
     for task, ours in dvla.items():
@@ -297,11 +302,15 @@ def gaussian_section(groups: dict[str, list[dict]], summary: dict, trained: dict
         entry = summary.setdefault(task, {})
         lines = one_task_section(groups, [(f"DVLA ({ours})", ours), *gaussians], entry, trained)
         lines += paired_lines(groups, [("DVLA", "DVLA", ours, label, group) for label, group in gaussians], entry)
-        if earlier := EARLIER_DVLA.get(task):
-            early = entry.setdefault("earlier", {})
-            lines += ["", f"Earlier DVLA cells against the same BC-Gaussian ({from_bc}):", ""]
-            lines += one_task_section(groups, earlier, early, trained)
-            lines += paired_lines(groups, [(lab, g, g, "the BC-Gaussian", from_bc) for lab, g in earlier], early)
+        starts: dict[str, list[tuple[str, str]]] = {}  # SFT zip -> its recorded other cells
+        for label, group in OTHER_DVLA.get(task, []):
+            if records := groups.get(group):
+                starts.setdefault(str(records[0]["run"]["sft"]), []).append((label, group))
+        other = entry.setdefault("other", {}) if starts else {}
+        for start, cells in starts.items():
+            lines += ["", f"Other DVLA starts against the same BC-Gaussian ({from_bc}): from `{start}`", ""]
+            lines += one_task_section(groups, cells, other, trained)
+            lines += paired_lines(groups, [(lab, g, g, "the BC-Gaussian", from_bc) for lab, g in cells], other)
         sections += [f"### {task}", "", *lines, ""]
     return sections
 
@@ -479,14 +488,14 @@ def targets(summary: dict) -> list[str]:
         measured = bc and f"DVLA - Gaussian {delta(bc)}" + starts_and_lifts(entry, ours, f"hl-gauss-bc-{task}")
         name = f"DVLA ≥ the BC-initialised Gaussian on {task}-v3"
         line = verdict(name, measured, bool(bc) and mean_delta(bc) >= 0, len(bc) if bc else 0)
-        early = entry.get("earlier", {})
-        cells = [(label, pairs, group) for label, group in EARLIER_DVLA.get(task, [])
-                 if (pairs := early.get(f"{group} - hl-gauss-bc-{task}"))]  # fmt: skip
+        other = entry.get("other", {})
+        cells = [(label, pairs, group) for label, group in OTHER_DVLA.get(task, [])
+                 if (pairs := other.get(f"{group} - hl-gauss-bc-{task}"))]  # fmt: skip
         if cells:
             clauses = [f"{label}: DVLA - Gaussian {delta(pairs)}, lift over its SFT start "
-                       f"{delta(lift) if (lift := early[group]['delta'][GREEDY]) else '-'} ({n_seeds(len(pairs))})"
+                       f"{delta(lift) if (lift := other[group]['delta'][GREEDY]) else '-'} ({n_seeds(len(pairs))})"
                        for label, pairs, group in cells]  # fmt: skip
-            line += f"; earlier cells: {'; '.join(clauses)}"
+            line += f"; other DVLA starts: {'; '.join(clauses)}"
         lines.append(line)
     return ["## The issue's targets", "", *lines, ""]
 
@@ -503,7 +512,7 @@ for _task in ("push", "pick-place"):
 for _task, _dvla in ONE_TASK_DVLA.items():
     FIGURES[f"headline-gauss-{_task}"] = (
         _dvla,
-        *(group for _, group in EARLIER_DVLA.get(_task, [])),
+        *(group for _, group in OTHER_DVLA.get(_task, [])),
         f"hl-gauss-bc-{_task}",
         f"hl-gauss-{_task}-dense",
         f"hl-gauss-{_task}-sparse",
@@ -532,8 +541,8 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     groups = load_groups(out)
     if update:
         store_log_facts(out, [r for g in groups if g.startswith("hl-") for r in groups[g]])
-    earlier = [group for cells in EARLIER_DVLA.values() for _, group in cells]
-    on_page = [g for g in groups if g.startswith("hl-") or g in earlier]
+    other = [group for cells in OTHER_DVLA.values() for _, group in cells]
+    on_page = [g for g in groups if g.startswith("hl-") or g in other]
     with_sft_rows([r for g in on_page for r in groups[g]], out)
     figures = {figure: runs for figure, names in FIGURES.items() if (runs := figure_runs(groups, names))}
     if update:
@@ -553,9 +562,10 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     sections += ablation_section(groups, summary.setdefault("ablation", {}), trained)
     sections += ["## DVLA vs Gaussian PPO at equal simulator steps (target: DVLA ≥ the BC-initialised Gaussian)", "",
                  "On reach-v3 and push-v3 the DVLA row starts from the defaults SFT zip of the BC anchor's demos, "
-                 "which standardises observations with their statistics as the anchor does. The earlier cells start "
-                 "from issue 16's SFT zips, which feed the denoiser raw observations "
-                 "(benchmarks/results/gradient_agreement.md measures what that does to the policy gradient).",
+                 "which standardises observations with their statistics as the anchor does. The other DVLA starts "
+                 "are other SFT zips of the same demos: issue 16's, which feed the denoiser raw observations "
+                 "(benchmarks/results/gradient_agreement.md measures what that does to the policy gradient), and "
+                 "on push-v3 one with the ordinal output head (benchmarks/sft_sweep.py).",
                  ""]  # fmt: skip
     sections += gaussian_section(groups, summary.setdefault("gaussian", {}), trained)
     sections += ["## Efficiency by K (timed per K on idle cores: benchmarks/results/efficiency.md)", ""]

@@ -310,6 +310,8 @@ def test_headline_targets_follow_the_records(tmp_path):
         # earlier cells from another SFT (0.25): the paper-group recipe 0.25 -> 0.40, the Gaussian's PPO step -> 0.65
         _record("mt1-push-sft10-k2-paper-group", 0, one_push, 2, "1" * 8 + "0" * 12, "1" * 5 + "0" * 15),
         _record("mt1-push-sft10-k2-gaussrecipe", 0, one_push, 2, "1" * 13 + "0" * 7, "1" * 5 + "0" * 15),
+        # a third SFT zip of the same demos (0.85): its own table, 0.85 -> 0.95
+        _record("mt1-push-sft10-ordinal-k2-paper-group", 0, one_push, 2, "1" * 19 + "0", "1" * 17 + "000"),
     ]
     by_task = {str(i): [0.3, 0.3, 0.4, 0.5] if i == 0 else [0.9, 1.0, 1.0, 1.0] for i in range(len(MT10_TASKS))}
     steps = {str(i): 2e5 if i == 0 else 1e5 for i in range(len(MT10_TASKS))}
@@ -357,20 +359,26 @@ def test_headline_targets_follow_the_records(tmp_path):
     assert ", Gaussian +0.050 ± " in gauss and lines["- DVLA ≥ the BC-initialised Gaussian on reach-v3"].endswith(
         "not run yet"
     )
-    # the earlier cells (their own SFT start, their own table) in the verdict's clause, not deciding it
-    from report_headline import EARLIER_DVLA
+    # the other DVLA starts (a table per SFT start) in the verdict's clause, not deciding it
+    from report_headline import OTHER_DVLA
 
-    probe = EARLIER_DVLA["push"][1][0]  # the DVLA policy at the BC-Gaussian's PPO step, from the earlier SFT
+    probe = OTHER_DVLA["push"][1][0]  # the DVLA policy at the BC-Gaussian's PPO step, from the earlier SFT
     earlier = (
-        "; earlier cells: DVLA, issue 16's SFT (raw observations), paper-group recipe: DVLA - Gaussian -0.200 ± 0."
+        "; other DVLA starts: DVLA, issue 16's SFT (raw observations), paper-group recipe: DVLA - Gaussian -0.200 ± 0."
     )
     assert earlier in gauss and ", lift over its SFT start +0.150 ± 0." in gauss
     assert f"; {probe}: DVLA - Gaussian +0.050 ± 0." in gauss and ", lift over its SFT start +0.400 ± 0." in gauss
     assert gauss.startswith("- DVLA ≥ the BC-initialised Gaussian on push-v3: not met (DVLA - Gaussian -0.100")
-    main, early = text.split("### push\n")[1].split("## ")[0].split("Earlier DVLA cells")
+    main, early, ordinal = text.split("### push\n")[1].split("## ")[0].split("Other DVLA starts")
     assert "| SFT start | - | 0.350 | 0.350 |" in main and "| BC anchor start | - | 0.550 | 0.550 |" in main
+    assert early.startswith(" against the same BC-Gaussian (hl-gauss-bc-push): from `benchmarks/results/sft/Meta")
     assert "| SFT start | - | 0.250 | 0.250 |" in early and f"| {probe} | 1 | 0.650 |" in early
     assert f"{probe} - the BC-Gaussian, greedy, paired per seed: +0.050 ± 0." in early
+    label = OTHER_DVLA["push"][2][0]
+    assert "sft/probes/MetaWorld-push-v3-10demos-ordinal.zip`" in ordinal.splitlines()[0]
+    assert "| SFT start | - | 0.850 | 0.850 |" in ordinal and f"| {label} | 1 | 0.950 |" in ordinal
+    assert f"{label} - the BC-Gaussian, greedy, paired per seed: +0.350 ± 0." in ordinal
+    assert f"; {label}: DVLA - Gaussian +0.350 ± 0." in gauss and gauss.count("DVLA - Gaussian") == 4
     # efficiency by K: 100 s of training over 48 updates and 1M simulator steps
     assert "| K=1 | hl-mt10-sft10-k1 | 1 | 1.00M | 48 | 2 | 100 |" in text
 
@@ -430,14 +438,19 @@ def test_hybrid_target_is_decided_by_the_seed_spread(tmp_path, monkeypatch, hybr
 
 def test_every_headline_run_starts_from_a_committed_file():
     """A headline run's --sft zip or --bc anchor is in git (a fresh clone can launch every run): the four MT10 and
-    Fetch SFT zips, and the one-task SFT zip and BC anchor of reach-v3 and push-v3."""
+    Fetch SFT zips, and the one-task SFT zip and BC anchor of reach-v3 and push-v3; so is the SFT zip of every
+    other DVLA start on the page."""
     import subprocess
 
-    from experiments import ROOT, headline_groups
+    from experiments import GROUPS, ROOT, headline_groups
+    from report_headline import OTHER_DVLA
 
     tracked = set(subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split())
     starts = {str(p.relative_to(ROOT)) for g in headline_groups() for p in (g.sft, g.bc) if p is not None}
     assert len(starts) == 8 and starts <= tracked, starts - tracked
+    other = {g for cells in OTHER_DVLA.values() for _, g in cells}
+    found = {g.name: str(g.sft.relative_to(ROOT)) for g in GROUPS if g.name in other and g.sft is not None}
+    assert set(found) == other and set(found.values()) <= tracked, set(found.values()) - tracked
 
 
 def test_headline_runs_launch_the_targets_seeds_first(monkeypatch):
