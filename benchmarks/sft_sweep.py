@@ -135,8 +135,7 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "soft2-min4000-floor0.1": dict(target_sigma=2.0, min_updates=4000, obs_min_std=0.1),
     "soft2-min4000-floor0.2": dict(target_sigma=2.0, min_updates=4000, obs_min_std=0.2),
     # augmentation on top of the defaults (obs-noise* above ran one-hot, without min_updates, and stopped at epoch
-    # 22 on push-v3 from 10 demos): the 10-demo push-v3 model fits its training chunks far better than held-out
-    # ones (validation loss 2.67 against 2.04 at the kept epoch)
+    # 22 on push-v3 from 10 demos): the defaults' 10-demo push-v3 model scores under the BC anchor (0.36 vs 0.56)
     **{f"soft2-min4000-noise{n}": dict(target_sigma=2.0, min_updates=4000, obs_noise=float(n)) for n in ("0.1", "0.3")},
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
