@@ -476,7 +476,9 @@ def targets(summary: dict) -> list[str]:
     for k, strict in ((2, False), (4, True)):
         found = {t: summary["ablation"][f"{t} K={k}"].get("trajectory - final_step") for t in ("push", "pick-place")}
         done = {t: v for t, v in found.items() if v}
-        measured = ", ".join(f"{t} {delta(v)}" for t, v in done.items()) if len(done) == len(found) else None
+        counts = {len(v) for v in done.values()}  # per task where the tasks have different seed counts
+        measured = ", ".join(f"{t} {delta(v)}" + (f" ({n_seeds(len(v))})" if len(counts) > 1 else "")
+                             for t, v in done.items()) if len(done) == len(found) else None  # fmt: skip
         met = all(mean_delta(v) > standard_error(v) if strict else mean_delta(v) >= 0 for v in done.values())
         n = min((len(v) for v in done.values()), default=0)
         name = f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks"

@@ -501,6 +501,26 @@ def test_trajectory_beats_final_step_only_by_more_than_its_standard_error(tmp_pa
     text, _ = headline_page(tmp_path)
     line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
     assert f"(by more than its standard error): {state} (push +0.100 ± " in line
+    assert "seed)" not in line.split(";")[0]  # one seed count for both tasks: only the line's own
+
+
+def test_trajectory_verdict_names_each_tasks_seeds_when_they_differ(tmp_path):
+    """push-v3 with 2 seeds and pick-place-v3 with 1: the K = 4 line gives each task's count, then the smaller
+    one as the line's (it decides how provisional the verdict is)."""
+    from report_headline import headline_page
+
+    (tmp_path / "runs").mkdir()
+    mt10, half = "sb3_dvla/MetaWorld-MT10-v3", "1" * 10 + "0" * 10
+    for task, index, seeds in (("push", 1, (0, 1)), ("pick-place", 2, (0,))):
+        unit = [(f"MT10/{task}-v3", mt10, index)]
+        for seed in seeds:
+            for record in (_record(f"hl-{task}-sft10-k4-trajectory", seed, unit, 4, "1" * 12 + "0" * 8, half),
+                           _record(f"hl-{task}-sft10-k4-final_step", seed, unit, 4, half, half)):  # fmt: skip
+                (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
+    text, _ = headline_page(tmp_path)
+    line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
+    assert "push +0.100 ± 0.000 (2 seeds), pick-place +0.100 ± " in line
+    assert "(1 seed); 1 seed, provisional" in line
 
 
 def _bc_tune_logs(out: Path, name: str, successes: list[bool], stops: int, kls: list[float]) -> None:
