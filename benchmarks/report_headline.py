@@ -479,7 +479,11 @@ def targets(summary: dict) -> list[str]:
         counts = {len(v) for v in done.values()}  # per task where the tasks have different seed counts
         measured = ", ".join(f"{t} {delta(v)}" + (f" ({n_seeds(len(v))})" if len(counts) > 1 else "")
                              for t, v in done.items()) if len(done) == len(found) else None  # fmt: skip
-        met = all(mean_delta(v) > standard_error(v) if strict else mean_delta(v) >= 0 for v in done.values())
+        passed = {t: mean_delta(v) > standard_error(v) if strict else mean_delta(v) >= 0 for t, v in done.items()}
+        met = all(passed.values())
+        if measured:  # why a task fails over several seeds: each seed's paired difference ± its standard error
+            measured += "".join(f"; {t} by seed: " + " / ".join(f"{d:+.3f} ± {se:.3f}" for d, se in done[t])
+                                for t, ok in passed.items() if not ok and len(done[t]) > 1)  # fmt: skip
         n = min((len(v) for v in done.values()), default=0)
         name = f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks"
         name += " (by more than its standard error)" if strict else ""

@@ -521,6 +521,27 @@ def test_trajectory_verdict_names_each_tasks_seeds_when_they_differ(tmp_path):
     line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
     assert "push +0.100 ± 0.000 (2 seeds), pick-place +0.100 ± " in line
     assert "(1 seed); 1 seed, provisional" in line
+    assert "by seed" not in line  # met: no reason to give
+
+
+def test_trajectory_verdict_gives_each_seed_of_a_task_that_fails(tmp_path):
+    """At K = 4, push-v3 ahead at seed 0 (+0.100) and tied at seed 1: +0.050 ± 0.050 is not above its standard
+    error, and the line says why, seed by seed; pick-place-v3 (ahead at both) is not listed."""
+    from report_headline import headline_page
+
+    (tmp_path / "runs").mkdir()
+    mt10, half, ahead = "sb3_dvla/MetaWorld-MT10-v3", "1" * 10 + "0" * 10, "1" * 12 + "0" * 8
+    for task, index in (("push", 1), ("pick-place", 2)):
+        unit = [(f"MT10/{task}-v3", mt10, index)]
+        for seed in (0, 1):
+            trajectory = half if task == "push" and seed == 1 else ahead
+            for record in (_record(f"hl-{task}-sft10-k4-trajectory", seed, unit, 4, trajectory, half),
+                           _record(f"hl-{task}-sft10-k4-final_step", seed, unit, 4, half, half)):  # fmt: skip
+                (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
+    text, _ = headline_page(tmp_path)
+    line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
+    assert "not met (push +0.050 ± 0.050, pick-place +0.100 ± 0.000; push by seed: +0.100 ± " in line
+    assert " / +0.000 ± 0.000; 2 seeds" in line and "pick-place by seed" not in line
 
 
 def _bc_tune_logs(out: Path, name: str, successes: list[bool], stops: int, kls: list[float]) -> None:
