@@ -484,7 +484,7 @@ def targets(summary: dict) -> list[str]:
         if measured:  # why a task fails over several seeds: each seed's paired difference ± its standard error
             measured += "".join(f"; {t} by seed: " + " / ".join(f"{d:+.3f} ± {se:.3f}" for d, se in done[t])
                                 for t, ok in passed.items() if not ok and len(done[t]) > 1)  # fmt: skip
-        n = min((len(v) for v in done.values()), default=0)
+        n = min(counts, default=0)
         name = f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks"
         name += " (by more than its standard error)" if strict else ""
         lines.append(verdict(name, measured, met, n))

@@ -481,25 +481,31 @@ def test_headline_runs_launch_the_targets_seeds_first(monkeypatch):
     assert [r.seed for r in mt10] == sorted(r.seed for r in mt10)
 
 
-@pytest.mark.parametrize(
-    ("pick_trajectory", "state"), [("1" * 12 + "0" * 8, "**met**"), ("1" * 10 + "0" * 10, "not met")]
-)
+HALF, AHEAD = "1" * 10 + "0" * 10, "1" * 12 + "0" * 8  #: 20 episodes' outcomes: 0.50 and 0.60 success
+
+
+def _k4_verdict(out: Path, trajectory: dict[tuple[str, int], str]) -> str:
+    """The headline page's K = 4 trajectory verdict line from records of the push-v3 / pick-place-v3 cells: per
+    (task, seed) of ``trajectory``, a trajectory run with those outcomes and a final-step run at :data:`HALF`
+    (both from an SFT start at :data:`HALF`)."""
+    from report_headline import headline_page
+
+    (out / "runs").mkdir()
+    index = {"push": 1, "pick-place": 2}
+    for (task, seed), outcomes in trajectory.items():
+        unit = [(f"MT10/{task}-v3", "sb3_dvla/MetaWorld-MT10-v3", index[task])]
+        for record in (_record(f"hl-{task}-sft10-k4-trajectory", seed, unit, 4, outcomes, HALF),
+                       _record(f"hl-{task}-sft10-k4-final_step", seed, unit, 4, HALF, HALF)):  # fmt: skip
+            (out / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
+    text, _ = headline_page(out)
+    return next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
+
+
+@pytest.mark.parametrize(("pick_trajectory", "state"), [(AHEAD, "**met**"), (HALF, "not met")])
 def test_trajectory_beats_final_step_only_by_more_than_its_standard_error(tmp_path, pick_trajectory, state):
     """At K = 4 the target is strict: trajectory − final-step must exceed its standard error on both tasks (a
     difference of 0 ± 0 on pick-place-v3 is not met, even with push-v3 ahead)."""
-    from report_headline import headline_page
-
-    (tmp_path / "runs").mkdir()
-    mt10, half = "sb3_dvla/MetaWorld-MT10-v3", "1" * 10 + "0" * 10
-    records = []
-    for task, index, trajectory in (("push", 1, "1" * 12 + "0" * 8), ("pick-place", 2, pick_trajectory)):
-        unit = [(f"MT10/{task}-v3", mt10, index)]
-        records += [_record(f"hl-{task}-sft10-k4-trajectory", 0, unit, 4, trajectory, half),
-                    _record(f"hl-{task}-sft10-k4-final_step", 0, unit, 4, half, half)]  # fmt: skip
-    for record in records:
-        (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
-    text, _ = headline_page(tmp_path)
-    line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
+    line = _k4_verdict(tmp_path, {("push", 0): AHEAD, ("pick-place", 0): pick_trajectory})
     assert f"(by more than its standard error): {state} (push +0.100 ± " in line
     assert "seed)" not in line.split(";")[0]  # one seed count for both tasks: only the line's own
 
@@ -507,18 +513,7 @@ def test_trajectory_beats_final_step_only_by_more_than_its_standard_error(tmp_pa
 def test_trajectory_verdict_names_each_tasks_seeds_when_they_differ(tmp_path):
     """push-v3 with 2 seeds and pick-place-v3 with 1: the K = 4 line gives each task's count, then the smaller
     one as the line's (it decides how provisional the verdict is)."""
-    from report_headline import headline_page
-
-    (tmp_path / "runs").mkdir()
-    mt10, half = "sb3_dvla/MetaWorld-MT10-v3", "1" * 10 + "0" * 10
-    for task, index, seeds in (("push", 1, (0, 1)), ("pick-place", 2, (0,))):
-        unit = [(f"MT10/{task}-v3", mt10, index)]
-        for seed in seeds:
-            for record in (_record(f"hl-{task}-sft10-k4-trajectory", seed, unit, 4, "1" * 12 + "0" * 8, half),
-                           _record(f"hl-{task}-sft10-k4-final_step", seed, unit, 4, half, half)):  # fmt: skip
-                (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
-    text, _ = headline_page(tmp_path)
-    line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
+    line = _k4_verdict(tmp_path, {("push", 0): AHEAD, ("push", 1): AHEAD, ("pick-place", 0): AHEAD})
     assert "push +0.100 ± 0.000 (2 seeds), pick-place +0.100 ± " in line
     assert "(1 seed); 1 seed, provisional" in line
     assert "by seed" not in line  # met: no reason to give
@@ -527,19 +522,8 @@ def test_trajectory_verdict_names_each_tasks_seeds_when_they_differ(tmp_path):
 def test_trajectory_verdict_gives_each_seed_of_a_task_that_fails(tmp_path):
     """At K = 4, push-v3 ahead at seed 0 (+0.100) and tied at seed 1: +0.050 ± 0.050 is not above its standard
     error, and the line says why, seed by seed; pick-place-v3 (ahead at both) is not listed."""
-    from report_headline import headline_page
-
-    (tmp_path / "runs").mkdir()
-    mt10, half, ahead = "sb3_dvla/MetaWorld-MT10-v3", "1" * 10 + "0" * 10, "1" * 12 + "0" * 8
-    for task, index in (("push", 1), ("pick-place", 2)):
-        unit = [(f"MT10/{task}-v3", mt10, index)]
-        for seed in (0, 1):
-            trajectory = half if task == "push" and seed == 1 else ahead
-            for record in (_record(f"hl-{task}-sft10-k4-trajectory", seed, unit, 4, trajectory, half),
-                           _record(f"hl-{task}-sft10-k4-final_step", seed, unit, 4, half, half)):  # fmt: skip
-                (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
-    text, _ = headline_page(tmp_path)
-    line = next(x for x in text.splitlines() if x.startswith("- trajectory > final-step at K = 4"))
+    cells = {("push", 0): AHEAD, ("push", 1): HALF, ("pick-place", 0): AHEAD, ("pick-place", 1): AHEAD}
+    line = _k4_verdict(tmp_path, cells)
     assert "not met (push +0.050 ± 0.050, pick-place +0.100 ± 0.000; push by seed: +0.100 ± " in line
     assert " / +0.000 ± 0.000; 2 seeds" in line and "pick-place by seed" not in line
 
