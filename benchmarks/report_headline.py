@@ -466,6 +466,14 @@ def starts_and_lifts(entry: dict, ours: str, gaussian: str) -> str:
             f"{entry['BC anchor'][GREEDY]:.3f}; lift over its own start: {', '.join(lifts)}")  # fmt: skip
 
 
+def notes(pairs: list[tuple[float, float]], seeds: bool, error: bool) -> str:
+    """A task's parenthesis in a trajectory verdict: its seed count (``seeds``, where the tasks' counts differ)
+    and the :func:`standard_error` a strict verdict compares with (``error``, over several seeds, where the
+    ``±`` before it is the seeds' std); empty where neither is asked."""
+    parts = [n_seeds(len(pairs))] * seeds + [f"standard error {standard_error(pairs):.3f}"] * error
+    return f" ({'; '.join(parts)})" if parts else ""
+
+
 def targets(summary: dict) -> list[str]:
     """The issue's targets, each met / not met from the summary's measured rows, or not run yet."""
     lines = mt10_targets(summary)
@@ -477,7 +485,7 @@ def targets(summary: dict) -> list[str]:
         found = {t: summary["ablation"][f"{t} K={k}"].get("trajectory - final_step") for t in ("push", "pick-place")}
         done = {t: v for t, v in found.items() if v}
         counts = {len(v) for v in done.values()}  # per task where the tasks have different seed counts
-        measured = ", ".join(f"{t} {delta(v)}" + (f" ({n_seeds(len(v))})" if len(counts) > 1 else "")
+        measured = ", ".join(f"{t} {delta(v)}" + notes(v, len(counts) > 1, strict and len(v) > 1)
                              for t, v in done.items()) if len(done) == len(found) else None  # fmt: skip
         passed = {t: mean_delta(v) > standard_error(v) if strict else mean_delta(v) >= 0 for t, v in done.items()}
         met = all(passed.values())

@@ -514,7 +514,7 @@ def test_trajectory_verdict_names_each_tasks_seeds_when_they_differ(tmp_path):
     """push-v3 with 2 seeds and pick-place-v3 with 1: the K = 4 line gives each task's count, then the smaller
     one as the line's (it decides how provisional the verdict is)."""
     line = _k4_verdict(tmp_path, {("push", 0): AHEAD, ("push", 1): AHEAD, ("pick-place", 0): AHEAD})
-    assert "push +0.100 ± 0.000 (2 seeds), pick-place +0.100 ± " in line
+    assert "push +0.100 ± 0.000 (2 seeds; standard error 0.000), pick-place +0.100 ± " in line
     assert "(1 seed); 1 seed, provisional" in line
     assert "by seed" not in line  # met: no reason to give
 
@@ -524,8 +524,18 @@ def test_trajectory_verdict_gives_each_seed_of_a_task_that_fails(tmp_path):
     error, and the line says why, seed by seed; pick-place-v3 (ahead at both) is not listed."""
     cells = {("push", 0): AHEAD, ("push", 1): HALF, ("pick-place", 0): AHEAD, ("pick-place", 1): AHEAD}
     line = _k4_verdict(tmp_path, cells)
-    assert "not met (push +0.050 ± 0.050, pick-place +0.100 ± 0.000; push by seed: +0.100 ± " in line
+    assert "not met (push +0.050 ± 0.050 (standard error 0.050), pick-place +0.100 ± 0.000 (standard error " in line
+    assert "; push by seed: +0.100 ± " in line
     assert " / +0.000 ± 0.000; 2 seeds" in line and "pick-place by seed" not in line
+
+
+def test_trajectory_verdict_compares_the_mean_with_its_standard_error_not_the_seeds_std(tmp_path):
+    """Three push-v3 seeds at +0.15 / +0.10 / −0.05: the mean +0.067 is below the seeds' std (0.085) but above
+    its standard error (std with ddof 1 over √3: 0.060), so the strict K = 4 target is met, and the line says
+    which figure it compared with."""
+    ones = {("push", 0): "1" * 13 + "0" * 7, ("push", 1): AHEAD, ("push", 2): "1" * 9 + "0" * 11}
+    line = _k4_verdict(tmp_path, ones | {("pick-place", seed): AHEAD for seed in range(3)})
+    assert "**met** (push +0.067 ± 0.085 (standard error 0.060), pick-place +0.100 ± 0.000" in line
 
 
 def _bc_tune_logs(out: Path, name: str, successes: list[bool], stops: int, kls: list[float]) -> None:
