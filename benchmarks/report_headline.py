@@ -490,7 +490,7 @@ def targets(summary: dict) -> list[str]:
         passed = {t: mean_delta(v) > standard_error(v) if strict else mean_delta(v) >= 0 for t, v in done.items()}
         met = all(passed.values())
         if measured:  # why a task fails over several seeds: each seed's paired difference ± its standard error
-            measured += "".join(f"; {t} by seed: " + " / ".join(f"{d:+.3f} ± {se:.3f}" for d, se in done[t])
+            measured += "".join(f"; {t} by seed: " + " / ".join(delta([pair]) for pair in done[t])
                                 for t, ok in passed.items() if not ok and len(done[t]) > 1)  # fmt: skip
         n = min(counts, default=0)
         name = f"trajectory {'>' if strict else '≥'} final-step at K = {k} on both tasks"
