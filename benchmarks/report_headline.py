@@ -149,6 +149,17 @@ WALL_NOTE = (
 )
 
 
+def compute_line(records: list[dict]) -> str:
+    """The recorded runs' training wall time summed by seed (hours of one core each, as :data:`WALL_NOTE` measures
+    it), with how many runs each sum holds; a record without ``train_wall_seconds`` is left out."""
+    hours: dict[int, list[float]] = {}
+    for record in records:
+        if (seconds := record.get("train_wall_seconds")) is not None:
+            hours.setdefault(record["run"]["seed"], []).append(seconds / 3600)
+    cells = [f"seed {seed} {sum(h):.1f} h over {len(h)} run{'s' * (len(h) != 1)}" for seed, h in sorted(hours.items())]
+    return "Training wall time of the recorded headline runs, summed by seed (one core each): " + ", ".join(cells) + "."
+
+
 def short_task(task: str) -> str:
     """An MT10 unit's task name as the tables show it: ``MT10/pick-place-v3`` -> ``pick-place``."""
     return task.removeprefix("MT10/").removesuffix("-v3")
@@ -594,7 +605,8 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
         ["", f"Groups without a finished run yet ({len(missing)}): " + ", ".join(missing) + "."] if missing else []
     )
     title = "# Headline results (benchmarks/rl_results.py --only headline; report: benchmarks/report_headline.py)"
-    intro = [__doc__.split("\n\n")[1].replace("\n", " "), "", WALL_NOTE, ""]
+    recorded = [r for g in groups if g.startswith("hl-") for r in groups[g]]
+    intro = [__doc__.split("\n\n")[1].replace("\n", " "), "", WALL_NOTE, "", compute_line(recorded), ""]
     return "\n".join([title, "", *intro, *targets(summary), *sections, ""]), summary
 
 

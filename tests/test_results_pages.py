@@ -605,3 +605,18 @@ def test_bc_tune_page_rebuilds():
     text, summary = bc_tune_page(BC_TUNE_OUT)  # reads the committed records only, writes nothing
     assert text == (BC_TUNE_OUT / "results.md").read_text()
     assert json.dumps(summary, indent=1) == (BC_TUNE_OUT / "summary.json").read_text()
+
+
+def test_compute_line_sums_each_seeds_recorded_training_hours():
+    """Seed 0's two runs add up; a record without a wall time is left out of both the sum and the count."""
+    from report_headline import compute_line
+
+    records = [
+        {"run": {"seed": 0}, "train_wall_seconds": 3600.0},
+        {"run": {"seed": 0}, "train_wall_seconds": 5400.0},
+        {"run": {"seed": 1}, "train_wall_seconds": 1800.0},
+        {"run": {"seed": 1}},
+    ]
+    line = compute_line(records)
+    assert "seed 0 2.5 h over 2 runs" in line
+    assert line.endswith("seed 1 0.5 h over 1 run.")
