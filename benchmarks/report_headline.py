@@ -534,6 +534,7 @@ for _task in ("push", "pick-place"):
     FIGURES[f"headline-{_task}"] = tuple(
         f"hl-{_task}-sft10-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")
     )
+FIGURES["headline-gauss-mt10"] = ("hl-mt10-sft50-hybrid", "hl-gauss-mt10-dense", "hl-gauss-mt10-sparse")
 for _task, _dvla in ONE_TASK_DVLA.items():
     FIGURES[f"headline-gauss-{_task}"] = (
         _dvla,
