@@ -41,6 +41,7 @@ ONE_TASK_DVLA = {  # the DVLA side of "DVLA ≥ the BC-initialised Gaussian": fr
     "reach": "hl-dvla-reach-sft50-k2",
     "push": "hl-dvla-push-sft10-k2",
 }
+GAUSSIAN_DVLA = {"mt10": "hl-mt10-sft50-hybrid", **ONE_TASK_DVLA}  #: task -> the DVLA group the Gaussians meet there
 #: task -> [(label, group), ...]: other DVLA cells against the same Gaussian, each from another SFT zip of the same
 #: demos, in a table per start with its DVLA − BC-Gaussian, and in a clause of the verdict (which they do not
 #: decide): the earlier cells of scale.md (rl_at_scale.md), from issue 16's SFT zips, which feed the denoiser raw
@@ -92,8 +93,13 @@ def by_seed(records: list[dict]) -> dict[int, dict]:
     return {r["run"]["seed"]: r for r in records}
 
 
+def counted(n: int, noun: str) -> str:
+    """``n`` and the noun, plural unless ``n`` is 1: ``counted(2, "seed")`` -> ``"2 seeds"``."""
+    return f"{n} {noun}{'s' if n != 1 else ''}"
+
+
 def n_seeds(n: int) -> str:
-    return f"{n} seed{'s' if n != 1 else ''}"
+    return counted(n, "seed")
 
 
 def spread(values: list[float], fmt: str = ".2f") -> str:
@@ -156,7 +162,7 @@ def compute_line(records: list[dict]) -> str:
     for record in records:
         if (seconds := record.get("train_wall_seconds")) is not None:
             hours.setdefault(record["run"]["seed"], []).append(seconds / 3600)
-    cells = [f"seed {seed} {sum(h):.1f} h over {len(h)} run{'s' * (len(h) != 1)}" for seed, h in sorted(hours.items())]
+    cells = [f"seed {seed} {sum(h):.1f} h over {counted(len(h), 'run')}" for seed, h in sorted(hours.items())]
     return "Training wall time of the recorded headline runs, summed by seed (one core each): " + ", ".join(cells) + "."
 
 
@@ -304,9 +310,8 @@ def ablation_section(groups: dict[str, list[dict]], summary: dict, trained: dict
 def gaussian_section(groups: dict[str, list[dict]], summary: dict, trained: dict[str, list[float]]) -> list[str]:
     """DVLA against the Gaussian baselines on each task, and DVLA − Gaussian on the same episodes, greedy; under a
     one-task comparison, the recorded :data:`OTHER_DVLA` cells in a table per SFT start."""
-    dvla = {"mt10": "hl-mt10-sft50-hybrid", **ONE_TASK_DVLA}
     sections = []
-    for task, ours in dvla.items():
+    for task, ours in GAUSSIAN_DVLA.items():
         from_bc = f"hl-gauss-bc-{task}"
         gaussians = [("Gaussian PPO from the BC anchor", from_bc)] if task in ONE_TASK_DVLA else []
         gaussians += [(f"Gaussian PPO from scratch, {r} reward", f"hl-gauss-{task}-{r}") for r in ("dense", "sparse")]
@@ -534,12 +539,11 @@ for _task in ("push", "pick-place"):
     FIGURES[f"headline-{_task}"] = tuple(
         f"hl-{_task}-sft10-k{k}-{m}" for k in (2, 4) for m in ("trajectory", "final_step")
     )
-FIGURES["headline-gauss-mt10"] = ("hl-mt10-sft50-hybrid", "hl-gauss-mt10-dense", "hl-gauss-mt10-sparse")
-for _task, _dvla in ONE_TASK_DVLA.items():
+for _task, _dvla in GAUSSIAN_DVLA.items():  # the BC-Gaussian only where there is one (the one-task comparisons)
     FIGURES[f"headline-gauss-{_task}"] = (
         _dvla,
         *(group for _, group in OTHER_DVLA.get(_task, [])),
-        f"hl-gauss-bc-{_task}",
+        *([f"hl-gauss-bc-{_task}"] if _task in ONE_TASK_DVLA else []),
         f"hl-gauss-{_task}-dense",
         f"hl-gauss-{_task}-sparse",
     )
@@ -565,8 +569,9 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     """The text of ``headline.md`` and its summary from the committed records and figures; ``update``: first store
     what only the logs hold in the records and redraw the curves (nothing is written without it)."""
     groups = load_groups(out)
+    recorded = [r for g in groups if g.startswith("hl-") for r in groups[g]]  # the headline runs' records
     if update:
-        store_log_facts(out, [r for g in groups if g.startswith("hl-") for r in groups[g]])
+        store_log_facts(out, recorded)
     other = [group for cells in OTHER_DVLA.values() for _, group in cells]
     on_page = [g for g in groups if g.startswith("hl-") or g in other]
     with_sft_rows([r for g in on_page for r in groups[g]], out)
@@ -606,7 +611,6 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
         ["", f"Groups without a finished run yet ({len(missing)}): " + ", ".join(missing) + "."] if missing else []
     )
     title = "# Headline results (benchmarks/rl_results.py --only headline; report: benchmarks/report_headline.py)"
-    recorded = [r for g in groups if g.startswith("hl-") for r in groups[g]]
     intro = [__doc__.split("\n\n")[1].replace("\n", " "), "", WALL_NOTE, "", compute_line(recorded), ""]
     return "\n".join([title, "", *intro, *targets(summary), *sections, ""]), summary
 
