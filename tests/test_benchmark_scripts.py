@@ -63,3 +63,40 @@ def test_bc_saturation_clip_bounds_the_mean(benchmarks_on_path, tmp_path):
     unclipped, clipped = json.loads(out.read_text())["rows"]
     assert unclipped["clip_mean"] is None and clipped["clip_mean"] == 5.0
     assert clipped["max_abs_mean"] <= 5.0 + 1e-6 < unclipped["max_abs_mean"]  # the drifted policy's mean ran past 5
+
+
+class _ConstantPolicy:
+    """A stand-in for a PPO model: the same action at every state."""
+
+    def __init__(self, action: list[float]) -> None:
+        import numpy as np
+
+        self.action = np.asarray([action], dtype=np.float32)  # (1, 4): one env
+
+    def predict(self, obs, deterministic: bool = True):
+        return self.action, None
+
+
+def test_greedy_stall_tells_a_still_hand_from_a_moving_one():
+    """A zero action leaves the hand where it starts, short of the goal: each episode fails and stalls. Of given
+    episodes, only a failure whose hand barely moved over the window counts; a moving failure and a success do not."""
+    import greedy_stall as script
+
+    still = script.summary(script.play(_ConstantPolicy([0.0, 0.0, 0.0, 0.0]), True, 2))
+    assert still["failures"] == 2 and still["stalled"] == 2 and still["stalled_action_norm_max"] == 0.0
+    assert all(script.SUCCESS_RADIUS < d for d in still["stalled_distance"])
+    episodes = [
+        dict(success=True, final_distance=0.01, tail_travel=0.0, tail_action_norm=0.0),
+        dict(success=False, final_distance=0.08, tail_travel=0.01, tail_action_norm=0.3),  # moving: not stalled
+        dict(success=False, final_distance=0.07, tail_travel=0.0002, tail_action_norm=0.002),
+    ]
+    row = script.summary(episodes)
+    assert row == dict(
+        episodes=3,
+        success_rate=0.333,
+        failures=2,
+        stalled=1,
+        stalled_distance=[0.07, 0.07],
+        stalled_action_norm_max=0.002,
+        failed_tail_travel_max=0.01,
+    )
