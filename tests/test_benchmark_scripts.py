@@ -84,7 +84,7 @@ def test_greedy_stall_tells_a_still_hand_from_a_moving_one():
 
     still = script.summary(script.play(_ConstantPolicy([0.0, 0.0, 0.0, 0.0]), True, 2))
     assert still["failures"] == 2 and still["stalled"] == 2 and still["stalled_action_norm_max"] == 0.0
-    assert all(script.SUCCESS_RADIUS < d for d in still["stalled_distance"])
+    assert all(d > script.SUCCESS_RADIUS for d in still["stalled_distance"])
     episodes = [
         dict(success=True, final_distance=0.01, tail_travel=0.0, tail_action_norm=0.0),
         dict(success=False, final_distance=0.08, tail_travel=0.01, tail_action_norm=0.3),  # moving: not stalled
