@@ -495,7 +495,6 @@ GROUPS: tuple[Group, ...] = (
         policy_kwargs=K2,
         hyperparams=GROUP,
         eval_episodes=MT1_EPISODES,
-        max_seed=1,
         resumable_from=0,
         paired_sft=True,
     ),
