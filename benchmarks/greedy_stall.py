@@ -5,9 +5,10 @@ For each run (default: the three ``hl-gauss-reach-dense-s*`` seeds of ``rl_resul
 (:func:`sb3_dvla.evaluation.make_eval_env`), greedy (the mean ``μ(s)``) and sampled (``μ(s) + σ ε``). Per episode
 it keeps the hand-goal distance ``d_t = ‖x_hand − x_goal‖`` (Meta-World's observation: hand ``[0:3]``, goal
 ``[36:39]``; success is ``d_t ≤ 0.05``) and the norm of the position part of the action ``‖a_xyz‖`` (clipped to the
-action box, as the env applies it). A failed episode is *stalled* when over its last ``W = 50`` steps the hand moves
-less than 1 mm (``max d − min d``) while ``d`` stays above 0.05: the greedy policy sits at a point where
-``μ_xyz(s) ≈ 0`` short of the goal, which the noise ``σ ε`` of a sampled policy can leave.
+action box, as the env applies it; Meta-World moves the hand's mocap by ``a_xyz / 100`` metres a step). A failed
+episode is *stalled* when over its last ``W = 50`` steps its distance to the goal changes by less than 1 mm
+(``max d − min d``) while ``d`` stays above 0.05; with ``‖a_xyz‖`` near 0 too, the greedy policy sits at a point
+where ``μ_xyz(s) ≈ 0`` short of the goal, which the noise ``σ ε`` of a sampled policy can leave.
 
 The model is the copy ``rl_results.py`` commits under ``results/rl/models/`` (optimizer state dropped), so a
 fresh clone reruns this.
@@ -32,7 +33,7 @@ RUNS = ["hl-gauss-reach-dense-s0", "hl-gauss-reach-dense-s1", "hl-gauss-reach-de
 HAND, GOAL = slice(0, 3), slice(36, 39)  # Meta-World v3 observation layout
 SUCCESS_RADIUS = 0.05
 WINDOW = 50
-STILL = 1e-3  # metres of hand travel over the window
+STILL = 1e-3  # metres: the most the hand-goal distance may change over the window
 OUT = RL_RESULTS / "greedy_stall.json"
 
 
