@@ -79,7 +79,8 @@ class _ConstantPolicy:
 
 def test_greedy_stall_tells_a_still_hand_from_a_moving_one():
     """A zero action leaves the hand where it starts, short of the goal: each episode fails and stalls. Of given
-    episodes, only a failure whose hand barely moved over the window counts; a moving failure and a success do not."""
+    episodes, only a failure whose goal distance barely changed over the window counts; a moving one and a success
+    do not."""
     import greedy_stall as script
 
     still = script.summary(script.play(_ConstantPolicy([0.0, 0.0, 0.0, 0.0]), True, 2))
