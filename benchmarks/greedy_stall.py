@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 from common import RL_RESULTS, machine  # benchmarks/common.py
-from experiments import committed_model, final_model
+from experiments import committed_model
 
 ENV = "sb3_dvla/MetaWorld-reach-v3"
 RUNS = ["hl-gauss-reach-dense-s0", "hl-gauss-reach-dense-s1", "hl-gauss-reach-dense-s2"]
@@ -50,27 +50,25 @@ def play(model: Any, deterministic: bool, episodes: int) -> list[dict]:
     out: list[dict] = []
     dist: list[float] = []
     push: list[float] = []
-    success = False
     while len(out) < episodes:
         action, _ = model.predict(obs, deterministic=deterministic)
         dist.append(float(np.linalg.norm(obs[0, HAND] - obs[0, GOAL])))  # (1, 39) -> scalar
         push.append(float(np.linalg.norm(np.clip(action[0, :3], low, high))))
         next_obs, _, done, info = venv.step(action)
         obs = np.asarray(next_obs)
-        success = success or bool(info[0].get("is_success", info[0].get("success", False)))
-        if done[0]:
+        if done[0]:  # success as the harness counts it: the episode's final info["is_success"]
             tail = dist[-WINDOW:]
             out.append(
                 dict(
-                    success=success,
+                    success=bool(info[0]["is_success"]),
                     steps=len(dist),
                     min_distance=round(min(dist), 4),
                     final_distance=round(dist[-1], 4),
-                    tail_travel=round(max(tail) - min(tail), 5),
+                    tail_distance_change=round(max(tail) - min(tail), 5),
                     tail_action_norm=round(float(np.mean(push[-WINDOW:])), 4),
                 )
             )
-            dist, push, success = [], [], False
+            dist, push = [], []
     venv.close()
     return out
 
@@ -78,7 +76,7 @@ def play(model: Any, deterministic: bool, episodes: int) -> list[dict]:
 def summary(episodes: list[dict]) -> dict:
     """Success rate, and among the failures how many stalled, how far from the goal, pushing how hard."""
     failed = [e for e in episodes if not e["success"]]
-    stalled = [e for e in failed if e["tail_travel"] < STILL and e["final_distance"] > SUCCESS_RADIUS]
+    stalled = [e for e in failed if e["tail_distance_change"] < STILL and e["final_distance"] > SUCCESS_RADIUS]
     row: dict[str, Any] = dict(
         episodes=len(episodes),
         success_rate=round(float(np.mean([e["success"] for e in episodes])), 3),
@@ -89,7 +87,7 @@ def summary(episodes: list[dict]) -> dict:
         row["stalled_distance"] = [min(e["final_distance"] for e in stalled), max(e["final_distance"] for e in stalled)]
         row["stalled_action_norm_max"] = max(e["tail_action_norm"] for e in stalled)
     if failed:
-        row["failed_tail_travel_max"] = max(e["tail_travel"] for e in failed)
+        row["failed_tail_distance_change_max"] = max(e["tail_distance_change"] for e in failed)
     return row
 
 
@@ -106,7 +104,9 @@ def main() -> None:
         env=ENV, episodes=args.episodes, window=WINDOW, still_metres=STILL, machine=machine(), runs={}
     )
     for name in args.runs.split(","):
-        path = committed_model(name) if committed_model(name).exists() else final_model(name)
+        path = committed_model(name)
+        if not path.exists():
+            raise FileNotFoundError(f"{path} is missing: run `rl_results.py --only headline --names {name}` first")
         model = PPO.load(path, device="cpu")
         rows = {}
         for mode, deterministic in (("greedy", True), ("sampled", False)):

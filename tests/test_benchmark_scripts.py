@@ -87,9 +87,9 @@ def test_greedy_stall_tells_a_still_hand_from_a_moving_one():
     assert still["failures"] == 2 and still["stalled"] == 2 and still["stalled_action_norm_max"] == 0.0
     assert all(d > script.SUCCESS_RADIUS for d in still["stalled_distance"])
     episodes = [
-        dict(success=True, final_distance=0.01, tail_travel=0.0, tail_action_norm=0.0),
-        dict(success=False, final_distance=0.08, tail_travel=0.01, tail_action_norm=0.3),  # moving: not stalled
-        dict(success=False, final_distance=0.07, tail_travel=0.0002, tail_action_norm=0.002),
+        dict(success=True, final_distance=0.01, tail_distance_change=0.0, tail_action_norm=0.0),
+        dict(success=False, final_distance=0.08, tail_distance_change=0.01, tail_action_norm=0.3),  # moving
+        dict(success=False, final_distance=0.07, tail_distance_change=0.0002, tail_action_norm=0.002),
     ]
     row = script.summary(episodes)
     assert row == dict(
@@ -99,5 +99,5 @@ def test_greedy_stall_tells_a_still_hand_from_a_moving_one():
         stalled=1,
         stalled_distance=[0.07, 0.07],
         stalled_action_norm_max=0.002,
-        failed_tail_travel_max=0.01,
+        failed_tail_distance_change_max=0.01,
     )
