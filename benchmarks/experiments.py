@@ -145,6 +145,26 @@ CONTINUATIONS: tuple[tuple[str, float] | tuple[str, float, str], ...] = (
     ("mt1-push-sft10-k2-paper-group-T1.6", 1.0),
     ("mt1-push-sft10-k2-paper-group-T1.6", 1.0, "ent0.01"),
 )
+#: the models picked by looking at their evaluation pool (now "validation"), issue 49: reach-v3's three >= 0.95
+#: chains (seed 1's third round added after it scored 0.875 there) and push-v3's best of about ten models of seed 0.
+#: Their weights were never committed, so ``rl_results.py --chain RUN --out benchmarks/results/reruns`` trains each
+#: chain again from its SFT zip, and ``test_pool.py --root benchmarks/results/reruns`` evaluates it on the test pool
+SELECTED = (
+    "mt1-reach-sft50-k2-paper-group-then-T0.5-then-T0.5-then-T0.25-s1",
+    "mt1-reach-sft50-k2-paper-group-then-T0.5-then-T0.5-s2",
+    "mt1-reach-sft50-k2-paper-group-then-T0.5-then-T0.5-s0",
+    f"{PUSH_PLATEAU}-s0",
+)
+
+
+def chain(run: str) -> list[str]:
+    """A continuation run and the runs it starts from, first start first: ``a-then-T0.5-then-T0.25-s1`` ->
+    ``[a-s1, a-then-T0.5-s1, a-then-T0.5-then-T0.25-s1]`` (a run that continues nothing is a chain of one)."""
+    group, _, seed = run.rpartition("-s")
+    parts = group.split("-then-T")
+    return ["-then-T".join(parts[: i + 1]) + f"-s{seed}" for i in range(len(parts))]
+
+
 MT1_SWEEP: tuple[tuple[str, dict[str, str], str | None], ...] = (  # label, -params, policy_kwargs
     ("big", BIG, None),
     ("big-detach", BIG, K1_DETACH),

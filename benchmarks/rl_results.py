@@ -41,6 +41,7 @@ Protocol:
     python benchmarks/rl_results.py [--workers 2]
         [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,scale,continue,compare,headline]
         [--seeds 0,1,2] [--names RUN,...]
+    python benchmarks/rl_results.py --only scale,continue --chain RUN --out DIR   # RUN and the runs it starts from
     python benchmarks/rl_results.py --report          # tables + curves from what has run
     python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
 """
@@ -61,6 +62,7 @@ from typing import Any
 from common import RL_RESULTS, ROOT  # benchmarks/common.py
 from experiments import (  # benchmarks/experiments.py
     Run,
+    chain,
     committed_model,
     final_model,
     resumed_episodes,
@@ -156,6 +158,21 @@ def execute(run: Run, episodes: int) -> dict:
     )
 
 
+def select(
+    table: list[Run], names: list[str] | None, scale: float, resumable: bool = False
+) -> tuple[list[Run], list[str]]:
+    """The runs of ``table`` named in ``names`` (all of them when None), in that order, with budgets times
+    ``scale`` (and all ``resumable`` if asked, for a chain that outlasts a session); and the names not (yet) in
+    ``table``: continuations whose start has not finished, which a later call finds once it has (so ``--names``
+    can list a whole chain, start first)."""
+    by_name = {r.name: r for r in table}
+    chosen = [by_name[n] for n in names if n in by_name] if names is not None else table
+    for run in chosen:
+        run.timesteps = max(512, int(run.timesteps * scale))
+        run.resumable = run.resumable or resumable
+    return chosen, [n for n in names or [] if n not in by_name]
+
+
 def main() -> None:
     global OUT
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -166,6 +183,7 @@ def main() -> None:
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
     parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
+    parser.add_argument("--chain", default=None, help="a continuation run and every run it starts from, in order")
     parser.add_argument(
         "--reevaluate", action="store_true", help="evaluate trained runs again (e.g. to add per-episode outcomes)"
     )
@@ -173,12 +191,9 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rl"))
     args = parser.parse_args()
     OUT = Path(args.out).resolve()
-    table = runs([int(s) for s in args.seeds.split(",")], set(args.only.split(",")), OUT)
-    if args.names:
-        by_name = {r.name: r for r in table}
-        table = [by_name[n] for n in args.names.split(",")]
-    for run in table:
-        run.timesteps = max(512, int(run.timesteps * args.scale))
+    seeds, only = [int(s) for s in args.seeds.split(",")], set(args.only.split(","))
+    names = chain(args.chain) if args.chain else args.names.split(",") if args.names else None
+    table, waiting = select(runs(seeds, only, OUT), names, args.scale, resumable=bool(args.chain))
     (OUT / "runs").mkdir(parents=True, exist_ok=True)
     if args.job:
         run = next(r for r in table if r.name == args.job)
@@ -227,6 +242,7 @@ def main() -> None:
                 str(args.scale),
                 "--out",
                 str(OUT),
+                *(["--chain", args.chain] if args.chain else []),
             ]
             with open(run_dir(run) / "job.log", "a") as log:  # a re-evaluation keeps the training log
                 rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
@@ -234,6 +250,16 @@ def main() -> None:
 
         with ThreadPoolExecutor(args.workers) as pool:
             list(pool.map(launch, todo))
+        while waiting:  # a chain: the continuations whose start has just finished, until none is left
+            table, still = select(runs(seeds, only, OUT), waiting, args.scale, resumable=bool(args.chain))
+            if len(still) == len(waiting):
+                raise SystemExit(f"no start finished for {still}: not in the --only sets, or a start failed")
+            waiting = still
+            print(f"{len(table)} continuations now startable: {[r.name for r in table]}", flush=True)
+            with ThreadPoolExecutor(args.workers) as pool:
+                list(pool.map(launch, [r for r in table if wanted(r)]))
+    if args.chain:  # a chain's records feed test_pool.py (its page), not this root's tables
+        return
     from report_headline import write_headline_report  # benchmarks/report_headline.py
     from report_rl import write_report  # benchmarks/report_rl.py
     from report_scale import write_scale_report  # benchmarks/report_scale.py
