@@ -9,7 +9,7 @@ updates ``target_kl`` stopped early (SB3's "Early stopping at step {epoch}" line
 tenth update (SB3's log interval). A recipe passes when its greedy success is not below the anchor's by more than
 one paired standard error and its training success never falls below its first quarter's by more than 0.05.
 These groups ran the unclipped policy (``clip_mean=None``): at the full budget lr 1e-5 alone drifted after about
-250 updates (``benchmarks/bc_saturation.py``, ``saturation.json``), so the YAML also clips the mean (5).
+250 updates (``benchmarks/probes/bc_saturation.py``, ``saturation.json``), so the YAML also clips the mean (5).
 
     python benchmarks/rl_results.py --only bctune --seeds 0 --workers 1 --out benchmarks/results/bc_tune
     python benchmarks/report_bc_tune.py          # the page again from the records (and logs, where on disk)

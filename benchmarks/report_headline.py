@@ -13,6 +13,7 @@ difference). Cells are mean ± std over seeds; a difference with one seed shows 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -31,7 +32,18 @@ from report_tables import (  # benchmarks/report_tables.py
 )
 from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
 
-from sb3_dvla.evaluation import MODES, EvalRow, OneSidedTest, one_sided_test, paired_difference
+from sb3_dvla.evaluation import (
+    MODES,
+    EvalRow,
+    OneSidedTest,
+    first_episodes,
+    one_sided_test,
+    paired_difference,
+    wilson_interval,
+)
+from sb3_dvla.protocol import check_report_rows
+
+TEST_POOL = RESULTS / "test_pool"  #: benchmarks/test_pool.py's records: the models evaluated once on the test pool
 
 MT10_TASKS = tuple(json.loads((MT10_DEFAULTS[10].with_suffix("") / "hybrid_steps.json").read_text())["by_task"])
 GREEDY, SAMPLED = MODES  # "deterministic", "stochastic"
@@ -79,6 +91,71 @@ def with_sft_rows(records: list[dict], out: Path) -> None:
             rl_rows = [EvalRow(**r) for r in record["rows"]]
             found = sft_rows_for(ROOT / start[1], rl_rows, out / "sft_pairs", evaluate=False)
             record["sft_rows"] = [asdict(r) for r in found]
+
+
+def subset(row: EvalRow, episodes: int, n_envs: int = 10) -> EvalRow:
+    """``row`` as an ``episodes``-episode evaluation of the same protocol would have it
+    (:func:`sb3_dvla.evaluation.first_episodes`): the same row when it has that many."""
+    if row.episodes == episodes:
+        return row
+    outcomes = first_episodes(row.outcomes, episodes, n_envs)
+    k = outcomes.count("1")
+    return replace(row, episodes=episodes, successes=k, success_rate=k / episodes,
+                   ci_low=wilson_interval(k, episodes)[0], ci_high=wilson_interval(k, episodes)[1],
+                   outcomes=outcomes)  # fmt: skip
+
+
+def same_episodes(start: list[dict], rl_rows: list[EvalRow]) -> list[EvalRow]:
+    """A start's rows (one longer evaluation) on the episodes of each of ``rl_rows``: the same task, K and mode,
+    the first ``episodes`` of it; rows it lacks are left out (so :func:`vs_sft` skips that seed)."""
+    found = {(r["task"], r["denoising_steps"], r["mode"]): EvalRow(**r) for r in start}
+    keys = [(r.task, r.denoising_steps, r.mode) for r in rl_rows]
+    return [subset(found[key], r.episodes) for key, r in zip(keys, rl_rows, strict=True) if key in found]
+
+
+def on_test_pool(groups: dict[str, list[dict]], folder: Path = TEST_POOL) -> dict[str, list[dict]]:
+    """The records as the test pool has them: each record with a test-pool evaluation (``folder/runs``) gets its
+    rows from there and its start's rows on the same episodes from the start's single test-pool evaluation
+    (``folder/sft``); a record without one is left out, and so is a group left with none.
+
+    :raises ValueError: if a row comes from another pool (:func:`sb3_dvla.protocol.check_report_rows`).
+    """
+    starts = {r["sft"]: r["rows"] for p in sorted((folder / "sft").glob("*.json")) if (r := json.loads(p.read_text()))}
+    found: dict[str, list[dict]] = {}
+    for group, records in groups.items():
+        for record in records:
+            path = folder / "runs" / f"{record['run']['name']}.json"
+            if not path.exists():
+                continue
+            tested = [EvalRow(**r) for r in json.loads(path.read_text())["rows"]]
+            start = start_of(record["run"])
+            sft = same_episodes(starts[start[1]], tested) if start and start[1] in starts else []
+            check_report_rows([*tested, *sft], f"the test-pool headline's {record['run']['name']}")
+            moved = {k: v for k, v in record.items() if k != "sft_rows"}
+            found.setdefault(group, []).append(moved | dict(rows=[asdict(r) for r in tested],
+                                                             sft_rows=[asdict(r) for r in sft]))  # fmt: skip
+    return found
+
+
+StartRate = Callable[[Path, str, int, str, int], "float | None"]  # (start zip, task, K, mode, episodes) -> success
+
+
+def published_start(sft: Path, task: str, k: int, mode: str, _episodes: int) -> float | None:
+    """A defaults SFT zip's success from its published ``eval.json`` (the validation pool)."""
+    return sft_success(f"defaults/{sft.stem}", task, k, mode)
+
+
+def tested_start(folder: Path = TEST_POOL) -> StartRate:
+    """A start's success from its test-pool record in ``folder/sft``, on the first ``episodes`` of each task."""
+    starts = {r["sft"]: r["rows"] for p in sorted((folder / "sft").glob("*.json")) if (r := json.loads(p.read_text()))}
+
+    def rate(sft: Path, task: str, k: int, mode: str, episodes: int) -> float | None:
+        key = str(sft.relative_to(ROOT))
+        probe = EvalRow(task, "", None, k, mode, episodes, 0, 0.0, 0.0, 0.0)
+        found = same_episodes(starts.get(key, []), [probe])
+        return found[0].success_rate if found else None
+
+    return rate
 
 
 def joined(parts: list[EvalRow]) -> EvalRow:
@@ -171,9 +248,11 @@ def short_task(task: str) -> str:
     return task.removeprefix("MT10/").removesuffix("-v3")
 
 
-def mt10_section(groups: dict[str, list[dict]], demos: int, mode: str, summary: dict) -> list[str]:
-    """MT10 from the ``demos``-demo joint SFT: SFT and RL at K = 1, 2 and hybrid, per task, in decoding ``mode``."""
-    model = f"defaults/{MT10_DEFAULTS[demos].stem}"
+def mt10_section(
+    groups: dict[str, list[dict]], demos: int, mode: str, summary: dict, start_rate: StartRate = published_start
+) -> list[str]:
+    """MT10 from the ``demos``-demo joint SFT: SFT and RL at K = 1, 2 and hybrid, per task, in decoding ``mode``;
+    the SFT rows from ``start_rate`` (50 episodes per task, as the RL rows)."""
     hybrid = json.loads((MT10_DEFAULTS[demos].with_suffix("") / "hybrid_steps.json").read_text())["by_task"]
     short = [short_task(t) for t in MT10_TASKS]
     lines = [
@@ -183,7 +262,7 @@ def mt10_section(groups: dict[str, list[dict]], demos: int, mode: str, summary: 
     out = summary.setdefault(f"MT10 {demos} demos {DECODING[mode]}", {})
     for k in ("k1", "k2", "hybrid"):
         k_of = {t: hybrid[t] if k == "hybrid" else int(k[1]) for t in MT10_TASKS}
-        found = [sft_success(model, t, k_of[t], mode) for t in MT10_TASKS]
+        found = [start_rate(MT10_DEFAULTS[demos], t, k_of[t], mode, 50) for t in MT10_TASKS]
         if None not in found:
             values = [float(v) for v in found if v is not None]
             out[f"SFT {k}"] = dict(avg=float(np.mean(values)), per_task=dict(zip(MT10_TASKS, values, strict=True)))
@@ -587,9 +666,12 @@ def training_success(out: Path) -> dict[str, list[float]]:
     return found
 
 
-def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
+def headline_page(out: Path, update: bool = False, test_pool: Path | None = None) -> tuple[str, dict]:
     """The text of ``headline.md`` and its summary from the committed records and figures; ``update``: first store
-    what only the logs hold in the records and redraw the curves (nothing is written without it)."""
+    what only the logs hold in the records and redraw the curves (nothing is written without it).
+
+    ``test_pool``: the figures of the models' single test-pool evaluations there (:func:`on_test_pool`), the
+    result; None: the records' own validation-pool figures, where choices were made (the history page)."""
     groups = load_groups(out)
     recorded = [r for g in groups if g.startswith("hl-") for r in groups[g]]  # the headline runs' records
     if update:
@@ -598,6 +680,11 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     on_page = [g for g in groups if g.startswith("hl-") or g in other]
     with_sft_rows([r for g in on_page for r in groups[g]], out)
     figures = {figure: runs for figure, names in FIGURES.items() if (runs := figure_runs(groups, names))}
+    trained_groups = set(groups)
+    start_rate: StartRate = published_start
+    if test_pool is not None:
+        groups = on_test_pool({g: groups[g] for g in on_page}, test_pool)
+        start_rate = tested_start(test_pool)
     if update:
         for figure, runs in figures.items():
             draw_figure(out, figure, runs, title=figure, window=CURVE_WINDOW, axes=("env_steps", "t"))
@@ -606,7 +693,7 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     sections = ["## MT10 (success, 50 evaluation episodes per task)", ""]
     for demos in MT10_DEFAULTS:
         for mode in MODES:
-            sections += mt10_section(groups, demos, mode, summary)
+            sections += mt10_section(groups, demos, mode, summary, start_rate)
     sections += mt10_training_section(groups, summary.setdefault("MT10 training by task", {}))
     sections += ["## Fetch (200 evaluation episodes; target: FetchPickAndPlace ≥ 0.90)", ""]
     sections += fetch_section(groups, summary.setdefault("Fetch", {}), trained)
@@ -626,19 +713,44 @@ def headline_page(out: Path, update: bool = False) -> tuple[str, dict]:
     sections += [f"## Learning curves (rolling training success over {CURVE_WINDOW} episodes)", ""]
     for figure in figures:
         sections += [
-            f"![{n}](curves/{n}.png)" for n in (figure, f"{figure}-wall") if (out / "curves" / f"{n}.png").exists()
+            f"![{n}]({'' if test_pool else '../'}curves/{n}.png)"  # the history page is a folder down
+            for n in (figure, f"{figure}-wall")
+            if (out / "curves" / f"{n}.png").exists()
         ]
-    missing = [g.name for g in headline_groups() if g.name not in groups]
+    missing = [g.name for g in headline_groups() if g.name not in trained_groups]
     sections += (
         ["", f"Groups without a finished run yet ({len(missing)}): " + ", ".join(missing) + "."] if missing else []
     )
+    untested = [g for g in on_page if g in trained_groups and g not in groups]
+    sections += (
+        ["", f"Recorded groups without a test-pool evaluation ({len(untested)}; their models were not committed, "
+         "so their figures stay on the validation page): " + ", ".join(untested) + "."] if untested else []
+    )  # fmt: skip
     title = "# Headline results (benchmarks/rl_results.py --only headline; report: benchmarks/report_headline.py)"
-    intro = [__doc__.split("\n\n")[1].replace("\n", " "), "", WALL_NOTE, "", compute_line(recorded), ""]
+    intro = [__doc__.split("\n\n")[1].replace("\n", " "), "", POOL_NOTE[test_pool is not None], "", WALL_NOTE, "",
+             compute_line(recorded), ""]  # fmt: skip
     return "\n".join([title, "", *intro, *targets(summary), *sections, ""]), summary
 
 
-def write_headline_report(out: Path = RL_RESULTS) -> None:
-    write_page(out / "headline.md", *headline_page(out, update=True), out / "summary_headline.json")
+POOL_NOTE = {
+    True: "**Test pool.** Every figure here is a model's single evaluation on the test seed pool (variations "
+    "`[2000000, 2001000)`, ledger-enforced: `benchmarks/test_pool.py`), and every SFT or BC start's row is the "
+    "same episodes of its own single test-pool evaluation. No choice was made on these episodes. The records' "
+    "validation-pool figures, on which the runs' settings were chosen, are history: "
+    "[headline_validation.md](history/headline_validation.md).",
+    False: "**History: the validation pool.** These are the records' own figures, on the pool then called `eval` "
+    "(variations `[1000000, 1001000)`), where settings were chosen (select-k, continuation rounds, recipes). "
+    "The result is the test-pool page, [headline.md](../headline.md).",
+}
+
+
+def write_headline_report(out: Path = RL_RESULTS, test_pool: Path = TEST_POOL) -> None:
+    """The test-pool page ``headline.md`` and the validation-pool history ``history/headline_validation.md``."""
+    history = out / "history"
+    history.mkdir(exist_ok=True)
+    validation = headline_page(out, update=True)
+    write_page(history / "headline_validation.md", *validation, history / "summary_headline_validation.json")
+    write_page(out / "headline.md", *headline_page(out, test_pool=test_pool), out / "summary_headline.json")
 
 
 if __name__ == "__main__":

@@ -9,14 +9,19 @@ baselines at their recorded chunking). The ledger ``results/test_pool/ledger.jso
 evaluation cut off before its claim revealed nothing and runs again. One record per model:
 ``results/test_pool/runs/<run>.json``.
 
-``--sft``: the SFT starts of those runs instead, each zip once (``results/test_pool/sft/<zip stem>.json``). One zip
-starts runs of different protocols (the MT10 10-demo zip: ten tasks at 50 episodes, and two pinned tasks at 200),
-so it is evaluated at the largest: every task any of its runs has, the most episodes any of them has, at K = 1, 2
-and 4, both modes. A run of ``e`` episodes pairs with the first ``e / 10`` episodes of each of the 10 sub-envs
+``--sft``: the starts of those runs instead, each once (``results/test_pool/sft/<its path under results, / as
+__>.json``): SFT zips at K = 1, 2 and 4, BC anchors (``.pt``, the BC-initialised Gaussians' start) on chunks of
+their length (K 0). One zip starts runs of different protocols (the MT10 10-demo zip: ten tasks at 50 episodes,
+and two pinned tasks at 200), so it is evaluated at the largest: every task any of its runs has, the most episodes
+any of them has, at K = 1, 2 and 4, both modes. A run of ``e`` episodes pairs with the first ``e / 10`` episodes of each of the 10 sub-envs
 (:func:`sb3_dvla.evaluation.first_episodes`): the seed pool draws each sub-env's variations with its own RNG,
 seeded ``seed + i``, so the j-th episode of sub-env i is the same variation whatever the total.
 
-    python benchmarks/test_pool.py [--names hl-mt10-sft10-k2-s0,...] [--prefix hl-]
+    python benchmarks/test_pool.py [--names hl-mt10-sft10-k2-s0,...] [--prefix hl-] [--sft]
+    python benchmarks/test_pool.py --root benchmarks/results/reruns --names RUN   # -> results/test_pool/reruns/
+
+``--root``: the runs of another ``rl_results.py --out`` root (records ``<root>/runs``, models ``<root>/models``),
+recorded under ``results/test_pool/<root name>/``.
 """
 
 from __future__ import annotations
@@ -42,15 +47,22 @@ def units_of(record: dict[str, Any]) -> tuple[list[Any], int]:
     return units, int(record["rows"][0]["episodes"])
 
 
-def evaluate_run(record: dict[str, Any], ledger: Any) -> dict[str, Any]:
-    """The run's committed model on the test pool, with its record's protocol."""
+def start_file(path: str) -> Path:
+    """Where a start's test-pool record goes: its path under ``benchmarks/results`` with ``/`` as ``__`` (two
+    zips of one name in different folders stay apart)."""
+    parts = Path(path).relative_to("benchmarks/results").with_suffix("").parts
+    return OUT / "sft" / f"{'__'.join(parts)}.json"
+
+
+def evaluate_run(record: dict[str, Any], ledger: Any, root: Path = RL_RESULTS) -> dict[str, Any]:
+    """The run's committed model (``root/models``) on the test pool, with its record's protocol."""
     from stable_baselines3 import PPO
 
     from sb3_dvla import DVLAPolicy
     from sb3_dvla.evaluation import evaluate_model, evaluate_units
 
     name = record["run"]["name"]
-    model = PPO.load(RL_RESULTS / "models" / f"{name}.zip", device="cpu")
+    model = PPO.load(root / "models" / f"{name}.zip", device="cpu")
     units, episodes = units_of(record)
     kwargs: dict[str, Any] = dict(modes=MODES, n_envs=10, seed=0, pool="test")
     if isinstance(model.policy, DVLAPolicy):
@@ -66,12 +78,14 @@ def evaluate_run(record: dict[str, Any], ledger: Any) -> dict[str, Any]:
 
 
 def sft_protocol(records: list[dict[str, Any]]) -> dict[str, tuple[list[Any], int]]:
-    """Per SFT zip: the union of its runs' task units and the most episodes any of them has."""
+    """Per start (SFT zip or BC anchor): the union of its runs' task units and the most episodes any of them has."""
+    from experiments import start_of  # benchmarks/experiments.py
+
     found: dict[str, tuple[list[Any], int]] = {}
     for record in records:
-        sft = record["run"].get("sft")
-        if not sft:
+        if not (start := start_of(record["run"])):
             continue
+        sft = start[1]
         units, episodes = units_of(record)
         known, most = found.get(sft, ([], 0))
         found[sft] = (list(dict.fromkeys([*known, *units])), max(most, episodes))
@@ -79,14 +93,23 @@ def sft_protocol(records: list[dict[str, Any]]) -> dict[str, tuple[list[Any], in
 
 
 def evaluate_sft(path: str, units: list[Any], episodes: int, ledger: Any) -> dict[str, Any]:
-    """An SFT start once on the test pool: its runs' tasks at K = 1, 2, 4, both modes."""
+    """A start once on the test pool, both modes: an SFT zip at K = 1, 2, 4; a BC anchor on chunks of its length
+    (K 0; deterministic, so its sampled row is its greedy one)."""
     from stable_baselines3 import PPO
 
-    from sb3_dvla.evaluation import evaluate_model
+    from sb3_dvla.evaluation import evaluate_model, evaluate_units
 
-    model = PPO.load(ROOT / path, device="cpu")
-    rows = evaluate_model(model, units, [1, 2, 4], episodes, ledger=ledger, name=path, modes=MODES, n_envs=10,
-                          seed=0, pool="test")  # fmt: skip
+    kwargs: dict[str, Any] = dict(modes=MODES, n_envs=10, seed=0, pool="test")
+    if path.endswith(".pt"):
+        from sb3_dvla.bc import load_bc
+
+        agent = load_bc(ROOT / path)
+        ledger.check(agent, path)
+        rows = evaluate_units(lambda _k: agent, units, [0], episodes, chunk_size=agent.chunk_size, **kwargs)
+        ledger.claim(agent, path)
+    else:
+        model = PPO.load(ROOT / path, device="cpu")
+        rows = evaluate_model(model, units, [1, 2, 4], episodes, ledger=ledger, name=path, **kwargs)
     return dict(sft=path, machine=machine(), rows=[asdict(r) for r in rows])
 
 
@@ -103,27 +126,29 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--names", default=None, help="runs to evaluate (default: every run with a committed model)")
     parser.add_argument("--prefix", default="hl-", help="with no --names: runs whose name starts so")
-    parser.add_argument("--sft", action="store_true", help="evaluate the runs' SFT starts instead (each zip once)")
+    parser.add_argument("--sft", action="store_true", help="evaluate the runs' starts instead (each once)")
+    parser.add_argument("--root", type=Path, default=RL_RESULTS, help="an rl_results.py --out root")
     args = parser.parse_args()
     th.set_num_threads(1)
     ledger = TestLedger(OUT / "ledger.json")
+    root = args.root.resolve()
     names = args.names.split(",") if args.names else sorted(
-        p.stem for p in (RL_RESULTS / "models").glob(f"{args.prefix}*.zip")
-        if (RL_RESULTS / "runs" / f"{p.stem}.json").exists()
+        p.stem for p in (root / "models").glob(f"{args.prefix}*.zip") if (root / "runs" / f"{p.stem}.json").exists()
     )  # fmt: skip
-    records = [json.loads((RL_RESULTS / "runs" / f"{name}.json").read_text()) for name in names]
+    records = [json.loads((root / "runs" / f"{name}.json").read_text()) for name in names]
     if args.sft:
         for sft, (units, episodes) in sft_protocol(records).items():
-            out = OUT / "sft" / f"{Path(sft).stem}.json"
+            out = start_file(sft)
             if not out.exists():
                 write(out, evaluate_sft(sft, units, episodes, ledger))
                 print(f"{sft} -> {out.relative_to(ROOT)}", flush=True)
         return
+    folder = OUT / ("runs" if root == RL_RESULTS.resolve() else root.name)
     for name, record in zip(names, records, strict=True):
-        out = OUT / "runs" / f"{name}.json"
+        out = folder / f"{name}.json"
         if out.exists():
             continue
-        write(out, evaluate_run(record, ledger))
+        write(out, evaluate_run(record, ledger, root))
         print(f"{name} -> {out.relative_to(ROOT)}", flush=True)
 
 

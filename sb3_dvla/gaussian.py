@@ -20,7 +20,7 @@ replayed ``|u|`` is at most about 8.3). A mean far past that (PPO drove the push
 updates at lr 1e-5) replays every such entry at the clamp, where ``log N(u; μ, σ²)`` moves by
 ``(u − μ)/σ²`` per unit of ``μ``: over 100 per unit at σ = 0.37. Those samples then carry nearly all of PPO's
 approx KL (1.8 per sample against 8e-4 for samples without a saturated entry, after one Adam step at lr 1e-5;
-0.0012 over all with the clip on the same weights: ``benchmarks/bc_saturation.py``), so
+0.0012 over all with the clip on the same weights: ``benchmarks/probes/bc_saturation.py``), so
 ``target_kl`` cuts the updates short and the policy drifts. With ``|μ| ≤ 5`` a sample stays below ``|u| ≈ 6.5``,
 where ``atanh`` recovers ``u`` closely.
 

@@ -58,9 +58,10 @@ def check_report_rows(rows: Iterable[Any], what: str) -> None:
 
 def model_fingerprint(model: Any) -> str:
     """The SHA-256 of a model's policy weights (names, shapes, dtypes and bytes, in order): the same weights give
-    the same fingerprint, whatever file or folder they were loaded from."""
+    the same fingerprint, whatever file or folder they were loaded from. ``model``: an SB3 model (its ``policy``)
+    or a torch module (e.g. a BC anchor)."""
     digest = hashlib.sha256()
-    for name, tensor in model.policy.state_dict().items():
+    for name, tensor in getattr(model, "policy", model).state_dict().items():
         value = tensor.detach().cpu().contiguous()
         digest.update(f"{name}:{tuple(value.shape)}:{value.dtype}".encode())
         digest.update(value.numpy().tobytes())

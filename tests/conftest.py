@@ -19,10 +19,13 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 @pytest.fixture(scope="module")
 def benchmarks_on_path() -> Iterator[Path]:
-    """``benchmarks/`` importable for one test module (its scripts import each other as top-level modules)."""
-    sys.path.insert(0, str(BENCHMARKS))
+    """``benchmarks/`` and ``benchmarks/probes/`` importable for one test module (their scripts import each other
+    as top-level modules)."""
+    folders = [str(BENCHMARKS / "probes"), str(BENCHMARKS)]
+    sys.path[:0] = folders
     yield BENCHMARKS
-    sys.path.remove(str(BENCHMARKS))
+    for folder in folders:
+        sys.path.remove(folder)
 
 
 @pytest.fixture

@@ -58,7 +58,14 @@ def test_bc_saturation_clip_bounds_the_mean(benchmarks_on_path, tmp_path):
     """Run as its command line runs it, in a fresh interpreter (an env made before ``sb3_dvla`` registers its ids
     fails only there)."""
     out = tmp_path / "saturation.json"
-    command = [sys.executable, str(benchmarks_on_path / "bc_saturation.py"), "--n-envs", "2", "--n-steps", "8"]
+    command = [
+        sys.executable,
+        str(benchmarks_on_path / "probes" / "bc_saturation.py"),
+        "--n-envs",
+        "2",
+        "--n-steps",
+        "8",
+    ]
     subprocess.run([*command, "--batch", "8", "--out", str(out)], check=True, capture_output=True, timeout=300)
     unclipped, clipped = json.loads(out.read_text())["rows"]
     assert unclipped["clip_mean"] is None and clipped["clip_mean"] == 5.0

@@ -7,64 +7,33 @@ without its page shows up here.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 RESULTS = BENCHMARKS / "results"
-EPISODES = 50  # the SFT scripts' evaluation episodes per task (their --episodes default, used for every page)
 
 
 pytestmark = pytest.mark.usefixtures("benchmarks_on_path")
 
 
-def cells(folder: Path) -> list[dict]:
-    return json.loads((folder / "cells.json").read_text())
+def _pages() -> list:
+    sys.path[:0] = [str(BENCHMARKS), str(BENCHMARKS / "probes")]
+    try:
+        from report import PAGES
+    finally:
+        del sys.path[:2]
+    return list(PAGES)
 
 
-@pytest.mark.parametrize("folder", ["sft_sweep", "sft_fetch", "sft_dart", "sft_dart_fetch"])
-def test_sft_sweep_pages_rebuild(folder):
-    from sft_sweep import page
+@pytest.mark.parametrize("page", _pages(), ids=lambda page: page.name)
+def test_every_page_rebuilds_from_its_records(page):
+    """``benchmarks/report.py``'s page: each of its committed files is what its builder makes of the records."""
+    from report import stale
 
-    assert page(cells(RESULTS / folder), EPISODES) == (RESULTS / folder / "results.md").read_text()
-
-
-@pytest.mark.parametrize(
-    ("demos", "store"), [(10, "10demos"), (50, "50demos"), (10, "10demos-dart10"), (50, "50demos-dart10")]
-)
-def test_mt10_sft_pages_rebuild(demos, store):
-    from mt10_sft import page
-
-    folder = RESULTS / "mt10_sft" / store
-    assert page(cells(folder), demos, EPISODES) == (folder / "results.md").read_text()
-
-
-def test_rl_scale_page_rebuilds():
-    from report_scale import scale_page
-
-    out = RESULTS / "rl"
-    text, summary = scale_page(out)  # reads the committed records only, writes nothing
-    assert text == (out / "scale.md").read_text()
-    assert json.dumps(summary, indent=1) == (out / "summary_scale.json").read_text()
-
-
-def test_rl_results_page_rebuilds():
-    from report_rl import results_page
-
-    out = RESULTS / "rl"
-    text, summary = results_page(out)  # reads the committed records only, writes nothing
-    assert text == (out / "results.md").read_text()
-    assert json.dumps(summary, indent=1) == (out / "summary.json").read_text()
-
-
-def test_rl_headline_page_rebuilds():
-    from report_headline import headline_page
-
-    out = RESULTS / "rl"
-    text, summary = headline_page(out)  # reads the committed records only, writes nothing
-    assert text == (out / "headline.md").read_text()
-    assert json.dumps(summary, indent=1) == (out / "summary_headline.json").read_text()
+    assert stale(page) == []
 
 
 def test_headline_figures_are_the_mean_of_their_runs_committed_curves():
@@ -106,22 +75,6 @@ def test_every_published_sft_zip_is_committed():
     names = [entry["name"] for entry in json.loads((defaults / "summary.json").read_text())]
     assert names, "no published SFT models"
     assert [n for n in names if not (defaults / f"{n}.zip").is_file()] == []
-
-
-@pytest.mark.parametrize(
-    ("script", "record"),
-    [("throughput", "throughput"), ("efficiency", "efficiency"), ("efficiency", "efficiency_recipe"),
-     ("rollout_throughput", "rollout_throughput"), ("sampler_bias", "sampler_bias"),
-     ("exploration_spread", "exploration_spread"), ("gradient_agreement", "gradient_agreement"),
-     ("sft_budget", "sft_budget"), ("whole_run", "whole_run")],
-)  # fmt: skip
-def test_benchmark_pages_rebuild(script, record):
-    """Each benchmark's markdown page is its ``markdown()`` of the committed JSON record."""
-    import importlib
-
-    markdown = importlib.import_module(script).markdown
-    data = json.loads((RESULTS / f"{record}.json").read_text())
-    assert markdown(data) == (RESULTS / f"{record}.md").read_text()
 
 
 def test_exploration_spread_measures_each_entrys_draws_around_the_greedy_chunk():
@@ -188,13 +141,6 @@ def test_direction_shares_tell_parallel_from_unrelated_gradients():
     assert parallel["top_direction_share"] == pytest.approx(1.0)
     assert parallel["mean_abs_pair_cosine"] == pytest.approx(1.0)
     assert parallel["top_direction_part"] == "b" and parallel["top_direction_part_share"] == pytest.approx(1.0)
-
-
-def test_sft_defaults_page_rebuilds():
-    from sft_results import page
-
-    defaults = RESULTS / "sft" / "defaults"
-    assert page(json.loads((defaults / "summary.json").read_text()), EPISODES) == (defaults / "results.md").read_text()
 
 
 def test_a_figure_draws_each_run_from_its_logs_or_its_committed_curve(tmp_path, capsys):
@@ -614,14 +560,6 @@ def test_a_bc_recipe_passes_only_near_the_anchor_without_a_training_drop(greedy,
     assert passes(greedy, quarters) is ok
 
 
-def test_bc_tune_page_rebuilds():
-    from report_bc_tune import BC_TUNE_OUT, bc_tune_page
-
-    text, summary = bc_tune_page(BC_TUNE_OUT)  # reads the committed records only, writes nothing
-    assert text == (BC_TUNE_OUT / "results.md").read_text()
-    assert json.dumps(summary, indent=1) == (BC_TUNE_OUT / "summary.json").read_text()
-
-
 def test_compute_line_sums_each_seeds_recorded_training_hours():
     """Seed 0's two runs add up; a record without a wall time is left out of both the sum and the count."""
     from report_headline import compute_line
@@ -637,10 +575,45 @@ def test_compute_line_sums_each_seeds_recorded_training_hours():
     assert line.endswith("seed 1 0.5 h over 1 run.")
 
 
-def test_test_pool_page_rebuilds():
-    """The test-pool page is ``report_test_pool.page`` of the committed test-pool records and their run records."""
-    from report_test_pool import OUT, page, planned_runs, rows_of
+def test_every_test_pool_record_was_claimed_in_the_ledger():
+    from report_test_pool import OUT, rows_of
 
-    assert page(rows_of(), planned_runs()) == (OUT / "results.md").read_text()
     ledger = json.loads((OUT / "ledger.json").read_text())
     assert len(ledger) >= len(rows_of())  # every recorded run was claimed (a claim may precede its record)
+
+
+def test_the_headline_reports_each_model_s_test_pool_evaluation(tmp_path):
+    """On the test-pool page a record's figures are its model's test-pool rows, its start's are the same episodes
+    of the start's one longer test-pool evaluation, a record without a test-pool evaluation is left out, and a
+    row of any other pool is refused."""
+    from report_headline import headline_page, on_test_pool
+
+    (tmp_path / "runs").mkdir()
+    pool = tmp_path / "test_pool"
+    (pool / "runs").mkdir(parents=True)
+    (pool / "sft").mkdir()
+    one_push = [("MetaWorld-push-v3", "sb3_dvla/MetaWorld-push-v3", None)]
+    records = [_record("hl-dvla-push-sft10-k2", s, one_push, 2, "1" * 20, "0" * 20) for s in (0, 1)]
+    for record in records:  # validation: every episode solved, from an SFT that solves none
+        (tmp_path / "runs" / f"{record['run']['name']}.json").write_text(json.dumps(record))
+    # seed 0 on the test pool: 12 of 20; its SFT's 40-episode test evaluation: 10 sub-envs of 4 episodes, the first
+    # 2 of each (the 20 a 20-episode run has) solve "10" per sub-env, the other 2 all fail
+    tested = [_row(*one_push[0], 2, m, "1" * 12 + "0" * 8) | {"pool": "test"} for m in ("deterministic", "stochastic")]
+    (pool / "runs" / "hl-dvla-push-sft10-k2-s0.json").write_text(json.dumps(dict(rows=tested)))
+    start = [_row(*one_push[0], 2, m, "1000" * 10) | {"pool": "test"} for m in ("deterministic", "stochastic")]
+    sft = records[0]["run"]["sft"]
+    (pool / "sft" / "start.json").write_text(json.dumps(dict(sft=sft, rows=start)))
+    groups = on_test_pool({"hl-dvla-push-sft10-k2": records}, pool)
+    (only,) = groups["hl-dvla-push-sft10-k2"]  # seed 1 has no test-pool evaluation
+    assert only["run"]["seed"] == 0 and only["rows"] == tested
+    assert [(r["episodes"], r["outcomes"]) for r in only["sft_rows"]] == [(20, "10" * 10)] * 2
+    text, summary = headline_page(tmp_path, test_pool=pool)
+    entry = summary["gaussian"]["push"]["hl-dvla-push-sft10-k2"]
+    assert entry["success"]["deterministic"] == [0.6] and entry["delta"]["deterministic"][0][0] == pytest.approx(0.1)
+    assert "**Test pool.**" in text
+    validation, _ = headline_page(tmp_path)  # the history page keeps the records' own figures
+    assert "**History: the validation pool.**" in validation
+    tested[1]["pool"] = "validation"
+    (pool / "runs" / "hl-dvla-push-sft10-k2-s0.json").write_text(json.dumps(dict(rows=tested)))
+    with pytest.raises(ValueError, match="test-pool figures only"):
+        on_test_pool({"hl-dvla-push-sft10-k2": records}, pool)

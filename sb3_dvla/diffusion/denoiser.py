@@ -54,7 +54,7 @@ def attention_softmax(scores: th.Tensor) -> th.Tensor:
 
     The padding adds ``exp(-inf) = 0`` to every sum, so the maths is unchanged; torch's CPU softmax kernel is
     slow on rows of 9-10 entries, and ``C + S`` is about that long here; padding makes forward + backward faster
-    (measured by ``benchmarks/kernels.py``).
+    (measured by ``benchmarks/probes/kernels.py``).
     """
     length = scores.shape[-1]
     if length >= 16 or scores.device.type != "cpu":
@@ -75,7 +75,7 @@ def linear(layer: nn.Linear, x: th.Tensor) -> th.Tensor:
 class TransformerBlock(nn.Module):
     """Pre-LayerNorm block: ``x + Attn(LN(x))`` then ``x + MLP(LN(x))``, bidirectional (no mask).
 
-    The MLP uses ReLU, faster than GELU on CPU at these sizes (measured by ``benchmarks/kernels.py``).
+    The MLP uses ReLU, faster than GELU on CPU at these sizes (measured by ``benchmarks/probes/kernels.py``).
     """
 
     def __init__(self, embed_dim: int, n_heads: int, mlp_ratio: int = 2) -> None:

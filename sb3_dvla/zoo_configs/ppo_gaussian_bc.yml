@@ -15,7 +15,7 @@
 # full-budget push-v3 run still drifted after ~250 updates (training success 0.61 -> 0.45, approx KL up to 0.6,
 # max |mean| 27): the samples with an action entry at the tanh's float32 clamp carried the approx KL (1.83 per
 # sample against 8e-4 without one, after one Adam step; with clip_mean 5 on the same weights 0.0012 over all:
-# benchmarks/bc_saturation.py, results/bc_tune/saturation.json). That run was stopped at update 522, not recorded.
+# benchmarks/probes/bc_saturation.py, results/bc_tune/saturation.json). That run was stopped at update 522, not recorded.
 
 default: &bc
   policy: 'SquashedGaussianPolicy'

@@ -6,11 +6,12 @@ Protocol: an untrained denoiser with 4× its initial weights (``random_denoiser`
 log-prob given the reveal sets gives ``|t|`` of a few at most; ``confidence="sampled"`` (positions ranked by the
 drawn token's probability) does not.
 
-    python benchmarks/sampler_bias.py    # writes benchmarks/results/sampler_bias.{json,md}
+    python benchmarks/probes/sampler_bias.py    # writes benchmarks/results/sampler_bias.{json,md}
 """
 
 from __future__ import annotations
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import torch as th
 from common import publish  # benchmarks/common.py
 
@@ -29,7 +30,7 @@ def markdown(record: dict) -> str:
                 f"| {confidence} | {k} | " + ", ".join(f"{t:+.2f}" for t in ts) + f" | {max(map(abs, ts)):.2f} |"
             )
     return (
-        "# Temperature-score t-statistic of the path log-prob (benchmarks/sampler_bias.py)\n\n"
+        "# Temperature-score t-statistic of the path log-prob (benchmarks/probes/sampler_bias.py)\n\n"
         + "\n".join(lines)
         + "\n"
     )

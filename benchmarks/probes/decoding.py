@@ -14,7 +14,7 @@ episodes):
 
 Paired differences against ``greedy`` use ``paired_difference`` on the same episodes.
 
-    python benchmarks/decoding.py MODEL.zip --env sb3_dvla/MetaWorld-reach-v3 [--episodes 200] [--name NAME]
+    python benchmarks/probes/decoding.py MODEL.zip --env sb3_dvla/MetaWorld-reach-v3 [--episodes 200] [--name NAME]
 
 Writes ``benchmarks/results/decoding/<name>.json`` and prints a table.
 """
@@ -25,9 +25,10 @@ import argparse
 import json
 from pathlib import Path
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import torch as th
+from common import RESULTS  # benchmarks/common.py
 
-ROOT = Path(__file__).resolve().parents[1]
 VARIANTS: dict[str, tuple[bool, float, float]] = {  # name: (deterministic, T, τ_c)
     "greedy": (True, 1.0, 1.0),
     "sampled": (False, 1.0, 1.0),
@@ -78,13 +79,13 @@ def main() -> None:
             success=row.success_rate, diff_vs_greedy=diff, se=se, outcomes=row.outcomes
         )
     print("\n".join(lines))
-    out = ROOT / "benchmarks" / "results" / "decoding"
+    out = RESULTS / "decoding"
     out.mkdir(parents=True, exist_ok=True)
     name = args.name or Path(args.model).stem
     (out / f"{name}.json").write_text(json.dumps(record, indent=1))
     (out / f"{name}.md").write_text(
         f"# Decoding variants: {name} on {args.env} ({args.episodes} evaluation episodes, seed 0; "
-        "benchmarks/decoding.py)\n\n" + "\n".join(lines) + "\n"
+        "benchmarks/probes/decoding.py)\n\n" + "\n".join(lines) + "\n"
     )
 
 

@@ -4,7 +4,7 @@ Every sweep evaluates on the same episodes (evaluation pool, 10 envs, seed 0), s
 of the same task, setting and seed in store ``B`` can be compared episode by episode: ``paired_difference`` of
 their per-episode outcomes (``A − B`` and its standard error). Used for DART demos against the plain ones:
 
-    python benchmarks/sft_paired.py --a benchmarks/results/sft_dart --b benchmarks/results/sft_sweep \
+    python benchmarks/probes/sft_paired.py --a benchmarks/results/sft_dart --b benchmarks/results/sft_sweep \
         --out benchmarks/results/sft_dart/paired.json
 
 Writes ``--out`` (one row per matched cell, plus each (task, setting)'s mean over seeds) and prints a table.
@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 from sft_sweep import ANCHOR, env_id_of, outcome_row, seeded, split_seed  # benchmarks/sft_sweep.py
 
 from sb3_dvla.evaluation import paired_difference

@@ -12,7 +12,7 @@ For each model (DVLA SFT zips and BC anchors of ``benchmarks/sft_sweep.py``, on 
 
 Writes ``<out>/off_manifold.json`` and prints a summary.
 
-    python benchmarks/sft_off_manifold.py --task reach-v3 \
+    python benchmarks/probes/sft_off_manifold.py --task reach-v3 \
         --models reach-v3-soft2-min4000.zip,reach-v3-bc.pt,reach-v3-200demos-soft2.zip,reach-v3-200demos-bc.pt
 """
 
@@ -23,11 +23,11 @@ import json
 from pathlib import Path
 from typing import Any
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import gymnasium as gym
 import numpy as np
 import torch as th
-
-ROOT = Path(__file__).resolve().parents[1]
+from common import RESULTS  # benchmarks/common.py
 
 
 def load_agent(path: Path) -> Any:
@@ -107,7 +107,7 @@ def main() -> None:
     parser.add_argument("--task", default="reach-v3")
     parser.add_argument("--models", required=True, help="comma-separated files under <sweep>/models")
     parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--sweep", default=str(ROOT / "benchmarks" / "results" / "sft_sweep"))
+    parser.add_argument("--sweep", default=str(RESULTS / "sft_sweep"))
     args = parser.parse_args()
     th.set_num_threads(1)
     import sb3_dvla  # noqa: F401  (registers the env ids)

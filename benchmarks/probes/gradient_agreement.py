@@ -34,7 +34,7 @@ standardises observations, as the anchor does; K = 2) and the BC-Gaussian at its
 (``zoo_configs/ppo_gaussian_bc.yml``'s policy with the push-v3 BC anchor's weights copied in, ``log_std`` −1).
 The parameter vectors differ in size and meaning: compare the scale-free columns, not norms across policies.
 
-    python benchmarks/gradient_agreement.py   # writes benchmarks/results/gradient_agreement.{json,md}
+    python benchmarks/probes/gradient_agreement.py   # writes benchmarks/results/gradient_agreement.{json,md}
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import numpy as np
 import torch as th
 from common import bc_gaussian, machine, publish  # benchmarks/common.py
@@ -204,7 +205,7 @@ def markdown(record: dict) -> str:
                      f"{row['top5_direction_share']:.3f} | {row['mean_abs_pair_cosine']:.3f} | "
                      f"{row['top_direction_part']} ({row['top_direction_part_share']:.2f}) |")  # fmt: skip
     intro = __doc__.split("\n\n")[0].replace("\n", " ")
-    return (f"# Split-half agreement of the policy gradient on push-v3 (benchmarks/gradient_agreement.py)\n\n"
+    return (f"# Split-half agreement of the policy gradient on push-v3 (benchmarks/probes/gradient_agreement.py)\n\n"
             f"{intro}\n\n{record['splits']} random splits of one rollout per policy and seed; the control "
             "shuffles the advantages across the batch first (no information: its cosine is what the log-prob "
             "gradients share regardless of reward). *Clipped*: each decision's `abs(Â_i ∇ log π_i)` capped at "

@@ -10,7 +10,7 @@ must not change a bit).
 Reported per tree: the median over rounds of each round's median ms, and DVLA per simulator step (a chunk of 8)
 over MlpPolicy per step in the same process. One torch thread; run it on idle cores.
 
-    python benchmarks/predict_ab.py --before e298597~1    # writes benchmarks/results/predict_ab.json
+    python benchmarks/probes/predict_ab.py --before e298597~1    # writes benchmarks/results/predict_ab.json
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import numpy as np
+from common import RESULTS, ROOT  # benchmarks/common.py
 from efficiency import CHUNK, ENV_ID, alternating_latency, git_commit
 
-ROOT = Path(__file__).resolve().parents[1]
-RESULTS = Path(__file__).parent / "results"
 KS = (1, 2, 4)
 WARMUP = 5  #: uncounted rounds before the counted ones (per subprocess)
 

@@ -18,7 +18,7 @@ BC anchor's demos (standardised observations), the DVLA run trained from the fir
 (``σ = exp(log_std_init) = exp(−1)`` before the tanh, ``zoo_configs/ppo_gaussian_bc.yml``) and the BC-Gaussian
 run's final model (``hl-gauss-bc-push-s0``).
 
-    python benchmarks/exploration_spread.py   # writes benchmarks/results/exploration_spread.{json,md}
+    python benchmarks/probes/exploration_spread.py   # writes benchmarks/results/exploration_spread.{json,md}
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import numpy as np
 import torch as th
 from common import RL_RESULTS, bc_gaussian, publish  # benchmarks/common.py
@@ -112,7 +113,7 @@ def markdown(record: dict) -> str:
     for row in record["rows"]:
         lines.append(f"| {row['policy']} | {row['spread']:.4f} | {row['frozen']:.3f} | {row['off_greedy']:.4f} |")
     intro = __doc__.split("\n\n")[0].replace("\n", " ")
-    return (f"# Sampled-action spread on push-v3 (benchmarks/exploration_spread.py)\n\n{intro}\n\n"
+    return (f"# Sampled-action spread on push-v3 (benchmarks/probes/exploration_spread.py)\n\n{intro}\n\n"
             f"{record['states']} states, {record['draws']} draws each; actions in [-1, 1].\n\n"
             + "\n".join(lines) + "\n")  # fmt: skip
 

@@ -13,7 +13,7 @@ where ``μ_xyz(s) ≈ 0`` short of the goal, which the noise ``σ ε`` of a samp
 The model is the copy ``rl_results.py`` commits under ``results/rl/models/`` (optimizer state dropped), so a
 fresh clone reruns this.
 
-    python benchmarks/greedy_stall.py                      # writes results/rl/greedy_stall.json
+    python benchmarks/probes/greedy_stall.py                      # writes results/rl/greedy_stall.json
 
 The episodes are this script's own (one env, seeded once), not the harness's 200 of the headline page.
 """
@@ -24,6 +24,7 @@ import argparse
 import json
 from typing import Any
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import numpy as np
 from common import RL_RESULTS, machine  # benchmarks/common.py
 from experiments import committed_model

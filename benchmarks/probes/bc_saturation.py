@@ -11,8 +11,8 @@ of ``zoo_configs/ppo_gaussian_bc.yml`` (its ``policy_kwargs``, ``n_envs``, ``n_s
    (``r_j = π_new(a_j | s_j) / π_old(a_j | s_j)``, SB3's estimator), grouped by whether any of its ``H·D`` action
    entries is saturated (``|a| ≥ 1 − 1e-6``, where float32 ``atanh`` no longer recovers the pre-tanh sample).
 
-    python benchmarks/bc_saturation.py --checkpoint logs/RUN/checkpoint/checkpoint.pt   # saves the policy state
-    python benchmarks/bc_saturation.py                                                   # from the saved state
+    python benchmarks/probes/bc_saturation.py --checkpoint logs/RUN/checkpoint/checkpoint.pt   # saves the policy state
+    python benchmarks/probes/bc_saturation.py                                                   # from the saved state
 
 Writes ``results/bc_tune/saturation.json``.
 """
@@ -23,6 +23,7 @@ import argparse
 import json
 from pathlib import Path
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import torch as th
 from common import ROOT, bc_gaussian, bc_gaussian_recipe, machine  # benchmarks/common.py
 

@@ -8,7 +8,7 @@ epochs 25, 50, 100, 200, 300, 400 on 50 evaluation episodes (10 envs, seed 0). R
 loss and val accuracy, and the successes. The committed record was written by this procedure once, beside two
 other jobs on the 2-core machine.
 
-    python benchmarks/sft_epoch_probe.py [--stats-only]   # --stats-only: just the action statistics, into the record
+    python benchmarks/probes/sft_epoch_probe.py [--stats-only]   # --stats-only: just the action statistics, into the record
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import numpy as np
 import torch as th
 from common import RESULTS  # benchmarks/common.py

@@ -6,7 +6,7 @@
 Shapes: SB3's batch 64 × K = 4 replayed states, 4 heads, sequence 9 (H = 8 slots + 1 conditioning token),
 MLP width 128. Median of 5 repeats of 100 calls; ratios against the first variant in each pair, same process.
 
-    python benchmarks/kernels.py   # writes benchmarks/results/kernels.json
+    python benchmarks/probes/kernels.py   # writes benchmarks/results/kernels.json
 """
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ import json
 import statistics
 import time
 from collections.abc import Callable
-from pathlib import Path
 
+import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import torch as th
 import torch.nn.functional as F
+from common import RESULTS  # benchmarks/common.py
 
 from sb3_dvla.diffusion.denoiser import attention_softmax
 
@@ -57,7 +58,7 @@ def main() -> None:
         result[name] = {label: {"us": round(t, 1), "ratio": round(t / base, 3)} for label, t in times.items()}
         for label, row in result[name].items():
             print(f"{name:<40} {label:<34} {row['us']:>9.1f} us  x{row['ratio']:.2f}")
-    out = Path(__file__).parent / "results" / "kernels.json"
+    out = RESULTS / "kernels.json"
     out.write_text(json.dumps(dict(torch=th.__version__, threads=th.get_num_threads(), results=result), indent=2))
 
 
