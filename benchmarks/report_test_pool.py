@@ -22,6 +22,7 @@ from common import RESULTS, RL_RESULTS  # benchmarks/common.py
 from report_headline import joined, rows  # benchmarks/report_headline.py
 
 OUT = RESULTS / "test_pool"
+RERUNS = RESULTS / "reruns"  #: rl_results.py --chain's root for the re-trained SELECTED models
 MODES = {"deterministic": "greedy", "stochastic": "sampled"}
 
 
@@ -67,8 +68,9 @@ def page(rows: list[dict[str, Any]], planned: int) -> str:
         "model evaluated once on the test seed pool (variations `[2000000, 2001000)`), with its record's protocol "
         '(the same tasks and episodes per task, 10 envs, seed 0, each task at the model\'s own K). "Published" is '
         "its record's validation-pool figure (the pool then called `eval`, where choices were made). ± is the "
-        f"standard error of the difference of two independent sets of episodes. {len(rows)} of {planned} runs "
-        "evaluated so far.",
+        "standard error of the difference of two independent sets of episodes. Evaluated: "
+        f"{sum(r['run'].startswith('hl-') for r in rows)} of the {planned} headline runs with a committed model, "
+        f"and {sum(not r['run'].startswith('hl-') for r in rows)} other cells the headline page shows.",
         "",
         "## By group (mean over the seeds evaluated)",
         "",
@@ -87,7 +89,42 @@ def page(rows: list[dict[str, Any]], planned: int) -> str:
     lines += ["", "## By run", "", head.format("run"), rule]
     for r in rows:
         lines.append(f"| {r['run']} | 1 | {cell(r['greedy'])} | {cell(r['sampled'])} |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + selected_section()) + "\n"
+
+
+def selected_section(reruns: Path = RERUNS, folder: Path = OUT / "reruns") -> list[str]:
+    """The models chosen by looking at the validation pool (:data:`experiments.SELECTED`), trained again by
+    ``rl_results.py --chain`` (their weights were never committed): the published figure, the re-trained model's
+    on the same validation episodes (and whether every outcome is the same, i.e. the same model), and its single
+    test-pool figure. ``test - published`` is the selection bias plus the noise of two sets of episodes."""
+    from experiments import SELECTED, chain  # benchmarks/experiments.py
+
+    lines = [
+        "",
+        "## The models picked on the validation pool, trained again (`rl_results.py --chain RUN --out "
+        "benchmarks/results/reruns`)",
+        "",
+        "| run | greedy published | re-trained, same validation episodes (identical outcomes?) | greedy test | "
+        "test - published | sampled published | sampled test | test - published |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name in SELECTED:
+        published = json.loads((RL_RESULTS / "runs" / f"{name}.json").read_text())
+        stages = chain(name)
+        done = sum((reruns / "runs" / f"{stage}.json").exists() for stage in stages)
+        tested = folder / f"{name}.json"
+        if done < len(stages) or not tested.exists():
+            state = f"re-training: {done} of {len(stages)} stages recorded" if done < len(stages) else "not tested"
+            lines.append(f"| {name} | {pooled(published, 'deterministic')[0]:.3f} | {state} | | | | | |")
+            continue
+        again = json.loads((reruns / "runs" / f"{name}.json").read_text())
+        same = [joined(rows(again, m)).outcomes == joined(rows(published, m)).outcomes for m in MODES]
+        r = run_row(json.loads(tested.read_text()), published)
+        lines.append(f"| {name} | {r['greedy'][0]:.3f} | {pooled(again, 'deterministic')[0]:.3f} "
+                     f"({'yes' if all(same) else 'no'}) | {r['greedy'][1]:.3f} | {r['greedy'][2]:+.3f} ± "
+                     f"{r['greedy'][3]:.3f} | {r['sampled'][0]:.3f} | {r['sampled'][1]:.3f} | {r['sampled'][2]:+.3f} "
+                     f"± {r['sampled'][3]:.3f} |")  # fmt: skip
+    return lines
 
 
 def planned_runs() -> int:
