@@ -3,7 +3,8 @@ runs of ``benchmarks/rl_results.py`` (``experiments.headline_groups``) against t
 baselines, with the issue's targets, the efficiency columns and the learning curves.
 
 Every difference is paired on the same evaluation episodes (:func:`sb3_dvla.evaluation.paired_difference`): RL −
-SFT against the SFT rows the run recorded (``benchmarks/sft_pairs.py``), trajectory − final-step and DVLA −
+start against the start's rows on those episodes (on the test pool: its one test-pool evaluation; on the
+validation pool: the rows the run recorded, ``benchmarks/sft_pairs.py``), trajectory − final-step and DVLA −
 Gaussian seed by seed. A multi-task difference pairs the episodes of all tasks at once (the average's
 difference). Cells are mean ± std over seeds; a difference with one seed shows its paired standard error.
 
