@@ -19,6 +19,7 @@ from report_tables import (  # benchmarks/report_tables.py
     RESUMABLE_FIGURES,
     SFT,
     UPDATE_HEADER,
+    VALIDATION_NOTE,
     Row,
     _budget,
     _cell,
@@ -216,7 +217,7 @@ def results_page(out: Path) -> tuple[str, dict]:
     sections += update_stats_section(groups, summary)
     sections += figure_links(out, groups)
     title = "# History: RL at the 512-decision YAML recipe (benchmarks/rl_results.py; report: benchmarks/report_rl.py)"
-    return "\n".join([title, "", HISTORY_NOTE, "", *sections, ""]), summary
+    return "\n".join([title, "", HISTORY_NOTE, "", VALIDATION_NOTE, "", *sections, ""]), summary
 
 
 def write_report(out: Path) -> None:

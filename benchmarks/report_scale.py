@@ -15,6 +15,7 @@ from report_tables import (  # benchmarks/report_tables.py
     CURVES,
     RESUMABLE_FIGURES,
     UPDATE_HEADER,
+    VALIDATION_NOTE,
     EvalRow,
     draw_figure,
     figure_runs,
@@ -207,4 +208,4 @@ def scale_page(out: Path, update: bool = False) -> tuple[str, dict]:
     sections += ["", "## How far each update moved the policy (DVLAMetrics, mean over updates)", "", *lines, ""]
     sections += variation_section(out, groups, summary)
     title = "# RL at paper scale (benchmarks/rl_results.py --only scale; report: benchmarks/report_rl.py --only scale)"
-    return "\n".join([title, "", *sections, ""]), summary
+    return "\n".join([title, "", VALIDATION_NOTE, "", *sections, ""]), summary

@@ -29,6 +29,12 @@ if TYPE_CHECKING:
     import pandas as pd
 
 SFT = SFT_RESULTS
+#: the banner of a page whose figures are all on the validation pool (issue 49): history, not a result
+VALIDATION_NOTE = (
+    "**Validation pool (history).** Every figure on this page was measured on the pool then called `eval`, where "
+    "settings were chosen. The reported figures are on the test "
+    "pool: [headline.md](headline.md) and [test_pool/results.md](../test_pool/results.md)."
+)
 Row = tuple[str, str, str | None, str, int]  # label, group ('' for an SFT row), SFT model or None, task, K
 REACH_SWEEP = ("big", "big-detach", "huge-lr1e-4", "detach")  # rl_results.MT1_SWEEP labels
 CURVES = {  # figure -> its groups (label = group)
