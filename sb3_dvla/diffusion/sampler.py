@@ -70,6 +70,52 @@ def top_n_mask(scores: th.Tensor, n: th.Tensor, n_max: int | None = None) -> th.
     return th.zeros_like(scores, dtype=th.bool).scatter_(-1, top, keep)
 
 
+class StepOutput(NamedTuple):
+    """What one denoising step produces for the rows it runs (``B'`` of them)."""
+
+    tokens: th.Tensor  #: ``(B', L)`` ``x_{k+1}``: ``x_k`` with the positions of ``M_k`` filled
+    reveal: th.Tensor  #: ``(B', L)`` bool, ``M_k``
+    conf: th.Tensor  #: ``(B', L)`` ``log p^i(x̂^i)`` of each position's proposal (the path log-prob's terms)
+    h: th.Tensor  #: ``(B', E)`` the pass's hidden state
+
+
+def denoise_step(
+    denoiser: Denoiser,
+    cond: th.Tensor,
+    x_k: th.Tensor,
+    n: th.Tensor,
+    n_max: int,
+    *,
+    temperature: float = 1.0,
+    choice_temperature: float = 1.0,
+    deterministic: bool = False,
+    confidence: Confidence = "max",
+    noise: tuple[th.Tensor, th.Tensor] | None = None,
+) -> StepOutput:
+    """One step of the loop (items 1-3 of the module docstring) for rows ``x_k`` ``(B', L)``.
+
+    :param n: ``(B',)`` positions each row reveals (``n_max`` its maximum).
+    :param noise: ``(g, g')``, the Gumbel noise of the token draw ``(B', L, V)`` and of the position choice
+        ``(B', L)``; ``None`` draws them from torch's RNG, in that order (an exported graph takes them as inputs,
+        so it stays deterministic given its inputs). Unused when ``deterministic``.
+    """
+    logits, h = denoiser(cond, x_k)
+    # (x / 1.0 is x exactly, so T = 1 skips the division without changing a bit)
+    logp = th.log_softmax(logits if temperature == 1.0 else logits / temperature, dim=-1)  # (B', L, V)
+    if deterministic:
+        conf, proposal = logp.max(dim=-1)  # (B', L) each
+        scores = conf
+    else:
+        token_noise = gumbel_like(logp) if noise is None else noise[0]
+        proposal = (logp + token_noise).argmax(dim=-1)
+        conf = logp.gather(-1, proposal.unsqueeze(-1)).squeeze(-1)
+        rank_by = logp.amax(dim=-1) if confidence == "max" else conf  # (B', L)
+        scores = rank_by + choice_temperature * (gumbel_like(conf) if noise is None else noise[1])
+    scores = scores.masked_fill(x_k != denoiser.mask_id, float("-inf"))  # revealed tokens stay fixed
+    reveal = top_n_mask(scores, n, n_max)  # (B', L): M_k
+    return StepOutput(th.where(reveal, proposal, x_k), reveal, conf, h)
+
+
 class SampleOutput(NamedTuple):
     """What one rollout decision produces."""
 
@@ -119,25 +165,15 @@ def sample_path(
         every_row = n_active == b
         rows = slice(None) if every_row else th.nonzero(active[:, k]).squeeze(-1)
         x_k = tokens if every_row else tokens[rows]
-        logits, h = denoiser(cond if every_row else cond[rows], x_k)
+        new_tokens, reveal, conf, h = denoise_step(
+            denoiser, cond if every_row else cond[rows], x_k, counts[rows, k], n_max, temperature=temperature,
+            choice_temperature=choice_temperature, deterministic=deterministic, confidence=confidence,
+        )  # fmt: skip
         if k == 0:
             h0 = h  # step 0 runs every row: K_b >= 1
-        # (x / 1.0 is x exactly, so T = 1 skips the division without changing a bit)
-        logp = th.log_softmax(logits if temperature == 1.0 else logits / temperature, dim=-1)  # (B', L, V)
-        if deterministic:
-            conf, proposal = logp.max(dim=-1)  # (B', L) each
-            scores = conf
-        else:
-            proposal = (logp + gumbel_like(logp)).argmax(dim=-1)
-            conf = logp.gather(-1, proposal.unsqueeze(-1)).squeeze(-1)
-            rank_by = logp.amax(dim=-1) if confidence == "max" else conf  # (B', L)
-            scores = rank_by + choice_temperature * gumbel_like(conf)
-        scores = scores.masked_fill(x_k != denoiser.mask_id, float("-inf"))  # revealed tokens stay fixed
-        reveal = top_n_mask(scores, counts[rows, k], n_max)  # (B', L): M_k
         step_logp = (conf * reveal).sum(dim=-1)
         if log_prob_mode == "final_step":
             step_logp = th.where(last_step[rows] == k, step_logp, th.zeros_like(step_logp))
-        new_tokens = th.where(reveal, proposal, x_k)
         if every_row:  # rebind instead of writing through an index (fewer ops at batch 1)
             log_prob, tokens, steps = log_prob + step_logp, new_tokens, th.where(reveal, k, steps)
         else:
