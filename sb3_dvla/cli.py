@@ -429,6 +429,23 @@ def _zoo_parsers(sub: SubParsers) -> None:
     video.set_defaults(handler=_record_video, zoo=True)
 
 
+def _export(args: argparse.Namespace) -> None:
+    from sb3_dvla.export import export_policy
+
+    metadata = export_policy(existing_zip(args.model), args.out, args.format, opset=args.opset)
+    print(f"wrote {len(metadata.graphs)} {args.format} graphs (K = {metadata.ks()}, greedy and sampled) and "
+          f"dvla_export.json to {args.out}")  # fmt: skip
+
+
+def _export_parser(sub: SubParsers) -> None:
+    export = sub.add_parser("export", help="a DVLAPolicy zip as ONNX or TorchScript graphs: raw observation -> chunk")
+    export.add_argument("model", help="the model zip")
+    export.add_argument("--format", choices=("onnx", "torchscript"), default="onnx")
+    export.add_argument("--out", required=True, help="folder for the graphs and dvla_export.json")
+    export.add_argument("--opset", type=_positive_int, default=18, help="ONNX opset")
+    export.set_defaults(handler=_export)
+
+
 def _plot_parser(sub: SubParsers) -> None:
     plot = sub.add_parser("plot", help="success vs simulator steps, mean +- std over seeds, from monitor files")
     plot.add_argument(
@@ -447,7 +464,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error (any subcommand)")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (_quickstart_parser, _collect_parser, _sft_parser, _bc_parser, _eval_parser, _zoo_parsers,
-                _plot_parser):  # fmt: skip
+                _plot_parser, _export_parser):  # fmt: skip
         add(sub)
     parser.set_defaults(zoo=False)
     return parser

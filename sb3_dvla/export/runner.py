@@ -91,9 +91,9 @@ class OnnxPolicy:
             raw = inputs[f"obs.{self.metadata['task_key']}"].reshape(batch, -1)
         tasks = raw.argmax(axis=-1) if raw.shape[-1] > 1 else np.rint(raw[:, 0]).astype(np.int64)
         ks = [self.k_of_task.get(int(t), self.default_k) for t in tasks]
-        if any(k is None for k in ks):
-            raise ValueError(f"task ids {sorted({int(t) for t, k in zip(tasks, ks) if k is None})} have no K in "
-                             f"{self.metadata['steps']} and there is no default")  # fmt: skip
+        missing = sorted({int(t) for t, k in zip(tasks, ks, strict=True) if k is None})
+        if missing:
+            raise ValueError(f"task ids {missing} have no K in {self.metadata['steps']} and there is no default")
         return np.asarray(ks)
 
     def run(self, inputs: dict[str, np.ndarray], k: int, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
