@@ -282,20 +282,23 @@ BLOCK = 25  #: calls per block of the warm-cache latency (``alternating_latency`
 
 
 def alternating_latency(
-    models: dict[str, tuple[Any, np.ndarray]], calls: int, block: int, warmup: int = 20
+    models: dict[str, tuple[Any, np.ndarray]], calls: int, block: int, warmup: int = 20, batch: int = 1
 ) -> dict[str, Any]:
-    """Batch-1 ``predict`` latency of each model, median and p95 ms over ``calls`` counted calls: rounds in which
-    every model runs ``block`` calls in a row, so a slow spell of the machine hits every model alike. With
-    ``block = 1`` (round-robin) each call finds the caches full of the other models; with a longer block all but
-    the first call of a block (not counted) run warm, as a deployed policy does. ``warmup`` uncounted rounds first."""
+    """``predict`` latency of each model on ``batch`` observations per call (default 1), median and p95 ms over
+    ``calls`` counted calls: rounds in which every model runs ``block`` calls in a row, so a slow spell of the
+    machine hits every model alike. With ``block = 1`` (round-robin) each call finds the caches full of the other
+    models; with a longer block all but the first call of a block (not counted) run warm, as a deployed policy
+    does. ``warmup`` uncounted rounds first. A model is anything with SB3's ``predict``."""
     counted = max(1, block - 1)
     times: dict[str, list[float]] = {name: [] for name in models}
     for i in range(-(-calls // counted) + warmup):
         for name, (model, obs) in models.items():
-            if name != "MlpPolicy" and not name.endswith(COMPILED):
-                model.policy.inference_mode = not name.endswith(NO_INFERENCE_MODE)
+            policy = getattr(model, "policy", None)
+            if hasattr(policy, "inference_mode") and not name.endswith(COMPILED):
+                policy.inference_mode = not name.endswith(NO_INFERENCE_MODE)  # type: ignore[union-attr]
             for j in range(block):
-                x = obs[(i * block + j) % len(obs)][None]
+                first = (i * block + j) * batch
+                x = np.take(obs, range(first, first + batch), axis=0, mode="wrap")
                 start = time.perf_counter()
                 model.predict(x, deterministic=True)
                 if i >= warmup and (block == 1 or j > 0):  # warm-up rounds and each block's first call not counted

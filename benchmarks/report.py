@@ -141,6 +141,7 @@ PAGES: tuple[Page, ...] = (
             ("rollout_throughput", "rollout_throughput"),
             ("sft_budget", "sft_budget"),
             ("whole_run", "whole_run"),
+            ("export_parity", "export_parity"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/

@@ -13,9 +13,10 @@ evaluation cut off before its claim revealed nothing and runs again. One record 
 __>.json``): SFT zips at K = 1, 2 and 4, BC anchors (``.pt``, the BC-initialised Gaussians' start) on chunks of
 their length (K 0). One zip starts runs of different protocols (the MT10 10-demo zip: ten tasks at 50 episodes,
 and two pinned tasks at 200), so it is evaluated at the largest: every task any of its runs has, the most episodes
-any of them has, at K = 1, 2 and 4, both modes. A run of ``e`` episodes pairs with the first ``e / 10`` episodes of each of the 10 sub-envs
-(:func:`sb3_dvla.evaluation.first_episodes`): the seed pool draws each sub-env's variations with its own RNG,
-seeded ``seed + i``, so the j-th episode of sub-env i is the same variation whatever the total.
+any of them has, at K = 1, 2 and 4, both modes. A run of ``e`` episodes pairs with the first ``e / 10``
+episodes of each of the 10 sub-envs (:func:`sb3_dvla.evaluation.first_episodes`): the seed pool draws each
+sub-env's variations with its own RNG, seeded ``seed + i``, so the j-th episode of sub-env i is the same variation
+whatever the total.
 
     python benchmarks/test_pool.py [--names hl-mt10-sft10-k2-s0,...] [--prefix hl-] [--sft]
     python benchmarks/test_pool.py --root benchmarks/results/reruns --names RUN   # -> results/test_pool/reruns/

@@ -8,7 +8,7 @@ epochs 25, 50, 100, 200, 300, 400 on 50 evaluation episodes (10 envs, seed 0). R
 loss and val accuracy, and the successes. The committed record was written by this procedure once, beside two
 other jobs on the 2-core machine.
 
-    python benchmarks/probes/sft_epoch_probe.py [--stats-only]   # --stats-only: just the action statistics, into the record
+    python benchmarks/probes/sft_epoch_probe.py [--stats-only]   # --stats-only: the action statistics only
 """
 
 from __future__ import annotations

@@ -64,7 +64,7 @@ class OnnxPolicy:
         self.default_k: int | None = steps.get("default")
         self.k_of_task = {int(t): k for t, k in steps.items() if t != "default"}
 
-    def _batch(self, observation: Any) -> tuple[dict[str, np.ndarray], bool]:
+    def feed(self, observation: Any) -> tuple[dict[str, np.ndarray], bool]:
         """The graph's observation inputs for a batch, and whether ``observation`` was a single one."""
         space = self.metadata["observation_space"]
         names = self.metadata["inputs"]
@@ -112,7 +112,7 @@ class OnnxPolicy:
                 deterministic: bool = True) -> tuple[np.ndarray, None]:  # fmt: skip
         """Action chunks for one observation (``(H, D)``, or the action space's shape) or a batch (``(B, ...)``),
         and ``None`` for the state, as SB3's ``predict`` returns them."""
-        inputs, single = self._batch(observation)
+        inputs, single = self.feed(observation)
         ks = self.steps_of(inputs)
         batch = ks.shape[0]
         actions = np.empty((batch, self.metadata["chunk_size"], self.metadata["action_dim"]), dtype=np.float32)
