@@ -446,6 +446,29 @@ def _export_parser(sub: SubParsers) -> None:
     export.set_defaults(handler=_export)
 
 
+def _package(args: argparse.Namespace) -> None:
+    from sb3_dvla.export.hub import package_folder, push_folder
+
+    folder = package_folder(existing_zip(args.model), args.env, args.out, args.repo_id, episodes=args.episodes,
+                            video_length=args.video_length, onnx=args.onnx)  # fmt: skip
+    print(f"wrote the Hub folder {folder}")
+    if args.push:
+        print("uploaded:", push_folder(folder, args.repo_id))
+
+
+def _package_parser(sub: SubParsers) -> None:
+    package = sub.add_parser("package", help="a Hugging Face Hub model folder (zip, config, results, card, video)")
+    package.add_argument("model", help="the model zip")
+    package.add_argument("--env", required=True, help="the env id it was trained on")
+    package.add_argument("--repo-id", required=True, help="user/name on the Hub (the card's usage names it)")
+    package.add_argument("--out", required=True, help="the folder to write")
+    package.add_argument("--episodes", type=_positive_int, default=10, help="evaluation episodes (validation pool)")
+    package.add_argument("--video-length", type=int, default=200, help="replay video chunk steps (0: none)")
+    package.add_argument("--onnx", action="store_true", help="also write the ONNX export into onnx/")
+    package.add_argument("--push", action="store_true", help="upload the folder (needs the network and a token)")
+    package.set_defaults(handler=_package)
+
+
 def _plot_parser(sub: SubParsers) -> None:
     plot = sub.add_parser("plot", help="success vs simulator steps, mean +- std over seeds, from monitor files")
     plot.add_argument(
@@ -464,7 +487,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error (any subcommand)")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (_quickstart_parser, _collect_parser, _sft_parser, _bc_parser, _eval_parser, _zoo_parsers,
-                _plot_parser, _export_parser):  # fmt: skip
+                _plot_parser, _export_parser, _package_parser):  # fmt: skip
         add(sub)
     parser.set_defaults(zoo=False)
     return parser

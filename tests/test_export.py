@@ -175,3 +175,74 @@ def test_the_cli_exports_a_zip(tmp_path, capsys):
     )
     assert main(["export", str(tmp_path / "missing.zip"), "--out", str(tmp_path / "x")]) == 1
     assert "no model zip at" in capsys.readouterr().err
+
+
+def test_a_hub_folder_holds_what_huggingface_sb3_uploads_and_loads_with_sb3_dvla(tmp_path):
+    """``package_folder``: zip, config, results (return and success), model card with its metrics, replay video,
+    ONNX export; the packaged zip loads with ``PPO.load`` and decodes as the original."""
+    from huggingface_hub import ModelCard
+
+    from sb3_dvla.export.hub import package_folder
+
+    model, env = _model("sb3_dvla/MetaWorld-reach-v3", denoising_steps=1)
+    folder = package_folder(model, "sb3_dvla/MetaWorld-reach-v3", tmp_path / "hub", repo_id="me/dvla-reach",
+                            episodes=10, video_length=4, onnx=True)  # fmt: skip
+    names = {p.name for p in folder.iterdir()}
+    assert {"ppo-dvla-sb3_dvla-MetaWorld-reach-v3.zip", "config.json", "results.json", "README.md",
+            "replay.mp4", "onnx"} <= names  # fmt: skip
+    results = json.loads((folder / "results.json").read_text())
+    assert results["success_episodes"] == 10 and results["pool"] == "validation" and 0 <= results["success_rate"] <= 1
+    card = ModelCard.load(folder / "README.md")
+    metrics = {r.metric_type: r.metric_value for r in card.data.eval_results}
+    assert metrics["success_rate"] == f"{results['success_rate']:.3f}" and "sb3_dvla" in card.data.tags
+    assert 'load_from_hub("me/dvla-reach", "ppo-dvla-sb3_dvla-MetaWorld-reach-v3.zip")' in card.text
+    assert json.loads((folder / "config.json").read_text())["policy_class"]  # the zip's data entry
+    loaded = PPO.load(folder / "ppo-dvla-sb3_dvla-MetaWorld-reach-v3.zip", device="cpu")
+    obs = _observations(env, 8)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(
+        OnnxPolicy(folder / "onnx").predict(obs)[0], model.predict(obs, deterministic=True)[0]
+    )
+
+
+def test_huggingface_sb3_packages_a_dvla_model_up_to_the_upload(tmp_path, monkeypatch):
+    """``huggingface_sb3.package_to_hub`` itself on a DVLAPolicy model, with the two network calls (create the
+    repo, upload the folder) replaced by a recorder: the folder it would upload, and its zip loads."""
+    hub = pytest.importorskip("huggingface_sb3.push_to_hub")
+    uploaded = tmp_path / "uploaded"
+
+    class OfflineApi:
+        def __init__(self, token: object = None) -> None:
+            pass
+
+        def create_repo(self, repo_id: str, exist_ok: bool = False) -> object:
+            return type("Url", (), {"repo_id": repo_id})()
+
+        def upload_folder(self, repo_id: str, folder_path: object, commit_message: object = None) -> None:
+            import shutil
+
+            shutil.copytree(folder_path, uploaded)
+
+    monkeypatch.setattr(hub, "HfApi", OfflineApi)
+    reach = "sb3_dvla/MetaWorld-reach-v3"
+    model, env = _model(reach, denoising_steps=1)
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    # its replay step needs a rendering env (it writes the mp4 with an ffmpeg binary, absent here: no replay.mp4)
+    venv = DummyVecEnv([lambda: gym.make(reach, render_mode="rgb_array", max_episode_steps=16)])
+    hub.package_to_hub(model, "dvla-reach", "PPO", reach, venv, "me/dvla-reach", n_eval_episodes=1, video_length=2)
+    assert {"dvla-reach.zip", "config.json", "results.json", "README.md"} <= {p.name for p in uploaded.iterdir()}
+    loaded = PPO.load(uploaded / "dvla-reach.zip", device="cpu")
+    obs = _observations(env, 4)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_the_cli_packages_a_hub_folder(tmp_path, capsys):
+    from sb3_dvla.cli import main
+
+    model, _ = _model("sb3_dvla/MetaWorld-reach-v3", denoising_steps=1)
+    model.save(tmp_path / "model.zip")
+    args = ["package", str(tmp_path / "model.zip"), "--env", "sb3_dvla/MetaWorld-reach-v3", "--repo-id", "me/x",
+            "--out", str(tmp_path / "hub"), "--episodes", "10", "--video-length", "0"]  # fmt: skip
+    assert main(args) == 0 and "wrote the Hub folder" in capsys.readouterr().out
+    assert (tmp_path / "hub" / "README.md").is_file() and not (tmp_path / "hub" / "replay.mp4").exists()
