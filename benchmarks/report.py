@@ -142,6 +142,7 @@ PAGES: tuple[Page, ...] = (
             ("sft_budget", "sft_budget"),
             ("whole_run", "whole_run"),
             ("export_parity", "export_parity"),
+            ("export_latency", "export_latency"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/
