@@ -41,7 +41,8 @@ Protocol:
     python benchmarks/rl_results.py [--workers 2]
         [--only mt10,mt1,mt1sweep,mt1long,fetch,ablation,gaussian,variant,scale,continue,compare,headline]
         [--seeds 0,1,2] [--names RUN,...]
-    python benchmarks/rl_results.py --only scale,continue --chain RUN --out DIR   # RUN and the runs it starts from
+    python benchmarks/rl_results.py --only scale,continue --chain RUN[,RUN] --out DIR   # and the runs they start from
+    python benchmarks/rl_results.py --workers 2 --only scale,continue --chain selected --out benchmarks/results/reruns
     python benchmarks/rl_results.py --report          # tables + curves from what has run
     python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
 """
@@ -61,6 +62,7 @@ from typing import Any
 
 from common import RL_RESULTS, ROOT  # benchmarks/common.py
 from experiments import (  # benchmarks/experiments.py
+    SELECTED,
     Run,
     chain,
     committed_model,
@@ -158,6 +160,13 @@ def execute(run: Run, episodes: int) -> dict:
     )
 
 
+def chains(spec: str) -> list[str]:
+    """The runs of ``--chain``: each named run's :func:`experiments.chain`, in order; ``"selected"`` names
+    :data:`experiments.SELECTED`."""
+    runs_named = list(SELECTED) if spec == "selected" else spec.split(",")
+    return [name for run in runs_named for name in chain(run)]
+
+
 def select(
     table: list[Run], names: list[str] | None, scale: float, resumable: bool = False
 ) -> tuple[list[Run], list[str]]:
@@ -183,7 +192,8 @@ def main() -> None:
     parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # internal: run one job in this process
     parser.add_argument("--report", action="store_true", help="only write the tables and curves")
     parser.add_argument("--names", default=None, help="only these runs, in this order (comma separated)")
-    parser.add_argument("--chain", default=None, help="a continuation run and every run it starts from, in order")
+    parser.add_argument("--chain", default=None, help="continuation runs (comma separated, or 'selected': "
+                        "experiments.SELECTED) and every run each starts from, in order")  # fmt: skip
     parser.add_argument(
         "--reevaluate", action="store_true", help="evaluate trained runs again (e.g. to add per-episode outcomes)"
     )
@@ -192,7 +202,7 @@ def main() -> None:
     args = parser.parse_args()
     OUT = Path(args.out).resolve()
     seeds, only = [int(s) for s in args.seeds.split(",")], set(args.only.split(","))
-    names = chain(args.chain) if args.chain else args.names.split(",") if args.names else None
+    names = chains(args.chain) if args.chain else args.names.split(",") if args.names else None
     table, waiting = select(runs(seeds, only, OUT), names, args.scale, resumable=bool(args.chain))
     (OUT / "runs").mkdir(parents=True, exist_ok=True)
     if args.job:

@@ -108,3 +108,17 @@ def test_greedy_stall_tells_a_still_hand_from_a_moving_one():
         stalled_action_norm_max=0.002,
         failed_tail_distance_change_max=0.01,
     )
+
+
+def test_a_chain_is_each_run_a_continuation_starts_from_in_order(benchmarks_on_path):
+    """``rl_results.py --chain``: a continuation's runs, first start first; ``selected`` chains every model of
+    ``experiments.SELECTED``, each starting from a registered group's run."""
+    from experiments import GROUPS, SELECTED, chain
+    from rl_results import chains
+
+    assert chain("g-then-T0.5-then-T0.25-lr1e-5-s1") == ["g-s1", "g-then-T0.5-s1", "g-then-T0.5-then-T0.25-lr1e-5-s1"]
+    assert chain("g-s0") == ["g-s0"]
+    names = chains("selected")
+    assert [n for n in names if n in SELECTED] == list(SELECTED)
+    firsts = [chain(run)[0] for run in SELECTED]
+    assert {f.rpartition("-s")[0] for f in firsts} <= {g.name for g in GROUPS}
