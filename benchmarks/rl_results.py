@@ -268,7 +268,12 @@ def main() -> None:
             print(f"{len(table)} continuations now startable: {[r.name for r in table]}", flush=True)
             with ThreadPoolExecutor(args.workers) as pool:
                 list(pool.map(launch, [r for r in table if wanted(r)]))
-    if args.chain:  # a chain's records feed test_pool.py (its page), not this root's tables
+    if args.chain:  # each finished chain's last model once on the test pool (test_pool.py), not this root's tables
+        from test_pool import evaluate_runs  # benchmarks/test_pool.py
+
+        finals = [run for run in (SELECTED if args.chain == "selected" else args.chain.split(","))
+                  if (OUT / "runs" / f"{run}.json").exists()]  # fmt: skip
+        evaluate_runs(finals, OUT)
         return
     from report_headline import write_headline_report  # benchmarks/report_headline.py
     from report_rl import write_report  # benchmarks/report_rl.py

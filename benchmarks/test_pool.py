@@ -136,21 +136,35 @@ def main() -> None:
     names = args.names.split(",") if args.names else sorted(
         p.stem for p in (root / "models").glob(f"{args.prefix}*.zip") if (root / "runs" / f"{p.stem}.json").exists()
     )  # fmt: skip
-    records = [json.loads((root / "runs" / f"{name}.json").read_text()) for name in names]
     if args.sft:
+        records = [json.loads((root / "runs" / f"{name}.json").read_text()) for name in names]
         for sft, (units, episodes) in sft_protocol(records).items():
             out = start_file(sft)
             if not out.exists():
                 write(out, evaluate_sft(sft, units, episodes, ledger))
                 print(f"{sft} -> {out.relative_to(ROOT)}", flush=True)
         return
+    evaluate_runs(names, root, ledger)
+
+
+def evaluate_runs(names: list[str], root: Path = RL_RESULTS, ledger: Any = None) -> list[Path]:
+    """Each named run of the root ``root`` (its record and committed model) once on the test pool, unless it has a
+    test-pool record already; returns the records written (``results/test_pool/runs/`` for the RL root,
+    ``results/test_pool/<root name>/`` for another)."""
+    from sb3_dvla.protocol import TestLedger
+
+    root = root.resolve()
+    ledger = ledger or TestLedger(OUT / "ledger.json")
     folder = OUT / ("runs" if root == RL_RESULTS.resolve() else root.name)
-    for name, record in zip(names, records, strict=True):
+    written = []
+    for name in names:
         out = folder / f"{name}.json"
         if out.exists():
             continue
-        write(out, evaluate_run(record, ledger, root))
+        write(out, evaluate_run(json.loads((root / "runs" / f"{name}.json").read_text()), ledger, root))
         print(f"{name} -> {out.relative_to(ROOT)}", flush=True)
+        written.append(out)
+    return written
 
 
 if __name__ == "__main__":
