@@ -57,8 +57,10 @@ def _observations(env: gym.Env, n: int) -> np.ndarray | dict[str, np.ndarray]:
         (TARGET, dict(denoising_steps=4)),
         ("sb3_dvla/MetaWorld-reach-v3", dict(denoising_steps=2, normalize_observations=True)),
         ("sb3_dvla/MetaWorld-MT10-v3", dict(denoising_steps={0: 4, 1: 2, "default": 1}, task_slice=(39, 49))),
+        # its perturbed precision saturates many positions (confidence exactly 0): ties in the reveal choice
+        ("sb3_dvla/MetaWorld-reach-v3", dict(denoising_steps=4, output_head="ordinal")),
     ],
-    ids=["TargetChunk", "reach-v3", "MT10-hybrid"],
+    ids=["TargetChunk", "reach-v3", "MT10-hybrid", "reach-v3-ordinal-ties"],
 )
 def test_the_onnx_greedy_decode_is_predict_token_for_token(tmp_path, env_id, kwargs):
     model, env = _model(env_id, **kwargs)

@@ -241,3 +241,17 @@ def test_untrained_ordinal_head_is_the_categorical_one_plus_a_fixed_shallow_bowl
     bowl = th.nn.functional.softplus(th.tensor(-6.0)) / 2 * (th.arange(64) - 31.5) ** 2
     assert th.allclose(logits, free - bowl, atol=1e-5)
     assert bowl.max() < 1.3  # nearly as flat as the categorical start
+
+
+def test_equal_scores_are_revealed_in_position_order():
+    """Ties (a saturated greedy confidence is exactly 0) go to the lower position, as ONNX's TopK breaks them;
+    without ties the mask is topk's."""
+    scores = th.tensor([[0.0, -1.0, 0.0, 0.0, -2.0, 0.0, 0.0, 0.0] * 4])
+    assert th.nonzero(top_n_mask(scores, th.tensor([6])))[:, 1].tolist() == [0, 2, 3, 5, 6, 7]
+    gen = th.Generator().manual_seed(0)
+    scores, n = th.randn(64, 32, generator=gen), th.randint(1, 32, (64,), generator=gen)
+    scores[:, 5] = float("-inf")  # a revealed position
+    expected = th.zeros_like(scores, dtype=th.bool)
+    for b in range(64):
+        expected[b, scores[b].topk(int(n[b])).indices] = True
+    assert th.equal(top_n_mask(scores, n), expected) and not top_n_mask(scores, n)[:, 5].any()

@@ -56,18 +56,27 @@ def gumbel_like(x: th.Tensor) -> th.Tensor:
     return -th.log(-th.log(u))
 
 
-def top_n_mask(scores: th.Tensor, n: th.Tensor, n_max: int | None = None) -> th.Tensor:
-    """Boolean ``(B, L)`` mask of the ``n_b`` highest scores of each row (per-row counts).
+def top_n_mask(scores: th.Tensor, n: th.Tensor) -> th.Tensor:
+    """Boolean ``(B, L)`` mask of the ``n_b`` highest scores of each row (per-row counts), equal scores going to
+    the lower position first: position ``i`` is chosen when its rank
+
+        r_i = #{j : s_j > s_i} + #{j < i : s_j = s_i}                    (B, L)
+
+    is below ``n_b``. Equal scores happen in greedy decoding, where a saturated position's confidence is exactly
+    ``log 1 = 0``; ``Tensor.topk`` leaves the order of equal values to its implementation (on CPU neither the
+    lower nor the higher index comes first), while this rule is the one of ONNX's ``TopK``, so an exported
+    decode (:mod:`sb3_dvla.export`) reveals the same positions. ``L²`` comparisons per row: ``L`` is the chunk's
+    token count.
 
     :param scores: ``(B, L)``; ``-inf`` entries are never chosen as long as ``n_b`` does not exceed the
         number of finite entries.
     :param n: ``(B,)`` int64 counts.
-    :param n_max: ``max_b n_b`` when the caller knows it (saves reading it back from the tensor).
     """
-    n_max = int(n.max()) if n_max is None else n_max
-    top = scores.topk(n_max, dim=-1).indices  # (B, n_max), best first
-    keep = th.arange(n_max, device=scores.device) < n.unsqueeze(-1)  # (B, n_max): the first n_b of each row
-    return th.zeros_like(scores, dtype=th.bool).scatter_(-1, top, keep)
+    row, col = scores.unsqueeze(-1), scores.unsqueeze(-2)  # (B, L, 1) s_i, (B, 1, L) s_j
+    index = th.arange(scores.shape[-1], device=scores.device)
+    earlier = index.unsqueeze(0) < index.unsqueeze(1)  # (L, L): [i, j] = j < i
+    rank = ((col > row) | ((col == row) & earlier)).sum(dim=-1)  # (B, L)
+    return rank < n.unsqueeze(-1)
 
 
 class StepOutput(NamedTuple):
@@ -84,7 +93,6 @@ def denoise_step(
     cond: th.Tensor,
     x_k: th.Tensor,
     n: th.Tensor,
-    n_max: int,
     *,
     temperature: float = 1.0,
     choice_temperature: float = 1.0,
@@ -94,7 +102,7 @@ def denoise_step(
 ) -> StepOutput:
     """One step of the loop (items 1-3 of the module docstring) for rows ``x_k`` ``(B', L)``.
 
-    :param n: ``(B',)`` positions each row reveals (``n_max`` its maximum).
+    :param n: ``(B',)`` positions each row reveals.
     :param noise: ``(g, g')``, the Gumbel noise of the token draw ``(B', L, V)`` and of the position choice
         ``(B', L)``; ``None`` draws them from torch's RNG, in that order (an exported graph takes them as inputs,
         so it stays deterministic given its inputs). Unused when ``deterministic``.
@@ -112,7 +120,7 @@ def denoise_step(
         rank_by = logp.amax(dim=-1) if confidence == "max" else conf  # (B', L)
         scores = rank_by + choice_temperature * (gumbel_like(conf) if noise is None else noise[1])
     scores = scores.masked_fill(x_k != denoiser.mask_id, float("-inf"))  # revealed tokens stay fixed
-    reveal = top_n_mask(scores, n, n_max)  # (B', L): M_k
+    reveal = top_n_mask(scores, n)  # (B', L): M_k
     return StepOutput(th.where(reveal, proposal, x_k), reveal, conf, h)
 
 
@@ -156,9 +164,8 @@ def sample_path(
     h0 = cond.new_zeros(b, denoiser.embed_dim)
     active = counts > 0  # (B, K_max): row b runs step k
     last_step = active.sum(dim=1) - 1  # (B,) K_b - 1
-    # The loop's plan, read back once: rows running step k and the most positions any row reveals at k.
-    plan = th.stack([active.sum(dim=0), counts.amax(dim=0)]).tolist()
-    for k, (n_active, n_max) in enumerate(zip(*plan, strict=True)):
+    # The loop's plan, read back once: how many rows run step k.
+    for k, n_active in enumerate(active.sum(dim=0).tolist()):
         if n_active == 0:
             break  # counts are zero only after a row's last step: no row goes further
         # Rows still denoising at step k; the common uniform-K case skips the gathers.
@@ -166,7 +173,7 @@ def sample_path(
         rows = slice(None) if every_row else th.nonzero(active[:, k]).squeeze(-1)
         x_k = tokens if every_row else tokens[rows]
         new_tokens, reveal, conf, h = denoise_step(
-            denoiser, cond if every_row else cond[rows], x_k, counts[rows, k], n_max, temperature=temperature,
+            denoiser, cond if every_row else cond[rows], x_k, counts[rows, k], temperature=temperature,
             choice_temperature=choice_temperature, deterministic=deterministic, confidence=confidence,
         )  # fmt: skip
         if k == 0:

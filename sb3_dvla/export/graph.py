@@ -88,7 +88,7 @@ class FixedStepsDecoder(nn.Module):
             step_noise = None if self.deterministic else (noise[0][k], noise[1][k])
             n_rows = th.full((batch,), n, dtype=th.long, device=cond.device)
             tokens = denoise_step(
-                denoiser, cond, tokens, n_rows, n, temperature=policy.temperature,
+                denoiser, cond, tokens, n_rows, temperature=policy.temperature,
                 choice_temperature=policy.choice_temperature, deterministic=self.deterministic,
                 confidence=policy.confidence, noise=step_noise,
             ).tokens  # fmt: skip
