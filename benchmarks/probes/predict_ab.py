@@ -26,7 +26,6 @@ from typing import Any
 import _bench  # noqa: F401  (benchmarks/ on sys.path)
 import numpy as np
 from common import RESULTS, ROOT  # benchmarks/common.py
-from efficiency import CHUNK, ENV_ID, alternating_latency, git_commit
 
 KS = (1, 2, 4)
 WARMUP = 5  #: uncounted rounds before the counted ones (per subprocess)
@@ -36,6 +35,10 @@ def measure(calls: int, block: int) -> dict[str, object]:
     """In this process (the tree on ``sys.path[0]``): median ms per model and a checksum of sampled actions."""
     import gymnasium as gym
     import torch as th
+    from efficiency import (  # benchmarks/efficiency.py, after the tree is on the path (it imports sb3_dvla)
+        ENV_ID,
+        alternating_latency,
+    )
     from stable_baselines3 import PPO
 
     import sb3_dvla  # registers the env ids
@@ -74,6 +77,8 @@ def main() -> None:
         sys.path.insert(0, args.measure)
         print(json.dumps(measure(args.calls, args.block)))
         return
+    from efficiency import CHUNK, ENV_ID, git_commit  # benchmarks/efficiency.py (imports sb3_dvla: after --measure)
+
     if args.before is None:
         parser.error("--before REV is required: the git revision to compare this tree against")
     rev = subprocess.run(["git", "rev-parse", args.before], capture_output=True, text=True, check=True, cwd=ROOT)
