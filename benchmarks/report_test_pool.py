@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from common import RESULTS, RL_RESULTS  # benchmarks/common.py
+from common import RESULTS, RL_RESULTS, ROOT  # benchmarks/common.py
 from report_headline import joined, rows  # benchmarks/report_headline.py
 
 OUT = RESULTS / "test_pool"
@@ -108,6 +108,7 @@ def selected_section(reruns: Path = RERUNS, folder: Path = OUT / "reruns") -> li
         "test - published | sampled published | sampled test | test - published |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    lifts: list[str] = []
     for name in SELECTED:
         published = json.loads((RL_RESULTS / "runs" / f"{name}.json").read_text())
         stages = chain(name)
@@ -124,7 +125,33 @@ def selected_section(reruns: Path = RERUNS, folder: Path = OUT / "reruns") -> li
                      f"({'yes' if all(same) else 'no'}) | {r['greedy'][1]:.3f} | {r['greedy'][2]:+.3f} ± "
                      f"{r['greedy'][3]:.3f} | {r['sampled'][0]:.3f} | {r['sampled'][1]:.3f} | {r['sampled'][2]:+.3f} "
                      f"± {r['sampled'][3]:.3f} |")  # fmt: skip
-    return lines
+        sft = json.loads((reruns / "runs" / f"{stages[0]}.json").read_text())["run"]["sft"]
+        if lift := lift_line(name, sft, published, json.loads(tested.read_text())):
+            lifts.append(lift)
+    lifts_head = ["", "Greedy lift over the chain's SFT start, paired on the same episodes (published: the record's "
+                  "validation episodes; test: the re-trained model and the start's single test-pool evaluation):", "",
+                  "| run | SFT start | published lift | test lift |", "|---|---|---|---|"]  # fmt: skip
+    return [*lines, *lifts_head, *lifts]
+
+
+def lift_line(name: str, sft: str, published: dict[str, Any], tested: dict[str, Any]) -> str | None:
+    """``| run | start | published RL - SFT | test RL - SFT |`` (greedy, paired), or None while the start has no
+    test-pool record (or no published rows on the record's episodes)."""
+    from report_headline import same_episodes  # benchmarks/report_headline.py
+    from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
+    from test_pool import start_file  # benchmarks/test_pool.py
+
+    from sb3_dvla.evaluation import paired_difference
+
+    if not start_file(sft).exists():
+        return None
+    greedy = rows(tested, "deterministic")
+    start_test = same_episodes(json.loads(start_file(sft).read_text())["rows"], greedy)
+    old = rows(published, "deterministic")
+    start_old = sft_rows_for(ROOT / sft, old, RL_RESULTS / "sft_pairs", evaluate=False)
+    cells = [f"{d:+.3f} ± {se:.3f}" for a, b in ((start_old, old), (start_test, greedy)) if a and len(a) == len(b)
+             for d, se in [paired_difference(joined(a), joined(b))]]  # fmt: skip
+    return f"| {name} | `{sft}` | {cells[0]} | {cells[1]} |" if len(cells) == 2 else None
 
 
 def planned_runs() -> int:
