@@ -143,6 +143,7 @@ PAGES: tuple[Page, ...] = (
             ("whole_run", "whole_run"),
             ("export_parity", "export_parity"),
             ("export_latency", "export_latency"),
+            ("expert_success", "expert_success"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/
