@@ -101,9 +101,14 @@ def subset(row: EvalRow, episodes: int, n_envs: int = 10) -> EvalRow:
         return row
     outcomes = first_episodes(row.outcomes, episodes, n_envs)
     k = outcomes.count("1")
-    return replace(row, episodes=episodes, successes=k, success_rate=k / episodes,
-                   ci_low=wilson_interval(k, episodes)[0], ci_high=wilson_interval(k, episodes)[1],
+    low, high = wilson_interval(k, episodes)
+    return replace(row, episodes=episodes, successes=k, success_rate=k / episodes, ci_low=low, ci_high=high,
                    outcomes=outcomes)  # fmt: skip
+
+
+def start_records(folder: Path = TEST_POOL) -> dict[str, list[dict]]:
+    """Each start's single test-pool evaluation (``folder/sft``): its path (as run records name it) -> its rows."""
+    return {r["sft"]: r["rows"] for p in sorted((folder / "sft").glob("*.json")) if (r := json.loads(p.read_text()))}
 
 
 def same_episodes(start: list[dict], rl_rows: list[EvalRow]) -> list[EvalRow]:
@@ -121,7 +126,7 @@ def on_test_pool(groups: dict[str, list[dict]], folder: Path = TEST_POOL) -> dic
 
     :raises ValueError: if a row comes from another pool (:func:`sb3_dvla.protocol.check_report_rows`).
     """
-    starts = {r["sft"]: r["rows"] for p in sorted((folder / "sft").glob("*.json")) if (r := json.loads(p.read_text()))}
+    starts = start_records(folder)
     found: dict[str, list[dict]] = {}
     for group, records in groups.items():
         for record in records:
@@ -148,7 +153,7 @@ def published_start(sft: Path, task: str, k: int, mode: str, _episodes: int) -> 
 
 def tested_start(folder: Path = TEST_POOL) -> StartRate:
     """A start's success from its test-pool record in ``folder/sft``, on the first ``episodes`` of each task."""
-    starts = {r["sft"]: r["rows"] for p in sorted((folder / "sft").glob("*.json")) if (r := json.loads(p.read_text()))}
+    starts = start_records(folder)
 
     def rate(sft: Path, task: str, k: int, mode: str, episodes: int) -> float | None:
         key = str(sft.relative_to(ROOT))

@@ -137,16 +137,15 @@ def selected_section(reruns: Path = RERUNS, folder: Path = OUT / "reruns") -> li
 def lift_line(name: str, sft: str, published: dict[str, Any], tested: dict[str, Any]) -> str | None:
     """``| run | start | published RL - SFT | test RL - SFT |`` (greedy, paired), or None while the start has no
     test-pool record (or no published rows on the record's episodes)."""
-    from report_headline import same_episodes  # benchmarks/report_headline.py
+    from report_headline import same_episodes, start_records  # benchmarks/report_headline.py
     from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
-    from test_pool import start_file  # benchmarks/test_pool.py
 
     from sb3_dvla.evaluation import paired_difference
 
-    if not start_file(sft).exists():
+    if sft not in (starts := start_records(OUT)):
         return None
     greedy = rows(tested, "deterministic")
-    start_test = same_episodes(json.loads(start_file(sft).read_text())["rows"], greedy)
+    start_test = same_episodes(starts[sft], greedy)
     old = rows(published, "deterministic")
     start_old = sft_rows_for(ROOT / sft, old, RL_RESULTS / "sft_pairs", evaluate=False)
     cells = [f"{d:+.3f} ± {se:.3f}" for a, b in ((start_old, old), (start_test, greedy)) if a and len(a) == len(b)

@@ -160,11 +160,14 @@ def execute(run: Run, episodes: int) -> dict:
     )
 
 
+def chain_ends(spec: str) -> list[str]:
+    """The runs ``--chain`` names: comma separated, or ``"selected"`` for :data:`experiments.SELECTED`."""
+    return list(SELECTED) if spec == "selected" else spec.split(",")
+
+
 def chains(spec: str) -> list[str]:
-    """The runs of ``--chain``: each named run's :func:`experiments.chain`, in order; ``"selected"`` names
-    :data:`experiments.SELECTED`."""
-    runs_named = list(SELECTED) if spec == "selected" else spec.split(",")
-    return [name for run in runs_named for name in chain(run)]
+    """The runs of ``--chain``: each named run's :func:`experiments.chain`, in order."""
+    return [name for run in chain_ends(spec) for name in chain(run)]
 
 
 def select(
@@ -271,9 +274,7 @@ def main() -> None:
     if args.chain:  # each finished chain's last model once on the test pool (test_pool.py), not this root's tables
         from test_pool import evaluate_runs  # benchmarks/test_pool.py
 
-        finals = [run for run in (SELECTED if args.chain == "selected" else args.chain.split(","))
-                  if (OUT / "runs" / f"{run}.json").exists()]  # fmt: skip
-        evaluate_runs(finals, OUT)
+        evaluate_runs([run for run in chain_ends(args.chain) if (OUT / "runs" / f"{run}.json").exists()], OUT)
         return
     from report_headline import write_headline_report  # benchmarks/report_headline.py
     from report_rl import write_report  # benchmarks/report_rl.py

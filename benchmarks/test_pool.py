@@ -68,12 +68,11 @@ def evaluate_run(record: dict[str, Any], ledger: Any, root: Path = RL_RESULTS) -
     kwargs: dict[str, Any] = dict(modes=MODES, n_envs=10, seed=0, pool="test")
     if isinstance(model.policy, DVLAPolicy):
         rows = evaluate_model(model, units, None, episodes, ledger=ledger, name=name, **kwargs)
-    else:  # a Gaussian baseline at its recorded chunking (K: 0); the ledger by hand, as evaluate_model does it
+    else:  # a Gaussian baseline at its recorded chunking (K: 0), under the ledger as evaluate_model puts a DVLA
         chunk = str(record["run"]["env_kwargs"].get("chunk_size", 8))
-        ledger.check(model, name)
-        rows = evaluate_units(lambda _k: model, units, [0], episodes,
-                              chunk_size=None if chunk == "None" else int(chunk), **kwargs)  # fmt: skip
-        ledger.claim(model, name)
+        with ledger.once(model, name):
+            rows = evaluate_units(lambda _k: model, units, [0], episodes,
+                                  chunk_size=None if chunk == "None" else int(chunk), **kwargs)  # fmt: skip
     return dict(run=name, group=record["run"]["group"], sft=record["run"].get("sft"), machine=machine(),
                 rows=[asdict(r) for r in rows])  # fmt: skip
 
@@ -105,9 +104,8 @@ def evaluate_sft(path: str, units: list[Any], episodes: int, ledger: Any) -> dic
         from sb3_dvla.bc import load_bc
 
         agent = load_bc(ROOT / path)
-        ledger.check(agent, path)
-        rows = evaluate_units(lambda _k: agent, units, [0], episodes, chunk_size=agent.chunk_size, **kwargs)
-        ledger.claim(agent, path)
+        with ledger.once(agent, path):
+            rows = evaluate_units(lambda _k: agent, units, [0], episodes, chunk_size=agent.chunk_size, **kwargs)
     else:
         model = PPO.load(ROOT / path, device="cpu")
         rows = evaluate_model(model, units, [1, 2, 4], episodes, ledger=ledger, name=path, **kwargs)

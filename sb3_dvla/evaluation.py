@@ -301,18 +301,13 @@ def evaluate_model(
                 warnings.warn(
                     f"the model was not trained on {unit.name} (SFT tasks: {sorted(known, key=str)})", stacklevel=2
                 )
-    testing = pool_name(kwargs.get("pool", CHOICE_POOL)) == REPORT_POOL
-    name = name or type(model).__name__
-    if testing:
-        if ledger is None:
-            raise ValueError("a test-pool evaluation needs ledger=TestLedger(path) (sb3-dvla eval --ledger FILE): "
-                             "each model is evaluated on the test pool once")  # fmt: skip
-        ledger.check(model, name)
-    rows = _evaluate_dvla(model, units, steps, episodes, **kwargs)
-    if testing:
-        assert ledger is not None
-        ledger.claim(model, name)  # after the run, before anyone sees its figures
-    return rows
+    if pool_name(kwargs.get("pool", CHOICE_POOL)) != REPORT_POOL:
+        return _evaluate_dvla(model, units, steps, episodes, **kwargs)
+    if ledger is None:
+        raise ValueError("a test-pool evaluation needs ledger=TestLedger(path) (sb3-dvla eval --ledger FILE): "
+                         "each model is evaluated on the test pool once")  # fmt: skip
+    with ledger.once(model, name or type(model).__name__):  # claimed after the run, before anyone sees its figures
+        return _evaluate_dvla(model, units, steps, episodes, **kwargs)
 
 
 def _evaluate_dvla(

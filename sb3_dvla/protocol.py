@@ -17,7 +17,8 @@ import fcntl
 import hashlib
 import json
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +97,14 @@ class TestLedger:
                              f"{first['at']}; ledger {self.path}): each model is evaluated there once. Report that "
                              "evaluation, or choose on the validation pool")  # fmt: skip
         return fingerprint
+
+    @contextmanager
+    def once(self, model: Any, name: str) -> Iterator[None]:
+        """Around a test-pool evaluation of ``model``: :meth:`check` before it, :meth:`claim` after it (not when it
+        raised: an evaluation cut off before its claim revealed nothing)."""
+        self.check(model, name)
+        yield
+        self.claim(model, name)
 
     def claim(self, model: Any, name: str) -> str:
         """Record ``model`` (named ``name`` for the reader) as evaluated on the test pool; returns its fingerprint.

@@ -18,7 +18,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_dvla.export.graph import FixedStepsDecoder, observation_keys
-from sb3_dvla.export.metadata import ExportMetadata, space_record
+from sb3_dvla.export.metadata import NOISE_INPUTS, ExportMetadata, space_record
 
 Format = Literal["onnx", "torchscript"]
 FORMATS: tuple[str, ...] = ("onnx", "torchscript")
@@ -77,13 +77,12 @@ def _write_graph(graph: FixedStepsDecoder, path: Path, fmt: str, obs_names: list
             warnings.simplefilter("ignore")  # TracerWarnings about Python ints that are constant for a fixed K
             th.jit.trace(graph, args, check_trace=False).save(str(path))
         return
-    names = obs_names + ([] if graph.deterministic else ["token_noise", "choice_noise"])
-    axes = {name: {0: "batch"} for name in obs_names + OUTPUTS}
-    axes |= {} if graph.deterministic else {"token_noise": {1: "batch"}, "choice_noise": {1: "batch"}}
+    noise_names = [] if graph.deterministic else list(NOISE_INPUTS)
+    axes = {name: {0: "batch"} for name in obs_names + OUTPUTS} | {name: {1: "batch"} for name in noise_names}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript-based exporter's deprecation and tracer warnings
-        th.onnx.export(graph, args, str(path), input_names=names, output_names=OUTPUTS, dynamic_axes=axes,
-                       opset_version=opset, dynamo=False)  # fmt: skip
+        th.onnx.export(graph, args, str(path), input_names=obs_names + noise_names, output_names=OUTPUTS,
+                       dynamic_axes=axes, opset_version=opset, dynamo=False)  # fmt: skip
 
 
 def export_policy(model: Any, out: str | Path, fmt: Format = "onnx", opset: int = DEFAULT_OPSET) -> ExportMetadata:

@@ -18,6 +18,7 @@ from gymnasium import spaces
 
 METADATA_FILE = "dvla_export.json"
 FORMAT_VERSION = 1
+NOISE_INPUTS = ("token_noise", "choice_noise")  #: the sampled graphs' inputs after the observation's
 
 
 def space_record(space: spaces.Space) -> dict[str, Any]:
@@ -56,7 +57,7 @@ class ExportMetadata:
     opset: int | None  #: the ONNX opset (None for TorchScript)
     source: str = ""  #: the zip it was exported from
     version: int = FORMAT_VERSION
-    noise_inputs: list[str] = field(default_factory=lambda: ["token_noise", "choice_noise"])
+    noise_inputs: list[str] = field(default_factory=lambda: list(NOISE_INPUTS))
 
     @property
     def n_tokens(self) -> int:

@@ -60,6 +60,7 @@ class OnnxPolicy:
                          for key, name in self.metadata["graphs"].items()}  # fmt: skip
         self.rng = np.random.default_rng(seed)
         self.action_shape = tuple(self.metadata["action_space"]["shape"])
+        self.n_tokens = self.metadata["chunk_size"] * self.metadata["action_dim"]  # L = H·D
         steps = self.metadata["steps"]
         self.default_k: int | None = steps.get("default")
         self.k_of_task = {int(t): k for t, k in steps.items() if t != "default"}
@@ -100,11 +101,11 @@ class OnnxPolicy:
         """One graph on a batch of one ``K``: ``(B, L)`` tokens and ``(B, H, D)`` actions."""
         session = self.sessions[f"{k}/{'greedy' if deterministic else 'sampled'}"]
         feed = dict(inputs)
-        if not deterministic:
-            batch, n_tokens = next(iter(inputs.values())).shape[0], self.metadata["chunk_size"] * self.metadata[
-                "action_dim"]  # fmt: skip
-            feed["token_noise"] = gumbel(self.rng, (k, batch, n_tokens, self.metadata["n_bins"]))
-            feed["choice_noise"] = gumbel(self.rng, (k, batch, n_tokens))
+        if not deterministic:  # Gumbel noise (K, B, L, V) for the token draw, (K, B, L) for the position choice
+            batch, n_tokens = next(iter(inputs.values())).shape[0], self.n_tokens
+            token, choice = self.metadata["noise_inputs"]
+            feed[token] = gumbel(self.rng, (k, batch, n_tokens, self.metadata["n_bins"]))
+            feed[choice] = gumbel(self.rng, (k, batch, n_tokens))
         tokens, actions = session.run(["tokens", "actions"], feed)
         return tokens, actions
 
