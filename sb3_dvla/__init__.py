@@ -17,6 +17,7 @@ from sb3_dvla.diffusion.path import DenoisingPath, PathCodec
 from sb3_dvla.diffusion.schedule import reveal_counts
 from sb3_dvla.diffusion.tokenizer import ActionTokenizer
 from sb3_dvla.envs import TargetChunkEnv, register_envs
+from sb3_dvla.envs.envpool_backend import EnvPoolVecEnv, make_envpool_vec_env
 from sb3_dvla.envs.groups import VariationGroups
 from sb3_dvla.envs.sharded import ShardedVecEnv
 from sb3_dvla.envs.wrappers import ActionChunkWrapper
@@ -35,6 +36,7 @@ __all__ = [
     "DVLAPolicy",
     "DenoisingPath",
     "DenoisingPathDistribution",
+    "EnvPoolVecEnv",
     "GroupAdvantage",
     "InitFromBC",
     "InitFromModel",
@@ -50,6 +52,7 @@ __all__ = [
     "VariationGroups",
     "load_policy_weights",
     "load_reference_weights",
+    "make_envpool_vec_env",
     "reveal_counts",
 ]
 

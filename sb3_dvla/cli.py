@@ -411,9 +411,10 @@ def _zoo_parsers(sub: SubParsers) -> None:
     )
     train.add_argument(
         "--vec-env",
-        choices=("dummy", "subproc", "sharded"),
+        choices=("dummy", "subproc", "sharded", "envpool"),
         default=None,
-        help="sharded: sb3_dvla.ShardedVecEnv, the envs in 2 worker processes (SB3_DVLA_WORKERS)",
+        help="sharded: sb3_dvla.ShardedVecEnv, the envs in 2 worker processes (SB3_DVLA_WORKERS); envpool: "
+        "Meta-World ids on EnvPool's C++ simulator, batched (sb3_dvla.EnvPoolVecEnv; SB3_DVLA_ENVPOOL_THREADS)",
     )
     train.add_argument(
         "--checkpoint",

@@ -217,8 +217,9 @@ def zoo_train_argv(
     :param recipe: a ``recipe/<name>`` of the YAML (:func:`recipe_params`) applied over the env's entry; explicit
         ``-params`` override it.
     :param vec_env: ``"sharded"``: rl-zoo builds the envs as ``sb3_dvla.ShardedVecEnv`` (the module
-        ``sb3_dvla.envs.zoo_sharded`` joins ``--gym-packages``); ``"dummy"`` / ``"subproc"`` go to rl-zoo's
-        ``--vec-env``.
+        ``sb3_dvla.envs.zoo_sharded`` joins ``--gym-packages``); ``"envpool"``: as one batched
+        ``sb3_dvla.EnvPoolVecEnv`` (``sb3_dvla.envs.zoo_envpool``; Meta-World ids only); ``"dummy"`` /
+        ``"subproc"`` go to rl-zoo's ``--vec-env``.
     :param checkpoint: a folder: the run's callbacks are wrapped in ``sb3_dvla.Resumable(checkpoint, ...)``, which
         checkpoints after every update and, when the same command runs again, resumes from the checkpoint.
     :raises ValueError: if ``policy_kwargs`` is given both ways or is not a ``dict(...)``, for both ``sft`` and
@@ -264,16 +265,25 @@ def zoo_train_argv(
     if not _has(rest, "--algo"):
         argv += ["--algo", "ppo"]
     argv += ["--env", env_id, "--conf-file", str(config)]
+    hook = ZOO_VEC_ENV_MODULES.get(vec_env or "")
+    from sb3_dvla.envs import suite_of
+
+    if vec_env == "envpool" and suite_of(env_id)[0] != "metaworld":
+        raise ValueError(f"--vec-env envpool runs Meta-World ids only (EnvPool's C++ Meta-World), not {env_id}")
     if not _has(rest, "--gym-packages"):
-        argv += ["--gym-packages", "sb3_dvla", *(["sb3_dvla.envs.zoo_sharded"] if vec_env == "sharded" else [])]
-    elif vec_env == "sharded":
-        raise ValueError("--vec-env sharded adds its own --gym-packages: pass only one of them")
+        argv += ["--gym-packages", "sb3_dvla", *([hook] if hook else [])]
+    elif hook:
+        raise ValueError(f"--vec-env {vec_env} adds its own --gym-packages: pass only one of them")
     if vec_env in ("dummy", "subproc"):
         argv += ["--vec-env", vec_env]
     argv += rest
     if params:
         argv += ["-params", *(f"{k}:{v}" for k, v in params.items())]
     return argv
+
+
+#: ``--vec-env`` choices that rl-zoo gets as a hook module in ``--gym-packages``
+ZOO_VEC_ENV_MODULES = {"sharded": "sb3_dvla.envs.zoo_sharded", "envpool": "sb3_dvla.envs.zoo_envpool"}
 
 
 def run_zoo_train(argv: Sequence[str]) -> None:

@@ -24,7 +24,8 @@ With ``env_state="pickle"`` and a ``DummyVecEnv`` of picklable envs, the resumed
 that was never interrupted (tested). MuJoCo envs pickle without their simulator state, so the default,
 ``env_state="reset"``, starts fresh episodes at a resume instead: the episodes in flight at the checkpoint are
 dropped (their decisions up to the last update were trained on), and callbacks with per-episode state are told
-(``on_env_reset()``, e.g. ``GroupAdvantage`` drops its pending groups).
+(``on_env_reset()``, e.g. ``GroupAdvantage`` drops its pending groups). An EnvPool VecEnv's variation streams
+(:meth:`sb3_dvla.envs.envpool_backend.EnvPoolVecEnv.variation_state`) are saved too and continued at a resume.
 
 rl-zoo's ``-i model.zip`` is different: it keeps the weights, optimizer state and ``num_timesteps`` stored in the
 zip, but calls ``learn(n)`` with ``reset_num_timesteps=True``, so the counters, the learning-rate schedule, the
@@ -192,6 +193,9 @@ class Resumable(CallbackList):
                 ([{k: v for k, v in vars(w).items() if k not in WRAPPER_REFS} for w in layers], vars(inner))
             )
             state["episodes"] = {k: getattr(model, k) for k in EPISODE_ATTRS if hasattr(model, k)}
+        inner_env = _vec_layers(self.training_env)[1]
+        if self.env_state == "reset" and hasattr(inner_env, "variation_state"):  # EnvPool: continue its streams
+            state["variations"] = inner_env.variation_state()
         self.path.mkdir(parents=True, exist_ok=True)
         buffer = io.BytesIO()
         th.save(state, buffer)
@@ -219,6 +223,10 @@ class Resumable(CallbackList):
             vars(inner).update(inner_state)
             for key, value in state["episodes"].items():
                 setattr(model, key, value)
+        if "variations" in state:  # EnvPool's variation streams continue where they were; fresh episodes
+            _vec_layers(self.training_env)[1].restore_variation_state(state["variations"])
+            model._last_obs = self.training_env.reset()  # type: ignore[assignment]
+            model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
         if len(state["callbacks"]) != len(self.callbacks):
             raise ValueError(f"{self.file} holds {len(state['callbacks'])} callbacks' state, this run has "
                              f"{len(self.callbacks)}: resume with the same callbacks")  # fmt: skip

@@ -14,6 +14,10 @@ variation and the wrapper assigns the one after. So a group's ``G`` slots are ta
 their episodes, and the number of groups in flight stays about ``n_envs / G + n_envs``. The wrapper checks every
 reset against what it assigned (``reset_infos``) and raises on a mismatch: variations never mix silently.
 
+On :class:`sb3_dvla.envs.envpool_backend.EnvPoolVecEnv`, which cannot reset to a given variation, the wrapper
+sets the VecEnv's own groups instead (``set_group_size``: ``G`` sub-envs share an env seed, so their ``k``-th
+episodes share a variation) and passes its infos through.
+
 The envs must have a :class:`~sb3_dvla.envs.seeding.SeedPoolWrapper` (every ``sb3_dvla/MetaWorld-*`` and
 ``sb3_dvla/Fetch*`` id has one). In rl-zoo YAML: ``vec_env_wrapper: [{sb3_dvla.VariationGroups: {group_size: 8}}]``.
 """
@@ -42,6 +46,9 @@ class VariationGroups(VecEnvWrapper):
         if int(group_size) != group_size or group_size < 2:
             raise ValueError(f"group_size must be an integer >= 2 (a group of 1 has no baseline), got {group_size!r}")
         self.group_size = int(group_size)
+        self.native = hasattr(venv, "set_group_size")  #: the VecEnv groups its own sub-envs (EnvPool)
+        if self.native:
+            venv.set_group_size(self.group_size)
         try:
             self.pool: tuple[int, ...] = tuple(venv.get_attr("pool", indices=[0])[0])
         except AttributeError as err:
@@ -55,7 +62,8 @@ class VariationGroups(VecEnvWrapper):
         self._slots_left = 0
         n = self.num_envs
         self.current: list[tuple[int, int]] = [(-1, -1)] * n  #: (group, variation) of each env's running episode
-        self.upcoming: list[tuple[int, int]] = [self._assign(i) for i in range(n)]  #: ... of its next episode
+        #: ... of its next episode
+        self.upcoming: list[tuple[int, int]] = [] if self.native else [self._assign(i) for i in range(n)]
 
     def _assign(self, env_index: int) -> tuple[int, int]:
         """Take the next group slot for env ``env_index``'s next reset."""
@@ -71,7 +79,8 @@ class VariationGroups(VecEnvWrapper):
         """Reseed the envs (SB3: env ``i`` with ``seed + i``) and the group draws; the next reset starts new groups."""
         self._rng = np.random.default_rng(seed)
         self._slots_left = 0
-        self.upcoming = [self._assign(i) for i in range(self.num_envs)]
+        if not self.native:
+            self.upcoming = [self._assign(i) for i in range(self.num_envs)]
         return self.venv.seed(seed)
 
     def _started(self, env_index: int, reset_info: dict[str, Any]) -> None:
@@ -88,12 +97,16 @@ class VariationGroups(VecEnvWrapper):
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()
+        if self.native:
+            return obs
         for i in range(self.num_envs):
             self._started(i, self.venv.reset_infos[i])
         return obs
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
+        if self.native:
+            return obs, rewards, dones, infos
         for i, info in enumerate(infos):
             info["variation_group"], info["variation_seed"] = self.current[i]  # the episode this step belongs to
             if dones[i]:

@@ -30,6 +30,7 @@ TASKS: tuple[str, ...] = tuple(metaworld.ALL_V3_ENVIRONMENTS)
 BENCHMARKS: dict[str, tuple[str, ...]] = {"MT10": tuple(env_dict.MT10_V3), "MT50": TASKS}
 STATE_DIM = 39
 EPISODE_STEPS = 500  # Meta-World's max_path_length; its step() raises past it
+BACKENDS = ("metaworld", "envpool")  #: the simulators behind the suite ids (make_metaworld's backend=)
 
 
 def benchmark_tasks(env_id: str) -> tuple[str, ...] | None:
@@ -179,6 +180,7 @@ def make_metaworld(
     reward: str = "sparse",
     episode_steps: int = EPISODE_STEPS,
     seed_pool: SeedPoolSpec = "train",
+    backend: str = "metaworld",
     **task_kwargs: Any,
 ) -> gym.Env:
     """Entry point of ``sb3_dvla/MetaWorld-<task>``, ``-MT10-v3`` and ``-MT50-v3``: seeded, chunked, success reward.
@@ -188,8 +190,23 @@ def make_metaworld(
     :param reward: ``"sparse"`` (1 at the first success, then terminate) or ``"dense"`` (Meta-World's v2 reward).
     :param episode_steps: inner-step limit (at most Meta-World's 500).
     :param seed_pool: variation seeds to draw from: ``"train"``, ``"eval"`` or a list.
+    :param backend: ``"metaworld"`` (Farama's Python env) or ``"envpool"`` (EnvPool's C++ port,
+        :mod:`sb3_dvla.envs.envpool_backend`: its variations are ``(env seed, episode)`` streams; no rendering).
     :param task_kwargs: ``render_mode``, ``camera_name``, ``width``, ``height``; ``fixed_task`` for MT10/MT50.
+    :raises ValueError: for an unknown backend, or rendering kwargs on the EnvPool backend.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown Meta-World backend {backend!r}: use backend='metaworld' (Farama's env, the "
+                         "default) or backend='envpool' (EnvPool's C++ port)")  # fmt: skip
+    if backend == "envpool":
+        from sb3_dvla.envs.envpool_backend import EnvPoolEnv
+
+        extra = set(task_kwargs) - {"fixed_task"}
+        if extra:
+            raise ValueError(f"backend='envpool' does not take {sorted(extra)} (it does not render here): drop them "
+                             "or use backend='metaworld'")  # fmt: skip
+        return EnvPoolEnv(task, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps,
+                          seed_pool=seed_pool, **task_kwargs)  # fmt: skip
     if episode_steps > EPISODE_STEPS:
         raise ValueError(f"Meta-World episodes end after {EPISODE_STEPS} steps; got episode_steps={episode_steps}")
     base: gym.Env = (

@@ -19,6 +19,16 @@ from sb3_dvla.envs.wrappers import success_flag
 REWARDS = ("sparse", "dense")
 
 
+def success_reward(success: Any, shaped: Any, reward: str) -> tuple[Any, Any]:
+    """The reward rule of both backends, on scalars or arrays: ``(r, terminate)``.
+
+    ``"sparse"``: ``r = 1[success]``, ``terminate = success``; ``"dense"``: ``r = shaped``, ``terminate = False``.
+    """
+    if reward == "sparse":
+        return success * 1.0, success
+    return shaped, success & False
+
+
 class SuccessReward(gym.Wrapper):
     """Sparse 0/1 success reward with termination, or the env's dense reward; always sets ``info["is_success"]``.
 
@@ -38,6 +48,5 @@ class SuccessReward(gym.Wrapper):
         if flag is None:
             raise ValueError("the wrapped env reports neither info['success'] nor info['is_success']")
         info = {**info, "is_success": flag}
-        if self.reward == "sparse":
-            return obs, float(flag), terminated or flag, truncated, info
-        return obs, reward, terminated, truncated, info
+        shaped, ends = success_reward(flag, reward, self.reward)
+        return obs, float(shaped), bool(terminated or ends), truncated, info
