@@ -224,7 +224,8 @@ class Resumable(CallbackList):
             for key, value in state["episodes"].items():
                 setattr(model, key, value)
         if "variations" in state:  # EnvPool's variation streams continue where they were; fresh episodes
-            _vec_layers(self.training_env)[1].restore_variation_state(state["variations"])
+            streams: Any = _vec_layers(self.training_env)[1]
+            streams.restore_variation_state(state["variations"])
             model._last_obs = self.training_env.reset()  # type: ignore[assignment]
             model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
         if len(state["callbacks"]) != len(self.callbacks):

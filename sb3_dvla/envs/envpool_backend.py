@@ -359,7 +359,8 @@ class EnvPoolEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None or not hasattr(self.venv, "env_seeds"):
             self.venv.seed(seed)
-            return self.venv.reset()[0], dict(self.venv.reset_infos[0])
+            first: Any = self.venv.reset()
+            return first[0], dict(self.venv.reset_infos[0])
         if self._pending is not None:
             obs, info = self._pending
         else:
@@ -369,7 +370,8 @@ class EnvPoolEnv(gym.Env):
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        obs, rewards, dones, infos = self.venv.step(np.asarray(action)[None])
+        step: Any = self.venv.step(np.asarray(action)[None])  # the VecEnv's obs is one array, not a dict
+        obs, rewards, dones, infos = step
         info = infos[0]
         if not dones[0]:
             return obs[0], float(rewards[0]), False, False, info

@@ -49,12 +49,12 @@ class StdUniformStream:
         return out.reshape(shape) if shape else float(out[0])
 
     @property
-    def state(self) -> dict[str, Any]:
+    def state(self) -> Any:
         """The generator's state (to rewind it)."""
         return self._bits.state
 
     @state.setter
-    def state(self, value: dict[str, Any]) -> None:
+    def state(self, value: Any) -> None:
         self._bits.state = value
 
 
@@ -72,7 +72,7 @@ def follow_envpool_variations(raw_env: Any, env_seed: int) -> StdUniformStream:
     stream = StdUniformStream(env_seed)
     raw_env.np_random = stream
     reset_model, reset = raw_env.reset_model, raw_env.reset
-    mark: list[dict[str, Any]] = []
+    mark: list[Any] = []
 
     def same_draws_reset_model(*args: Any, **kwargs: Any) -> Any:
         stream.state = mark[-1]

@@ -48,7 +48,7 @@ class VariationGroups(VecEnvWrapper):
         self.group_size = int(group_size)
         self.native = hasattr(venv, "set_group_size")  #: the VecEnv groups its own sub-envs (EnvPool)
         if self.native:
-            venv.set_group_size(self.group_size)
+            venv.set_group_size(self.group_size)  # type: ignore[attr-defined]
         try:
             self.pool: tuple[int, ...] = tuple(venv.get_attr("pool", indices=[0])[0])
         except AttributeError as err:
