@@ -414,7 +414,7 @@ def make_envpool_vec_env(
     suite, task = suite_of(env_id)
     if suite != "metaworld" or task is None:
         raise ValueError(f"the EnvPool backend runs the sb3_dvla/MetaWorld-* ids, not {env_id!r}")
-    kwargs = {k: v for k, v in (env_kwargs or {}).items() if k != "backend"}
+    kwargs = {k: v for k, v in (env_kwargs or {}).items() if k not in ("backend", "task")}  # the id names the task
     venv = EnvPoolVecEnv(task, n_envs=n_envs, **kwargs, **vec_env_kwargs)
     venv.seed(seed)
     return VecMonitor(venv, filename=monitor_file, info_keywords=tuple(info_keywords))

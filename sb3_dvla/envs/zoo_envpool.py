@@ -12,6 +12,7 @@ threads per pool.
 from __future__ import annotations
 
 import os
+from functools import partial
 
 from rl_zoo3.exp_manager import ExperimentManager
 
@@ -19,10 +20,5 @@ from sb3_dvla.envs.envpool_backend import envpool_vec_env_from_fns
 
 THREADS = int(os.environ.get("SB3_DVLA_ENVPOOL_THREADS", "0"))
 
-
-def _factory(env_fns, **kwargs):  # type: ignore[no-untyped-def]
-    return envpool_vec_env_from_fns(env_fns, num_threads=THREADS, **kwargs)
-
-
-ExperimentManager.default_vec_env_cls = _factory  # type: ignore[assignment]
+ExperimentManager.default_vec_env_cls = partial(envpool_vec_env_from_fns, num_threads=THREADS)  # type: ignore[assignment]
 print(f"sb3_dvla.envs.zoo_envpool: rl-zoo envs are one EnvPoolVecEnv (num_threads={THREADS})", flush=True)
