@@ -85,9 +85,10 @@ def test_vec_env_limits_resets_and_infos():
     assert obs.shape == (3, 39) and obs.dtype == np.float32
     assert all(2_000_000 <= e < 2_001_000 for e in venv.env_seeds) and len(set(venv.env_seeds)) == 3
     zero = np.zeros((3, 8, 4), dtype=np.float32)
-    _, rewards, dones, infos = venv.step(zero)
+    _, _, dones, infos = venv.step(zero)
     assert not dones.any() and [i["inner_steps"] for i in infos] == [8, 8, 8]
     after, rewards, dones, infos = venv.step(zero)
+    assert (rewards == 0).all()  # no success with zero actions
     assert dones.all() and all(i["TimeLimit.truncated"] and i["inner_steps"] == 16 for i in infos)
     assert all("terminal_observation" in i for i in infos) and not np.allclose(after, infos[0]["terminal_observation"])
     assert [r["variation_episode"] for r in venv.reset_infos] == [1, 1, 1]
