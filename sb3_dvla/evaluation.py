@@ -192,14 +192,50 @@ def task_units(env_ids: Sequence[str | TaskUnit]) -> list[TaskUnit]:
     return units
 
 
-def make_eval_env(unit: TaskUnit, n_envs: int, seed: int, chunk_size: int | None, pool: str = CHOICE_POOL) -> VecEnv:
-    """``n_envs`` envs of a task unit on the seed pool ``pool`` (validation or test), seeded ``seed + i``."""
+EVAL_BACKENDS = ("metaworld", "envpool", "metaworld+envpool-variations")
+
+
+def make_eval_env(
+    unit: TaskUnit,
+    n_envs: int,
+    seed: int,
+    chunk_size: int | None,
+    pool: str = CHOICE_POOL,
+    backend: str = "metaworld",
+) -> VecEnv:
+    """``n_envs`` envs of a task unit on the seed pool ``pool`` (validation or test), seeded ``seed + i``.
+
+    :param backend: ``"metaworld"`` (the suite ids as registered: Farama's env for Meta-World), ``"envpool"``
+        (``backend="envpool"``: EnvPool's C++ Meta-World, whose variations are the ``(env seed, episode)`` streams
+        of :mod:`sb3_dvla.envs.envpool_backend`), or ``"metaworld+envpool-variations"`` (Farama's env placing
+        those same variations, :func:`sb3_dvla.envs.envpool_variations.farama_following`): the last two meet the
+        same variations in the same slots, so a model's outcomes pair across the two simulators.
+    """
     if pool_name(pool) not in (CHOICE_POOL, REPORT_POOL):
         raise ValueError(f"evaluation runs on the 'validation' or the 'test' pool, got {pool!r}")
+    if backend not in EVAL_BACKENDS:
+        raise ValueError(f"unknown evaluation backend {backend!r}; use one of {EVAL_BACKENDS}")
     kwargs: dict[str, Any] = dict(seed_pool=pool_name(pool), chunk_size=chunk_size)
     if unit.fixed_task is not None:
         kwargs["fixed_task"] = unit.fixed_task
-    venv = DummyVecEnv([lambda: Monitor(gym.make(unit.env_id, **kwargs))] * n_envs)
+    if backend == "metaworld+envpool-variations":
+        from sb3_dvla.envs import suite_of
+        from sb3_dvla.envs.envpool_backend import draw_env_seeds
+        from sb3_dvla.envs.envpool_variations import farama_following
+        from sb3_dvla.envs.seeding import resolve_pool
+
+        task = suite_of(unit.env_id)[1] or ""
+        seeds = [int(draw_env_seeds(resolve_pool(pool_name(pool)), seed + i, 1)[0]) for i in range(n_envs)]
+
+        def following(env_seed: int) -> Callable[[], gym.Env]:
+            stack = dict(fixed_task=unit.fixed_task, chunk_size=chunk_size, reward="sparse", episode_steps=500)
+            return lambda: Monitor(farama_following(task, env_seed, **stack))
+
+        venv = DummyVecEnv([following(e) for e in seeds])
+    else:
+        if backend == "envpool":
+            kwargs["backend"] = "envpool"
+        venv = DummyVecEnv([lambda: Monitor(gym.make(unit.env_id, **kwargs))] * n_envs)
     venv.seed(seed)
     return venv
 
@@ -220,6 +256,7 @@ class EvalRow:
     ci_high: float
     outcomes: str = ""  # per-episode success ("1"/"0"), ordered as episode_successes orders them
     pool: str = CHOICE_POOL  #: the seed pool of the episodes (rows saved before pools had names: the validation pool)
+    backend: str = "metaworld"  #: the simulator and variations (:func:`make_eval_env`; rows saved before: Farama's)
 
 
 def evaluate_units(
@@ -233,16 +270,18 @@ def evaluate_units(
     seed: int = 0,
     chunk_size: int | None = 8,
     pool: str = CHOICE_POOL,
+    backend: str = "metaworld",
 ) -> list[EvalRow]:
     """Evaluate ``agent_for_k(K)`` on every unit, K and mode (the low-level loop: :func:`evaluate_model` adds the
     test pool's once-per-model rule).
 
     :param agent_for_k: returns an object with SB3's ``predict`` decoding with ``K`` steps.
     :param pool: ``"validation"`` or ``"test"``; every row records it.
+    :param backend: the simulator and its variations (:func:`make_eval_env`).
     """
     rows = []
     for unit in units:
-        venv = make_eval_env(unit, min(n_envs, episodes), seed, chunk_size, pool)
+        venv = make_eval_env(unit, min(n_envs, episodes), seed, chunk_size, pool, backend)
         for k in steps:
             agent = agent_for_k(k)
             for mode in modes:
@@ -263,6 +302,7 @@ def evaluate_units(
                         high,
                         "".join("1" if f else "0" for f in flags),
                         pool_name(pool),
+                        backend,
                     )
                 )
         venv.close()
@@ -285,7 +325,7 @@ def evaluate_model(
     :param ledger: needed with ``pool="test"``: the model is checked against it before the run and claimed in it
         after (:class:`TestLedger`), so a second test-pool evaluation of the same weights is refused.
     :param name: what the ledger calls the model (default: its class name).
-    :param kwargs: :func:`evaluate_units`'s (``modes``, ``n_envs``, ``seed``, ``pool``).
+    :param kwargs: :func:`evaluate_units`'s (``modes``, ``n_envs``, ``seed``, ``pool``, ``backend``).
     """
     from sb3_dvla.policy import DVLAPolicy
 

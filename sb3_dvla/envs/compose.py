@@ -37,7 +37,7 @@ def compose(
     chunk_size: int | None,
     reward: str,
     episode_steps: int,
-    seed_pool: SeedPoolSpec,
+    seed_pool: SeedPoolSpec | None,
 ) -> gym.Env:
     """Wrap a base env whose ``reset(seed=v)`` selects variation ``v``.
 
@@ -46,14 +46,16 @@ def compose(
         collection, per-step baselines such as a Gaussian ``MlpPolicy``).
     :param reward: ``"sparse"`` or ``"dense"`` (see :mod:`sb3_dvla.envs.success`).
     :param episode_steps: inner-step limit of an episode.
-    :param seed_pool: ``"train"``, ``"eval"`` or a list of variation seeds.
+    :param seed_pool: ``"train"``, ``"validation"``, ``"test"`` or a list of variation seeds; ``None``: no seed
+        pool (the base env chooses its own variations, e.g. Farama's env on EnvPool's streams).
     :raises ValueError: for a chunk size < 1, an episode limit < 1, an unknown reward or an empty pool.
     """
     if int(episode_steps) != episode_steps or episode_steps < 1:
         raise ValueError(f"episode_steps must be an integer >= 1, got {episode_steps!r}")
     env: gym.Env = TimeLimit(base, max_episode_steps=int(episode_steps))
     env = SuccessReward(env, reward)
-    env = SeedPoolWrapper(env, seed_pool)
+    if seed_pool is not None:
+        env = SeedPoolWrapper(env, seed_pool)
     if chunk_size is not None:
         env = ActionChunkWrapper(env, chunk_size=chunk_size)
     return RegisteredSpec(env)

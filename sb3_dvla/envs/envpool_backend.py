@@ -70,6 +70,16 @@ def import_envpool() -> Any:
     return envpool
 
 
+def draw_env_seeds(pool: Sequence[int], seed: int | None, n: int) -> np.ndarray:
+    """``n`` distinct env seeds from a seed pool, drawn by ``default_rng(seed)`` (the rule of every EnvPool env).
+
+    :raises ValueError: if the pool has fewer than ``n`` seeds.
+    """
+    if n > len(pool):
+        raise ValueError(f"{n} env seeds needed but the seed pool has {len(pool)}")
+    return np.random.default_rng(seed).choice(np.asarray(pool), size=n, replace=False).astype(np.int64)
+
+
 class EnvPoolVecEnv(VecEnv):
     """A Meta-World suite id's envs (one task, MT10 or MT50) as batched EnvPool sub-envs (module docstring).
 
@@ -150,12 +160,8 @@ class EnvPoolVecEnv(VecEnv):
 
     def _build(self) -> None:
         """Draw the env seeds (one per group, without replacement) and start every stream at episode 0."""
-        blocks = self.num_envs // self.group_size
-        if blocks > len(self.pool):
-            raise ValueError(f"{blocks} env seeds needed but the seed pool has {len(self.pool)}")
-        rng = np.random.default_rng(self._base_seed)
-        drawn = rng.choice(np.asarray(self.pool), size=blocks, replace=False)
-        self.env_seeds = np.repeat(drawn, self.group_size).astype(np.int64)  # (N,)
+        drawn = draw_env_seeds(self.pool, self._base_seed, self.num_envs // self.group_size)
+        self.env_seeds = np.repeat(drawn, self.group_size)  # (N,)
         self._task_rngs = [np.random.default_rng(int(e)) for e in self.env_seeds]
         self._resets = np.zeros((len(self.tasks), self.num_envs), dtype=np.int64)  # (T, N) resets per slot
         self._close_pools()

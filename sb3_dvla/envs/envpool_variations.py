@@ -86,20 +86,50 @@ def follow_envpool_variations(raw_env: Any, env_seed: int) -> StdUniformStream:
     return stream
 
 
-def farama_following(task: str, env_seed: int, **compose_kwargs: Any) -> Any:
-    """Farama's env for ``task`` in this package's wrapper stack, whose resets place EnvPool's variations
-    ``(env_seed, 0), (env_seed, 1), ...``: the oracle the EnvPool backend is checked against.
+def farama_following(task: str, env_seed: int, fixed_task: int | None = None, **compose_kwargs: Any) -> Any:
+    """Farama's env for a suite task (or MT10 / MT50) in this package's wrapper stack, whose resets place EnvPool's
+    variations: the oracle the EnvPool backend is checked against, and the Farama side of a paired evaluation.
 
-    :param compose_kwargs: :func:`sb3_dvla.envs.compose.compose`'s (``chunk_size``, ``reward``, ``episode_steps``);
-        the seed pool is ``[env_seed]`` (its draw is ignored).
+    A seeded reset restarts the stream at ``(env_seed, 0)``; later resets continue it, as
+    :class:`sb3_dvla.envs.envpool_backend.EnvPoolEnv` does. MT10 / MT50 keep one stream per task and pick tasks
+    with ``default_rng(env_seed)``, as :class:`~sb3_dvla.envs.envpool_backend.EnvPoolVecEnv` does. ``info`` has
+    ``variation_seed`` (``env_seed``) and ``variation_episode`` (of the task's stream).
+
+    :param compose_kwargs: :func:`sb3_dvla.envs.compose.compose`'s ``chunk_size``, ``reward``, ``episode_steps``.
     """
     from sb3_dvla.envs.compose import compose
-    from sb3_dvla.envs.metaworld import MetaWorldTask
+    from sb3_dvla.envs.metaworld import BENCHMARKS, MetaWorldMultiTask, MetaWorldTask
 
     class FollowingTask(MetaWorldTask):
-        def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
-            return super().reset(seed=None, options=options)
+        def __init__(self, name: str, **kwargs: Any) -> None:
+            super().__init__(name, **kwargs)
+            self._episode = -1
 
-    base = FollowingTask(task)
-    follow_envpool_variations(base._env, env_seed)
-    return compose(base, seed_pool=[int(env_seed)], **compose_kwargs)
+        def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+            if seed is not None or self._episode < 0:
+                follow_envpool_variations(self._env, env_seed)
+                self._episode = -1
+            self._episode += 1
+            obs, info = super().reset(seed=None, options=options)
+            return obs, {**info, "variation_seed": int(env_seed), "variation_episode": self._episode}
+
+    class FollowingMultiTask(MetaWorldMultiTask):
+        def _env(self, task_id: int) -> MetaWorldTask:
+            if task_id not in self._envs:
+                self._envs[task_id] = FollowingTask(self.tasks[task_id], **self._task_kwargs)
+            return self._envs[task_id]
+
+        def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+            if seed is not None or not hasattr(self, "_tasks_rng"):
+                self._tasks_rng = np.random.default_rng(int(env_seed))
+                self._restart = set(range(len(self.tasks)))
+            self._current = (
+                self.fixed_task if self.fixed_task is not None else int(self._tasks_rng.integers(len(self.tasks)))
+            )
+            restart = self._current in self._restart
+            self._restart.discard(self._current)
+            state, info = self._env(self._current).reset(seed=0 if restart else None)
+            return self._obs(state), {**info, "task_id": self._current}
+
+    base = FollowingMultiTask(task, fixed_task=fixed_task) if task in BENCHMARKS else FollowingTask(task)
+    return compose(base, seed_pool=None, **compose_kwargs)
