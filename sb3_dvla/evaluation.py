@@ -228,8 +228,8 @@ def make_eval_env(
         seeds = [int(draw_env_seeds(resolve_pool(pool_name(pool)), seed + i, 1)[0]) for i in range(n_envs)]
 
         def following(env_seed: int) -> Callable[[], gym.Env]:
-            stack = dict(fixed_task=unit.fixed_task, chunk_size=chunk_size, reward="sparse", episode_steps=500)
-            return lambda: Monitor(farama_following(task, env_seed, **stack))
+            stack: dict[str, Any] = dict(chunk_size=chunk_size, reward="sparse", episode_steps=500)
+            return lambda: Monitor(farama_following(task, env_seed, unit.fixed_task, **stack))
 
         venv = DummyVecEnv([following(e) for e in seeds])
     else:
