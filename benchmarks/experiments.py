@@ -8,7 +8,7 @@ A run's settings are its group's; its name is ``<group>-s<seed>``. ``runs(seeds,
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -196,6 +196,7 @@ class Run:
     reference: str | None = None  # sb3-dvla train --reference: the KL reference of entropy_term="reference_kl"
     bc: str | None = None  # sb3-dvla train --bc: the continuous BC anchor a SquashedGaussianPolicy starts from
     paired_sft: bool = False  # record the SFT start's rows on the same episodes (benchmarks/sft_pairs.py)
+    vec_env: str | None = None  # sb3-dvla train --vec-env: "envpool" trains on EnvPool's C++ Meta-World
 
     def train_args(self, log_dir: Path) -> list[str]:
         args = ["--config", self.config, "--env", self.env_id]
@@ -213,6 +214,8 @@ class Run:
             args += ["--checkpoint", str(checkpoint_folder(log_dir))]
         if self.env_kwargs:
             args += ["--env-kwargs", *(f"{k}:{v}" for k, v in self.env_kwargs.items())]
+        if self.vec_env:
+            args += ["--vec-env", self.vec_env]
         if self.hyperparams:
             args += ["-params", *(f"{k}:{v}" for k, v in self.hyperparams.items())]
         return args
@@ -249,13 +252,14 @@ class Group:
     config: str = "zoo_configs/ppo.yml"
     bc: Path | None = None
     paired_sft: bool = False
+    vec_env: str | None = None
 
     def run(self, seed: int) -> Run:
         sft, bc = (str(p.relative_to(ROOT)) if p else None for p in (self.sft, self.bc))
         resumable = self.resumable_from is not None and seed >= self.resumable_from
         return Run(f"{self.name}-s{seed}", self.name, self.env_id, seed, self.decisions, self.config, sft,
                    self.policy_kwargs, dict(self.env_kwargs), dict(self.hyperparams), self.eval_episodes,
-                   resumable, bc=bc, paired_sft=self.paired_sft)  # fmt: skip
+                   resumable, bc=bc, paired_sft=self.paired_sft, vec_env=self.vec_env)  # fmt: skip
 
 
 def mt10(only: str, name: str, decisions: int = MT10_DECISIONS, **kwargs: Any) -> Group:
@@ -585,6 +589,10 @@ GROUPS: tuple[Group, ...] = (
     ),
     *headline_groups(),
     *bc_tune_groups(),
+    # issue 50: a headline cell trained on EnvPool's C++ Meta-World (one EnvPoolVecEnv, EnvPool's same-variation
+    # groups), evaluated like its Farama record (the shared harness on Farama's env, validation pool)
+    replace(headline("mt10-sft10-k2-envpool", MT10, HEADLINE_DECISIONS, sft=MT10_DEFAULTS[10], policy_kwargs=K2,
+                     hyperparams=GROUP), only="envpool", vec_env="envpool"),  # fmt: skip
 )
 
 

@@ -21,8 +21,8 @@ training pool is 1000 streams of fresh variations, not 1000 variations, and two 
 with the same seed and envs meet the same variations in the same slots.
 
 **Groups.** With ``group_size = G`` (what :class:`sb3_dvla.VariationGroups` sets on this VecEnv) the sub-envs
-``jG .. jG+G−1`` share one env seed, so their ``k``-th episodes share a variation; ``info["variation_group"]`` is
-``k · (N / G) + j``. :class:`sb3_dvla.GroupAdvantage` reads it as from the Farama wrapper.
+``jG .. jG+G−1`` share one env seed, so their ``k``-th episodes share a task and a variation;
+``info["variation_group"]`` is ``k · (N / G) + j``. :class:`sb3_dvla.GroupAdvantage` reads it as from the Farama wrapper.
 
 **Tasks.** MT10 / MT50 keep one EnvPool pool per task with a slot per sub-env (built on first use); a sub-env
 picks its next task with its own RNG seeded by ``e`` (members of a group pick alike), and the variation of slot
@@ -164,6 +164,7 @@ class EnvPoolVecEnv(VecEnv):
         self.env_seeds = np.repeat(drawn, self.group_size)  # (N,)
         self._task_rngs = [np.random.default_rng(int(e)) for e in self.env_seeds]
         self._resets = np.zeros((len(self.tasks), self.num_envs), dtype=np.int64)  # (T, N) resets per slot
+        self._episodes = np.zeros(self.num_envs, dtype=np.int64)  # (N,) episodes started by each sub-env
         self._close_pools()
         self._stale = False
 
@@ -198,6 +199,7 @@ class EnvPoolVecEnv(VecEnv):
             self._state[group] = state
             self._resets[t, group] += 1
         self._steps[ids] = 0
+        self._episodes[ids] += 1
         for n in ids:
             self.reset_infos[n] = self._episode_info(int(n))
 
@@ -205,8 +207,9 @@ class EnvPoolVecEnv(VecEnv):
         t = int(self._current[n])
         k = int(self._resets[t, n]) - 1
         info: dict[str, Any] = {"variation_seed": int(self.env_seeds[n]), "variation_episode": k}
-        if self.group_size > 1:
-            info["variation_group"] = k * (self.num_envs // self.group_size) + n // self.group_size
+        if self.group_size > 1:  # a group: the j-th episodes of one block (one task, one variation)
+            j = int(self._episodes[n]) - 1
+            info["variation_group"] = j * (self.num_envs // self.group_size) + n // self.group_size
         if self.multi_task:
             info |= {"task_id": t, "task_name": self.tasks[t]}
         return info
@@ -284,7 +287,8 @@ class EnvPoolVecEnv(VecEnv):
     def variation_state(self) -> dict[str, Any]:
         """What :meth:`restore_variation_state` needs to continue every variation stream where it is now."""
         return dict(base_seed=self._base_seed, group_size=self.group_size, env_seeds=self.env_seeds.copy(),
-                    resets=self._resets.copy(), task_rngs=[r.bit_generator.state for r in self._task_rngs])  # fmt: skip
+                    resets=self._resets.copy(), episodes=self._episodes.copy(),
+                    task_rngs=[r.bit_generator.state for r in self._task_rngs])  # fmt: skip
 
     def restore_variation_state(self, state: dict[str, Any]) -> None:
         """Continue the streams of :meth:`variation_state` from the next :meth:`reset` on: it rebuilds the pools,
@@ -302,7 +306,7 @@ class EnvPoolVecEnv(VecEnv):
         for t in np.flatnonzero(target.sum(axis=1)):
             for count in range(int(target[t].max())):
                 self._pool(int(t)).reset(np.flatnonzero(target[t] > count))
-        self._resets = target.copy()
+        self._resets, self._episodes = target.copy(), np.asarray(state["episodes"]).copy()
         for rng, saved in zip(self._task_rngs, state["task_rngs"], strict=True):
             rng.bit_generator.state = saved
 
