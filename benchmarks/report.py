@@ -144,6 +144,8 @@ PAGES: tuple[Page, ...] = (
             ("export_parity", "export_parity"),
             ("export_latency", "export_latency"),
             ("expert_success", "expert_success"),
+            ("envpool_throughput", "envpool_throughput"),
+            ("envpool_verify", "envpool_verify"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/

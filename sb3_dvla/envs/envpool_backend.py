@@ -3,8 +3,9 @@
 Shape legend: ``N`` sub-envs, ``H`` chunk length, ``D = 4`` action dims, ``S = 39`` state floats, ``T`` tasks of
 an MT10 / MT50 id (its one-hot id follows the state).
 
-One decision of sub-env ``n`` runs up to ``H`` inner steps, all active sub-envs of a task in one batched
-``envpool`` call per inner step (its C++ threads step them in parallel). The rules are the Farama stack's
+One decision of sub-env ``n`` runs up to ``H`` inner steps: per inner step, the active sub-envs of each task are
+sent to that task's pool at once, then collected (EnvPool's C++ threads step them in parallel, every pool's at
+the same time). The rules are the Farama stack's
 (:func:`sb3_dvla.envs.compose.compose`), applied to arrays: the time limit counts inner steps; the reward is
 :func:`sb3_dvla.envs.success.success_reward` (sparse: 1 at the first success, which terminates; dense: the suite's
 shaped reward); a chunk stops at the inner step that terminates or truncates; the info carries ``chunk_steps``,
@@ -91,7 +92,8 @@ class EnvPoolVecEnv(VecEnv):
     :param seed_pool: where the env seeds come from: ``"train"``, ``"validation"``, ``"test"`` or a list.
     :param fixed_task: MT10 / MT50: always this task index.
     :param group_size: ``G`` sub-envs per shared env seed (``N`` must be a multiple), or ``None``.
-    :param num_threads: EnvPool threads per pool (0: EnvPool's default, one per sub-env up to the cores).
+    :param num_threads: EnvPool threads per pool; ``None``: 1 per task pool for MT10 / MT50 (the pools run at
+        once, so one each fills the cores without oversubscribing them), EnvPool's default for one task.
     :raises ValueError: for an unknown task, a bad chunk size, reward, limit, group size or an empty pool.
     """
 
@@ -107,7 +109,7 @@ class EnvPoolVecEnv(VecEnv):
         seed_pool: SeedPoolSpec = "train",
         fixed_task: int | None = None,
         group_size: int | None = None,
-        num_threads: int = 0,
+        num_threads: int | None = None,
     ) -> None:
         from sb3_dvla.envs.metaworld import BENCHMARKS, check_task
 
@@ -125,7 +127,7 @@ class EnvPoolVecEnv(VecEnv):
         self.task, self.fixed_task, self.reward = task, fixed_task, reward
         self.chunk_size, self.episode_steps = chunk_size, int(episode_steps)
         self.pool = resolve_pool(seed_pool)
-        self.num_threads = int(num_threads)
+        self.num_threads = (1 if task in BENCHMARKS else 0) if num_threads is None else int(num_threads)
         n_obs = STATE_DIM + (len(self.tasks) if self.multi_task else 0)
         obs_space = spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
         inner = (ACTION_DIM,) if chunk_size is None else (int(chunk_size), ACTION_DIM)
@@ -178,6 +180,13 @@ class EnvPoolVecEnv(VecEnv):
             )  # fmt: skip
         return self._pools[task_index]
 
+    def build_pools(self) -> None:
+        """Build every task's pool now (they are built on first use; a long MT10 / MT50 run has them all)."""
+        if self._stale:
+            self.reset()
+        for t in range(len(self.tasks)):
+            self._pool(t)
+
     # --- resets ---------------------------------------------------------------------------------------------
     def _next_task(self, n: int) -> int:
         if not self.multi_task:
@@ -187,6 +196,9 @@ class EnvPoolVecEnv(VecEnv):
         return int(self._task_rngs[n].integers(len(self.tasks)))
 
     def _by_task(self, ids: np.ndarray) -> Iterator[tuple[int, np.ndarray]]:
+        if not self.multi_task:
+            yield 0, ids
+            return
         for t in np.unique(self._current[ids]):
             yield int(t), ids[self._current[ids] == t]
 
@@ -251,9 +263,13 @@ class EnvPoolVecEnv(VecEnv):
             running = np.flatnonzero(active)
             if running.size == 0:
                 break
-            for t, ids in self._by_task(running):
-                state, shaped, _, limit, info = self._pool(t).step(self._actions[ids, h], ids)
+            batches = list(self._by_task(running))
+            for t, ids in batches:  # every task's pool steps at once (its own threads), then all are collected
+                self._pool(t).send(self._actions[ids, h], ids)
+            for t, sent in batches:
+                state, shaped, _, limit, info = self._pool(t).recv()
                 ids = np.asarray(info["env_id"])  # rows come back in EnvPool's order
+                assert len(ids) == len(sent), "EnvPool returned another number of sub-envs than it was sent"
                 self._state[ids] = state
                 self._steps[ids] += 1
                 chunk_steps[ids] += 1

@@ -143,6 +143,11 @@ class MetaWorldMultiTask(gym.Env):
         """Where the one-hot task id sits in the observation (for ``DVLAPolicy(task_slice=...)``)."""
         return STATE_DIM, STATE_DIM + len(self.tasks)
 
+    def build_tasks(self) -> None:
+        """Build every task's env now (they are built on first use; a long run has them all)."""
+        for task_id in range(len(self.tasks)):
+            self._env(task_id)
+
     def _env(self, task_id: int) -> MetaWorldTask:
         if task_id not in self._envs:
             self._envs[task_id] = MetaWorldTask(self.tasks[task_id], **self._task_kwargs)
