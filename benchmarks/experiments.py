@@ -591,8 +591,18 @@ GROUPS: tuple[Group, ...] = (
     *bc_tune_groups(),
     # issue 50: a headline cell trained on EnvPool's C++ Meta-World (one EnvPoolVecEnv, EnvPool's same-variation
     # groups), evaluated like its Farama record (the shared harness on Farama's env, validation pool)
-    replace(headline("mt10-sft10-k2-envpool", MT10, HEADLINE_DECISIONS, sft=MT10_DEFAULTS[10], policy_kwargs=K2,
-                     hyperparams=GROUP), only="envpool", vec_env="envpool"),  # fmt: skip
+    replace(
+        headline(
+            "mt10-sft10-k2-envpool",
+            MT10,
+            HEADLINE_DECISIONS,
+            sft=MT10_DEFAULTS[10],
+            policy_kwargs=K2,
+            hyperparams=GROUP,
+        ),
+        only="envpool",
+        vec_env="envpool",
+    ),
 )
 
 

@@ -23,7 +23,8 @@ with the same seed and envs meet the same variations in the same slots.
 
 **Groups.** With ``group_size = G`` (what :class:`sb3_dvla.VariationGroups` sets on this VecEnv) the sub-envs
 ``jG .. jG+G−1`` share one env seed, so their ``k``-th episodes share a task and a variation;
-``info["variation_group"]`` is ``k · (N / G) + j``. :class:`sb3_dvla.GroupAdvantage` reads it as from the Farama wrapper.
+``info["variation_group"]`` is ``k · (N / G) + j``. :class:`sb3_dvla.GroupAdvantage` reads it as from the Farama
+wrapper.
 
 **Tasks.** MT10 / MT50 keep one EnvPool pool per task with a slot per sub-env (built on first use); a sub-env
 picks its next task with its own RNG seeded by ``e`` (members of a group pick alike), and the variation of slot
