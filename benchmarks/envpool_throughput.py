@@ -68,7 +68,6 @@ def make_env(layout: str, env_id: str) -> Any:
 
     if layout.startswith("envpool"):
         venv = make_envpool_vec_env(env_id, N_ENVS, seed=0, num_threads=int(layout[-1]))
-        venv.build_pools()
     else:
         shards = dict(vec_env_cls=ShardedVecEnv, vec_env_kwargs=dict(n_workers=2)) if "sharded" in layout else {}
         venv = make_vec_env(env_id, n_envs=N_ENVS, seed=0, **shards)
@@ -89,20 +88,26 @@ def step_rate(venv: Any, decisions: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def learn_rate(venv: Timed, env_id: str, k: int, decisions: int) -> dict[str, float]:
-    """One PPO update of ``decisions`` decisions from the SFT start (the envs are warm: :func:`step_rate` ran first):
-    simulator and whole-loop steps/s, seconds."""
+def model_for(venv: Timed, env_id: str, k: int, decisions: int) -> Any:
+    """PPO from the env's defaults SFT zip (``InitFromModel`` at ``learn``), on warm envs: the constructor seeds
+    them, which restarts EnvPool's streams with new pools, so they are built again here, before any timing."""
     from stable_baselines3 import PPO
 
     from sb3_dvla.zoo import zip_architecture
 
-    sft = SFT_RESULTS / "defaults" / SFT[env_id]
-    policy_kwargs = dict(zip_architecture(sft), denoising_steps=k)
+    policy_kwargs = dict(zip_architecture(SFT_RESULTS / "defaults" / SFT[env_id]), denoising_steps=k)
     model = PPO("DVLAPolicy", venv, n_steps=decisions // N_ENVS, batch_size=512, n_epochs=1, learning_rate=3e-5,
                 normalize_advantage=False, seed=0, policy_kwargs=policy_kwargs)  # fmt: skip
+    if hasattr(venv, "build_pools"):  # EnvPool: every task's pool; Farama's task envs were built in make_env
+        venv.build_pools()
+    return model
+
+
+def learn_rate(venv: Timed, model: Any, env_id: str, decisions: int) -> dict[str, float]:
+    """One PPO update of ``decisions`` decisions from the SFT start: simulator and whole-loop steps/s, seconds."""
     venv.seconds, venv.steps = 0.0, 0
     start = time.perf_counter()
-    model.learn(decisions, callback=[InitFromModel(str(sft)), GroupAdvantage()])
+    model.learn(decisions, callback=[InitFromModel(str(SFT_RESULTS / "defaults" / SFT[env_id])), GroupAdvantage()])
     seconds = time.perf_counter() - start
     return dict(steps_per_s=venv.steps / seconds, sim_steps_per_s=venv.steps / venv.seconds, seconds=seconds,
                 sim_share=venv.seconds / seconds, update_s=seconds * UPDATE / decisions)  # fmt: skip
@@ -112,10 +117,12 @@ def measure(env_id: str, ks: list[int], args: argparse.Namespace) -> list[dict[s
     rows = []
     for layout in LAYOUTS:
         venv = make_env(layout, env_id)
-        step = step_rate(venv, args.step_decisions)
+        step = None
         for k in ks:
+            model = model_for(venv, env_id, k, args.decisions)
+            step = step_rate(venv, args.step_decisions) if step is None else step
             row = dict(env_id=env_id, layout=layout, k=k, step_steps_per_s=step,
-                       **learn_rate(venv, env_id, k, args.decisions))  # fmt: skip
+                       **learn_rate(venv, model, env_id, args.decisions))  # fmt: skip
             print(row, flush=True)
             rows.append(row)
         venv.close()
