@@ -159,3 +159,20 @@ def test_bad_input_says_what_to_change():
 
     with pytest.raises(ValueError, match="--vec-env envpool runs Meta-World ids only"):
         zoo_train_argv(ROOT / "zoo_configs" / "ppo.yml", "sb3_dvla/FetchPush-v4", vec_env="envpool")
+
+
+def test_evaluation_pairs_across_simulators():
+    """The harness's two EnvPool-variation backends meet the same variations in the same slots (MT10, one task)."""
+    from sb3_dvla.evaluation import TaskUnit, make_eval_env
+
+    unit = TaskUnit("sb3_dvla/MetaWorld-MT10-v3", 2)
+    pool = make_eval_env(unit, 3, seed=0, chunk_size=8, backend="envpool")
+    farama = make_eval_env(unit, 3, seed=0, chunk_size=8, backend="metaworld+envpool-variations")
+    for _ in range(2):  # two episodes per slot: the streams advance alike
+        a, b = pool.reset(), farama.reset()
+        assert a.shape == b.shape == (3, 49) and np.abs(positions(a) - positions(b)).max() < 1e-3
+        assert [i["variation_seed"] for i in pool.reset_infos] == [i["variation_seed"] for i in farama.reset_infos]
+    plain = make_eval_env(unit, 3, seed=0, chunk_size=8).reset()
+    assert np.abs(positions(plain) - positions(b)).max() > 1e-2  # the suite's own variations are others
+    with pytest.raises(ValueError, match="unknown evaluation backend 'pool'"):
+        make_eval_env(unit, 1, seed=0, chunk_size=8, backend="pool")
