@@ -11,12 +11,16 @@ Farama's env is made to place EnvPool's variations (``sb3_dvla.envs.envpool_vari
     action: max |Δ| of the positions and of the whole observation along the episode;
   - **closed loop**: the policy drives each simulator on its own observations: success at any step and at the
     end, per simulator, and the episodes whose any-step success differs.
+- ``--part streams`` (all 50 tasks): the first ``--resets`` resets of one stream (env seed = the validation
+  pool's first), on one EnvPool sub-env and on Farama's env following it: max |Δ| of the positions per reset
+  index ``k`` (the expert part starts every episode at ``k = 0``);
 - ``--part mt10`` (the MT10 defaults SFT zips of ``benchmarks/results/sft/defaults/``): the harness
   (``evaluate_model``, K = 2 greedy, validation pool, ``--mt10-episodes`` per task, 10 envs, seed 0) with
   ``backend="envpool"`` and ``backend="metaworld+envpool-variations"``: the same variations in the same slots, so
   the outcomes pair; per task and pooled, the paired difference and its standard error.
 
     python benchmarks/envpool_verify.py --part experts [--episodes 10] [--tasks reach-v3,...]
+    python benchmarks/envpool_verify.py --part streams [--resets 6]
     python benchmarks/envpool_verify.py --part mt10 [--mt10-episodes 50]
 
 Writes ``results/envpool_verify.json`` (each part replaces its own section) and its page ``envpool_verify.md``.
@@ -122,6 +126,28 @@ def experts(tasks: list[str], episodes: int) -> dict[str, Any]:
     return dict(episodes=episodes, env_seeds=f"validation pool, first {episodes}", tasks=rows)
 
 
+def streams(tasks: list[str], resets: int) -> dict[str, Any]:
+    """Per task, max |Δ| of the first observation's positions at each of the stream's first ``resets`` resets."""
+    from sb3_dvla import EnvPoolVecEnv
+    from sb3_dvla.envs.envpool_variations import farama_following
+    from sb3_dvla.envs.seeding import NAMED_POOLS
+
+    seed = int(NAMED_POOLS["validation"][0])
+    rows = {}
+    for task in tasks:
+        pool = EnvPoolVecEnv(task, chunk_size=None, seed_pool=[seed], num_threads=1)
+        pool.seed(0)
+        oracle = farama_following(task, seed, chunk_size=None, reward="dense", episode_steps=STEPS)
+        diffs = [float(np.abs(positions(pool.reset()[0]) - positions(oracle.reset(seed=0)[0])).max())]
+        for _ in range(resets - 1):
+            pool._reset_ids(np.arange(1))
+            diffs.append(float(np.abs(positions(pool._observations()[0]) - positions(oracle.reset()[0])).max()))
+        pool.close()
+        rows[task] = diffs
+        print(task, [f"{d:.1e}" for d in diffs], flush=True)
+    return dict(env_seed=seed, resets=resets, tasks=rows)
+
+
 def mt10(episodes: int) -> dict[str, Any]:
     from stable_baselines3 import PPO
 
@@ -181,6 +207,18 @@ def markdown(record: dict) -> str:
                   f"{r['envpool_end']:.2f} | {r['farama_end']:.2f} | {r['any_disagree']} |"
                   for t, r in rows.items()]  # fmt: skip
         lines.append("")
+    part = record.get("streams")
+    if part:
+        rows = part["tasks"]
+        same = [t for t, d in rows.items() if max(d) <= 1e-3]
+        lines += [f"## Variations along one stream ({part['resets']} resets, env seed {part['env_seed']})", "",
+                  "A training sub-env meets its stream's later resets, not only the first: max |Δ| of the first "
+                  f"observation's positions at reset k = 0 .. {part['resets'] - 1}. Within 1e-3 at every reset: "
+                  f"{len(same)} of {len(rows)} tasks.", "",
+                  "| task | " + " | ".join(f"k = {k}" for k in range(part["resets"])) + " |",
+                  "|---|" + "---|" * part["resets"]]  # fmt: skip
+        lines += [f"| {t} | " + " | ".join(f"{d:.1e}" for d in diffs) + " |" for t, diffs in rows.items()]
+        lines.append("")
     part = record.get("mt10")
     if part:
         lines += [f"## MT10 SFT models on both simulators ({part['episodes_per_task']} episodes per task, K = "
@@ -207,15 +245,19 @@ def main() -> None:
     from sb3_dvla.envs.metaworld import TASKS
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--part", choices=("experts", "mt10"), required=True)
+    parser.add_argument("--part", choices=("experts", "streams", "mt10"), required=True)
+    parser.add_argument("--resets", type=int, default=6)
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--mt10-episodes", type=int, default=50)
     parser.add_argument("--tasks", default=None, help="comma separated (default: all 50)")
     args = parser.parse_args()
     path = RESULTS / f"{NAME}.json"
     record = json.loads(path.read_text()) if path.exists() else {}
+    tasks = args.tasks.split(",") if args.tasks else list(TASKS)
     if args.part == "experts":
-        record["experts"] = experts(args.tasks.split(",") if args.tasks else list(TASKS), args.episodes)
+        record["experts"] = experts(tasks, args.episodes)
+    elif args.part == "streams":
+        record["streams"] = streams(tasks, args.resets)
     else:
         record["mt10"] = mt10(args.mt10_episodes)
     record |= dict(envpool=version("envpool"), metaworld=version("metaworld"), machine=machine())
