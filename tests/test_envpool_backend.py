@@ -146,6 +146,18 @@ def test_zoo_trains_on_envpool(tmp_path):
     assert "inner_steps" in monitor.read_text().splitlines()[1]
 
 
+def test_known_differences_warn():
+    with pytest.warns(UserWarning, match=r"hammer-v3: EnvPool's goal moves further.*backend='metaworld'"):
+        EnvPoolVecEnv("hammer-v3")
+    with pytest.warns(UserWarning, match="dial-turn-v3"):
+        EnvPoolVecEnv("MT50")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        EnvPoolVecEnv("MT10", fixed_task=0)  # reach-v3: no known difference
+
+
 def test_bad_input_says_what_to_change():
     with pytest.raises(ValueError, match=r"unknown Meta-World backend 'envpol': use backend='metaworld'"):
         gym.make(REACH, backend="envpol")

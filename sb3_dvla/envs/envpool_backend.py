@@ -39,6 +39,7 @@ to an uninterrupted one.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -55,6 +56,18 @@ STATE_DIM = 39
 ACTION_DIM = 4
 EPISODE_STEPS = 500
 INSTALL = "pip install 'sb3_dvla[envpool]' (envpool>=1.2.5 and envpool-assets)"
+#: tasks whose EnvPool 1.2.5 episodes differ from Farama's on the same variation (benchmarks/envpool_verify.py,
+#: results/envpool_verify.md); EnvPoolVecEnv warns when it runs one
+KNOWN_DIFFERENCES = {
+    "dial-turn-v3": "the scripted expert never succeeds on EnvPool (always on Farama's env)",
+    "hammer-v3": "EnvPool's goal moves further at every reset of a stream",
+    "shelf-place-v3": "EnvPool's goal moves further at every reset of a stream",
+    "window-close-v3": "the observed object position is offset by 0.2",
+    "disassemble-v3": "the first observation differs by up to 0.2; expert success differs on 2 of 10 episodes",
+    "box-close-v3": "expert success differs on 1 of 10 episodes",
+    "door-lock-v3": "the first observation differs by about 0.01",
+    "door-unlock-v3": "the first observation differs by about 0.01",
+}
 
 
 def envpool_task_id(task: str) -> str:
@@ -125,6 +138,12 @@ class EnvPoolVecEnv(VecEnv):
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
         if int(episode_steps) != episode_steps or not 1 <= episode_steps <= EPISODE_STEPS:
             raise ValueError(f"episode_steps must be an integer in [1, {EPISODE_STEPS}], got {episode_steps!r}")
+        differing = [name for name in self.tasks if name in KNOWN_DIFFERENCES]
+        if differing and (fixed_task is None or self.tasks[fixed_task] in differing):
+            shown = differing if fixed_task is None else [self.tasks[fixed_task]]
+            listed = "; ".join(f"{n}: {KNOWN_DIFFERENCES[n]}" for n in shown)
+            warnings.warn(f"on EnvPool these tasks differ from Farama's env: {listed} (benchmarks/results/"
+                          "envpool_verify.md); backend='metaworld' runs Farama's", stacklevel=2)  # fmt: skip
         self.task, self.fixed_task, self.reward = task, fixed_task, reward
         self.chunk_size, self.episode_steps = chunk_size, int(episode_steps)
         self.pool = resolve_pool(seed_pool)
