@@ -49,6 +49,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from sb3_dvla.envs.metaworld_tasks import BENCHMARKS, check_task
 from sb3_dvla.envs.seeding import SeedPoolSpec, resolve_pool
 from sb3_dvla.envs.success import REWARDS, success_reward
 
@@ -125,8 +126,6 @@ class EnvPoolVecEnv(VecEnv):
         group_size: int | None = None,
         num_threads: int | None = None,
     ) -> None:
-        from sb3_dvla.envs.metaworld import BENCHMARKS, check_task
-
         import_envpool()
         self.tasks: tuple[str, ...] = BENCHMARKS[task] if task in BENCHMARKS else (check_task(task),)
         self.multi_task = task in BENCHMARKS

@@ -19,15 +19,14 @@ import gymnasium as gym
 import metaworld
 import numpy as np
 from gymnasium import spaces
-from metaworld import env_dict
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sb3_dvla.envs import metaworld_fast
 from sb3_dvla.envs.compose import compose
+from sb3_dvla.envs.metaworld_tasks import BENCHMARKS, check_task
+from sb3_dvla.envs.metaworld_tasks import TASKS as TASKS  # re-exported: sb3_dvla.envs.metaworld.TASKS
 from sb3_dvla.envs.seeding import SeedPoolSpec
 
-TASKS: tuple[str, ...] = tuple(metaworld.ALL_V3_ENVIRONMENTS)
-BENCHMARKS: dict[str, tuple[str, ...]] = {"MT10": tuple(env_dict.MT10_V3), "MT50": TASKS}
 STATE_DIM = 39
 EPISODE_STEPS = 500  # Meta-World's max_path_length; its step() raises past it
 BACKENDS = ("metaworld", "envpool")  #: the simulators behind the suite ids (make_metaworld's backend=)
@@ -39,16 +38,6 @@ def benchmark_tasks(env_id: str) -> tuple[str, ...] | None:
 
     suite, task = suite_of(env_id)
     return BENCHMARKS.get(task or "") if suite == "metaworld" else None
-
-
-def check_task(task: str) -> str:
-    """Return ``task`` if it is a Meta-World v3 task name.
-
-    :raises ValueError: listing the valid names.
-    """
-    if task not in metaworld.ALL_V3_ENVIRONMENTS:
-        raise ValueError(f"unknown Meta-World task {task!r}; valid tasks: {', '.join(TASKS)}")
-    return task
 
 
 def _raw_env(task: str, render_mode: str | None, camera_name: str | None, width: int, height: int) -> Any:
