@@ -69,7 +69,9 @@ def make_env(layout: str, env_id: str) -> Any:
     if layout.startswith("envpool"):
         venv = make_envpool_vec_env(env_id, N_ENVS, seed=0, num_threads=int(layout[-1]))
     else:
-        shards = dict(vec_env_cls=ShardedVecEnv, vec_env_kwargs=dict(n_workers=2)) if "sharded" in layout else {}
+        shards: dict[str, Any] = {}
+        if "sharded" in layout:
+            shards = dict(vec_env_cls=ShardedVecEnv, vec_env_kwargs=dict(n_workers=2))
         venv = make_vec_env(env_id, n_envs=N_ENVS, seed=0, **shards)
         if env_id.endswith("MT10-v3"):
             venv.env_method("build_tasks")  # every env's ten task envs, as a long run has them (built on first use)

@@ -54,7 +54,7 @@ def episode(task: str, env_seed: int) -> dict[str, Any]:
 
     expert = MetaWorldExpert([task])
 
-    def pool_env() -> EnvPoolVecEnv:
+    def pool_env() -> Any:  # its reset / step give arrays here (VecEnvObs is wider)
         env = EnvPoolVecEnv(task, chunk_size=None, reward="dense", seed_pool=[env_seed], num_threads=1)
         env.seed(0)
         return env
@@ -135,7 +135,7 @@ def streams(tasks: list[str], resets: int) -> dict[str, Any]:
     seed = int(NAMED_POOLS["validation"][0])
     rows = {}
     for task in tasks:
-        pool = EnvPoolVecEnv(task, chunk_size=None, seed_pool=[seed], num_threads=1)
+        pool: Any = EnvPoolVecEnv(task, chunk_size=None, seed_pool=[seed], num_threads=1)
         pool.seed(0)
         oracle = farama_following(task, seed, chunk_size=None, reward="dense", episode_steps=STEPS)
         diffs = [float(np.abs(positions(pool.reset()[0]) - positions(oracle.reset(seed=0)[0])).max())]
@@ -163,7 +163,7 @@ def mt10(episodes: int) -> dict[str, Any]:
             rows[backend] = evaluate_model(model, units, [2], episodes, modes=["deterministic"], n_envs=10, seed=0,
                                            backend=backend)  # fmt: skip
             seconds[backend] = round(time.perf_counter() - start, 1)
-        tasks = []
+        tasks: list[dict[str, Any]] = []
         for a, b in zip(rows["metaworld+envpool-variations"], rows["envpool"], strict=True):
             diff, se = paired_difference(a, b)
             tasks.append(dict(task=a.task, farama=a.success_rate, envpool=b.success_rate, diff=diff, se=se,
