@@ -605,7 +605,8 @@ def test_the_headline_reports_each_model_s_test_pool_evaluation(tmp_path):
     (pool / "sft" / "start.json").write_text(json.dumps(dict(sft=sft, rows=start)))
     groups = on_test_pool({"hl-dvla-push-sft10-k2": records}, pool)
     (only,) = groups["hl-dvla-push-sft10-k2"]  # seed 1 has no test-pool evaluation
-    assert only["run"]["seed"] == 0 and only["rows"] == tested
+    # rows come back as EvalRow gives them: a record from before rows named their simulator reads as Farama's
+    assert only["run"]["seed"] == 0 and only["rows"] == [r | {"backend": "metaworld"} for r in tested]
     assert [(r["episodes"], r["outcomes"]) for r in only["sft_rows"]] == [(20, "10" * 10)] * 2
     text, summary = headline_page(tmp_path, test_pool=pool)
     entry = summary["gaussian"]["push"]["hl-dvla-push-sft10-k2"]
