@@ -143,7 +143,8 @@ def test_zoo_trains_on_envpool(tmp_path):
     assert isinstance(model.policy, DVLAPolicy) and model.num_timesteps == 64
     assert "rl-zoo envs are one EnvPoolVecEnv" in model.zoo_stdout
     (monitor,) = tmp_path.glob("ppo/*/0.monitor.csv")
-    assert "inner_steps" in monitor.read_text().splitlines()[1]
+    header, columns = monitor.read_text().splitlines()[:2]
+    assert "inner_steps" in columns and '"env_id": "sb3_dvla/MetaWorld-reach-v3"' in header
 
 
 def test_known_differences_warn():

@@ -113,6 +113,7 @@ class EnvPoolVecEnv(VecEnv):
     """
 
     render_mode = None  # no rendering (read by SB3's VecEnv.__init__)
+    spec: Any = None  #: the registered id's spec, when made from one (make_envpool_vec_env)
 
     def __init__(
         self,
@@ -461,6 +462,7 @@ def make_envpool_vec_env(
         raise ValueError(f"the EnvPool backend runs the sb3_dvla/MetaWorld-* ids, not {env_id!r}")
     kwargs = {k: v for k, v in (env_kwargs or {}).items() if k not in ("backend", "task")}  # the id names the task
     venv = EnvPoolVecEnv(task, n_envs=n_envs, **kwargs, **vec_env_kwargs)
+    venv.spec = gym.spec(env_id)  # VecMonitor writes its id in the monitor file
     venv.seed(seed)
     return VecMonitor(venv, filename=monitor_file, info_keywords=tuple(info_keywords))
 
