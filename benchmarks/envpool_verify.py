@@ -36,14 +36,11 @@ from typing import Any
 import numpy as np
 from common import RESULTS, SFT_RESULTS, machine  # benchmarks/common.py
 
-QUATERNIONS = [*range(7, 11), *range(25, 29)]
+from sb3_dvla.envs.envpool_variations import positions
+
 STEPS = 500
 NAME = "envpool_verify"
 MT10_MODELS = ("MetaWorld-MT10-v3-10demos", "MetaWorld-MT10-v3-50demos")
-
-
-def positions(obs: np.ndarray) -> np.ndarray:
-    return np.delete(np.asarray(obs, dtype=np.float64), QUATERNIONS, axis=-1)
 
 
 def episode(task: str, env_seed: int) -> dict[str, Any]:

@@ -222,13 +222,14 @@ def make_eval_env(
         from sb3_dvla.envs import suite_of
         from sb3_dvla.envs.envpool_backend import draw_env_seeds
         from sb3_dvla.envs.envpool_variations import farama_following
+        from sb3_dvla.envs.metaworld_tasks import EPISODE_STEPS
         from sb3_dvla.envs.seeding import resolve_pool
 
         task = suite_of(unit.env_id)[1] or ""
         seeds = [int(draw_env_seeds(resolve_pool(pool_name(pool)), seed + i, 1)[0]) for i in range(n_envs)]
 
         def following(env_seed: int) -> Callable[[], gym.Env]:
-            stack: dict[str, Any] = dict(chunk_size=chunk_size, reward="sparse", episode_steps=500)
+            stack: dict[str, Any] = dict(chunk_size=chunk_size, reward="sparse", episode_steps=EPISODE_STEPS)
             return lambda: Monitor(farama_following(task, env_seed, unit.fixed_task, **stack))
 
         venv = DummyVecEnv([following(e) for e in seeds])

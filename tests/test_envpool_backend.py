@@ -13,18 +13,12 @@ from test_zoo import ROOT, zoo_train
 
 import sb3_dvla  # noqa: F401  (registers the ids)
 from sb3_dvla import DVLAPolicy, EnvPoolVecEnv, GroupAdvantage, Resumable, VariationGroups, make_envpool_vec_env
-from sb3_dvla.envs.envpool_variations import farama_following
+from sb3_dvla.envs.envpool_variations import farama_following, positions
 from sb3_dvla.experts.metaworld import MetaWorldExpert
 
 pytest.importorskip("envpool")
 
-QUATERNIONS = [*range(7, 11), *range(25, 29)]  # the object quaternion, now and one step back
 REACH = "sb3_dvla/MetaWorld-reach-v3"
-
-
-def positions(obs: np.ndarray) -> np.ndarray:
-    """The observation without the object quaternion (EnvPool's differs from Farama's by ~1e-3 on reach-v3)."""
-    return np.delete(np.asarray(obs), QUATERNIONS, axis=-1)
 
 
 @pytest.mark.parametrize("task", ["reach-v3", "push-v3", "drawer-open-v3"])

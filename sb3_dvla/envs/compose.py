@@ -31,6 +31,16 @@ class RegisteredSpec(gym.Wrapper):
         return self.unwrapped.spec
 
 
+def check_episode_steps(episode_steps: int) -> int:
+    """``episode_steps`` as an int ``>= 1``.
+
+    :raises ValueError: otherwise.
+    """
+    if int(episode_steps) != episode_steps or episode_steps < 1:
+        raise ValueError(f"episode_steps must be an integer >= 1, got {episode_steps!r}")
+    return int(episode_steps)
+
+
 def compose(
     base: gym.Env,
     *,
@@ -50,9 +60,7 @@ def compose(
         pool (the base env chooses its own variations, e.g. Farama's env on EnvPool's streams).
     :raises ValueError: for a chunk size < 1, an episode limit < 1, an unknown reward or an empty pool.
     """
-    if int(episode_steps) != episode_steps or episode_steps < 1:
-        raise ValueError(f"episode_steps must be an integer >= 1, got {episode_steps!r}")
-    env: gym.Env = TimeLimit(base, max_episode_steps=int(episode_steps))
+    env: gym.Env = TimeLimit(base, max_episode_steps=check_episode_steps(episode_steps))
     env = SuccessReward(env, reward)
     if seed_pool is not None:
         env = SeedPoolWrapper(env, seed_pool)

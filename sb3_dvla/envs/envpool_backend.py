@@ -49,13 +49,13 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from sb3_dvla.envs.metaworld_tasks import BENCHMARKS, check_task
+from sb3_dvla.envs.compose import check_episode_steps
+from sb3_dvla.envs.metaworld_tasks import BENCHMARKS, EPISODE_STEPS, STATE_DIM, check_episode_limit, check_task
 from sb3_dvla.envs.seeding import SeedPoolSpec, resolve_pool
-from sb3_dvla.envs.success import REWARDS, success_reward
+from sb3_dvla.envs.success import check_reward, success_reward
+from sb3_dvla.envs.wrappers import check_chunk_size
 
-STATE_DIM = 39
 ACTION_DIM = 4
-EPISODE_STEPS = 500
 INSTALL = "pip install 'sb3_dvla[envpool]' (envpool>=1.2.5 and envpool-assets)"
 #: tasks whose EnvPool 1.2.5 episodes differ from Farama's on the same variation (benchmarks/envpool_verify.py,
 #: results/envpool_verify.md); EnvPoolVecEnv warns when it runs one
@@ -132,25 +132,21 @@ class EnvPoolVecEnv(VecEnv):
         self.multi_task = task in BENCHMARKS
         if fixed_task is not None and not (self.multi_task and 0 <= fixed_task < len(self.tasks)):
             raise ValueError(f"fixed_task must be a task index of an MT10 / MT50 id, got {fixed_task!r} for {task!r}")
-        if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
-            raise ValueError(f"chunk_size must be an integer >= 1 or None, got {chunk_size!r}")
-        if reward not in REWARDS:
-            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-        if int(episode_steps) != episode_steps or not 1 <= episode_steps <= EPISODE_STEPS:
-            raise ValueError(f"episode_steps must be an integer in [1, {EPISODE_STEPS}], got {episode_steps!r}")
+        chunk_size = None if chunk_size is None else check_chunk_size(chunk_size)
+        self.reward = check_reward(reward)
+        self.episode_steps = check_episode_limit(check_episode_steps(episode_steps))
         differing = [name for name in self.tasks if name in KNOWN_DIFFERENCES]
         if differing and (fixed_task is None or self.tasks[fixed_task] in differing):
             shown = differing if fixed_task is None else [self.tasks[fixed_task]]
             listed = "; ".join(f"{n}: {KNOWN_DIFFERENCES[n]}" for n in shown)
             warnings.warn(f"on EnvPool these tasks differ from Farama's env: {listed} (benchmarks/results/"
                           "envpool_verify.md); backend='metaworld' runs Farama's", stacklevel=2)  # fmt: skip
-        self.task, self.fixed_task, self.reward = task, fixed_task, reward
-        self.chunk_size, self.episode_steps = chunk_size, int(episode_steps)
+        self.task, self.fixed_task, self.chunk_size = task, fixed_task, chunk_size
         self.pool = resolve_pool(seed_pool)
-        self.num_threads = (1 if task in BENCHMARKS else 0) if num_threads is None else int(num_threads)
+        self.num_threads = (1 if self.multi_task else 0) if num_threads is None else int(num_threads)
         n_obs = STATE_DIM + (len(self.tasks) if self.multi_task else 0)
         obs_space = spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
-        inner = (ACTION_DIM,) if chunk_size is None else (int(chunk_size), ACTION_DIM)
+        inner = (ACTION_DIM,) if chunk_size is None else (chunk_size, ACTION_DIM)
         super().__init__(int(n_envs), obs_space, spaces.Box(-1.0, 1.0, inner, dtype=np.float32))
         self.group_size = 1
         self._base_seed: int | None = None

@@ -25,6 +25,15 @@ import numpy as np
 
 TWO_32 = 2.0**32
 TWO_64 = 2.0**64
+#: the object quaternion's floats in a Meta-World observation, now (7-10) and one step back (25-28)
+QUATERNION_FLOATS = (*range(7, 11), *range(25, 29))
+
+
+def positions(obs: Any) -> np.ndarray:
+    """A Meta-World observation (``(..., 39)``, or with the one-hot task id) without its object quaternions: what
+    the two simulators are compared on (EnvPool's near-zero quaternion components differ from Farama's by ~1e-3
+    on reach-v3 where the positions agree)."""
+    return np.delete(np.asarray(obs, dtype=np.float64), QUATERNION_FLOATS, axis=-1)
 
 
 class StdUniformStream:

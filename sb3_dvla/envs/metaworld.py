@@ -23,12 +23,11 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sb3_dvla.envs import metaworld_fast
 from sb3_dvla.envs.compose import compose
-from sb3_dvla.envs.metaworld_tasks import BENCHMARKS, check_task
+from sb3_dvla.envs.metaworld_tasks import BENCHMARKS, EPISODE_STEPS, check_episode_limit, check_task
+from sb3_dvla.envs.metaworld_tasks import STATE_DIM as STATE_DIM  # re-exported
 from sb3_dvla.envs.metaworld_tasks import TASKS as TASKS  # re-exported: sb3_dvla.envs.metaworld.TASKS
 from sb3_dvla.envs.seeding import SeedPoolSpec
 
-STATE_DIM = 39
-EPISODE_STEPS = 500  # Meta-World's max_path_length; its step() raises past it
 BACKENDS = ("metaworld", "envpool")  #: the simulators behind the suite ids (make_metaworld's backend=)
 
 
@@ -201,8 +200,7 @@ def make_metaworld(
                              "or use backend='metaworld'")  # fmt: skip
         return EnvPoolEnv(task, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps,
                           seed_pool=seed_pool, **task_kwargs)  # fmt: skip
-    if episode_steps > EPISODE_STEPS:
-        raise ValueError(f"Meta-World episodes end after {EPISODE_STEPS} steps; got episode_steps={episode_steps}")
+    check_episode_limit(episode_steps)
     base: gym.Env = (
         MetaWorldMultiTask(task, **task_kwargs) if task in BENCHMARKS else MetaWorldTask(task, **task_kwargs)
     )

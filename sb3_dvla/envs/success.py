@@ -19,6 +19,16 @@ from sb3_dvla.envs.wrappers import success_flag
 REWARDS = ("sparse", "dense")
 
 
+def check_reward(reward: str) -> str:
+    """``reward`` if it is one of :data:`REWARDS`.
+
+    :raises ValueError: otherwise.
+    """
+    if reward not in REWARDS:
+        raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+    return reward
+
+
 def success_reward(success: Any, shaped: Any, reward: str) -> tuple[Any, Any]:
     """The reward rule of both backends, on scalars or arrays: ``(r, terminate)``.
 
@@ -38,9 +48,7 @@ class SuccessReward(gym.Wrapper):
 
     def __init__(self, env: gym.Env, reward: str = "sparse") -> None:
         super().__init__(env)
-        if reward not in REWARDS:
-            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-        self.reward = reward
+        self.reward = check_reward(reward)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)

@@ -13,6 +13,16 @@ import numpy as np
 from gymnasium import spaces
 
 
+def check_chunk_size(chunk_size: int) -> int:
+    """``chunk_size`` as an int ``H >= 1``.
+
+    :raises ValueError: otherwise.
+    """
+    if int(chunk_size) != chunk_size or chunk_size < 1:
+        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    return int(chunk_size)
+
+
 def success_flag(info: dict[str, Any]) -> bool | None:
     """The success flag of one step's info: ``is_success`` (gymnasium-robotics, SB3), else ``success``
     (Meta-World), else ``None`` when the env reports neither."""
@@ -44,9 +54,7 @@ class ActionChunkWrapper(gym.Wrapper):
         super().__init__(env)
         if not isinstance(env.action_space, spaces.Box) or len(env.action_space.shape) != 1:
             raise ValueError(f"ActionChunkWrapper needs a 1-D Box action space (D,), got {env.action_space!r}")
-        if int(chunk_size) != chunk_size or chunk_size < 1:
-            raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
-        self.chunk_size = int(chunk_size)
+        self.chunk_size = check_chunk_size(chunk_size)
         self._last_obs: Any = None
         self._inner_steps = 0
         self.inner_dim = int(env.action_space.shape[0])
