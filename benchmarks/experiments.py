@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
 SFT = SFT_RESULTS
-MT10 = "sb3_dvla/MetaWorld-MT10-v3"
+MT10, MT50 = "sb3_dvla/MetaWorld-MT10-v3", "sb3_dvla/MetaWorld-MT50-v3"
 PUSH, PICK = "sb3_dvla/FetchPush-v4", "sb3_dvla/FetchPickAndPlace-v4"
 MT10_SFT = SFT / "MetaWorld-MT10-v3-50demos.zip"
 PUSH_MT1, PUSH_MT1_SFT = "sb3_dvla/MetaWorld-push-v3", SFT / "MetaWorld-push-v3-10demos.zip"
@@ -307,6 +307,7 @@ K4_TRAJECTORY = "dict(denoising_steps=4, log_prob_mode='trajectory', value_learn
 # of one core per run at the old rows' 550 steps/s, so only on MT10, reach-v3 and push-v3).
 DEFAULTS = SFT / "defaults"
 MT10_DEFAULTS = {demos: DEFAULTS / f"MetaWorld-MT10-v3-{demos}demos.zip" for demos in (10, 50)}
+MT50_DEFAULTS = DEFAULTS / "MetaWorld-MT50-v3-50demos.zip"
 FETCH_DEFAULTS = {env: DEFAULTS / f"{env.split('/')[1]}-50demos.zip" for env in (PICK, PUSH)}
 ONE_TASK_DEFAULTS = {  # the one-task cells' tasks: SFT zip, BC anchor (sb3-dvla bc on the same demos)
     REACH_MT1: (DEFAULTS / "MetaWorld-reach-v3-50demos.zip", DEFAULTS / "MetaWorld-reach-v3-50demos-bc.pt"),
@@ -338,7 +339,7 @@ def hybrid(sft: Path) -> str:
 def headline(name: str, env_id: str, decisions: int, **kwargs: Any) -> Group:
     """A resumable ``--only headline`` group ``hl-<name>``; one-task units get 200 evaluation episodes; a run from
     an SFT zip (or a BC anchor) records its start's rows on its evaluation episodes."""
-    all_tasks = env_id == MT10 and "fixed_task" not in kwargs.get("env_kwargs", {})
+    all_tasks = env_id in (MT10, MT50) and "fixed_task" not in kwargs.get("env_kwargs", {})
     kwargs.setdefault("eval_episodes", None if all_tasks else MT1_EPISODES)
     paired = "sft" in kwargs or "bc" in kwargs
     return Group("headline", f"hl-{name}", env_id, decisions, resumable_from=0, paired_sft=paired, **kwargs)
@@ -601,6 +602,15 @@ GROUPS: tuple[Group, ...] = (
             hyperparams=GROUP,
         ),
         only="envpool",
+        vec_env="envpool",
+    ),
+    # issue 50's MT50 row: the paper-group recipe at K = 2 from the joint SFT on 50 demos per task, on EnvPool, at
+    # the headline budget (48 updates of 16,384 decisions: about 15,700 per task, a fifth of an MT10 task's)
+    replace(
+        headline(
+            "mt50-sft50-k2-envpool", MT50, HEADLINE_DECISIONS, sft=MT50_DEFAULTS, policy_kwargs=K2, hyperparams=GROUP
+        ),
+        only="mt50",
         vec_env="envpool",
     ),
 )

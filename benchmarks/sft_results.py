@@ -5,6 +5,8 @@ trained and scored next to its anchors on the same demos and evaluation episodes
 differ from the scored one):
 
 - MT10 joint models from 10 and 50 demos per task: ``benchmarks/mt10_sft.py --demos N``;
+- the MT50 joint model from 50 demos per task: ``benchmarks/mt10_sft.py --benchmark MT50 --skip-single --skip-bc``
+  (evaluated at K = 2 only: 50 tasks x 50 episodes per (K, mode));
 - single-task reach-v3 (50 demos), push-v3 (10 demos): ``benchmarks/sft_sweep.py`` (``--demos 10,50,200``);
 - FetchPickAndPlace and FetchPush (50 demos): ``benchmarks/sft_sweep.py --tasks FetchPickAndPlace-v4,FetchPush-v4
   --out benchmarks/results/sft_fetch``.
@@ -40,13 +42,16 @@ from typing import Any
 from common import RESULTS  # benchmarks/common.py
 from sft_sweep import ANCHOR, DEFAULT_SETTING, check_defaults, greedy, model_path  # benchmarks/sft_sweep.py
 
-MT10 = "sb3_dvla/MetaWorld-MT10-v3"
+MT10, MT50 = "sb3_dvla/MetaWorld-MT10-v3", "sb3_dvla/MetaWorld-MT50-v3"
 OUT = RESULTS / "sft" / "defaults"
+STEPS = (1, 2, 4)  #: the K a published model is evaluated at (a source's ``steps`` where set)
 
 
-def mt10_source(demos: int) -> dict[str, Any]:
-    cells = RESULTS / "mt10_sft" / f"{demos}demos" / "cells.json"
-    return dict(env_id=MT10, zip=cells.parent / "models" / f"joint-{DEFAULT_SETTING}.zip", cells=cells, demos=demos)
+def joint_source(demos: int, benchmark: str = "MT10", **extra: Any) -> dict[str, Any]:
+    """An MT10 / MT50 joint model of ``benchmarks/mt10_sft.py``."""
+    cells = RESULTS / f"{benchmark.lower()}_sft" / f"{demos}demos" / "cells.json"
+    zip_path = cells.parent / "models" / f"joint-{DEFAULT_SETTING}.zip"
+    return dict(env_id=f"sb3_dvla/MetaWorld-{benchmark}-v3", zip=zip_path, cells=cells, demos=demos, **extra)
 
 
 def sweep_source(env_id: str, task: str, demos: int, folder: str = "sft_sweep") -> dict[str, Any]:
@@ -57,29 +62,32 @@ def sweep_source(env_id: str, task: str, demos: int, folder: str = "sft_sweep") 
 
 
 SOURCES: dict[str, dict[str, Any]] = {
-    "MetaWorld-MT10-v3-50demos": mt10_source(50),
-    "MetaWorld-MT10-v3-10demos": mt10_source(10),
+    "MetaWorld-MT10-v3-50demos": joint_source(50),
+    "MetaWorld-MT10-v3-10demos": joint_source(10),
     "MetaWorld-reach-v3-50demos": sweep_source("sb3_dvla/MetaWorld-reach-v3", "reach-v3", 50),
     "MetaWorld-push-v3-10demos": sweep_source("sb3_dvla/MetaWorld-push-v3", "push-v3", 10),
     "FetchPickAndPlace-v4-50demos": sweep_source(
         "sb3_dvla/FetchPickAndPlace-v4", "FetchPickAndPlace-v4", 50, "sft_fetch"
     ),
     "FetchPush-v4-50demos": sweep_source("sb3_dvla/FetchPush-v4", "FetchPush-v4", 50, "sft_fetch"),
+    "MetaWorld-MT50-v3-50demos": joint_source(50, "MT50", steps=(2,)),
 }
+MULTI = (MT10, MT50)  #: the ids whose models are per-task joint models
 
 
 def recorded(source: dict[str, Any]) -> dict[str, dict[str, float]]:
     """Per task label: the anchor script's K = 2 greedy rate of the default model and the BC anchor's rate."""
     cells = json.loads(Path(source["cells"]).read_text())
     out: dict[str, dict[str, float]] = {}
-    if source["env_id"] == MT10:
+    if source["env_id"] in MULTI:
         from sb3_dvla.envs.metaworld import benchmark_tasks
 
-        names = [str(n) for n in (benchmark_tasks(MT10) or [])]
+        names = [str(n) for n in (benchmark_tasks(source["env_id"]) or [])]
+        suite = source["env_id"].split("-")[1]  # MT10 / MT50
         for c in cells:
             key = {"joint": "sft", "bc": "bc"}.get(c["kind"])
             if key and c["setting"] in (DEFAULT_SETTING, ANCHOR):
-                out.setdefault(f"MT10/{names[c['task']]}", {})[key] = c["greedy"]
+                out.setdefault(f"{suite}/{names[c['task']]}", {})[key] = c["greedy"]
         return out
     rates = {key: greedy(cells, source["task"], setting, source["demos"])
              for key, setting in (("sft", DEFAULT_SETTING), ("bc", ANCHOR))}  # fmt: skip
@@ -97,15 +105,17 @@ def publish(name: str, source: dict[str, Any], episodes: int) -> dict[str, Any]:
     shutil.copyfile(source["zip"], path)
     model = PPO.load(path, device="cpu")
     start = time.perf_counter()
-    rows = evaluate_model(model, [source["env_id"]], [1, 2, 4], episodes, n_envs=10, seed=0)
+    steps = source.get("steps", STEPS)
+    rows = evaluate_model(model, [source["env_id"]], list(steps), episodes, n_envs=10, seed=0)
     eval_s = time.perf_counter() - start
     write_results(rows, OUT / name, title=f"{name} (sb3-dvla sft defaults)")
     records = [asdict(r) for r in rows]
-    mapping = write_mapping(records, OUT / name / "hybrid_steps.json") if source["env_id"] == MT10 else None
+    hybrid = source["env_id"] in MULTI and tuple(steps) == STEPS  # select-k's map needs every K
+    mapping = write_mapping(records, OUT / name / "hybrid_steps.json") if hybrid else None
     anchors = recorded(source)
     by_task: dict[str, dict[str, Any]] = {}
     for r in rows:
-        label = r.task if source["env_id"] == MT10 else source["task"]
+        label = r.task if source["env_id"] in MULTI else source["task"]
         mode = "greedy" if r.mode == "deterministic" else "sampled"
         by_task.setdefault(label, dict(anchors.get(label, {})))[f"K{r.denoising_steps}_{mode}"] = r.success_rate
     for entry in by_task.values():  # the harness is deterministic given the seed: the same rate again
@@ -123,11 +133,9 @@ def table(summary: list[dict[str, Any]]) -> str:
     ]
     for entry in summary:
         for label, e in entry["by_task"].items():
-            bc = "-" if e.get("bc") is None else f"{e['bc']:.2f}"
-            lines.append(
-                f"| {entry['name']} | {label} | {e['K1_greedy']:.2f} | {e['K2_greedy']:.2f} | {e['K4_greedy']:.2f} "
-                f"| {e['K2_sampled']:.2f} | {bc} | {entry['best_epoch']} / {entry['epochs_run']} |"
-            )
+            rates = [e.get(key) for key in ("K1_greedy", "K2_greedy", "K4_greedy", "K2_sampled", "bc")]
+            texts = " | ".join("-" if rate is None else f"{rate:.2f}" for rate in rates)
+            lines.append(f"| {entry['name']} | {label} | {texts} | {entry['best_epoch']} / {entry['epochs_run']} |")
     return "\n".join(lines)
 
 
