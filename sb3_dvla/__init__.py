@@ -19,6 +19,7 @@ from sb3_dvla.diffusion.tokenizer import ActionTokenizer
 from sb3_dvla.envs import TargetChunkEnv, register_envs
 from sb3_dvla.envs.envpool_backend import EnvPoolVecEnv, make_envpool_vec_env
 from sb3_dvla.envs.groups import VariationGroups
+from sb3_dvla.envs.ray_vec_env import RayVecEnv
 from sb3_dvla.envs.sharded import ShardedVecEnv
 from sb3_dvla.envs.wrappers import ActionChunkWrapper
 from sb3_dvla.gaussian import SquashedGaussianPolicy, register_gaussian_alias
@@ -42,6 +43,7 @@ __all__ = [
     "InitFromModel",
     "ObsStandardizer",
     "PathCodec",
+    "RayVecEnv",
     "Resumable",
     "RunningObsStatistics",
     "ScaledLRAdamW",

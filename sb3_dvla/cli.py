@@ -411,10 +411,12 @@ def _zoo_parsers(sub: SubParsers) -> None:
     )
     train.add_argument(
         "--vec-env",
-        choices=("dummy", "subproc", "sharded", "envpool"),
+        choices=("dummy", "subproc", "sharded", "envpool", "ray", "ray-envpool"),
         default=None,
         help="sharded: sb3_dvla.ShardedVecEnv, the envs in 2 worker processes (SB3_DVLA_WORKERS); envpool: "
-        "Meta-World ids on EnvPool's C++ simulator, batched (sb3_dvla.EnvPoolVecEnv; SB3_DVLA_ENVPOOL_THREADS)",
+        "Meta-World ids on EnvPool's C++ simulator, batched (sb3_dvla.EnvPoolVecEnv; SB3_DVLA_ENVPOOL_THREADS); "
+        "ray / ray-envpool: sb3_dvla.RayVecEnv, the envs in SB3_DVLA_WORKERS Ray actors (DummyVecEnv / EnvPool "
+        "shards) on a local Ray or the cluster at SB3_DVLA_RAY_ADDRESS",
     )
     train.add_argument(
         "--checkpoint",

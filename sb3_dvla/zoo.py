@@ -218,8 +218,9 @@ def zoo_train_argv(
         ``-params`` override it.
     :param vec_env: ``"sharded"``: rl-zoo builds the envs as ``sb3_dvla.ShardedVecEnv`` (the module
         ``sb3_dvla.envs.zoo_sharded`` joins ``--gym-packages``); ``"envpool"``: as one batched
-        ``sb3_dvla.EnvPoolVecEnv`` (``sb3_dvla.envs.zoo_envpool``; Meta-World ids only); ``"dummy"`` /
-        ``"subproc"`` go to rl-zoo's ``--vec-env``.
+        ``sb3_dvla.EnvPoolVecEnv`` (``sb3_dvla.envs.zoo_envpool``; Meta-World ids only); ``"ray"`` /
+        ``"ray-envpool"``: as ``sb3_dvla.RayVecEnv`` of ``DummyVecEnv`` / EnvPool shards (``sb3_dvla.envs.zoo_ray``,
+        ``zoo_ray_envpool``); ``"dummy"`` / ``"subproc"`` go to rl-zoo's ``--vec-env``.
     :param checkpoint: a folder: the run's callbacks are wrapped in ``sb3_dvla.Resumable(checkpoint, ...)``, which
         checkpoints after every update and, when the same command runs again, resumes from the checkpoint.
     :raises ValueError: if ``policy_kwargs`` is given both ways or is not a ``dict(...)``, for both ``sft`` and
@@ -268,8 +269,8 @@ def zoo_train_argv(
     hook = ZOO_VEC_ENV_MODULES.get(vec_env or "")
     from sb3_dvla.envs import suite_of
 
-    if vec_env == "envpool" and suite_of(env_id)[0] != "metaworld":
-        raise ValueError(f"--vec-env envpool runs Meta-World ids only (EnvPool's C++ Meta-World), not {env_id}")
+    if vec_env in ("envpool", "ray-envpool") and suite_of(env_id)[0] != "metaworld":
+        raise ValueError(f"--vec-env {vec_env} runs Meta-World ids only (EnvPool's C++ Meta-World), not {env_id}")
     if not _has(rest, "--gym-packages"):
         argv += ["--gym-packages", "sb3_dvla", *([hook] if hook else [])]
     elif hook:
@@ -283,7 +284,12 @@ def zoo_train_argv(
 
 
 #: ``--vec-env`` choices that rl-zoo gets as a hook module in ``--gym-packages``
-ZOO_VEC_ENV_MODULES = {"sharded": "sb3_dvla.envs.zoo_sharded", "envpool": "sb3_dvla.envs.zoo_envpool"}
+ZOO_VEC_ENV_MODULES = {
+    "sharded": "sb3_dvla.envs.zoo_sharded",
+    "envpool": "sb3_dvla.envs.zoo_envpool",
+    "ray": "sb3_dvla.envs.zoo_ray",
+    "ray-envpool": "sb3_dvla.envs.zoo_ray_envpool",
+}
 
 
 def run_zoo_train(argv: Sequence[str]) -> None:

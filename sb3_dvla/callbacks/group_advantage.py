@@ -21,6 +21,10 @@ Which decisions get a group advantage, explicitly:
   that lay in an earlier rollout; an episode whose group is still incomplete) gets the ``fallback``: ``"zero"``
   (no policy gradient from it) or ``"critic"`` (its GAE advantage).
 
+An episode that a lost env worker ended (``info["episode_dropped"]``, :class:`sb3_dvla.RayVecEnv`) leaves its group:
+its decisions get the fallback and the group is complete with ``G − d`` returns (``d`` dropped; fewer than 2 left:
+no baseline, the fallback for all).
+
 ``drop_uniform=True`` (dynamic sampling) removes groups whose ``G`` outcomes are all equal from the policy
 gradient: their decisions get advantage 0 (as RLOO gives them anyway) and the others are multiplied by
 ``T·N / (T·N − n_dropped)``. PPO's clipped loss is positively homogeneous in the advantage
@@ -99,8 +103,10 @@ class GroupAdvantage(BaseCallback):
         self.scale, self.fallback, self.critic_coef, self.drop_uniform = scale, fallback, critic_coef, drop_uniform
         self.group_size = 0
         self.returns: dict[int, list[float]] = {}  #: group -> returns of its ended episodes (state across rollouts)
+        self.dropped: dict[int, int] = {}  #: group -> its episodes a lost env worker dropped (RayVecEnv)
         self._open: list[_Episode] = []
         self._ended: list[tuple[int, int, list[int], float]] = []  # (env, group, positions, return), this rollout
+        self._dropped_now: set[int] = set()  # groups that lost an episode in this rollout
 
     def _init_callback(self) -> None:
         groups = unwrap_vec_wrapper(self.training_env, VariationGroups)
@@ -117,17 +123,28 @@ class GroupAdvantage(BaseCallback):
     def on_env_reset(self) -> None:
         """The envs restarted (a resume with fresh episodes): episodes in flight and pending groups are gone."""
         self._open = [_Episode() for _ in range(self.training_env.num_envs)]
-        self.returns = {}
+        self.returns, self.dropped = {}, {}
 
     def _on_rollout_start(self) -> None:
         for episode in self._open:
             episode.positions = []  # the previous rollout's rows are gone: those decisions had their fallback
         self._ended = []
+        self._dropped_now = set()
+
+    def size(self, group: int) -> int:
+        """The returns group ``group`` has once complete: ``G`` less its dropped episodes."""
+        return self.group_size - self.dropped.get(group, 0)
 
     def _on_step(self) -> bool:
         row = int(self.locals["n_steps"])  # the buffer row this step's decisions are stored in
         rewards, dones, infos = self.locals["rewards"], self.locals["dones"], self.locals["infos"]
         for i, episode in enumerate(self._open):
+            if infos[i].get("episode_dropped"):  # its env was lost (RayVecEnv): out of its group, no advantage
+                group = episode.group if episode.group != -1 else int(infos[i].get("variation_group", -1))
+                self.dropped[group] = self.dropped.get(group, 0) + 1
+                self._dropped_now.add(group)
+                self._open[i] = _Episode()
+                continue
             group = int(infos[i]["variation_group"])
             if episode.group not in (-1, group):
                 raise RuntimeError(f"env {i}'s episode changed group mid-episode ({episode.group} -> {group})")
@@ -147,24 +164,27 @@ class GroupAdvantage(BaseCallback):
         adv = np.zeros_like(gae)
         has = np.zeros(gae.shape, dtype=bool)
         uniform = np.zeros(gae.shape, dtype=bool)
-        complete = [g for g in {g for _, g, _, _ in self._ended} if len(self.returns[g]) >= self.group_size]
+        touched = {g for _, g, _, _ in self._ended} | self._dropped_now
+        complete = [g for g in touched if len(self.returns.get(g, [])) >= self.size(g)]
         for env, group, positions, ret in self._ended:
-            returns = self.returns[group]
-            if len(returns) < self.group_size:
+            n = self.size(group)
+            returns = self.returns[group][:n]
+            if len(returns) < n or n < 2:  # incomplete, or too few left for a baseline: the fallback
                 continue
-            values = leave_one_out(returns[: self.group_size], self.scale)
-            mine = values[returns[: self.group_size].index(ret)]  # equal returns have equal advantages
+            values = leave_one_out(returns, self.scale)
+            mine = values[returns.index(ret)]  # equal returns have equal advantages
             adv[positions, env] = mine
             has[positions, env] = True
-            uniform[positions, env] = len(set(returns[: self.group_size])) == 1
+            uniform[positions, env] = len(set(returns)) == 1
         adv = np.where(has, adv + self.critic_coef * gae, gae if self.fallback == "critic" else 0.0)
         if self.drop_uniform and uniform.any():
             adv[uniform] = 0.0
             adv *= uniform.size / max(uniform.size - int(uniform.sum()), 1)
         buffer.advantages = adv.astype(np.float32)
         self._log(complete, float(has.mean()))
-        for g in complete:
-            del self.returns[g]  # every member has ended: nothing later refers to it
+        for g in complete:  # every member has ended: nothing later refers to it
+            self.returns.pop(g, None)
+            self.dropped.pop(g, None)
 
     def _log(self, complete: list[int], decision_share: float) -> None:
         self.logger.record("group/complete", len(complete))
@@ -172,7 +192,10 @@ class GroupAdvantage(BaseCallback):
         self.logger.record("group/pending", len(self.returns) - len(complete))
         if not complete:
             return
-        outcomes = np.array([self.returns[g][: self.group_size] for g in complete])  # (n_groups, G)
+        full = [g for g in complete if g not in self.dropped]
+        if not full:
+            return
+        outcomes = np.array([self.returns[g][: self.group_size] for g in full])  # (n_groups, G)
         self.logger.record("group/all_success", float((outcomes.min(axis=1) > 0).mean()))
         self.logger.record("group/all_fail", float((outcomes.max(axis=1) <= 0).mean()))
         self.logger.record("group/between_var", float(outcomes.mean(axis=1).var()))

@@ -8,6 +8,8 @@ Logged (through the model's SB3 logger, so rl-zoo's ``--tensorboard-log`` and ``
   (``info["task_name"]``, ``info["task_id"]`` or ``info["task"]``; SB3 itself logs the overall
   ``rollout/success_rate``);
 - ``rollout/env_steps``: simulator steps so far (``Σ info["chunk_steps"]``; one per decision for unchunked envs);
+- ``rollout/dropped_episodes``: episodes ended by a lost env worker so far (``info["episode_dropped"]``,
+  :class:`sb3_dvla.RayVecEnv`), once there is one;
 - ``dvla/denoising_steps/<task>``: ``K`` each task decodes with, and ``dvla/denoising_steps_mean`` over the
   rollout's decisions (mixed in hybrid runs);
 - after each PPO update, on (up to ``n_snapshot``) decisions of the rollout it trained on, with
@@ -63,12 +65,15 @@ class DVLAMetrics(BaseCallback):
         # partial, not a lambda over self: the state pickles on its own (sb3_dvla.Resumable checkpoints it)
         self.successes: dict[str, deque[float]] = defaultdict(partial(deque, maxlen=self.window))
         self.env_steps = 0
+        self.dropped_episodes = 0
         self._snapshot: tuple[Any, th.Tensor, th.Tensor, th.Tensor] | None = None  # obs, codes, log π_old, K
 
     # ------------------------------------------------------------------ rollout side
     def _on_step(self) -> bool:
         for info in self.locals.get("infos", []):
-            self.env_steps += int(info.get("chunk_steps", 1))
+            dropped = bool(info.get("episode_dropped", False))  # a lost worker's: no step was simulated
+            self.dropped_episodes += dropped
+            self.env_steps += int(info.get("chunk_steps", 0 if dropped else 1))
             if "episode" in info and "is_success" in info:
                 task = _task_name(info)
                 if task is not None:
@@ -77,6 +82,8 @@ class DVLAMetrics(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         self.logger.record("rollout/env_steps", self.env_steps)
+        if self.dropped_episodes:
+            self.logger.record("rollout/dropped_episodes", self.dropped_episodes)
         for task, values in sorted(self.successes.items()):
             self.logger.record(f"rollout/success_rate/{task}", float(np.mean(values)))
         policy = self.model.policy

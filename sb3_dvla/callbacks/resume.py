@@ -193,9 +193,9 @@ class Resumable(CallbackList):
                 ([{k: v for k, v in vars(w).items() if k not in WRAPPER_REFS} for w in layers], vars(inner))
             )
             state["episodes"] = {k: getattr(model, k) for k in EPISODE_ATTRS if hasattr(model, k)}
-        inner_env = _vec_layers(self.training_env)[1]
-        if self.env_state == "reset" and hasattr(inner_env, "variation_state"):  # EnvPool: continue its streams
-            state["variations"] = inner_env.variation_state()
+        streams = getattr(_vec_layers(self.training_env)[1], "variation_state", None)
+        if self.env_state == "reset" and streams is not None and (variations := streams()) is not None:
+            state["variations"] = variations  # EnvPool (or a RayVecEnv of EnvPool shards): continue its streams
         self.path.mkdir(parents=True, exist_ok=True)
         buffer = io.BytesIO()
         th.save(state, buffer)

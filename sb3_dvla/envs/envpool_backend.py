@@ -156,6 +156,8 @@ class EnvPoolVecEnv(VecEnv):
         if group_size is not None:
             self.set_group_size(group_size)
 
+    native_groups = True  #: VariationGroups sets this VecEnv's own groups (set_group_size)
+
     # --- configuration --------------------------------------------------------------------------------------
     @property
     def task_slice(self) -> tuple[int, int]:
@@ -480,5 +482,7 @@ def envpool_vec_env_from_fns(env_fns: Sequence[Any], **vec_env_kwargs: Any) -> V
         path = monitor.results_writer.file_handler.name.removesuffix(".monitor.csv")
     keywords = monitor.info_keywords if monitor is not None else MONITOR_KEYWORDS
     probe.close()
-    return make_envpool_vec_env(spec.id, len(env_fns), env_kwargs=dict(spec.kwargs), monitor_file=path,
+    # SB3's make_vec_env asks every env for render_mode="rgb_array"; EnvPoolVecEnv does not render
+    env_kwargs = {k: v for k, v in spec.kwargs.items() if k != "render_mode"}
+    return make_envpool_vec_env(spec.id, len(env_fns), env_kwargs=env_kwargs, monitor_file=path,
                                 info_keywords=keywords, **vec_env_kwargs)  # fmt: skip

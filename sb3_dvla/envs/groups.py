@@ -15,8 +15,9 @@ their episodes, and the number of groups in flight stays about ``n_envs / G + n_
 reset against what it assigned (``reset_infos``) and raises on a mismatch: variations never mix silently.
 
 On :class:`sb3_dvla.envs.envpool_backend.EnvPoolVecEnv`, which cannot reset to a given variation, the wrapper
-sets the VecEnv's own groups instead (``set_group_size``: ``G`` sub-envs share an env seed, so their ``k``-th
-episodes share a variation) and passes its infos through.
+sets the VecEnv's own groups instead (a VecEnv with ``native_groups = True`` and ``set_group_size``: ``G``
+sub-envs share an env seed, so their ``k``-th episodes share a variation) and passes its infos through; a
+:class:`~sb3_dvla.RayVecEnv` of EnvPool shards forwards it to each shard.
 
 The envs must have a :class:`~sb3_dvla.envs.seeding.SeedPoolWrapper` (every ``sb3_dvla/MetaWorld-*`` and
 ``sb3_dvla/Fetch*`` id has one). In rl-zoo YAML: ``vec_env_wrapper: [{sb3_dvla.VariationGroups: {group_size: 8}}]``.
@@ -46,7 +47,7 @@ class VariationGroups(VecEnvWrapper):
         if int(group_size) != group_size or group_size < 2:
             raise ValueError(f"group_size must be an integer >= 2 (a group of 1 has no baseline), got {group_size!r}")
         self.group_size = int(group_size)
-        self.native = hasattr(venv, "set_group_size")  #: the VecEnv groups its own sub-envs (EnvPool)
+        self.native = bool(getattr(venv, "native_groups", False))  #: the VecEnv groups its own sub-envs (EnvPool)
         if self.native:
             venv.set_group_size(self.group_size)  # type: ignore[attr-defined]
         try:

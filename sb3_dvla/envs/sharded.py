@@ -28,8 +28,42 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 
+def serve(venv: VecEnv, cmd: str, data: Any) -> Any:
+    """One command of a shard's server (a worker process or a Ray actor) on its ``venv``: the answer to send back.
+
+    ``step`` also returns the shard's ``reset_infos``, ``reset`` takes the shard's options; the per-env commands
+    take shard-local indices; ``vec_has`` / ``vec_method`` reach the shard's VecEnv itself (EnvPool's groups).
+    """
+    if cmd == "step":
+        obs, rewards, dones, infos = venv.step(data)
+        return obs, rewards, dones, infos, list(venv.reset_infos)
+    if cmd == "reset":
+        venv.set_options(data)
+        obs = venv.reset()
+        return obs, list(venv.reset_infos)
+    if cmd == "seed":
+        return venv.seed(data)
+    if cmd == "spaces":
+        return venv.observation_space, venv.action_space, venv.metadata, venv.render_mode
+    if cmd == "get_attr":
+        return venv.get_attr(data[0], data[1])
+    if cmd == "set_attr":
+        return venv.set_attr(data[0], data[1], data[2])
+    if cmd == "env_method":
+        return venv.env_method(data[0], *data[1], indices=data[3], **data[2])
+    if cmd == "env_is_wrapped":
+        return venv.env_is_wrapped(data[0], data[1])
+    if cmd == "get_images":
+        return venv.get_images()
+    if cmd == "vec_has":  # the shard's VecEnv (not its envs) has this attribute
+        return hasattr(venv, data)
+    if cmd == "vec_method":  # a method of the shard's VecEnv: (name, args)
+        return getattr(venv, data[0])(*data[1])
+    raise NotImplementedError(f"shard server: unknown command {cmd!r}")
+
+
 def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> None:
-    """Serve one shard: ``(command, data)`` in, the shard's ``DummyVecEnv`` answer out."""
+    """Serve one shard over a pipe: ``(command, data)`` in, :func:`serve`'s answer out, until ``close``."""
     parent_remote.close()
     venv = DummyVecEnv(env_fns.var)
     while True:
@@ -37,34 +71,11 @@ def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> Non
             cmd, data = remote.recv()
         except (EOFError, KeyboardInterrupt):
             break
-        if cmd == "step":
-            obs, rewards, dones, infos = venv.step(data)
-            remote.send((obs, rewards, dones, infos, list(venv.reset_infos)))
-        elif cmd == "reset":
-            venv.set_options(data)
-            obs = venv.reset()
-            remote.send((obs, list(venv.reset_infos)))
-        elif cmd == "seed":
-            remote.send(venv.seed(data))
-        elif cmd == "spaces":
-            remote.send((venv.observation_space, venv.action_space, venv.metadata, venv.render_mode))
-        elif cmd == "get_attr":
-            remote.send(venv.get_attr(data[0], data[1]))
-        elif cmd == "set_attr":
-            venv.set_attr(data[0], data[1], data[2])
-            remote.send(None)
-        elif cmd == "env_method":
-            remote.send(venv.env_method(data[0], *data[1], indices=data[3], **data[2]))
-        elif cmd == "env_is_wrapped":
-            remote.send(venv.env_is_wrapped(data[0], data[1]))
-        elif cmd == "get_images":
-            remote.send(venv.get_images())
-        elif cmd == "close":
+        if cmd == "close":
             venv.close()
             remote.close()
             break
-        else:
-            raise NotImplementedError(f"ShardedVecEnv worker: unknown command {cmd!r}")
+        remote.send(serve(venv, cmd, data))
 
 
 def _concat(parts: Sequence[Any]) -> Any:
@@ -74,48 +85,55 @@ def _concat(parts: Sequence[Any]) -> Any:
     return np.concatenate(parts)
 
 
-class ShardedVecEnv(VecEnv):
-    """A VecEnv over ``n_workers`` processes, each running a ``DummyVecEnv`` of a contiguous shard of the envs.
+def split_shards(n_envs: int, n_workers: int) -> list[np.ndarray]:
+    """Contiguous shards of env indices, ``numpy.array_split`` order (env ``i`` keeps its index).
 
-    :param env_fns: one function per env.
-    :param n_workers: worker processes (at most ``len(env_fns)``).
-    :param start_method: multiprocessing start method (default: ``forkserver`` where available, as SB3's
-        ``SubprocVecEnv``).
-    :raises ValueError: for ``n_workers < 1``.
+    :raises ValueError: for ``n_workers < 1`` or a non-integer count.
+    """
+    if int(n_workers) != n_workers or n_workers < 1:
+        raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
+    return [s for s in np.array_split(np.arange(n_envs), min(int(n_workers), n_envs)) if s.size]
+
+
+class ShardVecEnv(VecEnv):
+    """The client side of a VecEnv whose envs live in shards served elsewhere (:func:`serve` answers there).
+
+    Subclasses say how a command reaches shard ``w`` and how its answer comes back (:meth:`_send`,
+    :meth:`_recv`) and how the servers stop (:meth:`_shutdown`); everything else (stepping, seeding,
+    per-env access by global index) is here, so every transport returns exactly what a ``DummyVecEnv`` over the
+    same env functions returns.
     """
 
-    def __init__(
-        self, env_fns: list[Callable[[], gym.Env]], n_workers: int = 2, start_method: str | None = None
-    ) -> None:
-        if int(n_workers) != n_workers or n_workers < 1:
-            raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
-        n_envs = len(env_fns)
-        self.shards = [s for s in np.array_split(np.arange(n_envs), min(int(n_workers), n_envs)) if s.size]
-        if start_method is None:
-            start_method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-        ctx = mp.get_context(start_method)
-        self.remotes, self.processes = [], []
-        for shard in self.shards:
-            remote, work_remote = ctx.Pipe()
-            fns = CloudpickleWrapper([env_fns[i] for i in shard])
-            process = ctx.Process(target=_worker, args=(work_remote, remote, fns), daemon=True)  # type: ignore[attr-defined]
-            process.start()
-            work_remote.close()
-            self.remotes.append(remote)
-            self.processes.append(process)
-        self.remotes[0].send(("spaces", None))
-        observation_space, action_space, self.metadata, self.render_mode = self.remotes[0].recv()
+    shards: list[np.ndarray]
+
+    def _send(self, w: int, cmd: str, data: Any) -> None:
+        raise NotImplementedError
+
+    def _recv(self, w: int) -> Any:
+        raise NotImplementedError
+
+    def _shutdown(self) -> None:
+        raise NotImplementedError
+
+    def _start(self, n_envs: int) -> None:
+        """Ask shard 0 for the spaces and initialise the VecEnv (call once the servers run)."""
+        self._send(0, "spaces", None)
+        observation_space, action_space, self.metadata, self.render_mode = self._recv(0)
         super().__init__(n_envs, observation_space, action_space)
         self.waiting, self.closed = False, False
 
+    def _step_answer(self, w: int) -> Any:
+        """Shard ``w``'s answer to the step sent last (a transport that recovers lost shards overrides it)."""
+        return self._recv(w)
+
     # ------------------------------------------------------------------ stepping
     def step_async(self, actions: np.ndarray) -> None:
-        for remote, shard in zip(self.remotes, self.shards, strict=True):
-            remote.send(("step", actions[shard[0] : shard[-1] + 1]))
+        for w, shard in enumerate(self.shards):
+            self._send(w, "step", actions[shard[0] : shard[-1] + 1])
         self.waiting = True
 
     def step_wait(self) -> VecEnvStepReturn:
-        results = [remote.recv() for remote in self.remotes]
+        results = [self._step_answer(w) for w in range(len(self.shards))]
         self.waiting = False
         obs, rewards, dones, infos, reset_infos = zip(*results, strict=True)
         self.reset_infos = [info for part in reset_infos for info in part]
@@ -123,14 +141,14 @@ class ShardedVecEnv(VecEnv):
         return _concat(obs), np.concatenate(rewards), np.concatenate(dones), infos_flat
 
     def reset(self) -> VecEnvObs:
-        for remote, shard in zip(self.remotes, self.shards, strict=True):
+        for w, shard in enumerate(self.shards):
             seeds = [self._seeds[i] for i in shard]
             if seeds[0] is not None:  # VecEnv.seed(s) gives env i the seed s + i: the shard's base is its first
                 assert seeds == list(range(seeds[0], seeds[0] + len(seeds))), seeds
-                remote.send(("seed", seeds[0]))
-                remote.recv()
-            remote.send(("reset", [self._options[i] for i in shard]))
-        results = [remote.recv() for remote in self.remotes]
+                self._send(w, "seed", seeds[0])
+                self._recv(w)
+            self._send(w, "reset", [self._options[i] for i in shard])
+        results = [self._recv(w) for w in range(len(self.shards))]
         obs, reset_infos = zip(*results, strict=True)
         self.reset_infos = [info for part in reset_infos for info in part]
         self._reset_seeds()
@@ -141,18 +159,15 @@ class ShardedVecEnv(VecEnv):
         if self.closed:
             return
         if self.waiting:
-            for remote in self.remotes:
-                remote.recv()
-        for remote in self.remotes:
-            remote.send(("close", None))
-        for process in self.processes:
-            process.join()
+            for w in range(len(self.shards)):
+                self._recv(w)
+        self._shutdown()
         self.closed = True
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        for remote in self.remotes:
-            remote.send(("get_images", None))
-        return [image for remote in self.remotes for image in remote.recv()]
+        for w in range(len(self.shards)):
+            self._send(w, "get_images", None)
+        return [image for w in range(len(self.shards)) for image in self._recv(w)]
 
     # ------------------------------------------------------------------ per-env access by global index
     def _route(self, indices: VecEnvIndices) -> list[tuple[int, list[int]]]:
@@ -168,16 +183,16 @@ class ShardedVecEnv(VecEnv):
     def _ask(self, cmd: str, indices: VecEnvIndices, make: Callable[[list[int]], Any]) -> list[Any]:
         routes = self._route(indices)
         for w, local in routes:
-            self.remotes[w].send((cmd, make(local)))
-        return [value for w, _ in routes for value in self.remotes[w].recv()]
+            self._send(w, cmd, make(local))
+        return [value for w, _ in routes for value in self._recv(w)]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return self._ask("get_attr", indices, lambda local: (attr_name, local))
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         for w, local in self._route(indices):
-            self.remotes[w].send(("set_attr", (attr_name, value, local)))
-            self.remotes[w].recv()
+            self._send(w, "set_attr", (attr_name, value, local))
+            self._recv(w)
 
     def env_method(
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
@@ -186,3 +201,44 @@ class ShardedVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         return self._ask("env_is_wrapped", indices, lambda local: (wrapper_class, local))
+
+
+class ShardedVecEnv(ShardVecEnv):
+    """A VecEnv over ``n_workers`` processes, each running a ``DummyVecEnv`` of a contiguous shard of the envs.
+
+    :param env_fns: one function per env.
+    :param n_workers: worker processes (at most ``len(env_fns)``).
+    :param start_method: multiprocessing start method (default: ``forkserver`` where available, as SB3's
+        ``SubprocVecEnv``).
+    :raises ValueError: for ``n_workers < 1``.
+    """
+
+    def __init__(
+        self, env_fns: list[Callable[[], gym.Env]], n_workers: int = 2, start_method: str | None = None
+    ) -> None:
+        self.shards = split_shards(len(env_fns), n_workers)
+        if start_method is None:
+            start_method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        ctx = mp.get_context(start_method)
+        self.remotes, self.processes = [], []
+        for shard in self.shards:
+            remote, work_remote = ctx.Pipe()
+            fns = CloudpickleWrapper([env_fns[i] for i in shard])
+            process = ctx.Process(target=_worker, args=(work_remote, remote, fns), daemon=True)  # type: ignore[attr-defined]
+            process.start()
+            work_remote.close()
+            self.remotes.append(remote)
+            self.processes.append(process)
+        self._start(len(env_fns))
+
+    def _send(self, w: int, cmd: str, data: Any) -> None:
+        self.remotes[w].send((cmd, data))
+
+    def _recv(self, w: int) -> Any:
+        return self.remotes[w].recv()
+
+    def _shutdown(self) -> None:
+        for remote in self.remotes:
+            remote.send(("close", None))
+        for process in self.processes:
+            process.join()
