@@ -45,6 +45,7 @@ Protocol:
     python benchmarks/rl_results.py --workers 2 --only scale,continue --chain selected --out benchmarks/results/reruns
     python benchmarks/rl_results.py --report          # tables + curves from what has run
     python benchmarks/rl_results.py --names RUN --reevaluate  # evaluate a trained run again (training is kept)
+    python benchmarks/rl_results.py --only headline --ray auto  # each run a Ray task on the running cluster
 """
 
 from __future__ import annotations
@@ -52,10 +53,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -72,6 +71,7 @@ from experiments import (  # benchmarks/experiments.py
     runs,
     start_of,
 )
+from grid import Job, run_local, run_on_ray  # benchmarks/grid.py
 from inflight import discard, saved, unpack  # benchmarks/inflight.py
 from report_tables import CURVE_WINDOW, save_run_curves  # benchmarks/report_tables.py
 from sft_pairs import sft_rows_for  # benchmarks/sft_pairs.py
@@ -202,6 +202,9 @@ def main() -> None:
     )
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every budget (a smoke run: 0.02)")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rl"))
+    parser.add_argument("--ray", nargs="?", const="local", default=None, help="run the runs as Ray tasks "
+                        "(benchmarks/grid.py): 'local' (a Ray started here), 'auto' or a head's host:port; --out and "
+                        "this checkout must be at the same path on every node")  # fmt: skip
     args = parser.parse_args()
     OUT = Path(args.out).resolve()
     seeds, only = [int(s) for s in args.seeds.split(",")], set(args.only.split(","))
@@ -228,49 +231,44 @@ def main() -> None:
         todo = [r for r in table if wanted(r)]
         todo.sort(key=lambda r: not saved(r.name, OUT))  # runs with progress to resume first, else in order
         print(f"{len(todo)} runs to do: {[r.name for r in todo]}", flush=True)
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
-        def launch(run: Run) -> None:
+        def job(run: Run) -> Job:
+            cmd = [sys.executable, __file__, "--job", run.name, "--episodes", str(args.episodes), "--seeds",
+                   args.seeds, "--only", args.only, "--scale", str(args.scale), "--out", str(OUT),
+                   *(["--chain", args.chain] if args.chain else [])]  # fmt: skip
+            record = OUT / "runs" / f"{run.name}.json"  # a run wanted with a record: evaluated again (None)
+            return Job(run.name, cmd, None if record.exists() else record, run_dir(run) / "job.log", ROOT,
+                       {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})  # fmt: skip
+
+        def before(job: Job) -> bool:
+            run = next(r for r in table if r.name == job.name)
             if not wanted(run):
                 print(f"{run.name}: done meanwhile (another orchestrator), skipped", flush=True)
-                return
+                return False
             if pid := running(run):
                 print(f"{run.name}: being trained by process {pid} (another orchestrator), skipped", flush=True)
-                return
+                return False
             if unpack(run.name, OUT):  # a run packed by benchmarks/inflight.py on another checkout
                 print(f"{run.name}: restored logs/ from its in-flight tarball", flush=True)
             run_dir(run).mkdir(parents=True, exist_ok=True)
-            cmd = [
-                sys.executable,
-                __file__,
-                "--job",
-                run.name,
-                "--episodes",
-                str(args.episodes),
-                "--seeds",
-                args.seeds,
-                "--only",
-                args.only,
-                "--scale",
-                str(args.scale),
-                "--out",
-                str(OUT),
-                *(["--chain", args.chain] if args.chain else []),
-            ]
-            with open(run_dir(run) / "job.log", "a") as log:  # a re-evaluation keeps the training log
-                rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
-            print(f"{run.name}: rc {rc}", flush=True)
+            return True
 
-        with ThreadPoolExecutor(args.workers) as pool:
-            list(pool.map(launch, todo))
+        def launch_all(chosen: list[Run]) -> None:
+            jobs = [job(r) for r in chosen]
+            if args.ray is None:
+                run_local(jobs, args.workers, before)
+                return
+            # the checks (and unpacking in-flight tarballs onto the shared --out) here, once
+            run_on_ray([j for j in jobs if before(j)], None if args.ray == "local" else args.ray)
+
+        launch_all(todo)
         while waiting:  # a chain: the continuations whose start has just finished, until none is left
             table, still = select(runs(seeds, only, OUT), waiting, args.scale, resumable=bool(args.chain))
             if len(still) == len(waiting):
                 raise SystemExit(f"no start finished for {still}: not in the --only sets, or a start failed")
             waiting = still
             print(f"{len(table)} continuations now startable: {[r.name for r in table]}", flush=True)
-            with ThreadPoolExecutor(args.workers) as pool:
-                list(pool.map(launch, [r for r in table if wanted(r)]))
+            launch_all([r for r in table if wanted(r)])
     if args.chain:  # each finished chain's last model once on the test pool (test_pool.py), not this root's tables
         from test_pool import evaluate_runs  # benchmarks/test_pool.py
 

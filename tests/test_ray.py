@@ -33,3 +33,7 @@ def run_cases(name: str, timeout: int = 600) -> None:
 
 def test_ray_vec_env_on_a_local_ray():
     run_cases("ray_cases.py")
+
+
+def test_two_node_cluster_env_workers_and_grid():
+    run_cases("ray_cluster_cases.py")
