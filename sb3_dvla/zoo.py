@@ -223,6 +223,9 @@ def zoo_train_argv(
         ``zoo_ray_envpool``); ``"dummy"`` / ``"subproc"`` go to rl-zoo's ``--vec-env``.
     :param checkpoint: a folder: the run's callbacks are wrapped in ``sb3_dvla.Resumable(checkpoint, ...)``, which
         checkpoints after every update and, when the same command runs again, resumes from the checkpoint.
+
+    With rl-zoo's ``-optimize`` in ``zoo_args`` the search samples DVLA settings (``sb3_dvla.zoo_optimize`` joins
+    ``--gym-packages``; :mod:`sb3_dvla.tuning`).
     :raises ValueError: if ``policy_kwargs`` is given both ways or is not a ``dict(...)``, for both ``sft`` and
         ``bc``, or for an env id gymnasium does not know (with the closest registered ids).
     """
@@ -271,10 +274,14 @@ def zoo_train_argv(
 
     if vec_env in ("envpool", "ray-envpool") and suite_of(env_id)[0] != "metaworld":
         raise ValueError(f"--vec-env {vec_env} runs Meta-World ids only (EnvPool's C++ Meta-World), not {env_id}")
+    optimizing = _has(rest, *OPTIMIZE_FLAGS)
+    if optimizing and checkpoint is not None:
+        raise ValueError("--optimize runs many short trials: drop --checkpoint (a trial is not resumed)")
+    hooks = [*([hook] if hook else []), *(["sb3_dvla.zoo_optimize"] if optimizing else [])]
     if not _has(rest, "--gym-packages"):
-        argv += ["--gym-packages", "sb3_dvla", *([hook] if hook else [])]
-    elif hook:
-        raise ValueError(f"--vec-env {vec_env} adds its own --gym-packages: pass only one of them")
+        argv += ["--gym-packages", "sb3_dvla", *hooks]
+    elif hooks:
+        raise ValueError(f"{' and '.join(hooks)} must join --gym-packages: give all packages there, or none")
     if vec_env in ("dummy", "subproc"):
         argv += ["--vec-env", vec_env]
     argv += rest
@@ -283,6 +290,9 @@ def zoo_train_argv(
     return argv
 
 
+#: rl-zoo's flag of a hyperparameter search (and the abbreviation argparse accepts); its hook module
+#: ``sb3_dvla.zoo_optimize`` joins ``--gym-packages`` (:mod:`sb3_dvla.tuning`)
+OPTIMIZE_FLAGS = ("-optimize", "--optimize-hyperparameters", "--optimize")
 #: ``--vec-env`` choices that rl-zoo gets as a hook module in ``--gym-packages``
 ZOO_VEC_ENV_MODULES = {
     "sharded": "sb3_dvla.envs.zoo_sharded",

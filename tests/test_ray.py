@@ -18,9 +18,10 @@ from sb3_dvla.loopback import run_isolated, unavailable
 HERE = Path(__file__).resolve().parent
 
 
-def run_cases(name: str, timeout: int = 600) -> None:
+def run_cases(name: str, timeout: int = 600, needs: tuple[str, ...] = ("ray",)) -> None:
     """``pytest tests/<name>`` in a private network namespace; fails with its output if a case fails."""
-    pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[ray]')")
+    for module in needs:
+        pytest.importorskip(module, reason=f"{module} is not installed (pip install -e '.[dev]')")
     if (why := unavailable()) is not None:
         pytest.skip(f"no private network namespace for Ray here: {why}")
     try:
