@@ -7,7 +7,9 @@ Layouts (``--layouts``):
 - ``dummy16-t1``, ``dummy16-t2``: 16 envs in one process, one or two torch threads;
 - ``subproc16-t1``: SB3's ``SubprocVecEnv``, one process per env;
 - ``sharded16-t1``, ``sharded16-t2``: :class:`sb3_dvla.ShardedVecEnv`, two worker processes of 8 envs each, the
-  policy and optimizer with one or two torch threads.
+  policy and optimizer with one or two torch threads;
+- ``ray16-t1``, ``ray16-t2``: :class:`sb3_dvla.RayVecEnv`, the same two shards in two actors of a local Ray
+  (``benchmarks/ray_throughput.py`` runs them in a private network namespace).
 
 Each layout measures, after one warm-up rollout:
 
@@ -37,7 +39,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import sb3_dvla  # noqa: F401
-from sb3_dvla import ShardedVecEnv
+from sb3_dvla import RayVecEnv, ShardedVecEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "sb3_dvla/MetaWorld-reach-v3"
@@ -48,6 +50,8 @@ LAYOUTS: dict[str, tuple[int, Any, dict[str, int], int]] = {  # name: (n_envs, v
     "subproc16-t1": (16, SubprocVecEnv, {}, 1),
     "sharded16-t1": (16, ShardedVecEnv, {"n_workers": 2}, 1),
     "sharded16-t2": (16, ShardedVecEnv, {"n_workers": 2}, 2),
+    "ray16-t1": (16, RayVecEnv, {"n_workers": 2}, 1),
+    "ray16-t2": (16, RayVecEnv, {"n_workers": 2}, 2),
 }
 
 
@@ -108,7 +112,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--decisions", type=int, default=2048)
     parser.add_argument("--ks", default="1,2,4")
-    parser.add_argument("--layouts", default=",".join(LAYOUTS))
+    parser.add_argument("--layouts", default=",".join(name for name in LAYOUTS if not name.startswith("ray")))
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rollout_throughput.json"))
     parser.add_argument("--table-only", action="store_true", help="rewrite the .md table from the saved JSON")
     args = parser.parse_args()
