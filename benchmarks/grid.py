@@ -18,6 +18,7 @@ record exists.
 from __future__ import annotations
 
 import ctypes
+import logging
 import os
 import signal
 import subprocess
@@ -103,7 +104,7 @@ def run_on_ray(jobs: Sequence[Job], address: str | None = None, max_retries: int
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers need not find benchmarks/
     started = not ray.is_initialized()
     if started:
-        ray.init(address=address, include_dashboard=False, logging_level="warning")
+        ray.init(address=address, include_dashboard=False, logging_level=logging.WARNING)
     try:
         todo = [job for job in jobs if not job.done()]
         remote: Any = ray.remote(_task)

@@ -77,9 +77,10 @@ def main() -> None:
     reexec_isolated()
     rows = []
     for baseline, ray_layout in LAYOUTS:
-        base = {"layout": baseline, **measure(baseline, 2, args.decisions), "learn_x_sharded": None}
-        ray = {"layout": ray_layout, **measure(ray_layout, 2, args.decisions)}
-        ray["learn_x_sharded"] = round(ray["learn_sim_steps_per_s"] / base["learn_sim_steps_per_s"], 3)
+        base_rates, ray_rates = measure(baseline, 2, args.decisions), measure(ray_layout, 2, args.decisions)
+        ratio = round(ray_rates["learn_sim_steps_per_s"] / base_rates["learn_sim_steps_per_s"], 3)
+        base = {"layout": baseline, **base_rates, "learn_x_sharded": None}
+        ray = {"layout": ray_layout, **ray_rates, "learn_x_sharded": ratio}
         rows += [base, ray]
         print(base, ray, flush=True)
     trips = {"sharded": round_trip_ms(ShardedVecEnv, args.trips), "ray": round_trip_ms(RayVecEnv, args.trips)}

@@ -146,6 +146,7 @@ PAGES: tuple[Page, ...] = (
             ("expert_success", "expert_success"),
             ("envpool_throughput", "envpool_throughput"),
             ("envpool_verify", "envpool_verify"),
+            ("ray_throughput", "ray_throughput"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/

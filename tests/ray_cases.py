@@ -3,6 +3,7 @@ plain ``pytest`` run: the file name does not start with ``test_``)."""
 
 from __future__ import annotations
 
+import logging
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -27,7 +28,7 @@ def local_ray() -> Iterator[None]:
     assert inside(), "run through tests/test_ray.py (a private network namespace)"
     # the actors unpickle env functions of these test modules: they import them from tests/
     runtime_env = {"env_vars": {"PYTHONPATH": str(Path(__file__).resolve().parent)}}
-    ray.init(num_cpus=4, include_dashboard=False, logging_level="warning", log_to_driver=False,
+    ray.init(num_cpus=4, include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False,
              runtime_env=runtime_env)  # fmt: skip
     yield
     ray.shutdown()

@@ -4,6 +4,7 @@ private network namespace (not collected by a plain ``pytest`` run)."""
 from __future__ import annotations
 
 import json
+import logging
 import sys
 import threading
 import time
@@ -34,7 +35,7 @@ def cluster() -> Iterator[Any]:
     fast_failure_detection = {"health_check_period_ms": 500, "health_check_failure_threshold": 4}
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "_system_config": fast_failure_detection})
     cluster.workers = [cluster.add_node(num_cpus=1) for _ in range(2)]
-    ray.init(address=cluster.address, logging_level="warning", log_to_driver=False,
+    ray.init(address=cluster.address, logging_level=logging.WARNING, log_to_driver=False,
              runtime_env={"env_vars": {"PYTHONPATH": str(HERE)}})  # fmt: skip
     yield cluster
     ray.shutdown()

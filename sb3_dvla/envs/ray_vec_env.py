@@ -32,6 +32,7 @@ restart).
 
 from __future__ import annotations
 
+import logging
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -123,7 +124,7 @@ class RayVecEnv(ShardVecEnv):
         self.shards = split_shards(len(env_fns), n_workers)
         self.owns_ray = False
         if not ray.is_initialized():
-            ray.init(address=address, include_dashboard=False, logging_level="warning", log_to_driver=False)
+            ray.init(address=address, include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False)
             self.owns_ray = address is None
         if self.owns_ray or (_OWNED and address is None):
             _OWNED.append(self)
