@@ -55,3 +55,56 @@ def test_fast_frames_show_the_scene_and_follow_the_state():
         FastRenderer(sim.model, camera="nowhere")
     renderer.close()
     env.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "keys"),
+    [
+        (dict(obs_mode="pixels"), {"image", "task_id"}),
+        (dict(obs_mode="pixels+proprio", instruction=True), {"image", "proprio", "instruction"}),
+        (dict(instruction=True), {"state", "instruction"}),
+    ],
+)
+def test_observation_modes_pass_both_env_checkers(kwargs, keys):
+    from gymnasium.utils.env_checker import check_env as gymnasium_check
+    from stable_baselines3.common.env_checker import check_env
+    from stable_baselines3.common.preprocessing import is_image_space
+
+    env = gym.make("sb3_dvla/MetaWorld-MT10-v3", **kwargs)
+    assert set(env.observation_space.spaces) == keys
+    if "image" in keys:
+        assert is_image_space(env.observation_space["image"])
+    check_env(env)
+    gymnasium_check(env, skip_render_check=True)  # the wrapped stack: the modes live in a wrapper
+    env.close()
+
+
+def test_one_frame_per_decision_and_the_instruction_replaces_the_task_id():
+    from sb3_dvla.envs.observations import ObservationModes
+
+    env = gym.make("sb3_dvla/MetaWorld-MT10-v3", obs_mode="pixels+proprio", instruction=True, fixed_task=3)
+    wrapper = next(w for w in _layers(env) if isinstance(w, ObservationModes))
+    obs, _ = env.reset(seed=0)
+    start = wrapper.frames
+    for _ in range(4):
+        obs, *_ = env.step(np.zeros((8, 4), dtype=np.float32))  # 8 simulator steps per decision
+    assert start >= 1 and wrapper.frames - start == 4
+    assert np.array_equal(obs["instruction"], tokenize(instruction("door-open-v3")))  # MT10 task 3
+    assert "task_id" not in obs
+    np.testing.assert_array_equal(obs["proprio"], env.unwrapped._env(3).sim()._get_obs()[:4].astype(np.float32))
+    held_out = gym.make("sb3_dvla/MetaWorld-MT10-v3", instruction=True, paraphrase=1, fixed_task=3)
+    assert np.array_equal(held_out.reset(seed=0)[0]["instruction"], tokenize(instruction("door-open-v3", 1)))
+    with pytest.raises(ValueError, match="obs_mode must be one of"):
+        gym.make("sb3_dvla/MetaWorld-reach-v3", obs_mode="rgb")
+    with pytest.raises(ValueError, match="needs instruction=True"):
+        gym.make("sb3_dvla/MetaWorld-reach-v3", paraphrase=0)
+    with pytest.raises(ValueError, match="state observations only"):
+        gym.make("sb3_dvla/MetaWorld-reach-v3", backend="envpool", obs_mode="pixels")
+    env.close()
+
+
+def _layers(env: gym.Env) -> list[gym.Env]:
+    layers = [env]
+    while isinstance(layers[-1], gym.Wrapper):
+        layers.append(layers[-1].env)
+    return layers

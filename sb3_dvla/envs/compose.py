@@ -1,4 +1,4 @@
-"""One wrapper stack for every suite: ``ActionChunk(SeedPool(SuccessReward(TimeLimit(base))))``.
+"""One wrapper stack for every suite: ``[Observation](ActionChunk(SeedPool(SuccessReward(TimeLimit(base)))))``.
 
 The time limit and the success reward sit *inside* the chunk wrapper, so ``episode_steps`` counts inner
 simulator steps and a chunk stops at the step that succeeds or truncates.
@@ -9,6 +9,8 @@ gymnasium itself, which wraps a ``TimeLimit`` *outside* the chunk wrapper, count
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import gymnasium as gym
 from gymnasium.wrappers import TimeLimit
@@ -48,6 +50,7 @@ def compose(
     reward: str,
     episode_steps: int,
     seed_pool: SeedPoolSpec | None,
+    observation: Callable[[gym.Env], gym.Env] | None = None,
 ) -> gym.Env:
     """Wrap a base env whose ``reset(seed=v)`` selects variation ``v``.
 
@@ -58,6 +61,8 @@ def compose(
     :param episode_steps: inner-step limit of an episode.
     :param seed_pool: ``"train"``, ``"validation"``, ``"test"`` or a list of variation seeds; ``None``: no seed
         pool (the base env chooses its own variations, e.g. Farama's env on EnvPool's streams).
+    :param observation: a wrapper put outside the chunk wrapper (an observation mode of
+        :mod:`sb3_dvla.envs.observations`: one frame per decision), or ``None``.
     :raises ValueError: for a chunk size < 1, an episode limit < 1, an unknown reward or an empty pool.
     """
     env: gym.Env = TimeLimit(base, max_episode_steps=check_episode_steps(episode_steps))
@@ -66,4 +71,6 @@ def compose(
         env = SeedPoolWrapper(env, seed_pool)
     if chunk_size is not None:
         env = ActionChunkWrapper(env, chunk_size=chunk_size)
+    if observation is not None:
+        env = observation(env)
     return RegisteredSpec(env)

@@ -94,6 +94,14 @@ class MetaWorldTask(gym.Env):
     def render(self) -> Any:
         return self._env.render()
 
+    def sim(self) -> Any:
+        """What a camera draws: the MuJoCo env (``model``, ``data``) of this task."""
+        return self._env
+
+    @property
+    def task_name(self) -> str:
+        return self.task
+
     def close(self) -> None:
         self._env.close()
 
@@ -162,6 +170,15 @@ class MetaWorldMultiTask(gym.Env):
     def render(self) -> Any:
         return self._env(self._current).render()
 
+    def sim(self) -> Any:
+        """What a camera draws: the MuJoCo env (``model``, ``data``) of the current task."""
+        return self._env(self._current).sim()
+
+    @property
+    def task_name(self) -> str:
+        """The current episode's task."""
+        return self.tasks[self._current]
+
     def close(self) -> None:
         for env in self._envs.values():
             env.close()
@@ -174,6 +191,11 @@ def make_metaworld(
     episode_steps: int = EPISODE_STEPS,
     seed_pool: SeedPoolSpec = "train",
     backend: str = "metaworld",
+    obs_mode: str = "state",
+    instruction: bool = False,
+    camera: str = "corner",
+    image_size: int = 64,
+    paraphrase: int | None = None,
     **task_kwargs: Any,
 ) -> gym.Env:
     """Entry point of ``sb3_dvla/MetaWorld-<task>``, ``-MT10-v3`` and ``-MT50-v3``: seeded, chunked, success reward.
@@ -185,9 +207,26 @@ def make_metaworld(
     :param seed_pool: variation seeds to draw from: ``"train"``, ``"eval"`` or a list.
     :param backend: ``"metaworld"`` (Farama's Python env) or ``"envpool"`` (EnvPool's C++ port,
         :mod:`sb3_dvla.envs.envpool_backend`: its variations are ``(env seed, episode)`` streams; no rendering).
+    :param obs_mode: ``"state"``, ``"pixels"`` or ``"pixels+proprio"`` (:mod:`sb3_dvla.envs.observations`: a
+        ``Dict`` with an ``image`` rendered once per decision).
+    :param instruction: the task's instruction tokens instead of the one-hot task id.
+    :param camera: the camera of ``image``; ``image_size``: its side in pixels.
+    :param paraphrase: with ``instruction``, a held-out paraphrase ``0..2`` (evaluation of language).
     :param task_kwargs: ``render_mode``, ``camera_name``, ``width``, ``height``; ``fixed_task`` for MT10/MT50.
-    :raises ValueError: for an unknown backend, or rendering kwargs on the EnvPool backend.
+    :raises ValueError: for an unknown backend or observation mode, or rendering kwargs or observation modes on the
+        EnvPool backend.
     """
+    from sb3_dvla.envs.observations import observation_wrapper
+
+    observe = observation_wrapper(
+        obs_mode,
+        instruction,
+        camera=camera,
+        image_size=image_size,
+        paraphrase=paraphrase,
+        state_dims=STATE_DIM,
+        n_tasks=len(BENCHMARKS[task]) if task in BENCHMARKS else 0,
+    )
     if backend not in BACKENDS:
         raise ValueError(f"unknown Meta-World backend {backend!r}: use backend='metaworld' (Farama's env, the "
                          "default) or backend='envpool' (EnvPool's C++ port)")  # fmt: skip
@@ -195,6 +234,9 @@ def make_metaworld(
         from sb3_dvla.envs.envpool_backend import EnvPoolEnv
 
         extra = set(task_kwargs) - {"fixed_task"}
+        if observe is not None:
+            raise ValueError(f"backend='envpool' has state observations only (obs_mode={obs_mode!r}, instruction="
+                             f"{instruction!r}): use backend='metaworld' for pixels or instructions")  # fmt: skip
         if extra:
             raise ValueError(f"backend='envpool' does not take {sorted(extra)} (it does not render here): drop them "
                              "or use backend='metaworld'")  # fmt: skip
@@ -204,7 +246,8 @@ def make_metaworld(
     base: gym.Env = (
         MetaWorldMultiTask(task, **task_kwargs) if task in BENCHMARKS else MetaWorldTask(task, **task_kwargs)
     )
-    return compose(base, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps, seed_pool=seed_pool)
+    return compose(base, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps, seed_pool=seed_pool,
+                   observation=observe)  # fmt: skip
 
 
 def make_metaworld_vec_env(
