@@ -108,3 +108,25 @@ def _layers(env: gym.Env) -> list[gym.Env]:
     while isinstance(layers[-1], gym.Wrapper):
         layers.append(layers[-1].env)
     return layers
+
+
+def test_fetch_pixels_with_an_instruction():
+    from gymnasium.utils.env_checker import check_env as gymnasium_check
+    from stable_baselines3.common.env_checker import check_env
+
+    from sb3_dvla.envs.observations import ObservationModes
+
+    env = gym.make("sb3_dvla/FetchPush-v4", obs_mode="pixels+proprio", instruction=True)
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == {"image", "proprio", "instruction", "achieved_goal", "desired_goal"}
+    assert obs["image"].std() > 5
+    assert np.array_equal(obs["instruction"], tokenize(instruction("FetchPush")))
+    gymnasium_check(env, skip_render_check=True)
+    env.close()
+    # SB3 checks that a goal-conditioned env's reward is its compute_reward of the observation: true of the dense
+    # reward without chunks (the sparse 0/1 reward is this package's own, a chunk's reward a sum over 8 steps); it
+    # calls compute_reward, which gymnasium's outer wrappers no longer forward, so on the observation layer
+    dense = gym.make("sb3_dvla/FetchPush-v4", obs_mode="pixels+proprio", instruction=True, reward="dense",
+                     chunk_size=None)  # fmt: skip
+    check_env(next(w for w in _layers(dense) if isinstance(w, ObservationModes)))
+    dense.close()

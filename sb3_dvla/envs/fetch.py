@@ -26,6 +26,11 @@ def make_fetch(
     reward: str = "sparse",
     episode_steps: int = EPISODE_STEPS,
     seed_pool: SeedPoolSpec = "train",
+    obs_mode: str = "state",
+    instruction: bool = False,
+    camera: str = "external_camera_0",
+    image_size: int = 64,
+    paraphrase: int | None = None,
     **kwargs: Any,
 ) -> gym.Env:
     """Entry point of ``sb3_dvla/Fetch<Task>-v4``.
@@ -35,8 +40,14 @@ def make_fetch(
     :param reward: ``"sparse"`` (1 at the first success, then terminate) or ``"dense"`` (negative goal distance).
     :param episode_steps: inner-step limit.
     :param seed_pool: variation seeds: ``"train"``, ``"eval"`` or a list.
+    :param obs_mode, instruction, camera, image_size, paraphrase: the observation mode
+        (:mod:`sb3_dvla.envs.observations`; ``state`` there is ``observation`` and ``desired_goal``).
     :param kwargs: passed to the gymnasium-robotics env (``render_mode``, ``width``, ``height``, ...).
     """
+    from sb3_dvla.envs.observations import fetch_source, observation_wrapper
+
+    views = dict(camera=camera, image_size=image_size, paraphrase=paraphrase)
+    observation_wrapper(obs_mode, instruction, **views)  # checks the mode now
     if task not in TASKS:
         raise ValueError(f"unknown Fetch task {task!r}; valid tasks: {', '.join(TASKS)}")
     import gymnasium_robotics  # imported here: it is slow and prints a notice, and only Fetch ids need it
@@ -48,4 +59,6 @@ def make_fetch(
     variant = "Dense" if reward == "dense" else ""
     # max_episode_steps=-1: no TimeLimit from gymnasium; compose() puts ours inside the chunk wrapper.
     base = gym.make(f"{task}{variant}-v4", max_episode_steps=-1, disable_env_checker=True, **kwargs)
-    return compose(base, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps, seed_pool=seed_pool)
+    observe = observation_wrapper(obs_mode, instruction, source=fetch_source(base, task), **views)
+    return compose(base, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps, seed_pool=seed_pool,
+                   observation=observe)  # fmt: skip

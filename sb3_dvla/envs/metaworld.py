@@ -216,17 +216,10 @@ def make_metaworld(
     :raises ValueError: for an unknown backend or observation mode, or rendering kwargs or observation modes on the
         EnvPool backend.
     """
-    from sb3_dvla.envs.observations import observation_wrapper
+    from sb3_dvla.envs.observations import metaworld_source, observation_wrapper
 
-    observe = observation_wrapper(
-        obs_mode,
-        instruction,
-        camera=camera,
-        image_size=image_size,
-        paraphrase=paraphrase,
-        state_dims=STATE_DIM,
-        n_tasks=len(BENCHMARKS[task]) if task in BENCHMARKS else 0,
-    )
+    views = dict(camera=camera, image_size=image_size, paraphrase=paraphrase)
+    observe = observation_wrapper(obs_mode, instruction, **views)  # None: today's Box
     if backend not in BACKENDS:
         raise ValueError(f"unknown Meta-World backend {backend!r}: use backend='metaworld' (Farama's env, the "
                          "default) or backend='envpool' (EnvPool's C++ port)")  # fmt: skip
@@ -246,6 +239,9 @@ def make_metaworld(
     base: gym.Env = (
         MetaWorldMultiTask(task, **task_kwargs) if task in BENCHMARKS else MetaWorldTask(task, **task_kwargs)
     )
+    if observe is not None:
+        source = metaworld_source(base, STATE_DIM, len(BENCHMARKS[task]) if task in BENCHMARKS else 0)
+        observe = observation_wrapper(obs_mode, instruction, source=source, **views)
     return compose(base, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps, seed_pool=seed_pool,
                    observation=observe)  # fmt: skip
 

@@ -16,14 +16,17 @@ tasks of a multi-task id, ``L`` instruction tokens, ``s`` the image side.
   - ``"state"`` (``state`` mode): ``(S,)`` float32;
   - ``"instruction"`` (``instruction=True``): ``(L,)`` int64 token ids of the episode's task
     (:mod:`sb3_dvla.envs.instructions`); the one-hot task id is then *not* in the observation;
-  - ``"task_id"`` (a multi-task id without ``instruction``): ``(T,)`` float32 one-hot.
+  - ``"task_id"`` (a multi-task id without ``instruction``): ``(T,)`` float32 one-hot;
+  - Fetch keeps ``"achieved_goal"`` and ``"desired_goal"`` (a goal-conditioned env; its goal is also drawn).
 
-The base env says what to draw and which task runs through ``sim()`` (an object with ``model`` and ``data``)
-and ``task_name`` (:class:`~sb3_dvla.envs.metaworld.MetaWorldTask`, ``MetaWorldMultiTask``).
+A suite says what to draw, which task runs and where the state and proprioception sit through a
+:class:`Source` (:func:`metaworld_source`, :func:`fetch_source`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -35,6 +38,50 @@ from sb3_dvla.envs.rendering import FastRenderer
 
 OBS_MODES = ("state", "pixels", "pixels+proprio")
 PROPRIO_DIMS = 4  #: hand position (3) and gripper opening (1): the first state floats of every Meta-World task
+
+
+@dataclass(frozen=True)
+class Source:
+    """What :class:`ObservationModes` reads from a suite.
+
+    ``sim()``: the MuJoCo object of the scene (``model``, ``data``); ``task_name()``: the running task (a key of
+    :data:`~sb3_dvla.envs.instructions.INSTRUCTIONS`); ``state(obs)``: ``(S,)``; ``proprio(obs)``: ``(4,)``;
+    ``task_id(obs)``: ``(T,)`` one-hot of a multi-task id (``n_tasks`` > 0); ``goals``: keys of the suite's
+    observation kept as they are (Fetch's ``achieved_goal`` / ``desired_goal``: a goal-conditioned env keeps them,
+    and SB3's ``check_env`` requires them of one).
+    """
+
+    sim: Callable[[], Any]
+    task_name: Callable[[], str]
+    state: Callable[[Any], np.ndarray]
+    proprio: Callable[[Any], np.ndarray]
+    state_dims: int
+    n_tasks: int = 0
+    task_id: Callable[[Any], np.ndarray] | None = None
+    goals: tuple[str, ...] = ()
+
+
+def metaworld_source(base: Any, state_dims: int, n_tasks: int) -> Source:
+    """A Meta-World task or MT10 / MT50 env: ``[state (S) ; one-hot (T)]``, hand position and gripper first."""
+    return Source(sim=base.sim, task_name=lambda: str(base.task_name),
+                  state=lambda obs: np.asarray(obs[:state_dims], dtype=np.float32),
+                  proprio=lambda obs: np.asarray(obs[:PROPRIO_DIMS], dtype=np.float32),
+                  state_dims=state_dims, n_tasks=n_tasks,
+                  task_id=lambda obs: np.asarray(obs[state_dims : state_dims + n_tasks], dtype=np.float32))  # fmt: skip
+
+
+def fetch_source(base: gym.Env, task: str) -> Source:
+    """A Fetch env: its ``observation`` vector (gripper position first, the two finger widths at 9-10)."""
+
+    def proprio(obs: dict[str, np.ndarray]) -> np.ndarray:
+        o = obs["observation"]
+        return np.array([*o[:3], o[9] + o[10]], dtype=np.float32)
+
+    robot = base.unwrapped
+    dims = int(base.observation_space["observation"].shape[0])  # type: ignore[index]
+    return Source(sim=lambda: robot, task_name=lambda: task,
+                  state=lambda obs: np.concatenate([obs["observation"], obs["desired_goal"]]).astype(np.float32),
+                  proprio=proprio, state_dims=dims + 3, goals=("achieved_goal", "desired_goal"))  # fmt: skip
 
 
 def check_obs_mode(obs_mode: str) -> str:
@@ -50,11 +97,10 @@ def check_obs_mode(obs_mode: str) -> str:
 class ObservationModes(gym.ObservationWrapper):
     """The ``Dict`` observation of an observation mode (module docstring).
 
-    :param env: the composed stack (chunk wrapper outermost) of a base env with ``sim()`` and ``task_name``.
+    :param env: the composed stack (chunk wrapper outermost).
     :param obs_mode: one of :data:`OBS_MODES`.
     :param instruction: the task's instruction (token ids) instead of the one-hot task id.
-    :param state_dims: ``S``, the state floats before the one-hot task id.
-    :param n_tasks: ``T`` (0: a single-task id, no one-hot).
+    :param source: where the scene, the task, the state and the proprioception come from.
     :param camera: the camera frames are drawn from.
     :param image_size: ``s``, the square frame's side.
     :param paraphrase: with ``instruction``, the held-out paraphrase ``0..2`` instead of the training instruction.
@@ -66,8 +112,7 @@ class ObservationModes(gym.ObservationWrapper):
         env: gym.Env,
         obs_mode: str,
         instruction: bool,
-        state_dims: int,
-        n_tasks: int = 0,
+        source: Source,
         camera: str = "corner",
         image_size: int = 64,
         paraphrase: int | None = None,
@@ -78,7 +123,8 @@ class ObservationModes(gym.ObservationWrapper):
             raise ValueError("paraphrase picks a held-out instruction: it needs instruction=True")
         if paraphrase is not None and paraphrase not in (0, 1, 2):
             raise ValueError(f"paraphrase must be 0, 1 or 2 (three held-out paraphrases per task), got {paraphrase!r}")
-        self.state_dims, self.n_tasks, self.paraphrase = int(state_dims), int(n_tasks), paraphrase
+        self.source, self.paraphrase = source, paraphrase
+        self.state_dims, self.n_tasks = source.state_dims, source.n_tasks
         self.camera, self.image_size = camera, int(image_size)
         self._renderers: dict[int, FastRenderer] = {}  # one per scene (a multi-task id has one per task)
         self.frames = 0  #: frames rendered (one per reset and per decision)
@@ -93,12 +139,14 @@ class ObservationModes(gym.ObservationWrapper):
             keys["instruction"] = spaces.Box(0, len(VOCABULARY) + 1, (MAX_TOKENS,), dtype=np.int64)
         elif self.n_tasks:
             keys["task_id"] = spaces.Box(0.0, 1.0, (self.n_tasks,), dtype=np.float32)
+        for key in source.goals:
+            keys[key] = env.observation_space[key]  # type: ignore[index]
         self.observation_space = spaces.Dict(keys)
         self.frame()  # fails now, with the scene's cameras, for a camera it lacks
 
     def frame(self) -> np.ndarray:
         """``(s, s, 3)`` uint8: the current scene from :attr:`camera`."""
-        sim = self.env.unwrapped.sim()  # type: ignore[attr-defined]
+        sim = self.source.sim()
         renderer = self._renderers.get(id(sim.model))
         if renderer is None:
             renderer = FastRenderer(sim.model, self.image_size, self.image_size, self.camera)
@@ -106,21 +154,25 @@ class ObservationModes(gym.ObservationWrapper):
         self.frames += 1
         return renderer.render(sim.data)
 
-    def observation(self, observation: np.ndarray) -> dict[str, np.ndarray]:
-        state = np.asarray(observation, dtype=np.float32)
-        out: dict[str, np.ndarray] = {}
+    def observation(self, observation: Any) -> dict[str, np.ndarray]:
+        source, out = self.source, {}
         if self.obs_mode != "state":
             out["image"] = self.frame()
         if self.obs_mode == "pixels+proprio":
-            out["proprio"] = state[:PROPRIO_DIMS].copy()
+            out["proprio"] = source.proprio(observation)
         if self.obs_mode == "state":
-            out["state"] = state[: self.state_dims].copy()
+            out["state"] = source.state(observation)
         if self.instruction:
-            task = str(self.env.unwrapped.task_name)  # type: ignore[attr-defined]
-            out["instruction"] = tokenize(instruction(task, self.paraphrase))
-        elif self.n_tasks:
-            out["task_id"] = state[self.state_dims : self.state_dims + self.n_tasks].copy()
+            out["instruction"] = tokenize(instruction(source.task_name(), self.paraphrase))
+        elif self.n_tasks and source.task_id is not None:
+            out["task_id"] = source.task_id(observation)
+        for key in source.goals:
+            out[key] = observation[key]
         return out
+
+    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+        """A goal-conditioned suite's reward (Fetch), as its env computes it (HER and SB3's checker call it)."""
+        return self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info)  # type: ignore[attr-defined]
 
     def close(self) -> None:
         for renderer in self._renderers.values():
@@ -130,8 +182,8 @@ class ObservationModes(gym.ObservationWrapper):
 
 
 def observation_wrapper(obs_mode: str = "state", instruction: bool = False, **kwargs: Any) -> Any:
-    """``None`` for today's state ``Box`` (``state`` without instruction), else a function that wraps a composed
-    stack in :class:`ObservationModes` with ``kwargs``."""
+    """``None`` for today's observation (``state`` without instruction), else a function that wraps a composed
+    stack in :class:`ObservationModes` with ``kwargs`` (``source``, ``camera``, ``image_size``, ``paraphrase``)."""
     if check_obs_mode(obs_mode) == "state" and not instruction:
         if kwargs.get("paraphrase") is not None:
             raise ValueError("paraphrase picks a held-out instruction: it needs instruction=True")
