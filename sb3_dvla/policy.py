@@ -205,9 +205,12 @@ class DVLAPolicy(ActorCriticPolicy):
     def _build(self, lr_schedule: Schedule) -> None:
         """Create the denoiser, the value head on ``h⁽⁰⁾`` and the optimizer."""
         group_size = self.tokenizer.action_dim if self.token_grouping == "step" else 1
-        self.denoiser = Denoiser(
-            self.features_dim, self.tokenizer.n_tokens, self.n_bins, group_size=group_size, **self.denoiser_kwargs
-        )
+        tokens = getattr(self.features_extractor, "token_shape", None)  # an extractor of sb3_dvla.encoders
+        if tokens is not None and self.denoiser_kwargs["n_cond_tokens"] != 1:
+            raise ValueError(f"{type(self.features_extractor).__name__} makes its own {tokens[0]} conditioning "
+                             "tokens: drop n_cond_tokens")  # fmt: skip
+        self.denoiser = Denoiser(self.features_dim, self.tokenizer.n_tokens, self.n_bins, group_size=group_size,
+                                 cond_tokens=tokens, **self.denoiser_kwargs)  # fmt: skip
         self.value_net = value_mlp(self.denoiser.embed_dim, self.value_net_arch)  # type: ignore[assignment]
         self.reference: nn.ModuleDict | None = None
         if self.entropy_term == "reference_kl":

@@ -125,6 +125,10 @@ class Denoiser(nn.Module):
     :param n_cond_tokens: ``C``.
     :param group_size: ``G``, action tokens per transformer slot (must divide ``L``).
     :param output_head: ``"categorical"`` or ``"ordinal"`` (module docstring).
+    :param cond_tokens: ``(N, D)``: the features are ``N`` tokens of width ``D`` (an extractor of
+        :mod:`sb3_dvla.encoders`); each is projected to ``E`` and given a learned position, after one learned
+        summary token (whose output is ``h``), so ``C = N + 1``. ``None``: ``C = n_cond_tokens`` tokens made by one
+        linear map of the flat features.
     """
 
     def __init__(
@@ -138,6 +142,7 @@ class Denoiser(nn.Module):
         n_cond_tokens: int = 1,
         group_size: int = 1,
         output_head: str = "categorical",
+        cond_tokens: tuple[int, int] | None = None,
     ) -> None:
         super().__init__()
         if group_size < 1 or n_tokens % group_size != 0:
@@ -150,8 +155,18 @@ class Denoiser(nn.Module):
         self.n_bins = n_bins
         self.mask_id = n_bins
         self.embed_dim = embed_dim
-        self.n_cond_tokens = n_cond_tokens
-        self.cond_proj = nn.Linear(features_dim, n_cond_tokens * embed_dim)
+        self.cond_tokens = None if cond_tokens is None else (int(cond_tokens[0]), int(cond_tokens[1]))
+        if self.cond_tokens is None:
+            self.n_cond_tokens = n_cond_tokens
+            self.cond_proj = nn.Linear(features_dim, n_cond_tokens * embed_dim)
+        else:
+            n, d = self.cond_tokens
+            if n * d != features_dim:
+                raise ValueError(f"cond_tokens {cond_tokens} do not make the {features_dim} features")
+            self.n_cond_tokens = n + 1
+            self.cond_proj = nn.Linear(d, embed_dim)
+            self.cond_pos = nn.Parameter(th.zeros(1, n, embed_dim))
+            self.cond_summary = nn.Parameter(th.zeros(1, 1, embed_dim))
         # one (V + 1)-row table per member of a slot, stored as a single embedding
         self.token_embed = nn.Embedding(group_size * (n_bins + 1), embed_dim)
         self._member_offset: th.Tensor
@@ -178,14 +193,25 @@ class Denoiser(nn.Module):
             elif isinstance(module, nn.Embedding):
                 nn.init.normal_(module.weight, std=0.02)
         nn.init.normal_(self.pos_embed, std=0.02)
+        if self.cond_tokens is not None:
+            nn.init.normal_(self.cond_pos, std=0.02)
+            nn.init.normal_(self.cond_summary, std=0.02)
 
     def condition(self, features: th.Tensor) -> th.Tensor:
-        """``(B, F)`` features -> ``(B, C, E)`` conditioning tokens (computed once per observation)."""
-        return self.cond_proj(features).view(features.shape[0], self.n_cond_tokens, self.embed_dim)
+        """``(B, F)`` features -> ``(B, C, E)`` conditioning tokens (computed once per observation): one linear map
+        of the flat features, or, with ``cond_tokens = (N, D)``, ``[summary ; W·t_i + p_i]`` over the ``N``
+        tokens ``t_i``."""
+        b = features.shape[0]
+        if self.cond_tokens is None:
+            return self.cond_proj(features).view(b, self.n_cond_tokens, self.embed_dim)
+        tokens = self.cond_proj(features.view(b, *self.cond_tokens)) + self.cond_pos  # (B, N, E)
+        return th.cat([self.cond_summary.expand(b, -1, -1), tokens], dim=1)  # (B, N + 1, E)
 
     def condition_flops(self, batch: int = 1) -> int:
-        """Matmul FLOPs of :meth:`condition` on ``batch`` rows: ``2·B·F·C·E`` (one ``(B, F) @ (F, C·E)`` product)."""
-        return 2 * batch * self.cond_proj.in_features * self.cond_proj.out_features
+        """Matmul FLOPs of :meth:`condition` on ``batch`` rows: ``2·B·F·C·E`` (one ``(B, F) @ (F, C·E)`` product),
+        or ``2·B·N·D·E`` with ``cond_tokens``."""
+        rows = 1 if self.cond_tokens is None else self.cond_tokens[0]
+        return 2 * batch * rows * self.cond_proj.in_features * self.cond_proj.out_features
 
     def pass_flops(self, batch: int = 1) -> int:
         """Matmul FLOPs of one :meth:`forward` on ``batch`` rows, counting ``2·m·n·k`` per ``(m, k) @ (k, n)``

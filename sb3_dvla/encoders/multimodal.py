@@ -1,0 +1,96 @@
+"""``MultimodalTokens``: a ``Dict`` observation (image, instruction, vectors) as conditioning tokens.
+
+Shape legend: ``B`` batch, ``D`` token width, ``c, h, w`` an image's channels and size (channel-first: SB3
+transposes channel-last images with ``VecTransposeImage``), ``L`` instruction tokens, ``N`` tokens in all.
+
+- ``image`` (uint8, SB3's image space): a CNN's last feature map, one token per cell: ``(B, h'·w', D)``
+  (:class:`SmallCNN` by default; any ``nn.Module`` mapping ``(B, c, h, w)`` floats in [0, 1] to
+  ``(B, D, h', w')`` through ``image_encoder``);
+- ``instruction`` (int64 ids of :mod:`sb3_dvla.envs.instructions`): a learned embedding per word, ``(B, L, D)``;
+- every other ``Box`` key (``proprio``, ``state``, ``task_id``, goals): one token each, ``Linear(dim -> D)``.
+
+``token_shape = (N, D)``; ``forward`` returns ``(B, N·D)``, keys in sorted order. The denoiser projects each token
+to its width and attends to all of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+from sb3_dvla.envs.instructions import VOCABULARY
+
+
+class SmallCNN(nn.Module):
+    """Three strided convolutions, ``(B, c, h, w)`` -> ``(B, D, h', w')`` (64² -> 6 x 6 = 36 tokens)."""
+
+    def __init__(self, channels: int, token_dim: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(channels, 32, 5, stride=2), nn.ReLU(),
+            nn.Conv2d(32, 64, 3, stride=2), nn.ReLU(),
+            nn.Conv2d(64, token_dim, 3, stride=2),
+        )  # fmt: skip
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return self.net(x)
+
+
+class MultimodalTokens(BaseFeaturesExtractor):
+    """Conditioning tokens of a ``Dict`` observation (module docstring).
+
+    :param observation_space: the policy's ``Dict`` space.
+    :param token_dim: ``D``.
+    :param image_encoder: ``None`` (:class:`SmallCNN`) or a function ``(channels, D) -> nn.Module``.
+    :raises ValueError: for a non-``Dict`` space or a key this extractor cannot read.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        token_dim: int = 64,
+        image_encoder: Callable[[int, int], nn.Module] | None = None,
+    ) -> None:
+        if not isinstance(observation_space, spaces.Dict):
+            raise ValueError(f"MultimodalTokens reads Dict observations, got {type(observation_space).__name__}")
+        keys = sorted(observation_space.spaces)
+        counts: dict[str, int] = {}
+        modules: dict[str, nn.Module] = {}
+        for key in keys:
+            space = observation_space[key]
+            if not isinstance(space, spaces.Box):
+                raise ValueError(f"MultimodalTokens reads Box keys, got {type(space).__name__} for {key!r}")
+            if is_image_space(space, check_channels=False) and len(space.shape) == 3:
+                c, h, w = space.shape
+                encoder = (image_encoder or SmallCNN)(c, token_dim)
+                with th.no_grad():
+                    grid = encoder(th.zeros(1, c, h, w)).shape  # (1, D, h', w')
+                if grid[1] != token_dim:
+                    raise ValueError(f"the image encoder of {key!r} gives {grid[1]} channels: it must give token_dim="
+                                     f"{token_dim}")  # fmt: skip
+                modules[key], counts[key] = encoder, grid[2] * grid[3]
+            elif key == "instruction":
+                modules[key], counts[key] = nn.Embedding(len(VOCABULARY) + 2, token_dim), int(space.shape[0])
+            else:
+                modules[key], counts[key] = nn.Linear(int(th.tensor(space.shape).prod()), token_dim), 1
+        super().__init__(observation_space, features_dim=sum(counts.values()) * token_dim)
+        self.keys, self.counts = keys, counts
+        self.token_shape = (sum(counts.values()), token_dim)  #: ``(N, D)``: the denoiser reads N tokens of width D
+        self.encoders = nn.ModuleDict(modules)
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        tokens = []
+        for key in self.keys:
+            x, encoder = observations[key], self.encoders[key]
+            if isinstance(encoder, nn.Embedding):
+                tokens.append(encoder(x.long()))  # (B, L, D)
+            elif isinstance(encoder, nn.Linear):
+                tokens.append(encoder(x.flatten(1)).unsqueeze(1))  # (B, 1, D)
+            else:  # SB3's preprocessing already scaled the image to [0, 1]
+                tokens.append(encoder(x).flatten(2).transpose(1, 2))  # (B, h'·w', D)
+        return th.cat(tokens, dim=1).flatten(1)  # (B, N·D)

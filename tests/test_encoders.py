@@ -1,0 +1,80 @@
+"""Conditioning tokens from images, instructions and vectors (sb3_dvla.encoders): exact replay, once per decision,
+save / load."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+from test_exactness import collect, max_replay_error
+
+import sb3_dvla  # noqa: F401
+from sb3_dvla.encoders import MultimodalTokens
+
+KWARGS = dict(features_extractor_class=MultimodalTokens, features_extractor_kwargs=dict(token_dim=32),
+              denoising_steps=2, embed_dim=32, n_layers=1)  # fmt: skip
+
+
+def pixel_env(n_envs: int = 2):
+    return make_vec_env("sb3_dvla/MetaWorld-MT10-v3", n_envs=n_envs, seed=0,
+                        env_kwargs=dict(obs_mode="pixels+proprio", instruction=True, episode_steps=40))  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def model() -> PPO:
+    model = PPO("DVLAPolicy", pixel_env(), n_steps=8, batch_size=16, n_epochs=1, seed=0, policy_kwargs=KWARGS)
+    with th.no_grad():  # sharp distributions: an error in the replay could not hide in uniform numbers
+        for p in model.policy.denoiser.parameters():
+            p.mul_(3.0)
+    return model
+
+
+def test_tokens_of_an_image_an_instruction_and_proprioception(model):
+    extractor = model.policy.features_extractor
+    assert isinstance(extractor, MultimodalTokens)
+    assert extractor.counts == {"image": 36, "instruction": 16, "proprio": 1}  # 64² -> 6 x 6 cells
+    assert extractor.token_shape == (53, 32) and model.policy.denoiser.n_cond_tokens == 54
+    assert model.observation_space["image"].shape == (3, 64, 64)  # SB3 transposed it to channel-first
+
+
+def test_replay_is_exact_and_the_first_minibatch_has_ratio_one(model):
+    collect(model)
+    log_probs = model.rollout_buffer.log_probs
+    assert log_probs.mean() < -2.0
+    # float32 round-off only: the CNN's convolutions sum in a batch-size dependent order (2 rows acting, 16 in
+    # replay), so the bound is relative to the paths' log-prob size (|log π| up to ~100 nats here)
+    assert max_replay_error(model) < 1e-6 * np.abs(log_probs).max() + 1e-5
+    model.train()
+    assert model.logger.name_to_value["train/clip_fraction"] == 0.0
+    assert abs(model.logger.name_to_value["train/approx_kl"]) < 1e-9
+
+
+def test_encoders_run_once_per_decision_not_per_denoising_step(model):
+    policy, calls = model.policy, Counter()
+    for name in ("image", "instruction", "proprio"):
+        policy.features_extractor.encoders[name].register_forward_hook(lambda *_a, n=name: calls.update([n]))
+    policy.denoiser.register_forward_hook(lambda *_a: calls.update(["denoiser"]))
+    obs, _ = policy.obs_to_tensor(model.env.reset())
+    with th.no_grad():
+        policy(obs)
+    assert calls == {"image": 1, "instruction": 1, "proprio": 1, "denoiser": 2}
+
+
+def test_save_load_keeps_greedy_actions(model, tmp_path):
+    obs = model.env.reset()
+    before, _ = model.predict(obs, deterministic=True)
+    model.save(tmp_path / "pixels.zip")
+    loaded = PPO.load(tmp_path / "pixels.zip", device="cpu")
+    after, _ = loaded.predict(obs, deterministic=True)
+    assert np.array_equal(before, after)
+
+
+def test_bad_settings_say_what_to_change():
+    with pytest.raises(ValueError, match="drop n_cond_tokens"):
+        PPO("DVLAPolicy", pixel_env(1), n_steps=8, batch_size=8, policy_kwargs={**KWARGS, "n_cond_tokens": 4})
+    with pytest.raises(ValueError, match="reads Dict observations"):
+        PPO("DVLAPolicy", "sb3_dvla/TargetChunk-v0", policy_kwargs=dict(features_extractor_class=MultimodalTokens))
