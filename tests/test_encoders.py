@@ -78,3 +78,20 @@ def test_bad_settings_say_what_to_change():
         PPO("DVLAPolicy", pixel_env(1), n_steps=8, batch_size=8, policy_kwargs={**KWARGS, "n_cond_tokens": 4})
     with pytest.raises(ValueError, match="reads Dict observations"):
         PPO("DVLAPolicy", "sb3_dvla/TargetChunk-v0", policy_kwargs=dict(features_extractor_class=MultimodalTokens))
+
+
+@pytest.mark.parametrize("name", ["efficientnet-lite0", "efficientnet-lite0-finetune"])
+def test_pretrained_efficientnet_tokens(name):
+    pytest.importorskip("efficientnet_lite_pytorch", reason="pip install -e '.[pixels]'")
+    env = pixel_env(1)
+    kwargs = {**KWARGS, "features_extractor_kwargs": dict(token_dim=32, image_encoder=name)}
+    model = PPO("DVLAPolicy", env, n_steps=8, batch_size=8, n_epochs=1, seed=0, policy_kwargs=kwargs)
+    encoder = model.policy.features_extractor.encoders["image"]
+    assert model.policy.features_extractor.counts["image"] == 16  # 64² at stride 16
+    trainable = {n.split(".")[0] for n, p in encoder.named_parameters() if p.requires_grad}
+    assert trainable == ({"proj"} if name == "efficientnet-lite0" else {"backbone", "proj"})
+    model.policy.set_training_mode(True)
+    assert encoder.backbone.training == (name != "efficientnet-lite0")  # frozen: fixed batch-norm statistics
+    stem = encoder.backbone["stem"].weight.detach().clone()
+    model.learn(8)
+    assert th.equal(stem, encoder.backbone["stem"].weight) == (name == "efficientnet-lite0")

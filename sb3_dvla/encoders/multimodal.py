@@ -41,12 +41,32 @@ class SmallCNN(nn.Module):
         return self.net(x)
 
 
+def image_encoders(name: str | Callable[[int, int], nn.Module]) -> Callable[[int, int], nn.Module]:
+    """The ``(channels, D) -> nn.Module`` of an ``image_encoder`` name (a callable is used as it is).
+
+    :raises ValueError: for another name.
+    """
+    if callable(name):
+        return name
+    if name == "cnn":
+        return SmallCNN
+    if name in ("efficientnet-lite0", "efficientnet-lite0-finetune"):
+        from sb3_dvla.encoders.pretrained import EfficientNetLite0Tokens
+
+        frozen = name == "efficientnet-lite0"
+        return lambda channels, dim: EfficientNetLite0Tokens(channels, dim, frozen=frozen)
+    raise ValueError(f"image_encoder must be 'cnn', 'efficientnet-lite0', 'efficientnet-lite0-finetune' or a "
+                     f"callable, got {name!r}")  # fmt: skip
+
+
 class MultimodalTokens(BaseFeaturesExtractor):
     """Conditioning tokens of a ``Dict`` observation (module docstring).
 
     :param observation_space: the policy's ``Dict`` space.
     :param token_dim: ``D``.
-    :param image_encoder: ``None`` (:class:`SmallCNN`) or a function ``(channels, D) -> nn.Module``.
+    :param image_encoder: ``"cnn"`` (:class:`SmallCNN`, the default), ``"efficientnet-lite0"`` (pretrained,
+        frozen: :class:`~sb3_dvla.encoders.pretrained.EfficientNetLite0Tokens`), ``"efficientnet-lite0-finetune"``
+        (pretrained, trained), or a function ``(channels, D) -> nn.Module``.
     :raises ValueError: for a non-``Dict`` space or a key this extractor cannot read.
     """
 
@@ -54,7 +74,7 @@ class MultimodalTokens(BaseFeaturesExtractor):
         self,
         observation_space: spaces.Space,
         token_dim: int = 64,
-        image_encoder: Callable[[int, int], nn.Module] | None = None,
+        image_encoder: str | Callable[[int, int], nn.Module] = "cnn",
     ) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise ValueError(f"MultimodalTokens reads Dict observations, got {type(observation_space).__name__}")
@@ -67,7 +87,7 @@ class MultimodalTokens(BaseFeaturesExtractor):
                 raise ValueError(f"MultimodalTokens reads Box keys, got {type(space).__name__} for {key!r}")
             if is_image_space(space, check_channels=False) and len(space.shape) == 3:
                 c, h, w = space.shape
-                encoder = (image_encoder or SmallCNN)(c, token_dim)
+                encoder = image_encoders(image_encoder)(c, token_dim)
                 with th.no_grad():
                     grid = encoder(th.zeros(1, c, h, w)).shape  # (1, D, h', w')
                 if grid[1] != token_dim:
