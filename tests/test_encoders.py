@@ -95,3 +95,19 @@ def test_pretrained_efficientnet_tokens(name):
     stem = encoder.backbone["stem"].weight.detach().clone()
     model.learn(8)
     assert th.equal(stem, encoder.backbone["stem"].weight) == (name == "efficientnet-lite0")
+
+
+def test_wordllama_words_are_frozen_and_paraphrase_words_have_vectors():
+    pytest.importorskip("wordllama", reason="pip install -e '.[language]'")
+    from sb3_dvla.encoders.words import WordTokens, wordllama_table
+    from sb3_dvla.envs.instructions import VOCABULARY
+
+    table = wordllama_table()
+    assert table.shape == (len(VOCABULARY) + 2, 256) and not table[:2].any()
+    assert (np.abs(table[2:]).sum(axis=1) > 0).all()  # every word, paraphrase-only ones too, has a vector
+    v = {w: table[i] / np.linalg.norm(table[i]) for w, i in VOCABULARY.items()}
+    assert v["shut"] @ v["close"] > v["shut"] @ v["basket"]  # the pretrained geometry: synonyms are nearer
+    words = WordTokens(32, "wordllama")
+    assert not words.table.weight.requires_grad and words(th.tensor([[2, 3, 0]])).shape == (1, 3, 32)
+    with pytest.raises(ValueError, match="'learned' or 'wordllama'"):
+        WordTokens(32, "glove")

@@ -6,7 +6,8 @@ transposes channel-last images with ``VecTransposeImage``), ``L`` instruction to
 - ``image`` (uint8, SB3's image space): a CNN's last feature map, one token per cell: ``(B, h'·w', D)``
   (:class:`SmallCNN` by default; any ``nn.Module`` mapping ``(B, c, h, w)`` floats in [0, 1] to
   ``(B, D, h', w')`` through ``image_encoder``);
-- ``instruction`` (int64 ids of :mod:`sb3_dvla.envs.instructions`): a learned embedding per word, ``(B, L, D)``;
+- ``instruction`` (int64 ids of :mod:`sb3_dvla.envs.instructions`): one token per word, ``(B, L, D)``
+  (:class:`~sb3_dvla.encoders.words.WordTokens`: learned, or wordllama's frozen embedding);
 - every other ``Box`` key (``proprio``, ``state``, ``task_id``, goals): one token each, ``Linear(dim -> D)``.
 
 ``token_shape = (N, D)``; ``forward`` returns ``(B, N·D)``, keys in sorted order. The denoiser projects each token
@@ -23,7 +24,7 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from sb3_dvla.envs.instructions import VOCABULARY
+from sb3_dvla.encoders.words import WordTokens
 
 
 class SmallCNN(nn.Module):
@@ -67,6 +68,7 @@ class MultimodalTokens(BaseFeaturesExtractor):
     :param image_encoder: ``"cnn"`` (:class:`SmallCNN`, the default), ``"efficientnet-lite0"`` (pretrained,
         frozen: :class:`~sb3_dvla.encoders.pretrained.EfficientNetLite0Tokens`), ``"efficientnet-lite0-finetune"``
         (pretrained, trained), or a function ``(channels, D) -> nn.Module``.
+    :param instruction_embedding: ``"learned"`` or ``"wordllama"`` (:class:`~sb3_dvla.encoders.words.WordTokens`).
     :raises ValueError: for a non-``Dict`` space or a key this extractor cannot read.
     """
 
@@ -75,6 +77,7 @@ class MultimodalTokens(BaseFeaturesExtractor):
         observation_space: spaces.Space,
         token_dim: int = 64,
         image_encoder: str | Callable[[int, int], nn.Module] = "cnn",
+        instruction_embedding: str = "learned",
     ) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise ValueError(f"MultimodalTokens reads Dict observations, got {type(observation_space).__name__}")
@@ -95,7 +98,7 @@ class MultimodalTokens(BaseFeaturesExtractor):
                                      f"{token_dim}")  # fmt: skip
                 modules[key], counts[key] = encoder, grid[2] * grid[3]
             elif key == "instruction":
-                modules[key], counts[key] = nn.Embedding(len(VOCABULARY) + 2, token_dim), int(space.shape[0])
+                modules[key], counts[key] = WordTokens(token_dim, instruction_embedding), int(space.shape[0])
             else:
                 modules[key], counts[key] = nn.Linear(int(th.tensor(space.shape).prod()), token_dim), 1
         super().__init__(observation_space, features_dim=sum(counts.values()) * token_dim)
@@ -107,8 +110,8 @@ class MultimodalTokens(BaseFeaturesExtractor):
         tokens = []
         for key in self.keys:
             x, encoder = observations[key], self.encoders[key]
-            if isinstance(encoder, nn.Embedding):
-                tokens.append(encoder(x.long()))  # (B, L, D)
+            if isinstance(encoder, WordTokens):
+                tokens.append(encoder(x))  # (B, L, D)
             elif isinstance(encoder, nn.Linear):
                 tokens.append(encoder(x.flatten(1)).unsqueeze(1))  # (B, 1, D)
             else:  # SB3's preprocessing already scaled the image to [0, 1]
