@@ -79,6 +79,9 @@ class SFTConfig:
     #: augmentation: std of Gaussian noise added to the policy's observation features on training minibatches
     #: (standardised units when the policy standardises; validation and the saved policy see no noise)
     obs_noise: float = 0.0
+    #: augmentation of image observations: a random shift of up to this many pixels (DrQ,
+    #: :func:`sb3_dvla.encoders.augment.random_shift`) on training minibatches (0: none)
+    image_shift: int = 0
     #: ordinal soft targets: σ (in bins) of the Gaussian over neighbouring bins that replaces each one-hot target
     #: on training minibatches (0: plain cross-entropy; validation always scores the one-hot loss)
     target_sigma: float = 2.0
@@ -286,6 +289,7 @@ def train_sft(
         betas=config.betas,
         weight_decay=config.weight_decay,
         obs_noise=config.obs_noise,
+        image_shift=config.image_shift,
         target_sigma=config.target_sigma,
     )
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None

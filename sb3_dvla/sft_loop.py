@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
 
 from sb3_dvla.data.samples import ChunkSamples, batch_obs
 from sb3_dvla.diffusion.schedule import reveal_counts
@@ -93,6 +95,16 @@ def masked_token_loss(
     return loss, accuracy
 
 
+def shift_images(obs: Any, space: spaces.Space, pad: int) -> Any:
+    """``obs`` with every image key (SB3's ``is_image_space``) randomly shifted by up to ``pad`` pixels
+    (:func:`sb3_dvla.encoders.augment.random_shift`); other keys, and non-``Dict`` observations, as they are."""
+    from sb3_dvla.encoders.augment import random_shift
+
+    if not isinstance(obs, dict) or not isinstance(space, spaces.Dict):
+        return obs
+    return {k: random_shift(v, pad) if is_image_space(space[k], check_channels=False) else v for k, v in obs.items()}
+
+
 class SFTEpochs:
     """One pass of masked-token SFT over a set of sample indices (AdamW on the actor, gradients clipped at 1).
 
@@ -113,9 +125,11 @@ class SFTEpochs:
         weight_decay: float = 0.0,
         obs_noise: float = 0.0,
         target_sigma: float = 0.0,
+        image_shift: int = 0,
     ) -> None:
         self.policy, self.samples, self.rng = policy, samples, rng
         self.obs_noise = obs_noise  #: augmentation noise on training minibatches only
+        self.image_shift = int(image_shift)  #: random image shift in pixels on training minibatches only
         self.target_sigma = target_sigma  #: ordinal soft targets' σ in bins, training minibatches only
         self.batch_size, self.train_steps = batch_size, tuple(train_steps)
         self.tokens = policy.tokenizer.encode(samples.chunks)  # (N, L)
@@ -155,9 +169,12 @@ class SFTEpochs:
         augmentation noise and the soft targets)."""
         policy = self.policy
         n_masked = th.as_tensor(mask_counts(policy.tokenizer.n_tokens, self.train_steps, len(batch), self.rng))
+        obs = batch_obs(self.samples.observations, batch, policy.device)
+        if train and self.image_shift:
+            obs = shift_images(obs, policy.observation_space, self.image_shift)
         return masked_token_loss(
             policy,
-            batch_obs(self.samples.observations, batch, policy.device),
+            obs,
             th.as_tensor(self.tokens[batch]),
             n_masked,
             th.as_tensor(self.valid[batch]),

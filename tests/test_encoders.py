@@ -111,3 +111,25 @@ def test_wordllama_words_are_frozen_and_paraphrase_words_have_vectors():
     assert not words.table.weight.requires_grad and words(th.tensor([[2, 3, 0]])).shape == (1, 3, 32)
     with pytest.raises(ValueError, match="'learned' or 'wordllama'"):
         WordTokens(32, "glove")
+
+
+def test_random_shift_crops_a_shifted_padded_copy_per_image():
+    import torch.nn.functional as F
+    from gymnasium import spaces
+
+    from sb3_dvla.encoders.augment import random_shift
+    from sb3_dvla.sft_loop import shift_images
+
+    x = th.arange(4 * 3 * 8 * 8, dtype=th.float32).view(4, 3, 8, 8)
+    shifted = random_shift(x, 2, th.Generator().manual_seed(0))
+    padded = F.pad(x, (2, 2, 2, 2), mode="replicate")
+    offsets = [[(a, b) for a in range(5) for b in range(5) if th.equal(padded[i, :, a : a + 8, b : b + 8], s)]
+               for i, s in enumerate(shifted)]  # fmt: skip
+    assert all(len(o) == 1 for o in offsets) and len({o[0] for o in offsets}) > 1  # one offset each, not shared
+    last = x.permute(0, 2, 3, 1).to(th.uint8)  # channel-last uint8 keeps its layout and dtype
+    assert random_shift(last, 2).shape == last.shape and random_shift(last, 2).dtype == th.uint8
+    assert random_shift(x, 0) is x
+    space = spaces.Dict(dict(image=spaces.Box(0, 255, (3, 8, 8), np.uint8), proprio=spaces.Box(-1, 1, (4,))))
+    obs = {"image": x.to(th.uint8), "proprio": th.zeros(4, 4)}
+    out = shift_images(obs, space, 2)
+    assert out["proprio"] is obs["proprio"] and not th.equal(out["image"], obs["image"])
