@@ -147,6 +147,7 @@ PAGES: tuple[Page, ...] = (
             ("envpool_throughput", "envpool_throughput"),
             ("envpool_verify", "envpool_verify"),
             ("ray_throughput", "ray_throughput"),
+            ("render_cost", "render_cost"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/

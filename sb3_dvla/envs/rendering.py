@@ -1,8 +1,8 @@
 """Fast offscreen camera frames of a MuJoCo scene, for pixel observations (one frame per decision).
 
-Meta-World's own renderer draws every frame with a 4096² shadow map, reflections and 4× multisampling, and
-costs about 160 ms per 64² frame on one core here, most of it a fixed cost per frame
-(``benchmarks/results/`` once the pixels benchmark runs). :class:`FastRenderer` keeps one ``mujoco.Renderer``
+Meta-World's own renderer draws every frame with a 4096² shadow map, reflections and 4× multisampling, most of
+its cost fixed per frame whatever the size; ``benchmarks/results/render_cost.md`` splits a frame's time setting by
+setting (drawing, multisample read-back). :class:`FastRenderer` keeps one ``mujoco.Renderer``
 (and its GL context) for the env's life and turns off what a 64² policy input does not need:
 
 - shadows (``mjRND_SHADOW``) and reflections (``mjRND_REFLECTION``) off, and the shadow map shrunk to
