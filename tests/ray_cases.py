@@ -16,9 +16,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 from test_groups import scripted_env
-from test_sharded import target_chunk
+from test_sharded import assert_same_steps_as_dummy
 
-from sb3_dvla import ActionChunkWrapper, DVLAMetrics, GroupAdvantage, RayVecEnv, Resumable, VariationGroups
+from sb3_dvla import DVLAMetrics, GroupAdvantage, RayVecEnv, Resumable, VariationGroups
 from sb3_dvla.callbacks.resume import read_starts
 from sb3_dvla.loopback import inside
 
@@ -35,26 +35,9 @@ def local_ray() -> Iterator[None]:
 
 
 def test_same_steps_as_dummy_vec_env():
-    dummy, remote = target_chunk(5, DummyVecEnv), target_chunk(5, RayVecEnv, n_workers=2)
-    try:
-        assert [len(s) for s in remote.shards] == [3, 2]
-        a, b = dummy.reset(), remote.reset()
-        assert all(np.array_equal(a[k], b[k]) for k in a)  # Dict observations, env i seeded 3 + i
-        rng = np.random.default_rng(0)
-        for _ in range(10):
-            actions = rng.uniform(-1, 1, (5, 2, 2)).astype(np.float32)
-            (oa, ra, da, ia), (ob, rb, db, ib) = dummy.step(actions), remote.step(actions)
-            assert all(np.array_equal(oa[k], ob[k]) for k in oa)
-            assert np.array_equal(ra, rb) and np.array_equal(da, db)
-            assert [sorted(i) for i in ia] == [sorted(i) for i in ib]
-        assert remote.get_attr("spec", indices=[1, 4]) == dummy.get_attr("spec", indices=[1, 4])
-        assert remote.env_is_wrapped(ActionChunkWrapper) == [True] * 5
-        remote.set_attr("tag", 7, indices=[3])
-        assert remote.get_attr("tag", indices=3) == [7]
-        assert not remote.native_groups and remote.variation_state() is None
-    finally:
-        dummy.close()
-        remote.close()
+    remote = assert_same_steps_as_dummy(RayVecEnv)
+    assert not remote.native_groups and remote.variation_state() is None
+    remote.close()
 
 
 def test_same_weights_as_dummy_vec_env():
