@@ -59,7 +59,7 @@ def split_ms(size: int, frames: int, settings: dict[str, Any]) -> dict[str, floa
     """ms per frame of one renderer setting: update_scene, mjr_render, mjr_readPixels."""
     env = gym.make("sb3_dvla/MetaWorld-reach-v3")
     env.reset(seed=0)
-    sim = env.unwrapped._env
+    sim = env.unwrapped.sim()  # type: ignore[attr-defined]
     model, data = sim.model, sim.data
     model.vis.quality.offsamples = settings["offsamples"]
     model.vis.quality.shadowsize = settings["shadow_size"]

@@ -13,6 +13,8 @@ statistics fixed (it stays in eval mode whatever the policy's mode); only the pr
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch as th
 from torch import nn
 
@@ -55,7 +57,8 @@ class EfficientNetLite0Tokens(nn.Module):
 
     def _features(self, x: th.Tensor) -> th.Tensor:
         x = self._swish(self.backbone["bn"](self.backbone["stem"](x)))
-        for block in self.backbone["blocks"]:
+        blocks = cast(nn.ModuleList, self.backbone["blocks"])
+        for block in blocks:
             x = block(x)
         return x
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib.util
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -39,7 +40,7 @@ def wordllama_table() -> np.ndarray:
 
     root = Path(spec.origin).parent
     tokenizer = Tokenizer.from_file(str(root / "tokenizers" / "l2_supercat_tokenizer_config.json"))
-    encoder = tokenizer.compile() if hasattr(tokenizer, "compile") else tokenizer  # tokenizers >= 1.0 compiles
+    encoder: Any = tokenizer.compile() if hasattr(tokenizer, "compile") else tokenizer  # tokenizers >= 1.0 compiles
     weights = load_file(str(root / "weights" / "l2_supercat_256.safetensors"))["embedding.weight"].astype(np.float32)
     table = np.zeros((len(VOCABULARY) + 2, WORDLLAMA_DIM), dtype=np.float32)
     for word, index in VOCABULARY.items():
