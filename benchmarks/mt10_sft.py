@@ -11,7 +11,8 @@ success; observations carry the one-hot task id). Models, for each ``--settings`
 and once per task the **continuous BC anchor** (``sb3_dvla.bc`` defaults; ``--skip-bc``: none). Chunk 8, masks for K in
 {1, 2, 4}, seed 0 everywhere. Evaluation: the shared harness on the evaluation pool, ``--episodes`` per task, 10 envs,
 seed 0 (every model sees the same variations), K = 2 greedy (and sampled for DVLA); the anchor is greedy.
-Cells already in ``cells.json`` are skipped, so the script resumes.
+Cells already in ``cells.json`` are skipped, so the script resumes; a model zip already on disk without its cell (a
+run cut during its evaluation) is evaluated, not trained again (its cell says ``reused_model``).
 
     python benchmarks/mt10_sft.py [--demos 50] [--settings default,...] [--episodes 50] [--seeds 0,1,2]
     python benchmarks/mt10_sft.py --benchmark MT50 --skip-single --skip-bc   # the MT50 joint model only
@@ -131,8 +132,14 @@ def run_cell(
         info: dict[str, Any] = {}
     else:
         path = out / "models" / f"{name}.zip"
-        info = sft(ids if task is None else [ids[task]], setting, path, root)
-        model = PPO.load(path, device="cpu")
+        if path.exists():  # train_sft writes the zip last, atomically: a run cut during its evaluation
+            model = PPO.load(path, device="cpu")
+            kept = model.sft_info  # type: ignore[attr-defined]
+            info = dict(best_epoch=kept["best_epoch"], epochs_run=kept["epochs_run"], reused_model=True)
+            print(f"{name}: evaluating the finished model on disk ({path})", flush=True)
+        else:
+            info = sft(ids if task is None else [ids[task]], setting, path, root)
+            model = PPO.load(path, device="cpu")
     scores = evaluate(model, tasks, episodes, kind != "bc", benchmark)
     seconds = round(time.perf_counter() - start, 1)
     stamp = machine()
