@@ -54,13 +54,15 @@ def _sft_sweep(store: str) -> Page:
     return Page(f"sft sweep {store}", (f"{store}/results.md",), build, "sft_sweep.py")
 
 
-def _mt10_sft(demos: int, store: str) -> Page:
+def _mt10_sft(demos: int, store: str, benchmark: str = "MT10") -> Page:
+    folder = f"{benchmark.lower()}_sft"
+
     def build() -> tuple[str, ...]:
         from mt10_sft import page
 
-        return (page(_cells(RESULTS / "mt10_sft" / store), demos, EPISODES),)
+        return (page(_cells(RESULTS / folder / store), demos, EPISODES, benchmark),)
 
-    return Page(f"MT10 SFT {store}", (f"mt10_sft/{store}/results.md",), build, "mt10_sft.py")
+    return Page(f"{benchmark} SFT {store}", (f"{folder}/{store}/results.md",), build, "mt10_sft.py")
 
 
 def _sft_defaults() -> tuple[str, ...]:
@@ -121,6 +123,7 @@ HEADLINE_FILES = ("rl/headline.md", "rl/summary_headline.json", "rl/history/head
 PAGES: tuple[Page, ...] = (
     *(_sft_sweep(store) for store in ("sft_sweep", "sft_fetch", "sft_dart", "sft_dart_fetch")),
     *(_mt10_sft(d, s) for d, s in ((10, "10demos"), (50, "50demos"), (10, "10demos-dart10"), (50, "50demos-dart10"))),
+    _mt10_sft(50, "50demos", "MT50"),
     Page("SFT defaults", ("sft/defaults/results.md",), _sft_defaults, "sft_results.py"),
     Page("RL results", ("rl/results.md", "rl/summary.json"), _rl_results, "rl_results.py"),
     Page("RL at paper scale", ("rl/scale.md", "rl/summary_scale.json"), _rl_scale, "rl_results.py --only scale"),
