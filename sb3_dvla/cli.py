@@ -227,6 +227,7 @@ def _eval(args: argparse.Namespace) -> None:
         pool=args.pool,
         ledger=TestLedger(args.ledger) if args.ledger else None,
         name=str(args.model),
+        env_kwargs=args.env_kwargs,
     )
     files = write_results(rows, args.out, title=Path(args.model).stem)
     for r in rows:
@@ -372,6 +373,13 @@ def _eval_parser(sub: SubParsers) -> None:
     )
     ev.add_argument("--ledger", default=None, help="with --pool test: the JSON record of models evaluated on the test "
                     "pool; a second test evaluation of the same weights is refused")  # fmt: skip
+    ev.add_argument(
+        "--env-kwargs",
+        type=_parse_dict,
+        default={},
+        help="more gym.make kwargs, e.g. "
+        '"dict(paraphrase=0)" (a held-out instruction); the observation mode defaults to the model\'s',
+    )
     ev.add_argument("--out", default="eval", help="folder for eval.json / eval.csv / eval.png / hybrid_steps.json")
     ev.add_argument("--tolerance", type=float, default=None, help="hybrid K tolerance (default 0.05)")
     ev.set_defaults(handler=_eval)

@@ -14,7 +14,7 @@ import csv
 import json
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -202,9 +202,12 @@ def make_eval_env(
     chunk_size: int | None,
     pool: str = CHOICE_POOL,
     backend: str = "metaworld",
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> VecEnv:
     """``n_envs`` envs of a task unit on the seed pool ``pool`` (validation or test), seeded ``seed + i``.
 
+    :param env_kwargs: more ``gym.make`` kwargs: an observation mode (``obs_mode``, ``instruction``, ``camera``,
+        ``image_size``, ``paraphrase``); not with ``"metaworld+envpool-variations"``.
     :param backend: ``"metaworld"`` (the suite ids as registered: Farama's env for Meta-World), ``"envpool"``
         (``backend="envpool"``: EnvPool's C++ Meta-World, whose variations are the ``(env seed, episode)`` streams
         of :mod:`sb3_dvla.envs.envpool_backend`), or ``"metaworld+envpool-variations"`` (Farama's env placing
@@ -215,10 +218,12 @@ def make_eval_env(
         raise ValueError(f"evaluation runs on the 'validation' or the 'test' pool, got {pool!r}")
     if backend not in EVAL_BACKENDS:
         raise ValueError(f"unknown evaluation backend {backend!r}; use one of {EVAL_BACKENDS}")
-    kwargs: dict[str, Any] = dict(seed_pool=pool_name(pool), chunk_size=chunk_size)
+    kwargs: dict[str, Any] = dict(env_kwargs or {}, seed_pool=pool_name(pool), chunk_size=chunk_size)
     if unit.fixed_task is not None:
         kwargs["fixed_task"] = unit.fixed_task
     if backend == "metaworld+envpool-variations":
+        if env_kwargs:
+            raise ValueError(f"backend {backend!r} takes no env_kwargs (got {sorted(env_kwargs)}): use 'metaworld'")
         from sb3_dvla.envs import suite_of
         from sb3_dvla.envs.envpool_backend import draw_env_seeds
         from sb3_dvla.envs.envpool_variations import farama_following
@@ -272,6 +277,7 @@ def evaluate_units(
     chunk_size: int | None = 8,
     pool: str = CHOICE_POOL,
     backend: str = "metaworld",
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> list[EvalRow]:
     """Evaluate ``agent_for_k(K)`` on every unit, K and mode (the low-level loop: :func:`evaluate_model` adds the
     test pool's once-per-model rule).
@@ -279,10 +285,11 @@ def evaluate_units(
     :param agent_for_k: returns an object with SB3's ``predict`` decoding with ``K`` steps.
     :param pool: ``"validation"`` or ``"test"``; every row records it.
     :param backend: the simulator and its variations (:func:`make_eval_env`).
+    :param env_kwargs: more ``gym.make`` kwargs (:func:`make_eval_env`).
     """
     rows = []
     for unit in units:
-        venv = make_eval_env(unit, min(n_envs, episodes), seed, chunk_size, pool, backend)
+        venv = make_eval_env(unit, min(n_envs, episodes), seed, chunk_size, pool, backend, env_kwargs)
         for k in steps:
             agent = agent_for_k(k)
             for mode in modes:
@@ -326,7 +333,10 @@ def evaluate_model(
     :param ledger: needed with ``pool="test"``: the model is checked against it before the run and claimed in it
         after (:class:`TestLedger`), so a second test-pool evaluation of the same weights is refused.
     :param name: what the ledger calls the model (default: its class name).
-    :param kwargs: :func:`evaluate_units`'s (``modes``, ``n_envs``, ``seed``, ``pool``, ``backend``).
+    :param kwargs: :func:`evaluate_units`'s (``modes``, ``n_envs``, ``seed``, ``pool``, ``backend``,
+        ``env_kwargs``). ``env_kwargs`` defaults to the observation mode the model was SFT-trained on
+        (:func:`view_kwargs`); ``paraphrase`` among them evaluates a held-out instruction.
+    :raises ValueError: if the model's observation space is not the eval env's (another observation mode).
     """
     from sb3_dvla.policy import DVLAPolicy
 
@@ -334,6 +344,8 @@ def evaluate_model(
     if not isinstance(policy, DVLAPolicy):
         raise ValueError("evaluate_model needs a DVLAPolicy model; use evaluate_units for other agents")
     units = task_units(env_ids)
+    kwargs["env_kwargs"] = {**view_kwargs(model), **(kwargs.get("env_kwargs") or {})}
+    check_model_sees(model, units[0], kwargs["env_kwargs"])
     trained = getattr(model, "sft_info", {}).get("tasks")
     if trained is not None:
         known = {tuple(t) for t in trained}
@@ -349,6 +361,37 @@ def evaluate_model(
                          "each model is evaluated on the test pool once")  # fmt: skip
     with ledger.once(model, name or type(model).__name__):  # claimed after the run, before anyone sees its figures
         return _evaluate_dvla(model, units, steps, episodes, **kwargs)
+
+
+VIEW_KEYS = ("obs_mode", "instruction", "camera", "image_size")  #: the env kwargs of an observation mode
+
+
+def view_kwargs(model: BaseAlgorithm) -> dict[str, Any]:
+    """The observation-mode kwargs (:data:`VIEW_KEYS`) of the env a model was SFT-trained in (its
+    ``sft_info``), ``{}`` for a state model or one without SFT record."""
+    trained = getattr(model, "sft_info", {}).get("env_kwargs") or {}
+    return {k: trained[k] for k in VIEW_KEYS if k in trained}
+
+
+def check_model_sees(model: BaseAlgorithm, unit: TaskUnit, env_kwargs: Mapping[str, Any]) -> None:
+    """:raises ValueError: if ``unit``'s env with ``env_kwargs`` observes another space than the model, saying
+    which kwargs to pass."""
+    from stable_baselines3.common.preprocessing import is_image_space
+    from stable_baselines3.common.vec_env import VecTransposeImage
+
+    kwargs = {**env_kwargs, **({"fixed_task": unit.fixed_task} if unit.fixed_task is not None else {})}
+    env = gym.make(unit.env_id, **kwargs, chunk_size=model.action_space.shape[0])  # type: ignore[index]
+    space = env.observation_space
+    env.close()
+    if isinstance(space, gym.spaces.Dict):  # SB3 transposes channel-last images, as the model's env was
+        space = gym.spaces.Dict({k: VecTransposeImage.transpose_space(s) if is_image_space(s) and s.shape[-1] in
+                                 (1, 3, 4) else s for k, s in space.spaces.items()})  # fmt: skip
+    elif is_image_space(space) and space.shape[-1] in (1, 3, 4):  # type: ignore[index]
+        space = VecTransposeImage.transpose_space(space)  # type: ignore[arg-type]
+    if space != model.observation_space:
+        raise ValueError(f"the model observes {model.observation_space}, {unit.env_id} with env_kwargs "
+                         f"{dict(env_kwargs)} gives {space}: pass the observation mode the model was trained on "
+                         "(env_kwargs / --env-kwargs obs_mode=..., instruction=...)")  # fmt: skip
 
 
 def _evaluate_dvla(

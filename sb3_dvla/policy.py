@@ -26,6 +26,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, FlattenExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
@@ -104,7 +105,9 @@ class DVLAPolicy(ActorCriticPolicy):
     :param normalize_observations: standardise observations inside the policy with statistics stored in it
         (:class:`sb3_dvla.ObsStandardizer` as the features extractor; ``sb3-dvla sft`` fits them on the demos, and
         :class:`sb3_dvla.RunningObsStatistics` estimates them from the rollouts of a run without demos).
-    :param features_extractor_class: defaults to ``CombinedExtractor`` for Dict and ``FlattenExtractor`` else
+    :param features_extractor_class: defaults to :class:`~sb3_dvla.encoders.MultimodalTokens` for a Dict with an
+        image or an ``instruction`` key (conditioning tokens), ``CombinedExtractor`` for another Dict and
+        ``FlattenExtractor`` else
         (``ObsStandardizer`` with ``normalize_observations``).
     :param kwargs: the remaining ``ActorCriticPolicy`` arguments (``optimizer_class``, ``optimizer_kwargs``,
         ``features_extractor_kwargs``, ``normalize_images``). Gaussian-head options are rejected.
@@ -506,7 +509,13 @@ def _extractor_class(
         return ObsStandardizer
     if given is not None:
         return given
-    return CombinedExtractor if isinstance(observation_space, spaces.Dict) else FlattenExtractor
+    if isinstance(observation_space, spaces.Dict):
+        from sb3_dvla.encoders import MultimodalTokens
+
+        multimodal = any(key == "instruction" or is_image_space(space, check_channels=False)
+                         for key, space in observation_space.spaces.items())  # fmt: skip
+        return MultimodalTokens if multimodal else CombinedExtractor
+    return FlattenExtractor
 
 
 def is_reference(name: str) -> bool:

@@ -25,7 +25,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_dvla.checkpoints import CheckpointFolder, CheckpointTimer, atomic_save, zip_path
 from sb3_dvla.data.collect import METADATA_KEY, minari_root, require_dataset
-from sb3_dvla.data.samples import ChunkSamples, load_chunk_samples, split_episodes, take_observations
+from sb3_dvla.data.samples import (
+    ChunkSamples,
+    channels_first,
+    load_chunk_samples,
+    split_episodes,
+    take_observations,
+)
+from sb3_dvla.data.views import View
 from sb3_dvla.diffusion.checks import integer
 from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.policy import DVLAPolicy
@@ -88,8 +95,22 @@ class SFTConfig:
     #: keep the mean of the weights of the kept epoch and the epochs before it, this many in all (1: the kept
     #: epoch's own weights); smooths the epoch-to-epoch swings of greedy success that early stopping picks from
     average_last: int = 1
+    #: the observation mode the demos are seen through and the model acts on: "state", "pixels" or
+    #: "pixels+proprio" (image modes replay the demos to render them, :mod:`sb3_dvla.data.views`)
+    obs_mode: str = "state"
+    #: the task's instruction tokens instead of the one-hot task id (:mod:`sb3_dvla.envs.instructions`)
+    instruction: bool = False
+    camera: str | None = None  #: the camera of image modes (None: the suite's default)
+    image_size: int = 64  #: the side of image observations in pixels
     seed: int = 0
     policy_kwargs: dict[str, Any] = field(default_factory=dict)  #: DVLAPolicy kwargs (n_bins, embed_dim, ...)
+
+    @property
+    def view(self) -> View:
+        """The :class:`~sb3_dvla.data.views.View` of :attr:`obs_mode`, :attr:`instruction`, :attr:`camera` and
+        :attr:`image_size`."""
+        return View(self.obs_mode, self.instruction, self.camera, self.image_size)
+
     progress_bar: bool = True
 
 
@@ -142,6 +163,8 @@ def sft_policy_kwargs(config: SFTConfig) -> dict[str, Any]:
     """``DVLAPolicy`` kwargs of a fresh SFT model: ``config.policy_kwargs`` over the standardisation defaults
     (``normalize_observations``, ``min_std``), which a ``features_extractor_class`` of the user's turns off."""
     kwargs = dict(config.policy_kwargs)
+    if not config.view.is_stored:  # Dict observations: the policy's MultimodalTokens tokens (or the user's)
+        return kwargs
     if not config.normalize_observations or "features_extractor_class" in kwargs:
         return kwargs
     if not kwargs.get("normalize_observations", True):  # the user's own False
@@ -157,7 +180,7 @@ def build_model(env_id: str, env_kwargs: dict[str, Any], config: SFTConfig, init
     """
     # the model's env only fixes the spaces: drop the per-task pin of one-env-per-task datasets
     make_kwargs: dict[str, Any] = {k: v for k, v in env_kwargs.items() if k != "fixed_task"}
-    make_kwargs["chunk_size"] = config.chunk_size
+    make_kwargs.update(config.view.make_kwargs(), chunk_size=config.chunk_size)
     venv = DummyVecEnv([lambda: gym.make(env_id, **make_kwargs)])
     if init is None:
         return PPO("DVLAPolicy", venv, seed=config.seed, policy_kwargs=sft_policy_kwargs(config), verbose=0)
@@ -167,7 +190,7 @@ def build_model(env_id: str, env_kwargs: dict[str, Any], config: SFTConfig, init
         raise ValueError(
             f"{init} acts on {model.action_space.shape} chunks of {model.observation_space}, the data needs "
             f"{venv.action_space.shape} of {venv.observation_space}: use --chunk-size {model.action_space.shape[0]} "
-            "or SFT a fresh model"
+            "and the observation mode it was trained on (--obs-mode, --instruction), or SFT a fresh model"
         )
     model.set_env(venv)
     return model
@@ -268,8 +291,11 @@ def train_sft(
     model = build_model(env_id, env_kwargs, config, init)
     policy = model.policy
     assert isinstance(policy, DVLAPolicy)
-    samples = load_chunk_samples(datasets, config.chunk_size, root=root, max_episodes=config.max_episodes)
+    samples = load_chunk_samples(datasets, config.chunk_size, root=root, max_episodes=config.max_episodes,
+                                 view=config.view)  # fmt: skip
+    samples = samples._replace(observations=channels_first(samples.observations, model.observation_space))
     check_samples_fit(samples, policy, model.observation_space)
+    envs = [(eid, {**kwargs, **config.view.make_kwargs()}) for eid, kwargs in envs]  # what the model acts in
     rng = np.random.default_rng(config.seed)
     th.manual_seed(config.seed)
     train_idx, val_idx = split_episodes(samples, config.val_fraction, rng)

@@ -113,6 +113,30 @@ def _stack(steps: list[Any]) -> Any:
     return np.stack(steps)
 
 
+class ExecutedActions:
+    """What the env executes for each stored label of an episode with reset seed ``seed`` (DART noise).
+
+    ``σ = action_noise > 0``: ``clip(a_t + ε_t, low, high)`` as float32, ``ε_t ~ N(0, σ² I)`` drawn in step order from
+    ``numpy.random.default_rng(seed)``; ``σ = 0``: the label itself, unchanged. Collection and the replay of stored
+    episodes (:mod:`sb3_dvla.data.views`) call the same object, so a replay executes the very actions the
+    collection did.
+    """
+
+    def __init__(self, space: gym.spaces.Space, seed: int, action_noise: float) -> None:
+        if action_noise > 0 and not isinstance(space, gym.spaces.Box):
+            raise ValueError(f"action_noise needs a Box action space, got {space}")
+        self.space, self.action_noise = space, float(action_noise)
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, label: Any) -> Any:
+        if self.action_noise <= 0:
+            return label  # the expert's own array, as before the option existed
+        assert isinstance(self.space, gym.spaces.Box)
+        action = np.asarray(label, dtype=np.float32)
+        noise = self.rng.normal(0.0, self.action_noise, action.shape)
+        return np.clip(action + noise, self.space.low, self.space.high).astype(np.float32)
+
+
 def run_episode(env: gym.Env, expert: Any, seed: int, action_noise: float = 0.0) -> tuple[dict[str, Any], bool, int]:
     """One expert episode: ``(arrays, success, variation seed)``; observations hold ``T + 1`` entries.
 
@@ -124,19 +148,13 @@ def run_episode(env: gym.Env, expert: Any, seed: int, action_noise: float = 0.0)
     obs, info = env.reset(seed=seed)
     variation = int(info.get("variation_seed", seed))  # envs without a seed pool: the reset seed itself
     expert.reset()
-    rng = np.random.default_rng(seed)
-    space = env.action_space
+    execute = ExecutedActions(env.action_space, seed, action_noise)
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     success = False
     while True:
         expert_action = expert.act(obs)
         action = np.asarray(expert_action, dtype=np.float32)
-        executed = expert_action  # without noise the env gets the expert's own array, as before the option
-        if action_noise > 0:
-            assert isinstance(space, gym.spaces.Box)
-            noise = rng.normal(0.0, action_noise, action.shape)
-            executed = np.clip(action + noise, space.low, space.high).astype(np.float32)
-        obs, reward, terminated, truncated, info = env.step(executed)
+        obs, reward, terminated, truncated, info = env.step(execute(expert_action))
         observations.append(obs)
         actions.append(action)
         rewards.append(float(reward))
