@@ -50,6 +50,7 @@ def norm_floor(min_std: float) -> dict[str, Any]:
 TASKS = ("reach-v3", "push-v3", "assembly-v3", "basketball-v3", "plate-slide-v3")  # the last three: not in MT10
 # the settings before early stopping and in-policy standardisation became the defaults state both switches off
 OFF = dict(patience=None, normalize_observations=False)
+PIXELS = dict(obs_mode="pixels+proprio", instruction=True)  #: the observation mode of the pixel settings
 SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs for DVLAPolicy
     "lr3e-4-e20-old-default": dict(learning_rate=3e-4, epochs=20, **OFF),
     "lr1e-3-e40": dict(learning_rate=1e-3, epochs=40, **OFF),
@@ -137,6 +138,16 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # augmentation on top of the defaults (obs-noise* above ran one-hot, without min_updates, and stopped at epoch
     # 22 on push-v3 from 10 demos): the defaults' 10-demo push-v3 model scores under the BC anchor (0.36 vs 0.56)
     **{f"soft2-min4000-noise{n}": dict(target_sigma=2.0, min_updates=4000, obs_noise=float(n)) for n in ("0.1", "0.3")},
+    # the defaults seeing the demos as the corner camera's 64² frames, the hand position and gripper, and the task's
+    # instruction instead of its one-hot id (sb3_dvla.data.views; MultimodalTokens: the from-scratch CNN), with
+    # DrQ's random shift of up to 4 pixels
+    "pixels-instr": dict(PIXELS, target_sigma=2.0, min_updates=4000, image_shift=4),
+    # the same with ImageNet EfficientNet-Lite0 (its wheel), frozen or fine-tuned, as the image encoder
+    **{
+        f"pixels-instr-{name}": dict(PIXELS, target_sigma=2.0, min_updates=4000, image_shift=4,
+                                     policy_kwargs=dict(features_extractor_kwargs=dict(image_encoder=encoder)))
+        for name, encoder in (("effnet", "efficientnet-lite0"), ("effnet-ft", "efficientnet-lite0-finetune"))
+    },  # fmt: skip
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
 # gradient-step floor: each states both, unless it sets them itself

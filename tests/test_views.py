@@ -126,3 +126,13 @@ def test_pixel_sft_from_the_cli_then_eval_in_its_own_mode(noisy_demos, tmp_path,
     assert "observation mode the model was trained on" in capsys.readouterr().err
     saved = json.loads((tmp_path / "eval" / "eval.json").read_text()) if (tmp_path / "eval").exists() else None
     assert saved is None  # refused before any episode ran
+
+
+def test_the_rollout_buffer_keeps_images_as_uint8():
+    from test_encoders import KWARGS, pixel_env
+
+    model = PPO("DVLAPolicy", pixel_env(), n_steps=4, batch_size=8, n_epochs=1, seed=0, policy_kwargs=KWARGS)
+    model.learn(8)
+    stored = model.rollout_buffer.observations
+    assert stored["image"].dtype == np.uint8 and stored["image"].shape == (4, 2, 3, 64, 64)
+    assert stored["image"].max() > 0 and stored["proprio"].dtype == np.float32  # frames, not zeros
