@@ -134,5 +134,5 @@ def test_the_rollout_buffer_keeps_images_as_uint8():
     model = PPO("DVLAPolicy", pixel_env(), n_steps=4, batch_size=8, n_epochs=1, seed=0, policy_kwargs=KWARGS)
     model.learn(8)
     stored = model.rollout_buffer.observations
-    assert stored["image"].dtype == np.uint8 and stored["image"].shape == (4, 2, 3, 64, 64)
+    assert stored["image"].dtype == np.uint8 and stored["image"].shape == (8, 3, 64, 64)  # flattened by the update
     assert stored["image"].max() > 0 and stored["proprio"].dtype == np.float32  # frames, not zeros
