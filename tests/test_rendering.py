@@ -57,6 +57,43 @@ def test_fast_frames_show_the_scene_and_follow_the_state():
     env.close()
 
 
+@pytest.mark.parametrize("task", ["reach-v3", "push-v3", "drawer-open-v3", "peg-insert-side-v3", "window-open-v3"])
+def test_a_shared_renderer_draws_another_envs_variation_as_its_own_would(task):
+    from sb3_dvla.envs.rendering import RendererCache
+
+    cache = RendererCache()
+    a, b = gym.make(f"sb3_dvla/MetaWorld-{task}"), gym.make(f"sb3_dvla/MetaWorld-{task}")
+    a.reset(seed=0)
+    b.reset(seed=7)  # another variation: objects and goal elsewhere
+    b.step(np.full((8, 4), 0.5, dtype=np.float32))
+    sim_a, sim_b = a.unwrapped._env, b.unwrapped._env
+    shared = cache.get(task, sim_a.model, 64, 64, "corner")
+    assert cache.get(task, sim_b.model, 64, 64, "corner") is shared and cache.made == 1
+    own = FastRenderer(sim_b.model, 64, 64, "corner")
+    frame = shared.render(sim_b.data)
+    assert np.array_equal(frame, own.render(sim_b.data)) and not np.array_equal(frame, shared.render(sim_a.data))
+    own.close()
+    cache.clear()
+    a.close()
+    b.close()
+
+
+def test_one_renderer_per_task_for_a_whole_multi_task_process():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_dvla.envs.rendering import SHARED
+
+    SHARED.clear()
+    made = SHARED.made
+    venv = make_vec_env("sb3_dvla/MetaWorld-MT10-v3", n_envs=6, seed=0, env_kwargs=dict(obs_mode="pixels"))
+    for seed in range(4):  # 24 episodes' first frames, over most of the 10 tasks
+        venv.seed(seed)
+        venv.reset()
+    tasks = {t for env in venv.envs for t in env.unwrapped._envs}  # the (env, task) scenes built
+    assert SHARED.made - made == len({venv.envs[0].unwrapped.tasks[t] for t in tasks}) < 4 * 6
+    venv.close()
+
+
 @pytest.mark.parametrize(
     ("kwargs", "keys"),
     [

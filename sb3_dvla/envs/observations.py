@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_dvla.envs.instructions import MAX_TOKENS, VOCABULARY, instruction, tokenize
-from sb3_dvla.envs.rendering import FastRenderer
+from sb3_dvla.envs.rendering import SHARED
 
 OBS_MODES = ("state", "pixels", "pixels+proprio")
 PROPRIO_DIMS = 4  #: hand position (3) and gripper opening (1): the first state floats of every Meta-World task
@@ -126,7 +126,6 @@ class ObservationModes(gym.ObservationWrapper):
         self.source, self.paraphrase = source, paraphrase
         self.state_dims, self.n_tasks = source.state_dims, source.n_tasks
         self.camera, self.image_size = camera, int(image_size)
-        self._renderers: dict[int, FastRenderer] = {}  # one per scene (a multi-task id has one per task)
         self.frames = 0  #: frames rendered (one per reset and per decision)
         keys: dict[str, spaces.Space] = {}
         if obs_mode != "state":
@@ -147,10 +146,7 @@ class ObservationModes(gym.ObservationWrapper):
     def frame(self) -> np.ndarray:
         """``(s, s, 3)`` uint8: the current scene from :attr:`camera`."""
         sim = self.source.sim()
-        renderer = self._renderers.get(id(sim.model))
-        if renderer is None:
-            renderer = FastRenderer(sim.model, self.image_size, self.image_size, self.camera)
-            self._renderers[id(sim.model)] = renderer
+        renderer = SHARED.get(self.source.task_name(), sim.model, self.image_size, self.image_size, self.camera)
         self.frames += 1
         return renderer.render(sim.data)
 
@@ -174,10 +170,7 @@ class ObservationModes(gym.ObservationWrapper):
         """A goal-conditioned suite's reward (Fetch), as its env computes it (HER and SB3's checker call it)."""
         return self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info)  # type: ignore[attr-defined]
 
-    def close(self) -> None:
-        for renderer in self._renderers.values():
-            renderer.close()
-        self._renderers.clear()
+    def close(self) -> None:  # the renderers are the process's (rendering.SHARED), other envs may draw with them
         super().close()
 
 

@@ -14,10 +14,19 @@ made afterwards (the env's own ``render()``) sees the same settings.
 
     renderer = FastRenderer(env.unwrapped._env.model, width=64, height=64, camera="corner")
     frame = renderer.render(env.unwrapped._env.data)   # (64, 64, 3) uint8
+
+Making a renderer is costly here (software EGL: about 1 s and 60 MB for a Meta-World scene, its textures uploaded
+into a new context), and an MT10 process with 16 envs meets 160 (env, task) scenes. :data:`SHARED` keeps one
+renderer per (scene, size, camera) for the whole process: envs of the same task hold identical models, and a
+frame reads every pose from ``mjData`` (``tests/test_rendering.py`` checks that a shared renderer draws another
+env's variation exactly as that env's own renderer would).
 """
 
 from __future__ import annotations
 
+import atexit
+from collections import OrderedDict
+from collections.abc import Hashable
 from typing import Any
 
 import numpy as np
@@ -57,7 +66,7 @@ class FastRenderer:
             raise ValueError(f"camera {camera!r} is not in the model; its cameras: {names}")
         model.vis.quality.offsamples = int(offsamples)
         model.vis.quality.shadowsize = int(shadow_size)
-        self.camera = camera
+        self.camera, self.model = camera, model
         self.renderer = mujoco.Renderer(model, int(height), int(width))
         flags = self.renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)
@@ -70,3 +79,50 @@ class FastRenderer:
 
     def close(self) -> None:
         self.renderer.close()
+
+
+def same_structure(a: Any, b: Any) -> bool:
+    """Whether two ``MjModel`` s are the same scene's (what a renderer of one needs to draw the other's data)."""
+    sizes = ("nq", "nv", "nbody", "ngeom", "nsite", "ncam", "nlight", "nmesh", "ntex", "nmat")
+    return all(getattr(a, n) == getattr(b, n) for n in sizes)
+
+
+class RendererCache:
+    """Process-wide :class:`FastRenderer` s, at most ``capacity``, the least recently used closed first.
+
+    :param capacity: renderers kept (an MT50 process meets 50 scenes).
+    """
+
+    def __init__(self, capacity: int = 64) -> None:
+        self.capacity = int(capacity)
+        self._renderers: OrderedDict[Hashable, FastRenderer] = OrderedDict()
+        self.made = 0  #: renderers made so far
+
+    def get(self, key: Hashable, model: Any, width: int, height: int, camera: str | int) -> FastRenderer:
+        """The renderer of scene ``key`` at this size and camera, made from ``model`` on first use (or when the
+        cached one is another scene's, :func:`same_structure`)."""
+        full = (key, int(width), int(height), camera)
+        renderer = self._renderers.get(full)
+        if renderer is None or not same_structure(renderer.model, model):
+            if renderer is not None:
+                renderer.close()
+            renderer = FastRenderer(model, width, height, camera)
+            if not self.made:  # after mujoco's GL module registered its own exit hook: this one runs first, while
+                atexit.register(self.clear)  # EGL is still there (a context freed at teardown errs)
+            self.made += 1
+        self._renderers[full] = renderer
+        self._renderers.move_to_end(full)
+        while len(self._renderers) > self.capacity:
+            self._renderers.popitem(last=False)[1].close()
+        return renderer
+
+    def clear(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+    def __len__(self) -> int:
+        return len(self._renderers)
+
+
+SHARED = RendererCache()  #: the renderers of this process's observation modes
