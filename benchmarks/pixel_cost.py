@@ -109,6 +109,11 @@ def disk_row() -> dict[str, Any] | None:
                 bytes_per_frame=round(total / frames, 1), gb_for_50_demos_x_10=round(total / 1e9, 3))  # fmt: skip
 
 
+def learn_line(r: dict[str, Any]) -> str:
+    cells = (r["wall_s"], r["decisions_per_s"], r["sim_steps_per_s"], r["peak_rss_gib"])
+    return f"| {r['mode']} | " + " | ".join(f"{c:.2f}" if c < 10 else f"{c:.1f}" for c in cells) + " |"
+
+
 def markdown(record: dict[str, Any]) -> str:
     lines = [
         "# Pixels + instruction against state: the cost (MT10)",
@@ -122,8 +127,7 @@ def markdown(record: dict[str, Any]) -> str:
         f"| one paper-group update, K = 2 ({record['decisions']:,} decisions) | wall s | decisions/s | "
         "simulator steps/s | peak RSS GiB |",
         "|---|---|---|---|---|",
-        *[f"| {r['mode']} | {r['wall_s']:.1f} | {r['decisions_per_s']:.1f} | {r['sim_steps_per_s']:.1f} | "
-          f"{r['peak_rss_gib']:.2f} |" for r in record["learn"]],  # fmt: skip
+        *[learn_line(r) for r in record["learn"]],
     ]
     state, pixels = record["learn"]
     lines += ["", f"Pixels + instruction run at {state['wall_s'] / pixels['wall_s']:.2f}x the speed of state."]

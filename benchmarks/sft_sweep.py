@@ -51,6 +51,15 @@ TASKS = ("reach-v3", "push-v3", "assembly-v3", "basketball-v3", "plate-slide-v3"
 # the settings before early stopping and in-policy standardisation became the defaults state both switches off
 OFF = dict(patience=None, normalize_observations=False)
 PIXELS = dict(obs_mode="pixels+proprio", instruction=True)  #: the observation mode of the pixel settings
+EFFNET = {"effnet": "efficientnet-lite0", "effnet-ft": "efficientnet-lite0-finetune"}  #: setting suffix -> encoder
+
+
+def pixel_setting(image_encoder: str) -> dict[str, Any]:
+    """The pixel defaults (``pixels-instr``) with another ``MultimodalTokens`` image encoder."""
+    extractor = dict(features_extractor_kwargs=dict(image_encoder=image_encoder))
+    return dict(PIXELS, target_sigma=2.0, min_updates=4000, image_shift=4, policy_kwargs=extractor)
+
+
 SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs for DVLAPolicy
     "lr3e-4-e20-old-default": dict(learning_rate=3e-4, epochs=20, **OFF),
     "lr1e-3-e40": dict(learning_rate=1e-3, epochs=40, **OFF),
@@ -143,11 +152,7 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # DrQ's random shift of up to 4 pixels
     "pixels-instr": dict(PIXELS, target_sigma=2.0, min_updates=4000, image_shift=4),
     # the same with ImageNet EfficientNet-Lite0 (its wheel), frozen or fine-tuned, as the image encoder
-    **{
-        f"pixels-instr-{name}": dict(PIXELS, target_sigma=2.0, min_updates=4000, image_shift=4,
-                                     policy_kwargs=dict(features_extractor_kwargs=dict(image_encoder=encoder)))
-        for name, encoder in (("effnet", "efficientnet-lite0"), ("effnet-ft", "efficientnet-lite0-finetune"))
-    },  # fmt: skip
+    **{f"pixels-instr-{name}": pixel_setting(encoder) for name, encoder in EFFNET.items()},
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
 # gradient-step floor: each states both, unless it sets them itself
