@@ -36,8 +36,8 @@ def model() -> PPO:
 def test_tokens_of_an_image_an_instruction_and_proprioception(model):
     extractor = model.policy.features_extractor
     assert isinstance(extractor, MultimodalTokens)
-    assert extractor.counts == {"image": 36, "instruction": 16, "proprio": 1}  # 64² -> 6 x 6 cells
-    assert extractor.token_shape == (53, 32) and model.policy.denoiser.n_cond_tokens == 54
+    assert extractor.counts == {"image": 16, "instruction": 16, "proprio": 1}  # 64² -> 4 x 4 cells
+    assert extractor.token_shape == (33, 32) and model.policy.denoiser.n_cond_tokens == 34
     assert model.observation_space["image"].shape == (3, 64, 64)  # SB3 transposed it to channel-first
 
 

@@ -28,14 +28,16 @@ from sb3_dvla.encoders.words import WordTokens
 
 
 class SmallCNN(nn.Module):
-    """Three strided convolutions, ``(B, c, h, w)`` -> ``(B, D, h', w')`` (64² -> 6 x 6 = 36 tokens)."""
+    """Three convolutions in the layout of SB3's ``NatureCNN`` (8x8 stride 4, 4x4 stride 2, 3x3 stride 1),
+    ``(B, c, h, w)`` -> ``(B, D, h', w')`` (64² -> 4 x 4 = 16 tokens). It replaced a 5x5 / 3x3 / 3x3 stride-2 stack
+    of 36 tokens, whose SFT steps took about 1.7x as long (a quick check: batch 256, one core)."""
 
     def __init__(self, channels: int, token_dim: int) -> None:
         super().__init__()
         self.net = nn.Sequential(
-            nn.Conv2d(channels, 32, 5, stride=2), nn.ReLU(),
-            nn.Conv2d(32, 64, 3, stride=2), nn.ReLU(),
-            nn.Conv2d(64, token_dim, 3, stride=2),
+            nn.Conv2d(channels, 32, 8, stride=4), nn.ReLU(),
+            nn.Conv2d(32, 64, 4, stride=2), nn.ReLU(),
+            nn.Conv2d(64, token_dim, 3, stride=1),
         )  # fmt: skip
 
     def forward(self, x: th.Tensor) -> th.Tensor:
