@@ -38,6 +38,7 @@ from sb3_dvla.normalization import ObsStandardizer
 from sb3_dvla.policy import DVLAPolicy
 from sb3_dvla.sft_loop import EarlyStopping, SFTEpochs, WeightAverage, snapshot
 from sb3_dvla.sft_plan import ProgressLines, SFTPlan, duration, stopping_text
+from sb3_dvla.sft_resume import RESUME_FILE, SFTState, load_state, restore_rngs, run_key, save_state
 
 DEFAULT_EPOCHS = 200  #: the epoch cap of ``SFTConfig(epochs=None)`` before ``min_updates`` raises it
 
@@ -246,6 +247,32 @@ def plan_sft(config: SFTConfig, n_train: int, n_val: int, episodes: int, seconds
                    limit)  # fmt: skip
 
 
+def resume(
+    state: SFTState | None,
+    policy: DVLAPolicy,
+    epochs: SFTEpochs,
+    rng: np.random.Generator,
+    history: list[dict[str, float]],
+    stopping: EarlyStopping | None,
+    keep: WeightAverage | None,
+    report: ProgressLines,
+) -> int:
+    """Load an interrupted run's ``state`` into this one (:mod:`sb3_dvla.sft_resume`); returns the first epoch
+    to train (1 without a state)."""
+    if state is None:
+        return 1
+    policy.load_state_dict(state.policy)
+    epochs.optimizer.load_state_dict(state.optimizer)
+    restore_rngs(state, rng)
+    history[:] = state.history
+    if stopping is not None:
+        stopping.best = state.best
+    if keep is not None and state.window is not None:
+        keep.window.extend(state.window)
+    report.start -= state.seconds  # time limits and the record count the earlier sessions' training too
+    return state.epoch + 1
+
+
 def save_best(model: PPO, checkpoints: CheckpointFolder, best: tuple[int, dict[str, th.Tensor]]) -> int:
     """Write ``best.zip`` with the best epoch's weights ``best = (epoch, state dict)``, then put the model's own
     weights back; returns that epoch."""
@@ -334,8 +361,13 @@ def train_sft(
     # None: each kept epoch's own weights, no copies (WeightAverage checks any other value)
     keep = WeightAverage(config.average_last) if config.average_last != 1 else None
     stopped_by, best_saved = plan.limit, None
-    bar = tqdm(total=plan.max_updates, desc="sft", unit="step", disable=not config.progress_bar)
-    for epoch in range(1, plan.epochs + 1):
+    resume_path, key = checkpoints.folder / RESUME_FILE, run_key(datasets, config, init)
+    first = resume(load_state(resume_path, key), policy, epochs, rng, history, stopping, keep, report)
+    if first > 1 and config.report_every:
+        print(f"resuming from {resume_path}: epoch {first - 1} done", flush=True)
+    bar = tqdm(total=plan.max_updates, initial=(first - 1) * plan.steps_per_epoch, desc="sft", unit="step",
+               disable=not config.progress_bar)  # fmt: skip
+    for epoch in range(first, plan.epochs + 1):
         row = epochs.epoch(epoch, train_idx, val_idx)
         history.append(row)
         bar.update(plan.steps_per_epoch)
@@ -355,6 +387,10 @@ def train_sft(
             checkpoints.save_epoch(model, epoch)
             if stopping is not None and stopping.best is not None and stopping.best[1] != best_saved:
                 best_saved = save_best(model, checkpoints, stopping.best[1:])
+            save_state(resume_path, key, SFTState(
+                epoch, report.elapsed(), history, snapshot(policy), epochs.optimizer.state_dict(),
+                rng.bit_generator.state, th.random.get_rng_state(), stopping.best if stopping is not None else None,
+                list(keep.window) if keep is not None else None))  # fmt: skip
         report(epoch, row, stopping.best_value() if stopping is not None else None)
         if stop:
             break
@@ -365,6 +401,7 @@ def train_sft(
         best_epoch = len(history)
         if keep is not None:
             policy.load_state_dict(keep.mean())
+    resume_path.unlink(missing_ok=True)  # the run is over: nothing left to resume
     policy.set_training_mode(False)
     if policy.reference is not None:  # entropy_term="reference_kl": the SFT result is its own KL reference
         policy.reset_reference()

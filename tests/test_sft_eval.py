@@ -96,6 +96,35 @@ def test_sft_learns_the_demonstrated_chunks(target_data, tmp_path, target_sigma)
     assert model.num_timesteps == 32
 
 
+def test_an_interrupted_sft_run_resumes_exactly(target_data, tmp_path, monkeypatch):
+    root, dataset_id = target_data
+    config = SFTConfig(epochs=6, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=3,
+                       min_updates=0, average_last=2, checkpoint_every=1, report_every=0, progress_bar=False,
+                       policy_kwargs=dict(n_bins=8))  # fmt: skip
+    full = train_sft([dataset_id], tmp_path / "full.zip", root=root, config=config)
+    original = SFTEpochs.epoch
+
+    def cut(self, epoch, *args):
+        if epoch == 4:
+            raise KeyboardInterrupt  # the session ends during epoch 4
+        return original(self, epoch, *args)
+
+    monkeypatch.setattr(SFTEpochs, "epoch", cut)
+    with pytest.raises(KeyboardInterrupt):
+        train_sft([dataset_id], tmp_path / "cut.zip", root=root, config=config)
+    resume_file = tmp_path / "cut.checkpoints" / "resume.pt"
+    assert resume_file.exists()
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match="another SFT run"):
+        train_sft([dataset_id], tmp_path / "cut.zip", root=root, config=replace(config, learning_rate=1e-3))
+    resumed = train_sft([dataset_id], tmp_path / "cut.zip", root=root, config=config)
+    timing = ("epoch_seconds", "samples_per_second")
+    rows = [[{k: v for k, v in r.items() if k not in timing} for r in run.history] for run in (full, resumed)]
+    assert rows[0] == rows[1] and resumed.best_epoch == full.best_epoch and not resume_file.exists()
+    a, b = (PPO.load(tmp_path / name).policy.state_dict() for name in ("full.zip", "cut.zip"))
+    assert all(th.equal(a[k], b[k]) for k in a)
+
+
 def test_early_stopping_keeps_the_best_validation_epoch(target_data, tmp_path, monkeypatch):
     root, dataset_id = target_data
     config = SFTConfig(epochs=40, batch_size=32, learning_rate=3e-3, chunk_size=2, train_steps=(1, 2), patience=1,
