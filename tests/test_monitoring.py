@@ -221,3 +221,24 @@ def test_group_curve_and_draw_curves_are_plot_learning_curves(tmp_path):
     draw_curves({label: points}, tmp_path / "again.png", window=10)
     assert (tmp_path / "again.json").read_text() == (tmp_path / "wall.json").read_text()
     assert (tmp_path / "again.png").stat().st_size > 0 and points["t"][-1] == 39.0
+
+
+def test_per_task_keys_of_mt50_names_reach_the_csv_past_the_console_table(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    from sb3_dvla.callbacks.metrics import PER_TASK_EXCLUDE
+
+    logger = configure(str(tmp_path), ["stdout", "csv"])
+    names = ("button-press-topdown-v3", "button-press-topdown-wall-v3")  # equal in SB3's 36-character cut
+    for i, name in enumerate(names):
+        logger.record(f"rollout/success_rate/{name}", float(i), exclude=PER_TASK_EXCLUDE)
+    logger.record("rollout/ep_len_mean", 3.0)
+    logger.dump(0)  # without the exclusion: "Key ... truncated ... that already exists"
+    logger.close()
+    row = pd.read_csv(tmp_path / "progress.csv").iloc[0]
+    assert [row[f"rollout/success_rate/{n}"] for n in names] == [0.0, 1.0]
+    with pytest.raises(ValueError, match="truncated"):  # what the exclusion avoids
+        clash = configure(str(tmp_path / "clash"), ["stdout"])
+        for name in names:
+            clash.record(f"rollout/success_rate/{name}", 1.0)
+        clash.dump(0)

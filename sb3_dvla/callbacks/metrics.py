@@ -7,6 +7,8 @@ Logged (through the model's SB3 logger, so rl-zoo's ``--tensorboard-log`` and ``
 - ``rollout/success_rate/<task>``: success over the last ``window`` finished episodes of each task
   (``info["task_name"]``, ``info["task_id"]`` or ``info["task"]``; SB3 itself logs the overall
   ``rollout/success_rate``);
+  (the per-task keys go to TensorBoard and CSV, not to the console table: SB3 cuts its keys at 36 characters, and
+  MT50's task names would collide there, e.g. ``button-press-topdown-v3`` / ``button-press-topdown-wall-v3``);
 - ``rollout/env_steps``: simulator steps so far (``Σ info["chunk_steps"]``; one per decision for unchunked envs);
 - ``rollout/dropped_episodes``: episodes ended by a lost env worker so far (``info["episode_dropped"]``,
   :class:`sb3_dvla.RayVecEnv`), once there is one;
@@ -39,6 +41,9 @@ from stable_baselines3.common.utils import obs_as_tensor
 
 from sb3_dvla.diffusion.distribution import n_counted
 from sb3_dvla.policy import DVLAPolicy
+
+#: the logger formats per-task keys skip: SB3's console table ("stdout", "log") cuts keys at 36 characters
+PER_TASK_EXCLUDE = ("stdout", "log")
 
 
 def _task_name(info: dict[str, Any]) -> str | None:
@@ -85,7 +90,7 @@ class DVLAMetrics(BaseCallback):
         if self.dropped_episodes:
             self.logger.record("rollout/dropped_episodes", self.dropped_episodes)
         for task, values in sorted(self.successes.items()):
-            self.logger.record(f"rollout/success_rate/{task}", float(np.mean(values)))
+            self.logger.record(f"rollout/success_rate/{task}", float(np.mean(values)), exclude=PER_TASK_EXCLUDE)
         policy = self.model.policy
         if not isinstance(policy, DVLAPolicy):
             return
@@ -105,7 +110,7 @@ class DVLAMetrics(BaseCallback):
         spec = policy.steps.to_spec()
         if isinstance(spec, dict):
             for task, k in spec.items():
-                self.logger.record(f"dvla/denoising_steps/{task}", int(k))
+                self.logger.record(f"dvla/denoising_steps/{task}", int(k), exclude=PER_TASK_EXCLUDE)
         else:
             self.logger.record("dvla/denoising_steps/all", int(spec))  # type: ignore[arg-type]
 
