@@ -94,6 +94,12 @@ def _headline() -> tuple[str, ...]:
     return text, _summary(summary), history, _summary(history_summary)
 
 
+def _mt50() -> tuple[str, ...]:
+    from report_mt50 import mt50_page
+
+    return (mt50_page(RL_RESULTS),)
+
+
 def _bc_tune() -> tuple[str, ...]:
     from report_bc_tune import BC_TUNE_OUT, bc_tune_page
 
@@ -133,6 +139,7 @@ PAGES: tuple[Page, ...] = (
         _headline,
         "rl_results.py --only headline, test_pool.py",
     ),
+    Page("MT50 RL from the joint SFT", ("rl/mt50.md",), _mt50, "rl_results.py --only mt50"),
     Page("BC-Gaussian re-tuning", ("bc_tune/results.md", "bc_tune/summary.json"), _bc_tune, "rl_results.py"),
     Page("published figures against the test pool", ("test_pool/results.md",), _test_pool, "test_pool.py"),
     *(
