@@ -90,12 +90,12 @@ def summary_lines(found: list[dict[str, Any]], sft: dict[str, float], rl: list[d
         out.append(f"- {label}: SFT {start:.3f} -> RL {np.mean(after):.3f} ({n_seeds(len(found))}); RL - SFT on the "
                    f"same {episodes:,} episodes per seed: {per_seed} ({spread}).")  # fmt: skip
     goal = "met" if np.mean(means) >= GOAL else "not met"
+    walls = [f"s{r['run']['seed']} {r['train_wall_seconds'] / 3600:.2f} h" for r in found]
     out += [
         f"- lowest task: SFT {low_sft} {sft[low_sft]:.2f}; after RL (mean over seeds) {low_rl} {mean_rl[low_rl]:.2f}.",
         f"- goal (>= {GOAL:.2f} average after RL, greedy): {goal} at {np.mean(means):.3f}.",
         f"- budget per seed: {found[0]['decisions']:,} decisions, {np.mean([r['sim_steps'] for r in found]):,.0f} "
         "simulator steps (mean).",
-        "- training wall time per seed (one core, beside other jobs): " + ", ".join(
-            f"s{r['run']['seed']} {r['train_wall_seconds'] / 3600:.2f} h" for r in found) + ".",  # fmt: skip
+        "- training wall time per seed (one core, beside other jobs): " + ", ".join(walls) + ".",
     ]
     return out
