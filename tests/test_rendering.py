@@ -131,6 +131,12 @@ def test_one_frame_per_decision_and_the_instruction_replaces_the_task_id():
     np.testing.assert_array_equal(obs["proprio"], env.unwrapped._env(3).sim()._get_obs()[:4].astype(np.float32))
     held_out = gym.make("sb3_dvla/MetaWorld-MT10-v3", instruction=True, paraphrase=1, fixed_task=3)
     assert np.array_equal(held_out.reset(seed=0)[0]["instruction"], tokenize(instruction("door-open-v3", 1)))
+    control = gym.make("sb3_dvla/MetaWorld-MT10-v3", instruction=True, instruction_task="reach-v3", fixed_task=3)
+    assert np.array_equal(control.reset(seed=0)[0]["instruction"], tokenize(instruction("reach-v3")))  # not door-open
+    with pytest.raises(KeyError, match="no instruction"):
+        gym.make("sb3_dvla/MetaWorld-MT10-v3", instruction=True, instruction_task="fly-v3")
+    with pytest.raises(ValueError, match="needs instruction=True"):
+        gym.make("sb3_dvla/MetaWorld-MT10-v3", instruction_task="reach-v3")
     with pytest.raises(ValueError, match="obs_mode must be one of"):
         gym.make("sb3_dvla/MetaWorld-reach-v3", obs_mode="rgb")
     with pytest.raises(ValueError, match="needs instruction=True"):

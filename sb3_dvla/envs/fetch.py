@@ -31,6 +31,7 @@ def make_fetch(
     camera: str = "external_camera_0",
     image_size: int = 64,
     paraphrase: int | None = None,
+    instruction_task: str | None = None,
     **kwargs: Any,
 ) -> gym.Env:
     """Entry point of ``sb3_dvla/Fetch<Task>-v4``.
@@ -40,13 +41,13 @@ def make_fetch(
     :param reward: ``"sparse"`` (1 at the first success, then terminate) or ``"dense"`` (negative goal distance).
     :param episode_steps: inner-step limit.
     :param seed_pool: variation seeds: ``"train"``, ``"eval"`` or a list.
-    :param obs_mode, instruction, camera, image_size, paraphrase: the observation mode
+    :param obs_mode, instruction, camera, image_size, paraphrase, instruction_task: the observation mode
         (:mod:`sb3_dvla.envs.observations`; ``state`` there is ``observation`` and ``desired_goal``).
     :param kwargs: passed to the gymnasium-robotics env (``render_mode``, ``width``, ``height``, ...).
     """
     from sb3_dvla.envs.observations import fetch_source, observation_wrapper
 
-    views = dict(camera=camera, image_size=image_size, paraphrase=paraphrase)
+    views = dict(camera=camera, image_size=image_size, paraphrase=paraphrase, instruction_task=instruction_task)
     observation_wrapper(obs_mode, instruction, **views)  # checks the mode now
     if task not in TASKS:
         raise ValueError(f"unknown Fetch task {task!r}; valid tasks: {', '.join(TASKS)}")

@@ -196,6 +196,7 @@ def make_metaworld(
     camera: str = "corner",
     image_size: int = 64,
     paraphrase: int | None = None,
+    instruction_task: str | None = None,
     **task_kwargs: Any,
 ) -> gym.Env:
     """Entry point of ``sb3_dvla/MetaWorld-<task>``, ``-MT10-v3`` and ``-MT50-v3``: seeded, chunked, success reward.
@@ -212,13 +213,14 @@ def make_metaworld(
     :param instruction: the task's instruction tokens instead of the one-hot task id.
     :param camera: the camera of ``image``; ``image_size``: its side in pixels.
     :param paraphrase: with ``instruction``, a held-out paraphrase ``0..2`` (evaluation of language).
+    :param instruction_task: with ``instruction``, another task's instruction shown instead (a control).
     :param task_kwargs: ``render_mode``, ``camera_name``, ``width``, ``height``; ``fixed_task`` for MT10/MT50.
     :raises ValueError: for an unknown backend or observation mode, or rendering kwargs or observation modes on the
         EnvPool backend.
     """
     from sb3_dvla.envs.observations import metaworld_source, observation_wrapper
 
-    views = dict(camera=camera, image_size=image_size, paraphrase=paraphrase)
+    views = dict(camera=camera, image_size=image_size, paraphrase=paraphrase, instruction_task=instruction_task)
     observe = observation_wrapper(obs_mode, instruction, **views)  # None: today's Box
     if backend not in BACKENDS:
         raise ValueError(f"unknown Meta-World backend {backend!r}: use backend='metaworld' (Farama's env, the "

@@ -33,7 +33,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_dvla.envs.instructions import MAX_TOKENS, VOCABULARY, instruction, tokenize
+from sb3_dvla.envs.instructions import MAX_TOKENS, VOCABULARY, tokenize
+from sb3_dvla.envs.instructions import instruction as instruction_of  # `instruction` is also a flag here
 from sb3_dvla.envs.rendering import SHARED
 
 OBS_MODES = ("state", "pixels", "pixels+proprio")
@@ -104,7 +105,11 @@ class ObservationModes(gym.ObservationWrapper):
     :param camera: the camera frames are drawn from.
     :param image_size: ``s``, the square frame's side.
     :param paraphrase: with ``instruction``, the held-out paraphrase ``0..2`` instead of the training instruction.
-    :raises ValueError: for an unknown mode, a paraphrase without instructions, or a camera the scene lacks.
+    :param instruction_task: with ``instruction``, show this task's instruction instead of the running task's (a
+        control: a policy that reads its instruction should then do that task, or fail).
+    :raises ValueError: for an unknown mode, a paraphrase or instruction task without instructions, or a camera the
+        scene lacks.
+    :raises KeyError: for an ``instruction_task`` without an instruction.
     """
 
     def __init__(
@@ -116,6 +121,7 @@ class ObservationModes(gym.ObservationWrapper):
         camera: str = "corner",
         image_size: int = 64,
         paraphrase: int | None = None,
+        instruction_task: str | None = None,
     ) -> None:
         super().__init__(env)
         self.obs_mode, self.instruction = check_obs_mode(obs_mode), bool(instruction)
@@ -123,7 +129,11 @@ class ObservationModes(gym.ObservationWrapper):
             raise ValueError("paraphrase picks a held-out instruction: it needs instruction=True")
         if paraphrase is not None and paraphrase not in (0, 1, 2):
             raise ValueError(f"paraphrase must be 0, 1 or 2 (three held-out paraphrases per task), got {paraphrase!r}")
-        self.source, self.paraphrase = source, paraphrase
+        if instruction_task is not None:
+            if not instruction:
+                raise ValueError("instruction_task picks the instruction shown: it needs instruction=True")
+            instruction_of(instruction_task)  # raises KeyError for a task without an instruction
+        self.source, self.paraphrase, self.instruction_task = source, paraphrase, instruction_task
         self.state_dims, self.n_tasks = source.state_dims, source.n_tasks
         self.camera, self.image_size = camera, int(image_size)
         self.frames = 0  #: frames rendered (one per reset and per decision)
@@ -159,7 +169,8 @@ class ObservationModes(gym.ObservationWrapper):
         if self.obs_mode == "state":
             out["state"] = source.state(observation)
         if self.instruction:
-            out["instruction"] = tokenize(instruction(source.task_name(), self.paraphrase))
+            shown = self.instruction_task or source.task_name()
+            out["instruction"] = tokenize(instruction_of(shown, self.paraphrase))
         elif self.n_tasks and source.task_id is not None:
             out["task_id"] = source.task_id(observation)
         for key in source.goals:
@@ -176,9 +187,11 @@ class ObservationModes(gym.ObservationWrapper):
 
 def observation_wrapper(obs_mode: str = "state", instruction: bool = False, **kwargs: Any) -> Any:
     """``None`` for today's observation (``state`` without instruction), else a function that wraps a composed
-    stack in :class:`ObservationModes` with ``kwargs`` (``source``, ``camera``, ``image_size``, ``paraphrase``)."""
+    stack in :class:`ObservationModes` with ``kwargs`` (``source``, ``camera``, ``image_size``, ``paraphrase``,
+    ``instruction_task``)."""
     if check_obs_mode(obs_mode) == "state" and not instruction:
-        if kwargs.get("paraphrase") is not None:
-            raise ValueError("paraphrase picks a held-out instruction: it needs instruction=True")
+        for key in ("paraphrase", "instruction_task"):
+            if kwargs.get(key) is not None:
+                raise ValueError(f"{key} picks the instruction shown: it needs instruction=True")
         return None
     return lambda env: ObservationModes(env, obs_mode, instruction, **kwargs)
