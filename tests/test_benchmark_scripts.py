@@ -122,3 +122,27 @@ def test_a_chain_is_each_run_a_continuation_starts_from_in_order(benchmarks_on_p
     assert [n for n in names if n in SELECTED] == list(SELECTED)
     firsts = [chain(run)[0] for run in SELECTED]
     assert {f.rpartition("-s")[0] for f in firsts} <= {g.name for g in GROUPS}
+
+
+def test_the_language_page_pairs_each_variant_with_the_training_instruction(benchmarks_on_path):
+    from pixel_language import VARIANTS, markdown, shown
+
+    tasks = ("reach-v3", "push-v3")
+    assert shown("paraphrase 2", 0, tasks) == dict(paraphrase=2) and shown("training", 1, tasks) == {}
+    assert shown("control", 1, tasks) == dict(instruction_task="reach-v3")  # the next task, wrapping around
+    outcomes = {"training": ("1111", "1100"), "paraphrase 0": ("1111", "1000"), "control": ("0000", "0100")}
+    rows = [dict(variant=v, fixed_task=t, task=f"MT10/{tasks[t]}", outcomes=o, success_rate=o.count("1") / 4)
+            for v, pair in outcomes.items() for t, o in enumerate(pair)]  # fmt: skip
+    page = markdown(dict(model="m.zip", episodes=4, rows=rows))
+    assert "| reach | 1.00 | 1.00 | - | - | 0.00 |" in page and len(VARIANTS) == 5
+    assert "- paraphrase 0 - training: -0.125 ± 0.125" in page  # one of 8 paired episodes lost
+    assert "- control - training: -0.625 ±" in page and "paraphrase 1 -" not in page  # not run: no line
+
+
+def test_the_pixel_cost_row_counts_decisions_and_simulator_steps(benchmarks_on_path):
+    from pixel_cost import learn_line, learn_row
+
+    row = learn_row("pixels+proprio, instruction", 32)  # 2 decisions per env of 16: no episode ends
+    assert row["decisions"] == 32 and row["sim_steps"] == 8 * 32 and row["extractor"] == "MultimodalTokens"
+    assert 0 < row["peak_rss_gib"] < 24 and row["decisions_per_s"] > 0
+    assert learn_line(row).startswith("| pixels+proprio, instruction | ")
