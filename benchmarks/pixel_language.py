@@ -112,7 +112,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=RESULTS / "pixel_language_rows.json", help="rows store (resume)")
     args = parser.parse_args()
     rows = evaluate(args.model, args.episodes, args.out)
-    model = str(args.model.resolve().relative_to(ROOT)) if args.model.resolve().is_relative_to(ROOT) else str(args.model)
+    path = args.model.resolve()
+    model = str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(args.model)
     record = dict(model=model, env=ENV, episodes=args.episodes, rows=rows, machine=machine())
     publish("pixel_language", record, markdown)
 
