@@ -62,6 +62,7 @@ def evaluate(model_path: Path, episodes: int, store: Path) -> list[dict[str, Any
                                  seed=0, env_kwargs=shown(variant, t, tasks))[0]  # fmt: skip
             done.append(dict(asdict(row), variant=variant, shown=shown(variant, t, tasks)))
             print(variant, row.task, row.success_rate, flush=True)
+            store.parent.mkdir(parents=True, exist_ok=True)
             store.write_text(json.dumps(done, indent=1))
     return done
 
@@ -109,7 +110,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", type=Path, default=MODEL)
     parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--out", type=Path, default=RESULTS / "pixel_language_rows.json", help="rows store (resume)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=ROOT / "logs" / "pixel_language_rows.json",
+        help="rows store, to resume (not committed)",
+    )
     args = parser.parse_args()
     rows = evaluate(args.model, args.episodes, args.out)
     path = args.model.resolve()
