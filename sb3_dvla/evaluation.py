@@ -373,21 +373,26 @@ def view_kwargs(model: BaseAlgorithm) -> dict[str, Any]:
     return {k: trained[k] for k in VIEW_KEYS if k in trained}
 
 
+def sb3_layout(space: gym.spaces.Space) -> gym.spaces.Space:
+    """``space`` as SB3 hands it to a policy: channel-last image boxes transposed (``VecTransposeImage``)."""
+    from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+    from stable_baselines3.common.vec_env import VecTransposeImage
+
+    if isinstance(space, gym.spaces.Dict):
+        return gym.spaces.Dict({k: sb3_layout(s) for k, s in space.spaces.items()})
+    if isinstance(space, gym.spaces.Box) and is_image_space(space) and not is_image_space_channels_first(space):
+        return VecTransposeImage.transpose_space(space)
+    return space
+
+
 def check_model_sees(model: BaseAlgorithm, unit: TaskUnit, env_kwargs: Mapping[str, Any]) -> None:
     """:raises ValueError: if ``unit``'s env with ``env_kwargs`` observes another space than the model, saying
     which kwargs to pass."""
-    from stable_baselines3.common.preprocessing import is_image_space
-    from stable_baselines3.common.vec_env import VecTransposeImage
-
     kwargs = {**env_kwargs, **({"fixed_task": unit.fixed_task} if unit.fixed_task is not None else {})}
     env = gym.make(unit.env_id, **kwargs, chunk_size=model.action_space.shape[0])  # type: ignore[index]
     space = env.observation_space
     env.close()
-    if isinstance(space, gym.spaces.Dict):  # SB3 transposes channel-last images, as the model's env was
-        space = gym.spaces.Dict({k: VecTransposeImage.transpose_space(s) if is_image_space(s) and s.shape[-1] in
-                                 (1, 3, 4) else s for k, s in space.spaces.items()})  # fmt: skip
-    elif is_image_space(space) and space.shape[-1] in (1, 3, 4):  # type: ignore[index]
-        space = VecTransposeImage.transpose_space(space)  # type: ignore[arg-type]
+    space = sb3_layout(space)  # SB3 transposed the model's env's channel-last images
     if space != model.observation_space:
         raise ValueError(f"the model observes {model.observation_space}, {unit.env_id} with env_kwargs "
                          f"{dict(env_kwargs)} gives {space}: pass the observation mode the model was trained on "

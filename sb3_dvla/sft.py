@@ -361,8 +361,8 @@ def train_sft(
     # None: each kept epoch's own weights, no copies (WeightAverage checks any other value)
     keep = WeightAverage(config.average_last) if config.average_last != 1 else None
     stopped_by, best_saved = plan.limit, None
-    resume_path, key = checkpoints.folder / RESUME_FILE, run_key(datasets, config, init)
-    first = resume(load_state(resume_path, key), policy, epochs, rng, history, stopping, keep, report)
+    resume_path, run_id = checkpoints.folder / RESUME_FILE, run_key(datasets, config, init)
+    first = resume(load_state(resume_path, run_id), policy, epochs, rng, history, stopping, keep, report)
     if first > 1 and config.report_every:
         print(f"resuming from {resume_path}: epoch {first - 1} done", flush=True)
     bar = tqdm(total=plan.max_updates, initial=(first - 1) * plan.steps_per_epoch, desc="sft", unit="step",
@@ -387,9 +387,9 @@ def train_sft(
             checkpoints.save_epoch(model, epoch)
             if stopping is not None and stopping.best is not None and stopping.best[1] != best_saved:
                 best_saved = save_best(model, checkpoints, stopping.best[1:])
-            save_state(resume_path, key, SFTState(
+            save_state(resume_path, run_id, SFTState(
                 epoch, report.elapsed(), history, snapshot(policy), epochs.optimizer.state_dict(),
-                rng.bit_generator.state, th.random.get_rng_state(), stopping.best if stopping is not None else None,
+                dict(rng.bit_generator.state), th.random.get_rng_state(), stopping.best if stopping is not None else None,
                 list(keep.window) if keep is not None else None))  # fmt: skip
         report(epoch, row, stopping.best_value() if stopping is not None else None)
         if stop:

@@ -180,7 +180,8 @@ class ViewCache:
     def save(self, episode: int, seed: int, observations: dict[str, np.ndarray]) -> None:
         buffer = io.BytesIO()
         length = len(next(iter(observations.values())))
-        np.savez_compressed(buffer, __seed=np.int64(seed), __length=np.int64(length), **observations)
+        arrays: dict[str, Any] = dict(observations, __seed=np.int64(seed), __length=np.int64(length))
+        np.savez_compressed(buffer, **arrays)
         atomic_write_bytes(self.path(episode), buffer.getvalue())
 
     def bytes_on_disk(self) -> int:
