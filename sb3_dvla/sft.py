@@ -387,9 +387,10 @@ def train_sft(
             checkpoints.save_epoch(model, epoch)
             if stopping is not None and stopping.best is not None and stopping.best[1] != best_saved:
                 best_saved = save_best(model, checkpoints, stopping.best[1:])
+            best = stopping.best if stopping is not None else None
             save_state(resume_path, run_id, SFTState(
                 epoch, report.elapsed(), history, snapshot(policy), epochs.optimizer.state_dict(),
-                dict(rng.bit_generator.state), th.random.get_rng_state(), stopping.best if stopping is not None else None,
+                dict(rng.bit_generator.state), th.random.get_rng_state(), best,
                 list(keep.window) if keep is not None else None))  # fmt: skip
         report(epoch, row, stopping.best_value() if stopping is not None else None)
         if stop:
