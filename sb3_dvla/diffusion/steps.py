@@ -92,10 +92,11 @@ class DenoisingSteps:
         """``(B,)`` int64 task ids read from a raw observation batch."""
         if isinstance(obs, dict):
             if self.task_key not in obs:
-                raise ValueError(
-                    f"per-task denoising_steps reads obs[{self.task_key!r}], but the observation has keys "
-                    f"{sorted(obs)}; set task_key= to the key holding the task id"
-                )
+                fix = ("an instruction observation has no task id: decode every task with one K, e.g. "
+                       "--policy-kwargs \"dict(denoising_steps=2)\"" if "instruction" in obs
+                       else "set task_key= to the key holding the task id")  # fmt: skip
+                raise ValueError(f"per-task denoising_steps reads obs[{self.task_key!r}], but the observation has "
+                                 f"keys {sorted(obs)}; {fix}")  # fmt: skip
             raw = obs[self.task_key]
         else:
             if self.task_slice is None:
