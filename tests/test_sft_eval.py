@@ -447,6 +447,11 @@ def test_evaluate_model_with_its_own_per_task_steps():
     assert [steps.for_task(t) for t in (0, 3, 7, None)] == [1, 2, 4, 4]
     with pytest.raises(ValueError, match="no entry"):
         DenoisingSteps({0: 1}, n_tokens=8, schedule="cosine").for_task(5)
+    words = {"image": th.zeros(1, 3, 8, 8), "instruction": th.ones(1, 16)}  # no task id to key a K on
+    with pytest.raises(ValueError, match=r"one K, e\.g\. --policy-kwargs"):
+        steps.task_ids(words)
+    with pytest.raises(ValueError, match="set task_key="):
+        steps.task_ids({"state": th.zeros(1, 3)})
     env = gym.make("sb3_dvla/TargetChunkDict-v0", chunk_size=2)
     model = PPO("DVLAPolicy", env, seed=0, policy_kwargs=dict(n_bins=8, denoising_steps={0: 1, "default": 4}))
     rows = evaluate_model(model, ["sb3_dvla/TargetChunkDict-v0"], None, 4, modes=("deterministic",), n_envs=2)
