@@ -308,6 +308,9 @@ K4_TRAJECTORY = "dict(denoising_steps=4, log_prob_mode='trajectory', value_learn
 DEFAULTS = SFT / "defaults"
 MT10_DEFAULTS = {demos: DEFAULTS / f"MetaWorld-MT10-v3-{demos}demos.zip" for demos in (10, 50)}
 MT50_DEFAULTS = DEFAULTS / "MetaWorld-MT50-v3-50demos.zip"
+#: the joint MT10 SFT on 50 demos per task seen as pixels + proprio + instruction (mt10_sft.py --settings pixels-instr)
+PIXEL_SFT = ROOT / "benchmarks" / "results" / "mt10_sft" / "50demos" / "models" / "joint-pixels-instr.zip"
+PIXEL_VIEW = {"obs_mode": "'pixels+proprio'", "instruction": "True"}  #: its observation mode, as rl-zoo's --env-kwargs
 FETCH_DEFAULTS = {env: DEFAULTS / f"{env.split('/')[1]}-50demos.zip" for env in (PICK, PUSH)}
 ONE_TASK_DEFAULTS = {  # the one-task cells' tasks: SFT zip, BC anchor (sb3-dvla bc on the same demos)
     REACH_MT1: (DEFAULTS / "MetaWorld-reach-v3-50demos.zip", DEFAULTS / "MetaWorld-reach-v3-50demos-bc.pt"),
@@ -343,6 +346,13 @@ def headline(name: str, env_id: str, decisions: int, **kwargs: Any) -> Group:
     kwargs.setdefault("eval_episodes", None if all_tasks else MT1_EPISODES)
     paired = "sft" in kwargs or "bc" in kwargs
     return Group("headline", f"hl-{name}", env_id, decisions, resumable_from=0, paired_sft=paired, **kwargs)
+
+
+def pixel_group(name: str, task: dict[str, str]) -> Group:
+    """Issue 45's RL from the pixel SFT (:data:`PIXEL_SFT`, seen through :data:`PIXEL_VIEW`), ``--only px``."""
+    group = headline(f"px-{name}-sft50-k2", MT10, MT1_DECISIONS, sft=PIXEL_SFT, policy_kwargs=K2,
+                     env_kwargs={**task, **PIXEL_VIEW})  # fmt: skip
+    return replace(group, only="px")
 
 
 def headline_groups() -> tuple[Group, ...]:
@@ -613,6 +623,9 @@ GROUPS: tuple[Group, ...] = (
         only="mt50",
         vec_env="envpool",
     ),
+    # issue 45: RL from the joint MT10 SFT on pixels + proprio + instruction (Farama's env, FastRenderer frames): the
+    # YAML's default recipe (8 envs x 64 decisions per update) at K = 2 on reach-v3 and push-v3 pinned, and on MT10
+    *(pixel_group(name, task) for task, name in ((REACH_TASK, "reach"), (PUSH_TASK, "push"), ({}, "mt10"))),
 )
 
 

@@ -51,6 +51,7 @@ Protocol:
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import os
 import sys
@@ -109,7 +110,7 @@ def execute(run: Run, episodes: int) -> dict:
 
     from sb3_dvla import DVLAPolicy
     from sb3_dvla.cli import main as cli
-    from sb3_dvla.evaluation import TaskUnit, evaluate_model, evaluate_units, task_units
+    from sb3_dvla.evaluation import VIEW_KEYS, TaskUnit, evaluate_model, evaluate_units, task_units
 
     th.set_num_threads(1)
     log_dir = run_dir(run)
@@ -127,6 +128,9 @@ def execute(run: Run, episodes: int) -> dict:
     model = PPO.load(path, device="cpu")
     start = time.perf_counter()
     eval_kwargs: dict[str, Any] = dict(modes=MODES, n_envs=10, seed=0)
+    view = {k: ast.literal_eval(v) for k, v in run.env_kwargs.items() if k in VIEW_KEYS}
+    if view:  # a pixel / instruction run: evaluated in the observation mode it trained in
+        eval_kwargs["env_kwargs"] = view
     fixed = run.env_kwargs.get("fixed_task")
     units = [TaskUnit(run.env_id, int(fixed))] if fixed is not None else task_units([run.env_id])
     if isinstance(model.policy, DVLAPolicy):  # each task decodes with the model's own K
