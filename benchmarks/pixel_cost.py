@@ -95,9 +95,9 @@ def disk_row() -> dict[str, Any] | None:
     view = View(**MODES["pixels+proprio, instruction"])
     ids = [f"sb3_dvla/metaworld-mt10-v3/task{t}-50-expert-v0" for t in range(10)]
     caches = [ViewCache(DATASETS, d, view) for d in ids]
+    if not all(any(c.folder.glob("*.npz")) for c in caches):
+        return None  # not built for every task (mt10_sft.py --demos 50 --settings pixels-instr builds them)
     files = [p for c in caches for p in c.folder.glob("*.npz")]
-    if len(files) < 500:
-        return None
     import numpy as np
 
     frames = 0
@@ -130,7 +130,12 @@ def markdown(record: dict[str, Any]) -> str:
         *[learn_line(r) for r in record["learn"]],
     ]
     state, pixels = record["learn"]
-    lines += ["", f"Pixels + instruction run at {state['wall_s'] / pixels['wall_s']:.2f}x the speed of state."]
+    lines += ["", f"Pixels + instruction run at {state['wall_s'] / pixels['wall_s']:.2f}x the speed of state.",
+              "", f"Peak RSS against issue 45's target of 4 GiB for the whole training process: "
+              f"{'met' if pixels['peak_rss_gib'] <= 4 else 'not met'} at {pixels['peak_rss_gib']:.2f} GiB. The state "
+              f"run, whose rollout buffer holds 16,384 x 49 floats, already peaks at {state['peak_rss_gib']:.2f} GiB "
+              "(16 MT10 envs, each building the Meta-World scene of every task it meets); the pixel rollout's uint8 "
+              "frames are 16,384 x 12,288 bytes (0.2 GB)."]  # fmt: skip
     disk = record.get("disk")
     if disk:
         lines += ["", f"Disk: {disk['demos']} cached MT10 demos ({disk['frames']:,} frames) take "

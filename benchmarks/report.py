@@ -158,6 +158,7 @@ PAGES: tuple[Page, ...] = (
             ("envpool_verify", "envpool_verify"),
             ("ray_throughput", "ray_throughput"),
             ("render_cost", "render_cost"),
+            ("pixel_cost", "pixel_cost"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/
