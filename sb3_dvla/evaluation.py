@@ -26,6 +26,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from sb3_dvla.data.views import VIEW_KEYS
 from sb3_dvla.envs.seeding import pool_name
 from sb3_dvla.protocol import CHOICE_POOL, REPORT_POOL, TestLedger
 
@@ -361,9 +362,6 @@ def evaluate_model(
                          "each model is evaluated on the test pool once")  # fmt: skip
     with ledger.once(model, name or type(model).__name__):  # claimed after the run, before anyone sees its figures
         return _evaluate_dvla(model, units, steps, episodes, **kwargs)
-
-
-VIEW_KEYS = ("obs_mode", "instruction", "camera", "image_size")  #: the env kwargs of an observation mode
 
 
 def view_kwargs(model: BaseAlgorithm) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import io
 import zipfile
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +80,9 @@ class View:
             camera=kwargs.get("camera"),
             image_size=int(kwargs.get("image_size", 64)),
         )
+
+
+VIEW_KEYS = tuple(f.name for f in fields(View))  #: the env kwargs that name an observation mode
 
 
 def observation_layer(env: gym.Env) -> Any:
