@@ -4,6 +4,7 @@ plain ``pytest`` run: the file name does not start with ``test_``)."""
 from __future__ import annotations
 
 import logging
+import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -32,6 +33,20 @@ def local_ray() -> Iterator[None]:
              runtime_env=runtime_env)  # fmt: skip
     yield
     ray.shutdown()
+
+
+def kill(actor: object, timeout: float = 30.0) -> None:
+    """Kill ``actor`` and return once it is dead: ``ray.kill`` only sends the request, and a call made just
+    after it can still be answered by the old process (CI saw this), which would hide the loss under test."""
+    ray.kill(actor, no_restart=True)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            ray.get(actor.pid.remote(), timeout=timeout)  # type: ignore[attr-defined]
+        except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"actor still answers {timeout} s after ray.kill")
 
 
 def test_same_steps_as_dummy_vec_env():
@@ -66,7 +81,7 @@ class KillShard(BaseCallback):
     def _on_step(self) -> bool:
         self.dropped_infos += sum(bool(i.get("episode_dropped")) for i in self.locals["infos"])
         if self.n_calls == self.at:
-            ray.kill(self.venv.actors[0], no_restart=True)
+            kill(self.venv.actors[0])
         return True
 
 
@@ -91,7 +106,7 @@ def test_lost_actor_is_restarted_and_its_episodes_dropped():
 def test_lost_actor_during_a_query_drops_at_the_next_step():
     inner = RayVecEnv([scripted_env] * 2, n_workers=2)
     inner.reset()
-    ray.kill(inner.actors[1], no_restart=True)
+    kill(inner.actors[1])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         assert inner.get_attr("pool", indices=[1])[0] == tuple(range(10))
@@ -105,7 +120,7 @@ def test_lost_actor_during_a_query_drops_at_the_next_step():
 def test_restart_limit_raises():
     inner = RayVecEnv([scripted_env] * 2, n_workers=1, max_restarts=0)
     inner.reset()
-    ray.kill(inner.actors[0], no_restart=True)
+    kill(inner.actors[0])
     with pytest.raises(RuntimeError, match="lost after 0 restarts"):
         inner.step(np.zeros((2, 2), dtype=np.float32))
 
