@@ -10,7 +10,8 @@ Rows:
   on ``sb3_dvla/MetaWorld-MT10-v3`` (Farama's env: EnvPool has no pixels), once with the state observation and once
   with ``obs_mode="pixels+proprio", instruction=True`` (``MultimodalTokens``: the from-scratch CNN), each in a
   fresh process on one torch thread: wall seconds, decisions/s, simulator steps/s (the executed inner steps,
-  ``info["chunk_steps"]``), and the process's peak RSS (``ru_maxrss``);
+  ``info["chunk_steps"]``), and the process's peak RSS (``ru_maxrss``); both again with ``max_scenes=2`` (each env
+  keeps two task scenes, :class:`sb3_dvla.envs.metaworld.MetaWorldMultiTask`);
 - **disk**: the cached pixel views of the MT10 50-demo datasets (``sb3_dvla.data.views``), bytes per demo and per
   frame, where ``mt10_sft.py --settings pixels-instr`` built them.
 
@@ -33,9 +34,13 @@ from typing import Any
 from common import RESULTS, machine, publish  # benchmarks/common.py
 
 ENV = "sb3_dvla/MetaWorld-MT10-v3"
+PIXELS: dict[str, Any] = dict(obs_mode="pixels+proprio", instruction=True)
+SCENES = 2  #: the bounded rows' max_scenes (MetaWorldMultiTask: task scenes kept per env)
 MODES: dict[str, dict[str, Any]] = {
     "state": {},
-    "pixels+proprio, instruction": dict(obs_mode="pixels+proprio", instruction=True),
+    "pixels+proprio, instruction": PIXELS,
+    f"state, max_scenes={SCENES}": dict(max_scenes=SCENES),
+    f"pixels+proprio, instruction, max_scenes={SCENES}": dict(PIXELS, max_scenes=SCENES),
 }
 DATASETS = RESULTS / "mt10_sft" / "datasets"
 
@@ -129,13 +134,25 @@ def markdown(record: dict[str, Any]) -> str:
         "|---|---|---|---|---|",
         *[learn_line(r) for r in record["learn"]],
     ]
-    state, pixels = record["learn"]
+    rows = {r["mode"]: r for r in record["learn"]}
+    state, pixels = rows["state"], rows["pixels+proprio, instruction"]
     lines += ["", f"Pixels + instruction run at {state['wall_s'] / pixels['wall_s']:.2f}x the speed of state.",
-              "", f"Peak RSS against issue 45's target of 4 GiB for the whole training process: "
-              f"{'met' if pixels['peak_rss_gib'] <= 4 else 'not met'} at {pixels['peak_rss_gib']:.2f} GiB. The state "
-              f"run, whose rollout buffer holds 16,384 x 49 floats, already peaks at {state['peak_rss_gib']:.2f} GiB "
-              "(16 MT10 envs, each building the Meta-World scene of every task it meets); the pixel rollout's uint8 "
-              "frames are 16,384 x 12,288 bytes (0.2 GB)."]  # fmt: skip
+              "", f"Peak RSS against issue 45's target of 4 GiB for the whole training process, with every task "
+              f"scene kept: {'met' if pixels['peak_rss_gib'] <= 4 else 'not met'} at {pixels['peak_rss_gib']:.2f} "
+              f"GiB. The state run, whose rollout buffer holds 16,384 x 49 floats, already peaks at "
+              f"{state['peak_rss_gib']:.2f} GiB: 16 MT10 envs, each building the Meta-World scene (about 21 MB) of "
+              "every task it meets; the pixel rollout's uint8 frames are 16,384 x 12,288 bytes (0.2 GB)."]  # fmt: skip
+    bounded = {m: r for m, r in rows.items() if "max_scenes" in m}
+    if bounded:
+        b_state = next(r for m, r in bounded.items() if m.startswith("state"))
+        b_pixels = next(r for m, r in bounded.items() if m.startswith("pixels"))
+        n = b_pixels["mode"].rsplit("=", 1)[1]
+        lines += ["", f"With `max_scenes={n}` (each env keeps its {n} most recent task scenes and rebuilds the others "
+                  f"when an episode needs them; the same episodes), pixels + instruction peak at "
+                  f"{b_pixels['peak_rss_gib']:.2f} GiB ({'met' if b_pixels['peak_rss_gib'] <= 4 else 'not met'}) at "
+                  f"{b_pixels['wall_s'] / pixels['wall_s']:.2f}x the wall time of keeping every scene, and state at "
+                  f"{b_state['peak_rss_gib']:.2f} GiB ({b_state['wall_s'] / state['wall_s']:.2f}x its wall "
+                  "time)."]  # fmt: skip
     disk = record.get("disk")
     if disk:
         lines += ["", f"Disk: {disk['demos']} cached MT10 demos ({disk['frames']:,} frames) take "

@@ -12,6 +12,7 @@ Meta-World's declared bounds, so the space is unbounded), or ``Box(39 + N,)`` fo
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -113,21 +114,36 @@ class MetaWorldMultiTask(gym.Env):
     name the task. ``fixed_task`` pins the task (one env per task, see :func:`make_metaworld_vec_env`).
     Per-task envs are built on first use (building all 50 takes tens of seconds).
 
+    Each built task holds its MuJoCo scene, about 21 MB (meshes, their BVH, textures): 16 MT10 envs that met every
+    task hold 160 of them, 3.4 GB. ``max_scenes`` keeps at most that many per env, the least recently used closed
+    when another is built (a rebuild costs about 0.2 s, once per episode whose task was evicted). A seeded reset
+    does not depend on the scene's history (``tests/test_metaworld_scenes.py``), and the seed pool seeds every
+    reset, so episodes are the same as with all scenes kept. An unseeded reset of a new or rebuilt scene seeds it
+    from this env's generator (a kept scene's continues its own).
+
     :param benchmark: ``"MT10"`` or ``"MT50"``.
     :param fixed_task: task index to always use, or ``None`` to sample.
+    :param max_scenes: task scenes kept at once (``None``: all that were met).
+    :raises ValueError: for an unknown benchmark, a ``fixed_task`` out of range or ``max_scenes`` below 1.
     """
 
     metadata = {"render_modes": ["rgb_array"]}  # noqa: RUF012
 
-    def __init__(self, benchmark: str = "MT10", fixed_task: int | None = None, **task_kwargs: Any) -> None:
+    def __init__(
+        self, benchmark: str = "MT10", fixed_task: int | None = None, max_scenes: int | None = None, **task_kwargs: Any
+    ) -> None:
         if benchmark not in BENCHMARKS:
             raise ValueError(f"unknown benchmark {benchmark!r}; use one of {sorted(BENCHMARKS)}")
         self.tasks = BENCHMARKS[benchmark]
         if fixed_task is not None and not 0 <= fixed_task < len(self.tasks):
             raise ValueError(f"fixed_task must be in [0, {len(self.tasks)}), got {fixed_task}")
+        if max_scenes is not None and int(max_scenes) < 1:
+            raise ValueError(f"max_scenes must be >= 1 (task scenes kept per env) or None (all), got {max_scenes}")
         self.fixed_task = fixed_task
+        self.max_scenes = None if max_scenes is None else int(max_scenes)
         self._task_kwargs = task_kwargs
-        self._envs: dict[int, MetaWorldTask] = {}
+        self._envs: OrderedDict[int, MetaWorldTask] = OrderedDict()  # least recently used first
+        self.scenes_built = 0  #: task scenes built so far (rebuilds included)
         self._current = 0
         n = len(self.tasks)
         self.observation_space = spaces.Box(-np.inf, np.inf, (STATE_DIM + n,), dtype=np.float32)
@@ -140,14 +156,25 @@ class MetaWorldMultiTask(gym.Env):
         return STATE_DIM, STATE_DIM + len(self.tasks)
 
     def build_tasks(self) -> None:
-        """Build every task's env now (they are built on first use; a long run has them all)."""
+        """Build every task's env now (they are built on first use; a long run has them all).
+
+        :raises ValueError: with ``max_scenes`` below the number of tasks (they could not all be kept).
+        """
+        if self.max_scenes is not None and self.max_scenes < len(self.tasks):
+            raise ValueError(f"build_tasks() keeps all {len(self.tasks)} scenes: max_scenes={self.max_scenes} "
+                             "allows fewer (use max_scenes=None)")  # fmt: skip
         for task_id in range(len(self.tasks)):
             self._env(task_id)
 
     def _env(self, task_id: int) -> MetaWorldTask:
-        if task_id not in self._envs:
-            self._envs[task_id] = MetaWorldTask(self.tasks[task_id], **self._task_kwargs)
-        return self._envs[task_id]
+        env = self._envs.get(task_id)
+        if env is None:
+            env = self._envs[task_id] = MetaWorldTask(self.tasks[task_id], **self._task_kwargs)
+            self.scenes_built += 1
+            while self.max_scenes is not None and len(self._envs) > self.max_scenes:
+                self._envs.popitem(last=False)[1].close()
+        self._envs.move_to_end(task_id)
+        return env
 
     def _obs(self, state: np.ndarray) -> np.ndarray:
         one_hot = np.zeros(len(self.tasks), dtype=np.float32)
@@ -160,6 +187,8 @@ class MetaWorldMultiTask(gym.Env):
             self._current = self.fixed_task
         else:
             self._current = int(self.np_random.integers(len(self.tasks)))
+        if seed is None and self._current not in self._envs:  # a new scene's generator: from this env's (Meta-World
+            seed = int(self.np_random.integers(2**31))  # would seed it from the OS's entropy)
         state, info = self._env(self._current).reset(seed=seed)
         return self._obs(state), {**info, "task_id": self._current}
 
@@ -214,7 +243,8 @@ def make_metaworld(
     :param camera: the camera of ``image``; ``image_size``: its side in pixels.
     :param paraphrase: with ``instruction``, a held-out paraphrase ``0..2`` (evaluation of language).
     :param instruction_task: with ``instruction``, another task's instruction shown instead (a control).
-    :param task_kwargs: ``render_mode``, ``camera_name``, ``width``, ``height``; ``fixed_task`` for MT10/MT50.
+    :param task_kwargs: ``render_mode``, ``camera_name``, ``width``, ``height``; ``fixed_task`` and ``max_scenes``
+        (:class:`MetaWorldMultiTask`: task scenes kept per env) for MT10/MT50.
     :raises ValueError: for an unknown backend or observation mode, or rendering kwargs or observation modes on the
         EnvPool backend.
     """
@@ -238,6 +268,9 @@ def make_metaworld(
         return EnvPoolEnv(task, chunk_size=chunk_size, reward=reward, episode_steps=episode_steps,
                           seed_pool=seed_pool, **task_kwargs)  # fmt: skip
     check_episode_limit(episode_steps)
+    if "max_scenes" in task_kwargs and task not in BENCHMARKS:
+        raise ValueError(f"max_scenes bounds the task scenes of MT10 / MT50; {task!r} is one task (one scene): "
+                         "drop max_scenes")  # fmt: skip
     base: gym.Env = (
         MetaWorldMultiTask(task, **task_kwargs) if task in BENCHMARKS else MetaWorldTask(task, **task_kwargs)
     )
