@@ -76,11 +76,13 @@ def learn_row(mode: str, decisions: int) -> dict[str, Any]:
     start = time.perf_counter()
     model.learn(decisions, callback=[GroupAdvantage(), counter])
     wall = time.perf_counter() - start
+    scenes = sum(int(env.unwrapped.scenes_built) for env in venv.venv.envs)  # type: ignore[attr-defined]
     venv.close()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB -> GiB
     return dict(mode=mode, decisions=model.num_timesteps, sim_steps=counter.steps, wall_s=round(wall, 1),
                 decisions_per_s=round(model.num_timesteps / wall, 1), sim_steps_per_s=round(counter.steps / wall, 1),
-                peak_rss_gib=round(peak, 2), extractor=type(model.policy.features_extractor).__name__)  # fmt: skip
+                peak_rss_gib=round(peak, 2), scenes_built=scenes,
+                extractor=type(model.policy.features_extractor).__name__)  # fmt: skip
 
 
 def frame_rows(frames: int) -> list[dict[str, Any]]:
@@ -152,7 +154,8 @@ def markdown(record: dict[str, Any]) -> str:
                   f"{b_pixels['peak_rss_gib']:.2f} GiB ({'met' if b_pixels['peak_rss_gib'] <= 4 else 'not met'}) at "
                   f"{b_pixels['wall_s'] / pixels['wall_s']:.2f}x the wall time of keeping every scene, and state at "
                   f"{b_state['peak_rss_gib']:.2f} GiB ({b_state['wall_s'] / state['wall_s']:.2f}x its wall "
-                  "time)."]  # fmt: skip
+                  f"time). The 16 envs built {b_pixels['scenes_built']} task scenes in the bounded pixel run, "
+                  f"{pixels['scenes_built']} with every scene kept."]  # fmt: skip
     disk = record.get("disk")
     if disk:
         lines += ["", f"Disk: {disk['demos']} cached MT10 demos ({disk['frames']:,} frames) take "

@@ -6,6 +6,9 @@ all 50 tasks), and the seed pool seeds every reset of the suite ids.
 
 from __future__ import annotations
 
+import gc
+import weakref
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -74,6 +77,20 @@ def test_unseeded_resets_of_rebuilt_scenes_are_reproducible_and_vary():
     for task in repeated:  # a rebuilt scene does not restart its constructor's stream: another variation
         rows = first[[i for i, t in enumerate(tasks) if t == task]]
         assert len({row.tobytes() for row in rows}) == len(rows), f"task {task} repeated a variation"
+
+
+def test_an_evicted_scene_is_freed_at_once():
+    """No reference cycle keeps a closed scene (its ~21 MB) until Python's cyclic collector runs."""
+    env = MetaWorldMultiTask("MT10", fixed_task=0, max_scenes=1)
+    env.reset(seed=0)
+    scene = weakref.ref(env._envs[0].sim())
+    gc.disable()
+    try:
+        env.fixed_task = 1
+        env.reset(seed=0)  # builds task 1's scene, closes task 0's
+        assert scene() is None, "the evicted scene is still referenced"
+    finally:
+        gc.enable()
 
 
 def test_bad_max_scenes_say_what_to_change():

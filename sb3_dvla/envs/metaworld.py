@@ -105,6 +105,7 @@ class MetaWorldTask(gym.Env):
 
     def close(self) -> None:
         self._env.close()
+        metaworld_fast.unbind(self._env)  # no cycle left: the scene is freed with this env
 
 
 class MetaWorldMultiTask(gym.Env):

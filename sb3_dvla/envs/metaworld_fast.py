@@ -220,9 +220,21 @@ def combined_observation(env: Any) -> np.ndarray:
     return out
 
 
+BOUND = ("touching_object", "_get_curr_obs_combined_no_goal")  #: the env attributes :func:`bind` sets
+
+
 def bind(env: Any) -> None:
     """Bind :func:`touching_object` and :func:`combined_observation` to a raw Meta-World env and
-    :func:`install` :class:`DirectRotation` and :func:`tolerance`."""
+    :func:`install` :class:`DirectRotation` and :func:`tolerance`.
+
+    The bound methods reference ``env`` from its own ``__dict__``: a cycle, which only Python's cyclic collector
+    would free (with the MuJoCo scene, about 21 MB). :func:`unbind` breaks it when the env closes."""
     env.touching_object = types.MethodType(touching_object, env)
     env._get_curr_obs_combined_no_goal = types.MethodType(combined_observation, env)
     install()
+
+
+def unbind(env: Any) -> None:
+    """Undo :func:`bind`'s methods on ``env`` (a closed env is then freed as soon as it is dropped)."""
+    for name in BOUND:
+        env.__dict__.pop(name, None)
