@@ -439,6 +439,31 @@ def bc_tune_groups() -> tuple[Group, ...]:
     )  # fmt: skip
 
 
+SWEEP_RECORD = ROOT / "benchmarks" / "results" / "sweep.json"  #: benchmarks/sweep.py's: its trials, best, budget
+
+
+def sweep_groups(record: Path = SWEEP_RECORD) -> tuple[Group, ...]:
+    """Issue 46's comparison (``--only sweep``): ``sweep-push-best``, the settings of ``benchmarks/sweep.py``'s best
+    trial, and ``sweep-push-recipe``, the paper-group recipe, each from push-v3's 10-demo SFT at the trials' budget
+    on EnvPool, 200 evaluation episodes; none while the study has no complete trial."""
+    sweep = json.loads(record.read_text()) if record.exists() else {}
+    if sweep.get("best") is None:
+        return ()
+    p, decisions = sweep["best"]["params"], int(sweep["decisions"])
+    callbacks = [{"sb3_dvla.GroupAdvantage": {}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}]
+    if p["critic_warmup"]:
+        callbacks.insert(0, {"sb3_dvla.CriticWarmup": {"n_updates": p["critic_warmup"]}})
+    tuned = {**GROUP, "learning_rate": repr(p["learning_rate"]), "clip_range": repr(p["clip_range"]),
+             "vec_env_wrapper": repr([{"sb3_dvla.VariationGroups": {"group_size": p["group_size"]}}]),
+             "callback": repr(callbacks)}  # fmt: skip
+    common: dict[str, Any] = dict(sft=ONE_TASK_DEFAULTS[PUSH_MT1][0], eval_episodes=MT1_EPISODES, resumable_from=0,
+                                  paired_sft=True, vec_env="envpool")  # fmt: skip
+    policy = f"dict(denoising_steps={p['denoising_steps']}, temperature={p['temperature']!r})"
+    best = Group("sweep", "sweep-push-best", PUSH_MT1, decisions, policy_kwargs=policy, hyperparams=tuned, **common)
+    recipe = Group("sweep", "sweep-push-recipe", PUSH_MT1, decisions, policy_kwargs=K2, hyperparams=GROUP, **common)
+    return best, recipe
+
+
 #: every group, in launch order within a seed (the ``--only`` set first)
 GROUPS: tuple[Group, ...] = (
     mt10("mt10", "mt10-hybrid"),
@@ -626,6 +651,7 @@ GROUPS: tuple[Group, ...] = (
     # issue 45: RL from the joint MT10 SFT on pixels + proprio + instruction (Farama's env, FastRenderer frames): the
     # YAML's default recipe (8 envs x 64 decisions per update) at K = 2 on reach-v3 and push-v3 pinned, and on MT10
     *(pixel_group(name, task) for task, name in ((REACH_TASK, "reach"), (PUSH_TASK, "push"), ({}, "mt10"))),
+    *sweep_groups(),
 )
 
 

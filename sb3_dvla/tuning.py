@@ -120,11 +120,56 @@ def objective(self: ExperimentManager, trial: optuna.Trial) -> float:
     if suite_of(self.env_name.gym_id)[0] in ("metaworld", "fetch"):  # the suites with seed pools
         self.eval_env_kwargs = {"seed_pool": "validation", **(self.eval_env_kwargs or {})}
     hyperparams_opt.HYPERPARAMS_SAMPLER[self.algo] = lambda *_args: params
+    self._dvla_trial = True  # type: ignore[attr-defined]  # create_envs: this trial's training envs have groups
     try:
         return _objective(self, trial)
     finally:
         self.specified_callbacks, self.vec_env_wrapper, self.eval_env_kwargs = saved
         hyperparams_opt.HYPERPARAMS_SAMPLER[self.algo] = sampler
+        self._dvla_trial = False  # type: ignore[attr-defined]
+
+
+_create_envs: Callable[..., Any] = ExperimentManager.create_envs
+
+
+def create_envs(self: ExperimentManager, n_envs: int, eval_env: bool = False, no_log: bool = False) -> Any:
+    """rl-zoo's ``create_envs``; while optimising, only a trial's training envs get ``VariationGroups`` (a
+    training device): rl-zoo's one-env set-up env (read for its spaces) and a trial's eval env (one env by default)
+    would refuse groups, and groups of eval episodes would repeat variations."""
+    if not self.optimize_hyperparameters or (getattr(self, "_dvla_trial", False) and not eval_env):
+        return _create_envs(self, n_envs, eval_env, no_log)
+    wrapper, self.vec_env_wrapper = self.vec_env_wrapper, without_groups(self.vec_env_wrapper)
+    try:
+        return _create_envs(self, n_envs, eval_env, no_log)
+    finally:
+        self.vec_env_wrapper = wrapper
+
+
+def without_groups(wrapper: Callable[[Any], Any] | None) -> Callable[[Any], Any] | None:
+    """rl-zoo's ``vec_env_wrapper`` (``rl_zoo3.utils.get_wrapper_class``'s ``wrap_env``, which applies its
+    ``wrapper_classes`` with their ``wrapper_kwargs``) without :class:`sb3_dvla.VariationGroups`; ``None`` when
+    nothing else is left.
+
+    :raises TypeError: for a wrapper that is not rl-zoo's ``wrap_env`` (its wrappers cannot be read).
+    """
+    from sb3_dvla.envs.groups import VariationGroups
+
+    if wrapper is None:
+        return None
+    cells = dict(zip(wrapper.__code__.co_freevars, [c.cell_contents for c in wrapper.__closure__ or ()], strict=True))
+    if "wrapper_classes" not in cells or "wrapper_kwargs" not in cells:
+        raise TypeError(f"cannot read the wrappers of {wrapper!r} (not rl-zoo's get_wrapper_class output)")
+    kept = [(cls, kw) for cls, kw in zip(cells["wrapper_classes"], cells["wrapper_kwargs"], strict=True)
+            if not (isinstance(cls, type) and issubclass(cls, VariationGroups))]  # fmt: skip
+    if not kept:
+        return None
+
+    def wrap_env(env: Any) -> Any:
+        for cls, kwargs in kept:
+            env = cls(env, **kwargs)
+        return env
+
+    return wrap_env
 
 
 def heartbeat_storage(storage: Any) -> Any:
@@ -163,8 +208,9 @@ def hyperparameters_optimization(self: ExperimentManager) -> None:
 
 
 def install() -> None:
-    """Make rl-zoo's ``--optimize`` use :func:`objective` and :func:`hyperparameters_optimization`; the hook
-    module :mod:`sb3_dvla.zoo_optimize` calls it."""
+    """Make rl-zoo's ``--optimize`` use :func:`objective`, :func:`create_envs` and
+    :func:`hyperparameters_optimization`; the hook module :mod:`sb3_dvla.zoo_optimize` calls it."""
     ExperimentManager.objective = objective  # type: ignore[method-assign]
+    ExperimentManager.create_envs = create_envs  # type: ignore[method-assign]
     ExperimentManager.hyperparameters_optimization = hyperparameters_optimization  # type: ignore[method-assign]
     print("sb3_dvla.tuning: rl-zoo's --optimize samples DVLA settings (sb3_dvla.tuning.sample_dvla_params)", flush=True)

@@ -146,3 +146,34 @@ def test_the_pixel_cost_row_counts_decisions_and_simulator_steps(benchmarks_on_p
     assert row["decisions"] == 32 and row["sim_steps"] == 8 * 32 and row["extractor"] == "MultimodalTokens"
     assert 0 < row["peak_rss_gib"] < 24 and row["decisions_per_s"] > 0
     assert learn_line(row).startswith("| pixels+proprio, instruction | ")
+
+
+def test_the_sweeps_best_trial_becomes_a_run_with_its_settings(benchmarks_on_path, tmp_path):
+    """benchmarks/sweep.py picks the best complete trial; experiments.sweep_groups trains it beside the recipe."""
+    import ast
+
+    from experiments import GROUP, K2, sweep_groups
+    from sweep import best_trial, markdown
+
+    params = dict(learning_rate=2e-5, clip_range=0.3, denoising_steps=4, temperature=0.9, group_size=16,
+                  critic_warmup=5)  # fmt: skip
+    trials = [
+        dict(number=0, state="COMPLETE", value=0.6, params={**params, "clip_range": 0.1}, seconds=100.0),
+        dict(number=1, state="PRUNED", value=0.9, params=params, seconds=50.0),
+        dict(number=2, state="COMPLETE", value=0.8, params=params, seconds=120.0),
+        dict(number=3, state="COMPLETE", value=0.8, params={**params, "clip_range": 0.2}, seconds=9.0),
+    ]
+    best = best_trial(trials)
+    assert best is not None and best["number"] == 2  # pruned trials never win; ties go to the earlier trial
+    record = tmp_path / "sweep.json"
+    assert sweep_groups(record) == ()  # no study yet: no runs
+    record.write_text(json.dumps(dict(best=best, decisions=131072)))
+    tuned, recipe = sweep_groups(record)
+    assert (tuned.decisions, tuned.vec_env, recipe.policy_kwargs, recipe.hyperparams) == (131072, "envpool", K2, GROUP)
+    assert tuned.policy_kwargs == "dict(denoising_steps=4, temperature=0.9)" and tuned.sft == recipe.sft
+    hp = tuned.hyperparams
+    assert (float(hp["learning_rate"]), float(hp["clip_range"])) == (2e-5, 0.3)
+    assert ast.literal_eval(hp["vec_env_wrapper"]) == [{"sb3_dvla.VariationGroups": {"group_size": 16}}]
+    assert ast.literal_eval(hp["callback"])[0] == {"sb3_dvla.CriticWarmup": {"n_updates": 5}}
+    page = markdown(dict(protocol="p", sft="s.zip", trials=trials, best=best, comparison=[]))
+    assert "Best trial: 2, validation success 0.800" in page and "Not run yet" in page
