@@ -76,7 +76,7 @@ def learn_row(mode: str, decisions: int) -> dict[str, Any]:
     start = time.perf_counter()
     model.learn(decisions, callback=[GroupAdvantage(), counter])
     wall = time.perf_counter() - start
-    scenes = sum(int(env.unwrapped.scenes_built) for env in venv.venv.envs)  # type: ignore[attr-defined]
+    scenes = sum(int(n) for n in venv.get_attr("scenes_built"))  # every env's MetaWorldMultiTask
     venv.close()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB -> GiB
     return dict(mode=mode, decisions=model.num_timesteps, sim_steps=counter.steps, wall_s=round(wall, 1),
