@@ -7,6 +7,7 @@ A run's settings are its group's; its name is ``<group>-s<seed>``. ``runs(seeds,
 
 from __future__ import annotations
 
+import ast
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -450,7 +451,7 @@ def sweep_groups(record: Path = SWEEP_RECORD) -> tuple[Group, ...]:
     if sweep.get("best") is None:
         return ()
     p, decisions = sweep["best"]["params"], int(sweep["decisions"])
-    callbacks = [{"sb3_dvla.GroupAdvantage": {}}, {"sb3_dvla.DVLAMetrics": {"window": 100}}]
+    callbacks = ast.literal_eval(GROUP["callback"])  # the recipe's, with the trial's critic warm-up first
     if p["critic_warmup"]:
         callbacks.insert(0, {"sb3_dvla.CriticWarmup": {"n_updates": p["critic_warmup"]}})
     tuned = {**GROUP, "learning_rate": repr(p["learning_rate"]), "clip_range": repr(p["clip_range"]),

@@ -220,17 +220,18 @@ def combined_observation(env: Any) -> np.ndarray:
     return out
 
 
-BOUND = ("touching_object", "_get_curr_obs_combined_no_goal")  #: the env attributes :func:`bind` sets
+#: the env methods :func:`bind` replaces, and their replacements
+BOUND: dict[str, Any] = {"touching_object": touching_object, "_get_curr_obs_combined_no_goal": combined_observation}
 
 
 def bind(env: Any) -> None:
-    """Bind :func:`touching_object` and :func:`combined_observation` to a raw Meta-World env and
+    """Bind :func:`touching_object` and :func:`combined_observation` to a raw Meta-World env (:data:`BOUND`) and
     :func:`install` :class:`DirectRotation` and :func:`tolerance`.
 
     The bound methods reference ``env`` from its own ``__dict__``: a cycle, which only Python's cyclic collector
     would free (with the MuJoCo scene, about 21 MB). :func:`unbind` breaks it when the env closes."""
-    env.touching_object = types.MethodType(touching_object, env)
-    env._get_curr_obs_combined_no_goal = types.MethodType(combined_observation, env)
+    for name, function in BOUND.items():
+        setattr(env, name, types.MethodType(function, env))
     install()
 
 
