@@ -151,6 +151,9 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # instruction instead of its one-hot id (sb3_dvla.data.views; MultimodalTokens: the from-scratch CNN), with
     # DrQ's random shift of up to 4 pixels
     "pixels-instr": dict(PIXELS, target_sigma=2.0, min_updates=4000, image_shift=4),
+    # the same from the ``table`` free camera (sb3_dvla.envs.rendering.PRESETS): the corner camera sees the table
+    # upside down past the arm, a puck about 10 pixels of a 64² frame; from the far corner the arm stands behind it
+    "pixels-instr-table": dict(PIXELS, camera="table", target_sigma=2.0, min_updates=4000, image_shift=4),
     # the same with ImageNet EfficientNet-Lite0 (its wheel), frozen or fine-tuned, as the image encoder
     **{f"pixels-instr-{name}": pixel_setting(encoder) for name, encoder in EFFNET.items()},
 }

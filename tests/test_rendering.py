@@ -10,7 +10,7 @@ import pytest
 import sb3_dvla  # noqa: F401
 from sb3_dvla.envs.instructions import INSTRUCTIONS, MAX_TOKENS, PAD, UNK, VOCABULARY, instruction, tokenize
 from sb3_dvla.envs.metaworld_tasks import TASKS
-from sb3_dvla.envs.rendering import FastRenderer
+from sb3_dvla.envs.rendering import PRESETS, FastRenderer, FreeCamera
 
 
 def test_every_task_has_an_instruction_and_held_out_paraphrases():
@@ -57,6 +57,38 @@ def test_fast_frames_show_the_scene_and_follow_the_state():
     env.close()
 
 
+def test_the_table_preset_is_a_free_camera_that_sees_the_puck_better_than_the_corner():
+    env = gym.make("sb3_dvla/MetaWorld-push-v3")
+    env.reset(seed=0)
+    sim = env.unwrapped._env
+    model, data = sim.model, sim.data
+    named, explicit = FastRenderer(model, camera="table"), FastRenderer(model, camera=PRESETS["table"])
+    assert np.array_equal(named.render(data), explicit.render(data))
+    closer = FastRenderer(model, camera=FreeCamera(PRESETS["table"].lookat, 0.8, -135.0, -50.0))
+    assert not np.array_equal(closer.render(data), named.render(data))  # the settings reach the frame
+
+    def puck_pixels(renderer: FastRenderer) -> int:
+        """Pixels that change when the puck alone moves 5 cm."""
+        before = renderer.render(data).astype(int)
+        qpos, adr = data.qpos.copy(), model.joint("objjoint").qposadr[0]
+        data.qpos[adr] += 0.05
+        mujoco.mj_forward(model, data)
+        after = renderer.render(data).astype(int)
+        data.qpos[:] = qpos
+        mujoco.mj_forward(model, data)
+        return int((np.abs(after - before).sum(-1) > 30).sum())
+
+    corner = FastRenderer(model, camera="corner")
+    assert puck_pixels(named) > 2 * puck_pixels(corner) > 0
+    with pytest.raises(ValueError, match="presets: \\['table'\\]"):
+        FastRenderer(model, camera="tabel")
+    with pytest.raises(ValueError, match="out of range"):
+        FastRenderer(model, camera=model.ncam)
+    for renderer in (named, explicit, closer, corner):
+        renderer.close()
+    env.close()
+
+
 @pytest.mark.parametrize("task", ["reach-v3", "push-v3", "drawer-open-v3", "peg-insert-side-v3", "window-open-v3"])
 def test_a_shared_renderer_draws_another_envs_variation_as_its_own_would(task):
     from sb3_dvla.envs.rendering import RendererCache
@@ -99,6 +131,7 @@ def test_one_renderer_per_task_for_a_whole_multi_task_process():
     [
         (dict(obs_mode="pixels"), {"image", "task_id"}),
         (dict(obs_mode="pixels+proprio", instruction=True), {"image", "proprio", "instruction"}),
+        (dict(obs_mode="pixels+proprio", instruction=True, camera="table"), {"image", "proprio", "instruction"}),
         (dict(instruction=True), {"state", "instruction"}),
     ],
 )

@@ -241,7 +241,8 @@ def make_metaworld(
     :param obs_mode: ``"state"``, ``"pixels"`` or ``"pixels+proprio"`` (:mod:`sb3_dvla.envs.observations`: a
         ``Dict`` with an ``image`` rendered once per decision).
     :param instruction: the task's instruction tokens instead of the one-hot task id.
-    :param camera: the camera of ``image``; ``image_size``: its side in pixels.
+    :param camera: the camera of ``image`` (a scene camera, ``"table"``: the table upright from its far corner, or a
+        :class:`~sb3_dvla.envs.rendering.FreeCamera`); ``image_size``: its side in pixels.
     :param paraphrase: with ``instruction``, a held-out paraphrase ``0..2`` (evaluation of language).
     :param instruction_task: with ``instruction``, another task's instruction shown instead (a control).
     :param task_kwargs: ``render_mode``, ``camera_name``, ``width``, ``height``; ``fixed_task`` and ``max_scenes``

@@ -35,7 +35,7 @@ from gymnasium import spaces
 
 from sb3_dvla.envs.instructions import MAX_TOKENS, VOCABULARY, tokenize
 from sb3_dvla.envs.instructions import instruction as instruction_of  # `instruction` is also a flag here
-from sb3_dvla.envs.rendering import SHARED
+from sb3_dvla.envs.rendering import SHARED, Camera
 
 OBS_MODES = ("state", "pixels", "pixels+proprio")
 PROPRIO_DIMS = 4  #: hand position (3) and gripper opening (1): the first state floats of every Meta-World task
@@ -102,7 +102,8 @@ class ObservationModes(gym.ObservationWrapper):
     :param obs_mode: one of :data:`OBS_MODES`.
     :param instruction: the task's instruction (token ids) instead of the one-hot task id.
     :param source: where the scene, the task, the state and the proprioception come from.
-    :param camera: the camera frames are drawn from.
+    :param camera: the camera frames are drawn from: the scene's own, a preset (``"table"``) or a
+        :class:`~sb3_dvla.envs.rendering.FreeCamera` (:mod:`sb3_dvla.envs.rendering`).
     :param image_size: ``s``, the square frame's side.
     :param paraphrase: with ``instruction``, the held-out paraphrase ``0..2`` instead of the training instruction.
     :param instruction_task: with ``instruction``, show this task's instruction instead of the running task's (a
@@ -118,7 +119,7 @@ class ObservationModes(gym.ObservationWrapper):
         obs_mode: str,
         instruction: bool,
         source: Source,
-        camera: str = "corner",
+        camera: Camera = "corner",
         image_size: int = 64,
         paraphrase: int | None = None,
         instruction_task: str | None = None,

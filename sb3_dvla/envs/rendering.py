@@ -15,6 +15,12 @@ made afterwards (the env's own ``render()``) sees the same settings.
     renderer = FastRenderer(env.unwrapped._env.model, width=64, height=64, camera="corner")
     frame = renderer.render(env.unwrapped._env.data)   # (64, 64, 3) uint8
 
+A camera is one of the scene's own (a name or an id), a :class:`FreeCamera` (a point looked at, a distance and
+two angles: MuJoCo's free camera), or the name of a preset in :data:`PRESETS`. Meta-World's ``corner`` cameras
+draw the table from below the arm, upside down (as Meta-World's own ``render()`` does), with the arm in front of
+the objects; the ``table`` preset looks down at its table from the far corner, upright: the arm behind the
+objects, and the handles of doors, drawers and windows seen from the side.
+
 Making a renderer is costly here (software EGL: about 1 s and 60 MB for a Meta-World scene, its textures uploaded
 into a new context), and an MT10 process with 16 envs meets 160 (env, task) scenes. :data:`SHARED` keeps one
 renderer per (scene, size, camera) for the whole process: envs of the same task hold identical models, and a
@@ -27,9 +33,59 @@ from __future__ import annotations
 import atexit
 from collections import OrderedDict
 from collections.abc import Hashable
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Union
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class FreeCamera:
+    """MuJoCo's free camera (``mjvCamera``): it sits ``distance`` from ``lookat``, seen from ``azimuth`` degrees
+    about the vertical axis (0: looking along +x, 90: along +y) and ``elevation`` degrees (negative: from above)."""
+
+    lookat: tuple[float, float, float]
+    distance: float
+    azimuth: float
+    elevation: float
+
+    def mjv(self) -> Any:
+        """The ``mujoco.MjvCamera`` of these settings."""
+        import mujoco
+
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        camera.lookat[:] = self.lookat
+        camera.distance, camera.azimuth, camera.elevation = self.distance, self.azimuth, self.elevation
+        return camera
+
+
+#: named free cameras; ``table``: Meta-World's table (x in [-0.5, 0.5], y in [0.4, 0.9]) from its far corner
+PRESETS: dict[str, FreeCamera] = {
+    "table": FreeCamera(lookat=(0.0, 0.7, 0.1), distance=1.1, azimuth=-135.0, elevation=-50.0),
+}
+Camera = Union[str, int, FreeCamera]  #: what a renderer draws from (module docstring)
+
+
+def resolve_camera(model: Any, camera: Camera) -> str | int | FreeCamera:
+    """``camera`` as the renderer uses it: a scene camera's name or id, else the :data:`PRESETS` entry it names.
+
+    :raises ValueError: for a name that is neither a camera of ``model`` nor a preset, or an id out of range.
+    """
+    import mujoco
+
+    if isinstance(camera, FreeCamera):
+        return camera
+    if isinstance(camera, str):
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) >= 0:
+            return camera
+        if camera in PRESETS:
+            return PRESETS[camera]
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+        raise ValueError(f"camera {camera!r} is not in the model; its cameras: {names}, presets: {sorted(PRESETS)}")
+    if not -1 <= int(camera) < model.ncam:
+        raise ValueError(f"camera id {camera} out of range: the model has {model.ncam} cameras (-1: free camera)")
+    return int(camera)
 
 
 class FastRenderer:
@@ -38,7 +94,8 @@ class FastRenderer:
     :param model: the ``mujoco.MjModel`` to draw.
     :param width: frame width in pixels.
     :param height: frame height in pixels.
-    :param camera: a camera name or id of the model (``-1``: the free camera).
+    :param camera: a camera name or id of the model (``-1``: the free camera), a :class:`FreeCamera`, or a
+        :data:`PRESETS` name.
     :param shadows: keep shadows (off by default).
     :param reflections: keep reflections (off by default).
     :param offsamples: multisamples of the offscreen buffer (0: none).
@@ -51,7 +108,7 @@ class FastRenderer:
         model: Any,
         width: int = 64,
         height: int = 64,
-        camera: str | int = -1,
+        camera: Camera = -1,
         shadows: bool = False,
         reflections: bool = False,
         offsamples: int = 0,
@@ -61,9 +118,8 @@ class FastRenderer:
 
         if int(width) < 1 or int(height) < 1:
             raise ValueError(f"width and height must be >= 1, got {width} x {height}")
-        if isinstance(camera, str) and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
-            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
-            raise ValueError(f"camera {camera!r} is not in the model; its cameras: {names}")
+        resolved = resolve_camera(model, camera)
+        self._camera = resolved.mjv() if isinstance(resolved, FreeCamera) else resolved
         model.vis.quality.offsamples = int(offsamples)
         model.vis.quality.shadowsize = int(shadow_size)
         self.camera, self.model = camera, model
@@ -74,7 +130,7 @@ class FastRenderer:
 
     def render(self, data: Any) -> np.ndarray:
         """``(height, width, 3)`` uint8 RGB frame of ``data``'s state."""
-        self.renderer.update_scene(data, camera=self.camera)
+        self.renderer.update_scene(data, camera=self._camera)
         return self.renderer.render()
 
     def close(self) -> None:
@@ -98,7 +154,7 @@ class RendererCache:
         self._renderers: OrderedDict[Hashable, FastRenderer] = OrderedDict()
         self.made = 0  #: renderers made so far
 
-    def get(self, key: Hashable, model: Any, width: int, height: int, camera: str | int) -> FastRenderer:
+    def get(self, key: Hashable, model: Any, width: int, height: int, camera: Camera) -> FastRenderer:
         """The renderer of scene ``key`` at this size and camera, made from ``model`` on first use (or when the
         cached one is another scene's, :func:`same_structure`)."""
         full = (key, int(width), int(height), camera)
