@@ -34,7 +34,7 @@ import atexit
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +64,7 @@ class FreeCamera:
 PRESETS: dict[str, FreeCamera] = {
     "table": FreeCamera(lookat=(0.0, 0.7, 0.1), distance=1.1, azimuth=-135.0, elevation=-50.0),
 }
-Camera = Union[str, int, FreeCamera]  #: what a renderer draws from (module docstring)
+Camera = str | int | FreeCamera  #: what a renderer draws from (module docstring)
 
 
 def resolve_camera(model: Any, camera: Camera) -> str | int | FreeCamera:
