@@ -26,7 +26,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_dvla.data.views import VIEW_KEYS
+from sb3_dvla.data.views import VIEW_KEYS, View, check_same_view
 from sb3_dvla.envs.seeding import pool_name
 from sb3_dvla.protocol import CHOICE_POOL, REPORT_POOL, TestLedger
 
@@ -347,6 +347,12 @@ def evaluate_model(
     units = task_units(env_ids)
     kwargs["env_kwargs"] = {**view_kwargs(model), **(kwargs.get("env_kwargs") or {})}
     check_model_sees(model, units[0], kwargs["env_kwargs"])
+    info = getattr(model, "sft_info", {}) or {}
+    if info.get("env_kwargs") is not None and info.get("env_id"):
+        try:  # another camera or size gives the same space: said, not refused (a probe may mean it)
+            check_same_view(info["env_kwargs"], info["env_id"], View.of_kwargs(kwargs["env_kwargs"]), "the model")
+        except ValueError as error:
+            warnings.warn(str(error), stacklevel=2)
     trained = getattr(model, "sft_info", {}).get("tasks")
     if trained is not None:
         known = {tuple(t) for t in trained}

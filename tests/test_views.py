@@ -128,6 +128,33 @@ def test_pixel_sft_from_the_cli_then_eval_in_its_own_mode(noisy_demos, tmp_path,
     assert saved is None  # refused before any episode ran
 
 
+def test_another_camera_is_refused_for_rl_and_said_at_evaluation(noisy_demos, tmp_path):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_dvla import InitFromModel
+
+    root, dataset_id = noisy_demos
+    out = tmp_path / "corner.zip"  # the suite's default camera: not recorded in the zip
+    assert main(["sft", "--data", dataset_id, "--root", str(root), "--out", str(out), "--obs-mode", "pixels",
+                 "--epochs", "1", "--min-updates", "0", "--batch-size", "32", "--val-fraction", "0",
+                 "--no-progress-bar", "--report-every", "0", "--policy-kwargs", SMALL]) == 0  # fmt: skip
+    assert "camera" not in PPO.load(out).sft_info["env_kwargs"]
+    model = PPO.load(out)
+    with pytest.warns(UserWarning, match="camera='corner' but the env shows camera='table'"):
+        evaluate_model(model, [TaskUnit(MT10, TASK)], [2], 1, modes=["deterministic"], n_envs=1,
+                       env_kwargs=dict(camera="table"))  # fmt: skip
+    for camera, refused in (("table", True), ("corner", False)):
+        env = make_vec_env(MT10, 1, env_kwargs=dict(fixed_task=TASK, obs_mode="pixels", camera=camera))
+        rl = PPO("DVLAPolicy", env, n_steps=8, batch_size=8, n_epochs=1, policy_kwargs=eval(SMALL))
+        if refused:
+            with pytest.raises(ValueError, match="make the env with camera='corner'"):
+                rl.learn(8, callback=InitFromModel(str(out)))
+        else:
+            rl.learn(8, callback=InitFromModel(str(out)))
+            assert rl.init_from == str(out)
+        env.close()
+
+
 def test_the_rollout_buffer_keeps_images_as_uint8():
     from test_encoders import KWARGS, pixel_env
 

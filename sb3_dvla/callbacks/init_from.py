@@ -124,7 +124,10 @@ class _StartFrom(BaseCallback):
 class InitFromModel(_StartFrom):
     """Start training from the policy weights of a saved model (e.g. ``sb3-dvla sft`` output).
 
-    The weights are copied at the start of ``learn()``; everything else (optimizer, learning rates, ``K``,
+    The weights are copied at the start of ``learn()``, after checking that the training env shows what the SFT
+    model saw (observation mode, instruction, camera, image size: :func:`~sb3_dvla.data.views.check_same_view`;
+    two cameras give the same observation space, so only this check tells them apart; envs in a ``DummyVecEnv``);
+    everything else (optimizer, learning rates, ``K``,
     log-prob mode) comes from the model being trained. The path and the checkpoint's ``sft_info`` are kept on the
     model as ``init_from`` / ``init_sft_info`` and so saved with it.
 
@@ -140,6 +143,13 @@ class InitFromModel(_StartFrom):
 
     def _copy(self) -> None:
         data = load_policy_weights(self.model.policy, self.path)
+        info = data.get("sft_info") or {}
+        if info.get("env_kwargs") is not None and info.get("env_id") and self.training_env is not None:
+            from sb3_dvla.data.views import check_same_view, vec_env_view
+
+            seen = vec_env_view(self.training_env)
+            if seen is not None:  # envs in other processes go unchecked (vec_env_view)
+                check_same_view(info["env_kwargs"], info["env_id"], seen, self.path)
         if self.reference is not None:
             load_reference_weights(self.model.policy, self.reference)
         self.model.init_sft_info = data.get("sft_info")  # type: ignore[attr-defined]

@@ -21,7 +21,7 @@ from __future__ import annotations
 import io
 import zipfile
 from collections.abc import Iterator
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +83,56 @@ class View:
 
 
 VIEW_KEYS = tuple(f.name for f in fields(View))  #: the env kwargs that name an observation mode
+
+
+def default_camera(env_id: str) -> str | None:
+    """The camera an id draws from when ``camera`` is not given (its entry point's default), ``None`` for an id
+    without one."""
+    import inspect
+
+    from gymnasium.envs.registration import load_env_creator
+
+    spec = gym.registry.get(env_id)
+    if spec is None or spec.entry_point is None:
+        return None
+    creator = load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
+    parameter = inspect.signature(creator).parameters.get("camera")
+    return None if parameter is None or parameter.default is inspect.Parameter.empty else parameter.default
+
+
+def vec_env_view(venv: Any) -> View | None:
+    """The :class:`View` a VecEnv's first env shows (its observation-mode wrapper's settings; a stack without one
+    shows the stored state, ``View()``); ``None`` where the envs live in other processes (``ShardedVecEnv``,
+    ``RayVecEnv``, SB3's ``SubprocVecEnv``: asking them for an attribute they lack ends the worker)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
+
+    while isinstance(venv, VecEnvWrapper):
+        venv = venv.venv
+    if not isinstance(venv, DummyVecEnv):
+        return None
+    try:
+        layer = observation_layer(venv.envs[0])
+    except ValueError:
+        return View()
+    return View(layer.obs_mode, layer.instruction, layer.camera, layer.image_size)
+
+
+def check_same_view(trained: dict[str, Any], env_id: str, seen: View, what: str) -> None:
+    """Refuse to run a model on another view than it was SFT-trained on: ``trained`` are the ``env_kwargs`` of its
+    ``sft_info`` (on ``env_id``), ``seen`` the env's :class:`View`. A camera not recorded is ``env_id``'s default.
+
+    :raises ValueError: naming the settings that differ and the env kwargs to pass.
+    """
+    expected, seen = (v if v.camera is not None else replace(v, camera=default_camera(env_id))
+                      for v in (View.of_kwargs(trained), seen))  # fmt: skip
+    compared = [k for k in VIEW_KEYS if not (k in ("camera", "image_size") and expected.obs_mode == "state")]
+    differ = [k for k in compared if getattr(expected, k) != getattr(seen, k)]
+    if differ:
+        fix = ", ".join(f"{k}={getattr(expected, k)!r}" for k in differ)
+        raise ValueError(f"{what} was SFT-trained seeing {', '.join(f'{k}={getattr(expected, k)!r}' for k in differ)}"
+                         f" but the env shows {', '.join(f'{k}={getattr(seen, k)!r}' for k in differ)}: make the env "
+                         f"with {fix} (env_kwargs / --env-kwargs)")  # fmt: skip
 
 
 def observation_layer(env: gym.Env) -> Any:
