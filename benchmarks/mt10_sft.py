@@ -248,7 +248,41 @@ def page(cells: list[dict[str, Any]], demos: int, episodes: int, benchmark: str 
         "evaluation episodes per task, K = 2 greedy, seed 0; benchmarks/mt10_sft.py)\n\n"
         '"ok": the joint model is within 5 points of the better anchor, or inside its 95 % Wilson interval.\n\n'
     )
-    return header + table(cells, done, benchmark) + "\n" + seeds_section(cells, benchmark)
+    return (
+        header
+        + table(cells, done, benchmark)
+        + "\n"
+        + seeds_section(cells, benchmark)
+        + pairs_section(cells, benchmark)
+    )
+
+
+#: (setting, against) pairs of joint models compared on the same episodes: the pixel models against each other and
+#: against the state model of the same demos (issue 45's "within 0.10")
+COMPARED = (("pixels-instr-table", "pixels-instr"), ("pixels-instr", DEFAULT_SETTING),
+            ("pixels-instr-table", DEFAULT_SETTING))  # fmt: skip
+
+
+def pairs_section(cells: list[dict[str, Any]], benchmark: str = "MT10") -> str:
+    """The :data:`COMPARED` pairs whose joint models both ran: ``setting - against`` on the same greedy episodes of
+    all tasks (:func:`sb3_dvla.evaluation.paired_difference`)."""
+    from sb3_dvla.evaluation import paired_difference
+
+    n_tasks = len(task_names(benchmark))
+    lines = []
+    for setting, against in COMPARED:
+        a, b = joint_outcomes(cells, setting, n_tasks), joint_outcomes(cells, against, n_tasks)
+        if a is not None and b is not None:
+            d, se = paired_difference(outcome_row(benchmark, env_id(benchmark), b),
+                                      outcome_row(benchmark, env_id(benchmark), a))  # fmt: skip
+            lines.append(f"| {label(setting)} | {label(against)} | {a.count('1') / len(a):.3f} | "
+                         f"{b.count('1') / len(b):.3f} | {d:+.3f} ± {se:.3f} |")  # fmt: skip
+    if not lines:
+        return ""
+    head = ["", "## Settings compared on the same episodes", "",
+            f"Joint models, greedy, every task's episodes ({n_tasks} tasks); Δ = setting - against, paired.", "",
+            "| setting | against | setting avg | against avg | Δ (± s.e.) |", "|---|---|---|---|---|"]  # fmt: skip
+    return "\n".join(head + lines) + "\n"
 
 
 def joint_outcomes(cells: list[dict[str, Any]], setting: str, n_tasks: int) -> str | None:
