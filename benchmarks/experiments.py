@@ -311,7 +311,16 @@ MT10_DEFAULTS = {demos: DEFAULTS / f"MetaWorld-MT10-v3-{demos}demos.zip" for dem
 MT50_DEFAULTS = DEFAULTS / "MetaWorld-MT50-v3-50demos.zip"
 #: the joint MT10 SFT on 50 demos per task seen as pixels + proprio + instruction (mt10_sft.py --settings pixels-instr)
 PIXEL_SFT = ROOT / "benchmarks" / "results" / "mt10_sft" / "50demos" / "models" / "joint-pixels-instr.zip"
-PIXEL_VIEW = {"obs_mode": "'pixels+proprio'", "instruction": "True"}  #: its observation mode, as rl-zoo's --env-kwargs
+
+
+def zip_env_kwargs(sft: Path) -> dict[str, str]:
+    """An SFT zip's observation mode (:func:`sb3_dvla.zoo.zip_view`) as rl-zoo's ``--env-kwargs`` (values as
+    source text), so a run and its evaluation see what the zip saw (camera included)."""
+    from sb3_dvla.zoo import zip_view
+
+    return {k: repr(v) for k, v in zip_view(sft).items()}
+
+
 FETCH_DEFAULTS = {env: DEFAULTS / f"{env.split('/')[1]}-50demos.zip" for env in (PICK, PUSH)}
 ONE_TASK_DEFAULTS = {  # the one-task cells' tasks: SFT zip, BC anchor (sb3-dvla bc on the same demos)
     REACH_MT1: (DEFAULTS / "MetaWorld-reach-v3-50demos.zip", DEFAULTS / "MetaWorld-reach-v3-50demos-bc.pt"),
@@ -350,9 +359,10 @@ def headline(name: str, env_id: str, decisions: int, **kwargs: Any) -> Group:
 
 
 def pixel_group(name: str, task: dict[str, str]) -> Group:
-    """Issue 45's RL from the pixel SFT (:data:`PIXEL_SFT`, seen through :data:`PIXEL_VIEW`), ``--only px``."""
+    """Issue 45's RL from the pixel SFT (:data:`PIXEL_SFT`, seen as it saw its demos: :func:`zip_env_kwargs`),
+    ``--only px``."""
     group = headline(f"px-{name}-sft50-k2", MT10, MT1_DECISIONS, sft=PIXEL_SFT, policy_kwargs=K2,
-                     env_kwargs={**task, **PIXEL_VIEW})  # fmt: skip
+                     env_kwargs={**task, **zip_env_kwargs(PIXEL_SFT)})  # fmt: skip
     return replace(group, only="px")
 
 

@@ -191,6 +191,34 @@ def zip_architecture(path: str | Path) -> dict[str, Any]:
     return {k: v for k, v in ((data or {}).get("policy_kwargs") or {}).items() if k in ARCH_KWARGS}
 
 
+def zip_view(path: str | Path) -> dict[str, Any]:
+    """The observation-mode env kwargs (:data:`sb3_dvla.data.views.VIEW_KEYS`) a model zip was SFT-trained with
+    (its ``sft_info``; ``{}`` for a state model)."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    from sb3_dvla.data.views import VIEW_KEYS
+
+    data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
+    trained = ((data or {}).get("sft_info") or {}).get("env_kwargs") or {}
+    return {k: trained[k] for k in VIEW_KEYS if k in trained}
+
+
+def with_view(rest: Sequence[str], view: dict[str, Any]) -> list[str]:
+    """rl-zoo arguments whose ``--env-kwargs`` also hold ``view``'s entries that they do not name (the start zip's
+    observation mode, as ``key:repr(value)``; an entry they name stays theirs, and ``InitFromModel`` refuses one
+    that differs from the zip's)."""
+    args = list(rest)
+    if not view:
+        return args
+    if "--env-kwargs" not in args:
+        return [*args, "--env-kwargs", *(f"{k}:{v!r}" for k, v in view.items())]
+    start = args.index("--env-kwargs") + 1
+    end = next((i for i in range(start, len(args)) if args[i].startswith("-")), len(args))
+    named = {a.split(":", 1)[0] for a in args[start:end]}
+    added = [f"{k}:{v!r}" for k, v in view.items() if k not in named]
+    return [*args[:end], *added, *args[end:]]
+
+
 def zoo_train_argv(
     config: str | Path | None,
     env_id: str,
@@ -210,7 +238,8 @@ def zoo_train_argv(
     :param zoo_args: further rl-zoo arguments, passed through (``-n``, ``--seed``, ``-f``, ``--save-freq``, ...).
     :param sft: a model zip whose policy weights start the run; its architecture kwargs (:func:`zip_architecture`, e.g.
         ``normalize_observations`` of the SFT defaults) are merged over the entry's ``policy_kwargs``, so the
-        weights fit, and ``policy_kwargs`` can still override them.
+        weights fit, and ``policy_kwargs`` can still override them; its observation mode (:func:`zip_view`: a pixel
+        zip's ``obs_mode``, ``instruction``, ``camera``, ``image_size``) joins ``--env-kwargs`` (:func:`with_view`).
     :param policy_kwargs: a ``dict(...)`` string merged over the entry's ``policy_kwargs``.
     :param reference: with ``sft``: the zip whose actor is the KL reference of ``entropy_term="reference_kl"``.
     :param bc: a continuous BC anchor (``sb3-dvla bc``) that starts a ``SquashedGaussianPolicy`` run.
@@ -284,7 +313,7 @@ def zoo_train_argv(
         raise ValueError(f"{' and '.join(hooks)} must join --gym-packages: give all packages there, or none")
     if vec_env in ("dummy", "subproc"):
         argv += ["--vec-env", vec_env]
-    argv += rest
+    argv += with_view(rest, zip_view(sft)) if sft is not None and Path(sft).is_file() else rest
     if params:
         argv += ["-params", *(f"{k}:{v}" for k, v in params.items())]
     return argv

@@ -16,6 +16,7 @@ from sb3_dvla.data import collect_demos, load_chunk_samples
 from sb3_dvla.data.views import ReplayDivergence, View, ViewCache, replay_episode
 from sb3_dvla.envs.instructions import INSTRUCTIONS, instruction, tokenize
 from sb3_dvla.evaluation import TaskUnit, evaluate_model
+from sb3_dvla.zoo import with_view, zip_view
 
 MT10 = "sb3_dvla/MetaWorld-MT10-v3"
 TASK = 2  # MT10's third task
@@ -139,6 +140,14 @@ def test_another_camera_is_refused_for_rl_and_said_at_evaluation(noisy_demos, tm
                  "--epochs", "1", "--min-updates", "0", "--batch-size", "32", "--val-fraction", "0",
                  "--no-progress-bar", "--report-every", "0", "--policy-kwargs", SMALL]) == 0  # fmt: skip
     assert "camera" not in PPO.load(out).sft_info["env_kwargs"]
+    view = zip_view(out)  # what sb3-dvla train --sft adds to --env-kwargs
+    assert view == dict(obs_mode="pixels", instruction=False, image_size=64)
+    assert with_view(["-n", "8"], view) == ["-n", "8", "--env-kwargs", "obs_mode:'pixels'", "instruction:False",
+                                            "image_size:64"]  # fmt: skip
+    given = ["--env-kwargs", "fixed_task:2", "image_size:32", "--seed", "1"]
+    assert with_view(given, view) == ["--env-kwargs", "fixed_task:2", "image_size:32", "obs_mode:'pixels'",
+                                      "instruction:False", "--seed", "1"]  # fmt: skip
+    assert with_view(given, {}) == given
     model = PPO.load(out)
     with pytest.warns(UserWarning, match="camera='corner' but the env shows camera='table'"):
         evaluate_model(model, [TaskUnit(MT10, TASK)], [2], 1, modes=["deterministic"], n_envs=1,
