@@ -89,6 +89,23 @@ def test_the_table_preset_is_a_free_camera_that_sees_the_puck_better_than_the_co
     env.close()
 
 
+@pytest.mark.parametrize("camera", ["table", "corner", "topview", FreeCamera((0.0, 0.7, 0.1), 1.1, -90.0, -35.0)])
+def test_project_puts_a_point_where_the_frame_draws_it(camera):
+    env = gym.make("sb3_dvla/MetaWorld-push-v3")
+    env.reset(seed=0)
+    model, data = env.unwrapped._env.model, env.unwrapped._env.data
+    puck = next(g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body("obj").id)
+    model.geom_rgba[puck], model.geom_matid[puck] = [0, 0, 1, 1], -1  # the only pure blue of the scene
+    renderer = FastRenderer(model, width=128, height=96, camera=camera)
+    frame = renderer.render(data).astype(int)
+    blue = np.argwhere((frame[..., 2] > frame[..., 0] + 60) & (frame[..., 2] > frame[..., 1] + 60))
+    assert len(blue) > 5
+    drawn = blue.mean(0)[::-1] + 0.5  # (column, row) of the blue pixels' centres
+    assert np.abs(renderer.project([data.geom_xpos[puck]], data)[0] - drawn).max() < 0.6
+    renderer.close()
+    env.close()
+
+
 @pytest.mark.parametrize("task", ["reach-v3", "push-v3", "drawer-open-v3", "peg-insert-side-v3", "window-open-v3"])
 def test_a_shared_renderer_draws_another_envs_variation_as_its_own_would(task):
     from sb3_dvla.envs.rendering import RendererCache

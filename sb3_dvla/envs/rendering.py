@@ -133,6 +133,28 @@ class FastRenderer:
         self.renderer.update_scene(data, camera=self._camera)
         return self.renderer.render()
 
+    def project(self, points: Any, data: Any) -> np.ndarray:
+        """``(N, 2)`` pixel ``(column, row)`` of world points ``(N, 3)`` in this renderer's frame of ``data``.
+
+        With the scene camera of :meth:`render` (position ``c``, forward ``f``, up ``u``, right ``r = f x u``; the
+        frustum at the near plane ``n``: centre ``x0``, half-width ``w`` (MuJoCo's 0: ``(t - b) W / 2H``), bottom
+        ``b`` and top ``t``), a point ``p``
+        at ``d = p - c`` lands at ``x = n (d.r) / (d.f)``, ``y = n (d.u) / (d.f)``, column
+        ``W (x - x0 + w) / 2w`` and row ``H (t - y) / (t - b)``.
+        """
+        self.renderer.update_scene(data, camera=self._camera)
+        gl, other = self.renderer.scene.camera  # the two eyes, ipd apart: the frame is drawn from between them
+        pos, forward, up = (np.array(gl.pos) + np.array(other.pos)) / 2, np.array(gl.forward), np.array(gl.up)
+        right = np.cross(forward, up)
+        d = np.asarray(points, dtype=np.float64).reshape(-1, 3) - pos
+        depth = d @ forward
+        x, y = gl.frustum_near * (d @ right) / depth, gl.frustum_near * (d @ up) / depth
+        width, height = self.renderer.width, self.renderer.height
+        half = gl.frustum_width or (gl.frustum_top - gl.frustum_bottom) / 2 * width / height  # 0: from the aspect
+        column = width * (x - gl.frustum_center + half) / (2 * half)
+        row = height * (gl.frustum_top - y) / (gl.frustum_top - gl.frustum_bottom)
+        return np.stack([column, row], axis=1)
+
     def close(self) -> None:
         self.renderer.close()
 
