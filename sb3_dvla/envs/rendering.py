@@ -17,7 +17,7 @@ made afterwards (the env's own ``render()``) sees the same settings.
 
 A camera is one of the scene's own (a name or an id), a :class:`FreeCamera` (a point looked at, a distance and
 two angles: MuJoCo's free camera), or the name of a preset in :data:`PRESETS`. Meta-World's ``corner`` cameras
-draw the table from below the arm, upside down (as Meta-World's own ``render()`` does), with the arm in front of
+draw the table upside down (as Meta-World's own ``render()`` does), with the arm in front of
 the objects; the ``table`` preset looks down at its table from the far corner, upright: the arm behind the
 objects, and the handles of doors, drawers and windows seen from the side.
 
