@@ -26,7 +26,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_dvla.data.views import VIEW_KEYS, View, check_same_view
+from sb3_dvla.data.views import View, check_same_view, sft_view
 from sb3_dvla.envs.seeding import pool_name
 from sb3_dvla.protocol import CHOICE_POOL, REPORT_POOL, TestLedger
 
@@ -373,8 +373,7 @@ def evaluate_model(
 def view_kwargs(model: BaseAlgorithm) -> dict[str, Any]:
     """The observation-mode kwargs (:data:`VIEW_KEYS`) of the env a model was SFT-trained in (its
     ``sft_info``), ``{}`` for a state model or one without SFT record."""
-    trained = getattr(model, "sft_info", {}).get("env_kwargs") or {}
-    return {k: trained[k] for k in VIEW_KEYS if k in trained}
+    return sft_view(getattr(model, "sft_info", None))
 
 
 def sb3_layout(space: gym.spaces.Space) -> gym.spaces.Space:

@@ -196,11 +196,10 @@ def zip_view(path: str | Path) -> dict[str, Any]:
     (its ``sft_info``; ``{}`` for a state model)."""
     from stable_baselines3.common.save_util import load_from_zip_file
 
-    from sb3_dvla.data.views import VIEW_KEYS
+    from sb3_dvla.data.views import sft_view
 
     data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
-    trained = ((data or {}).get("sft_info") or {}).get("env_kwargs") or {}
-    return {k: trained[k] for k in VIEW_KEYS if k in trained}
+    return sft_view((data or {}).get("sft_info"))
 
 
 def with_view(rest: Sequence[str], view: dict[str, Any]) -> list[str]:

@@ -85,6 +85,13 @@ class View:
 VIEW_KEYS = tuple(f.name for f in fields(View))  #: the env kwargs that name an observation mode
 
 
+def sft_view(sft_info: dict[str, Any] | None) -> dict[str, Any]:
+    """The observation-mode env kwargs (:data:`VIEW_KEYS`) a model's ``sft_info`` records (``{}``: a state model, or
+    none recorded)."""
+    trained = (sft_info or {}).get("env_kwargs") or {}
+    return {k: trained[k] for k in VIEW_KEYS if k in trained}
+
+
 def default_camera(env_id: str) -> str | None:
     """The camera an id draws from when ``camera`` is not given (its entry point's default), ``None`` for an id
     without one."""
@@ -129,10 +136,9 @@ def check_same_view(trained: dict[str, Any], env_id: str, seen: View, what: str)
     compared = [k for k in VIEW_KEYS if not (k in ("camera", "image_size") and expected.obs_mode == "state")]
     differ = [k for k in compared if getattr(expected, k) != getattr(seen, k)]
     if differ:
-        fix = ", ".join(f"{k}={getattr(expected, k)!r}" for k in differ)
-        raise ValueError(f"{what} was SFT-trained seeing {', '.join(f'{k}={getattr(expected, k)!r}' for k in differ)}"
-                         f" but the env shows {', '.join(f'{k}={getattr(seen, k)!r}' for k in differ)}: make the env "
-                         f"with {fix} (env_kwargs / --env-kwargs)")  # fmt: skip
+        fix, shown = (", ".join(f"{k}={getattr(v, k)!r}" for k in differ) for v in (expected, seen))
+        raise ValueError(f"{what} was SFT-trained seeing {fix} but the env shows {shown}: make the env with {fix} "
+                         "(env_kwargs / --env-kwargs)")  # fmt: skip
 
 
 def observation_layer(env: gym.Env) -> Any:
