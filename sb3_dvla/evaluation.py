@@ -353,7 +353,7 @@ def evaluate_model(
             check_same_view(info["env_kwargs"], info["env_id"], View.of_kwargs(kwargs["env_kwargs"]), "the model")
         except ValueError as error:
             warnings.warn(str(error), stacklevel=2)
-    trained = getattr(model, "sft_info", {}).get("tasks")
+    trained = info.get("tasks")
     if trained is not None:
         known = {tuple(t) for t in trained}
         for unit in units:
