@@ -110,7 +110,8 @@ def execute(run: Run, episodes: int) -> dict:
 
     from sb3_dvla import DVLAPolicy
     from sb3_dvla.cli import main as cli
-    from sb3_dvla.evaluation import VIEW_KEYS, TaskUnit, evaluate_model, evaluate_units, task_units
+    from sb3_dvla.data.views import VIEW_KEYS
+    from sb3_dvla.evaluation import TaskUnit, evaluate_model, evaluate_units, task_units
 
     th.set_num_threads(1)
     log_dir = run_dir(run)

@@ -371,7 +371,7 @@ def evaluate_model(
 
 
 def view_kwargs(model: BaseAlgorithm) -> dict[str, Any]:
-    """The observation-mode kwargs (:data:`VIEW_KEYS`) of the env a model was SFT-trained in (its
+    """The observation-mode kwargs (:data:`sb3_dvla.data.views.VIEW_KEYS`) of the env a model was SFT-trained in (its
     ``sft_info``), ``{}`` for a state model or one without SFT record."""
     return sft_view(getattr(model, "sft_info", None))
 
