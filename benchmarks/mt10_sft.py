@@ -260,7 +260,8 @@ def page(cells: list[dict[str, Any]], demos: int, episodes: int, benchmark: str 
 #: (setting, against) pairs of joint models compared on the same episodes: the pixel models against each other and
 #: against the state model of the same demos (issue 45's "within 0.10")
 COMPARED = (("pixels-instr-table", "pixels-instr"), ("pixels-instr", DEFAULT_SETTING),
-            ("pixels-instr-table", DEFAULT_SETTING))  # fmt: skip
+            ("pixels-instr-table", DEFAULT_SETTING), ("pixels-instr-table-noshift", "pixels-instr-table"),
+            ("pixels-instr-table-kp", "pixels-instr-table"))  # fmt: skip
 
 
 def pairs_section(cells: list[dict[str, Any]], benchmark: str = "MT10") -> str:

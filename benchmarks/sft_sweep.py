@@ -154,6 +154,18 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # the same from the ``table`` free camera (sb3_dvla.envs.rendering.PRESETS): the corner camera sees the table
     # upside down past the arm, a puck about 10 pixels of a 64² frame; from the far corner the arm stands behind it
     "pixels-instr-table": dict(PIXELS, camera="table", target_sigma=2.0, min_updates=4000, image_shift=4),
+    # the table camera without random shifts: a shift of up to 4 pixels moves a small target as far as a 2 cm move
+    # of the puck does, while the proprio hand position is not shifted
+    "pixels-instr-table-noshift": dict(PIXELS, camera="table", target_sigma=2.0, min_updates=4000, image_shift=0),
+    # the table camera with 16 spatial-softmax keypoints beside the grid tokens (sb3_dvla.encoders.KeypointCNN)
+    "pixels-instr-table-kp": dict(
+        PIXELS,
+        camera="table",
+        target_sigma=2.0,
+        min_updates=4000,
+        image_shift=4,
+        policy_kwargs=dict(features_extractor_kwargs=dict(image_encoder="cnn-keypoints")),
+    ),
     # the same with ImageNet EfficientNet-Lite0 (its wheel), frozen or fine-tuned, as the image encoder
     **{f"pixels-instr-{name}": pixel_setting(encoder) for name, encoder in EFFNET.items()},
 }

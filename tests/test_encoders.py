@@ -133,3 +133,23 @@ def test_random_shift_crops_a_shifted_padded_copy_per_image():
     obs = {"image": x.to(th.uint8), "proprio": th.zeros(4, 4)}
     out = shift_images(obs, space, 2)
     assert out["proprio"] is obs["proprio"] and not th.equal(out["image"], obs["image"])
+
+
+def test_spatial_soft_argmax_finds_a_peak_and_keypoint_tokens_replay_exactly():
+    from sb3_dvla.encoders.multimodal import KeypointCNN, spatial_soft_argmax
+
+    scores = th.zeros(2, 3, 15, 15)  # (B, P, h, w)
+    scores[0, 0, 0, 14] = scores[0, 1, 14, 0] = scores[1, 2, 7, 7] = 50.0  # rows are y, columns x
+    points = spatial_soft_argmax(scores)
+    assert th.allclose(points[0, 0], th.tensor([1.0, -1.0]), atol=1e-6)
+    assert th.allclose(points[0, 1], th.tensor([-1.0, 1.0]), atol=1e-6)
+    assert th.allclose(points[1, 2], th.tensor([0.0, 0.0]), atol=1e-6)
+    assert th.allclose(points[1, 0], th.tensor([0.0, 0.0]), atol=1e-6)  # flat scores: the centre
+    encoder = KeypointCNN(3, 32, keypoints=8)
+    assert encoder(th.rand(2, 3, 64, 64)).shape == (2, 32, 1, 16 + 8)
+    kwargs = {**KWARGS, "features_extractor_kwargs": dict(token_dim=32, image_encoder="cnn-keypoints")}
+    model = PPO("DVLAPolicy", pixel_env(), n_steps=8, batch_size=16, n_epochs=1, seed=0, policy_kwargs=kwargs)
+    assert model.policy.features_extractor.counts["image"] == 16 + 16
+    collect(model)
+    log_probs = model.rollout_buffer.log_probs
+    assert max_replay_error(model) < 1e-6 * np.abs(log_probs).max() + 1e-5

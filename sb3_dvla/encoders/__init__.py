@@ -6,6 +6,6 @@ decision and reused for every denoising step and in replay. :class:`MultimodalTo
 images, instructions and state vectors.
 """
 
-from sb3_dvla.encoders.multimodal import MultimodalTokens, SmallCNN
+from sb3_dvla.encoders.multimodal import KeypointCNN, MultimodalTokens, SmallCNN
 
-__all__ = ["MultimodalTokens", "SmallCNN"]
+__all__ = ["KeypointCNN", "MultimodalTokens", "SmallCNN"]
