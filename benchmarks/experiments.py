@@ -309,8 +309,9 @@ K4_TRAJECTORY = "dict(denoising_steps=4, log_prob_mode='trajectory', value_learn
 DEFAULTS = SFT / "defaults"
 MT10_DEFAULTS = {demos: DEFAULTS / f"MetaWorld-MT10-v3-{demos}demos.zip" for demos in (10, 50)}
 MT50_DEFAULTS = DEFAULTS / "MetaWorld-MT50-v3-50demos.zip"
-#: the joint MT10 SFT on 50 demos per task seen as pixels + proprio + instruction (mt10_sft.py --settings pixels-instr)
-PIXEL_SFT = ROOT / "benchmarks" / "results" / "mt10_sft" / "50demos" / "models" / "joint-pixels-instr.zip"
+#: the joint MT10 SFT on 50 demos per task seen as pixels + proprio + instruction from the table camera
+#: (mt10_sft.py --settings pixels-instr-table; chosen over the corner camera on the validation pool: 0.870 vs 0.488)
+PIXEL_SFT = ROOT / "benchmarks" / "results" / "mt10_sft" / "50demos" / "models" / "joint-pixels-instr-table.zip"
 
 
 def zip_env_kwargs(sft: Path) -> dict[str, str]:

@@ -28,7 +28,7 @@ import numpy as np
 from common import RESULTS, ROOT, machine, publish  # benchmarks/common.py
 
 ENV = "sb3_dvla/MetaWorld-MT10-v3"
-MODEL = RESULTS / "mt10_sft" / "50demos" / "models" / "joint-pixels-instr.zip"
+MODEL = RESULTS / "mt10_sft" / "50demos" / "models" / "joint-pixels-instr-table.zip"
 VARIANTS = ("training", "paraphrase 0", "paraphrase 1", "paraphrase 2", "control")
 
 
