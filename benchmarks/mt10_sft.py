@@ -261,7 +261,7 @@ def page(cells: list[dict[str, Any]], demos: int, episodes: int, benchmark: str 
 #: against the state model of the same demos (issue 45's "within 0.10")
 COMPARED = (("pixels-instr-table", "pixels-instr"), ("pixels-instr", DEFAULT_SETTING),
             ("pixels-instr-table", DEFAULT_SETTING), ("pixels-instr-table-noshift", "pixels-instr-table"),
-            ("pixels-instr-table-kp", "pixels-instr-table"))  # fmt: skip
+            *((f"pixels-instr-table-{e}", "pixels-instr-table") for e in ("kp", "effnet", "effnet-ft")))  # fmt: skip
 
 
 def pairs_section(cells: list[dict[str, Any]], benchmark: str = "MT10") -> str:

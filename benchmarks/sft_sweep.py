@@ -51,13 +51,18 @@ TASKS = ("reach-v3", "push-v3", "assembly-v3", "basketball-v3", "plate-slide-v3"
 # the settings before early stopping and in-policy standardisation became the defaults state both switches off
 OFF = dict(patience=None, normalize_observations=False)
 PIXELS = dict(obs_mode="pixels+proprio", instruction=True)  #: the observation mode of the pixel settings
-EFFNET = {"effnet": "efficientnet-lite0", "effnet-ft": "efficientnet-lite0-finetune"}  #: setting suffix -> encoder
+ENCODERS = {"kp": "cnn-keypoints", "effnet": "efficientnet-lite0", "effnet-ft": "efficientnet-lite0-finetune"}
+"""``pixels-instr-table-<suffix>``: the table-camera pixel defaults with another ``MultimodalTokens`` image encoder
+(``cnn-keypoints``: 16 spatial-softmax keypoints beside the grid tokens; ImageNet EfficientNet-Lite0 from its wheel,
+frozen or fine-tuned)."""
 
 
-def pixel_setting(image_encoder: str) -> dict[str, Any]:
-    """The pixel defaults (``pixels-instr``) with another ``MultimodalTokens`` image encoder."""
-    extractor = dict(features_extractor_kwargs=dict(image_encoder=image_encoder))
-    return dict(PIXELS, target_sigma=2.0, min_updates=4000, image_shift=4, policy_kwargs=extractor)
+def pixel_setting(image_encoder: str = "cnn", **overrides: Any) -> dict[str, Any]:
+    """The table-camera pixel defaults (``pixels-instr-table``) with an image encoder and other SFT overrides."""
+    setting = {**PIXELS, "camera": "table", "target_sigma": 2.0, "min_updates": 4000, "image_shift": 4, **overrides}
+    if image_encoder != "cnn":
+        setting["policy_kwargs"] = dict(features_extractor_kwargs=dict(image_encoder=image_encoder))
+    return setting
 
 
 SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs for DVLAPolicy
@@ -153,21 +158,11 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     "pixels-instr": dict(PIXELS, target_sigma=2.0, min_updates=4000, image_shift=4),
     # the same from the ``table`` free camera (sb3_dvla.envs.rendering.PRESETS): the corner camera sees the table
     # upside down past the arm, a puck about 10 pixels of a 64² frame; from the far corner the arm stands behind it
-    "pixels-instr-table": dict(PIXELS, camera="table", target_sigma=2.0, min_updates=4000, image_shift=4),
+    "pixels-instr-table": pixel_setting(),
     # the table camera without random shifts: a shift of up to 4 pixels moves a small target as far as a 2 cm move
     # of the puck does, while the proprio hand position is not shifted
-    "pixels-instr-table-noshift": dict(PIXELS, camera="table", target_sigma=2.0, min_updates=4000, image_shift=0),
-    # the table camera with 16 spatial-softmax keypoints beside the grid tokens (sb3_dvla.encoders.KeypointCNN)
-    "pixels-instr-table-kp": dict(
-        PIXELS,
-        camera="table",
-        target_sigma=2.0,
-        min_updates=4000,
-        image_shift=4,
-        policy_kwargs=dict(features_extractor_kwargs=dict(image_encoder="cnn-keypoints")),
-    ),
-    # the same with ImageNet EfficientNet-Lite0 (its wheel), frozen or fine-tuned, as the image encoder
-    **{f"pixels-instr-{name}": pixel_setting(encoder) for name, encoder in EFFNET.items()},
+    "pixels-instr-table-noshift": pixel_setting(image_shift=0),
+    **{f"pixels-instr-table-{suffix}": pixel_setting(encoder) for suffix, encoder in ENCODERS.items()},
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
 # gradient-step floor: each states both, unless it sets them itself
