@@ -328,6 +328,9 @@ ONE_TASK_DEFAULTS = {  # the one-task cells' tasks: SFT zip, BC anchor (sb3-dvla
     PUSH_MT1: (DEFAULTS / "MetaWorld-push-v3-10demos.zip", DEFAULTS / "MetaWorld-push-v3-10demos-bc.pt"),
 }
 HEADLINE_DECISIONS, ABLATION_UPDATES = SCALE_DECISIONS, 24
+# the pixel runs' updates (16,384 decisions each, about 6 min of one core from pixels: pixel_cost.md's 47.7
+# decisions/s), half the trajectory-vs-final-step ablation's 24
+PIXEL_UPDATES = 12
 # Fetch episodes are 7 decisions: 16 envs x 256 decisions = 4,096 per update, about 585 complete episodes (the
 # paper's 512), 8 gradient steps
 FETCH_GROUP = {**GROUP, "n_steps": "256"}
@@ -359,11 +362,18 @@ def headline(name: str, env_id: str, decisions: int, **kwargs: Any) -> Group:
     return Group("headline", f"hl-{name}", env_id, decisions, resumable_from=0, paired_sft=paired, **kwargs)
 
 
-def pixel_group(name: str, task: dict[str, str]) -> Group:
+def pixel_group(name: str, task: dict[str, str], recipe: str = "group") -> Group:
     """Issue 45's RL from the pixel SFT (:data:`PIXEL_SFT`, seen as it saw its demos: :func:`zip_env_kwargs`),
-    ``--only px``."""
-    group = headline(f"px-{name}-sft50-k2", MT10, MT1_DECISIONS, sft=PIXEL_SFT, policy_kwargs=K2,
-                     env_kwargs={**task, **zip_env_kwargs(PIXEL_SFT)})  # fmt: skip
+    ``--only px``, at K = 2: ``recipe="group"`` the paper-group recipe (16 envs x 1024 decisions, RLOO groups of 8)
+    for :data:`PIXEL_UPDATES` updates; ``"yaml"`` the YAML entry's (8 envs x 64 decisions, one gradient step per
+    update) for 80k decisions, seed 0 only (reach-v3 lost success with it, as push-v3's state runs had)."""
+    if recipe == "yaml":
+        group = headline(f"px-{name}-sft50-k2", MT10, MT1_DECISIONS, sft=PIXEL_SFT, policy_kwargs=K2,
+                         env_kwargs={**task, **zip_env_kwargs(PIXEL_SFT)}, max_seed=1)  # fmt: skip
+    else:
+        group = headline(f"px-{name}-sft50-k2-group", MT10, PIXEL_UPDATES * 16 * 1024, sft=PIXEL_SFT,
+                         policy_kwargs=K2, env_kwargs={**task, **zip_env_kwargs(PIXEL_SFT)},
+                         hyperparams=GROUP)  # fmt: skip
     return replace(group, only="px")
 
 
@@ -660,8 +670,9 @@ GROUPS: tuple[Group, ...] = (
         only="mt50",
         vec_env="envpool",
     ),
-    # issue 45: RL from the joint MT10 SFT on pixels + proprio + instruction (Farama's env, FastRenderer frames): the
-    # YAML's default recipe (8 envs x 64 decisions per update) at K = 2 on reach-v3 and push-v3 pinned, and on MT10
+    # issue 45: RL from the joint MT10 SFT on pixels + proprio + instruction (Farama's env, FastRenderer frames) at
+    # K = 2 on reach-v3 and push-v3 pinned, and on MT10: the paper-group recipe; the YAML recipe's reach-v3 run first
+    pixel_group("reach", REACH_TASK, recipe="yaml"),
     *(pixel_group(name, task) for task, name in ((REACH_TASK, "reach"), (PUSH_TASK, "push"), ({}, "mt10"))),
     *sweep_groups(),
 )
