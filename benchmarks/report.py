@@ -100,6 +100,12 @@ def _mt50() -> tuple[str, ...]:
     return (mt50_page(RL_RESULTS),)
 
 
+def _pixels() -> tuple[str, ...]:
+    from report_pixels import pixels_page
+
+    return (pixels_page(RL_RESULTS),)
+
+
 def _bc_tune() -> tuple[str, ...]:
     from report_bc_tune import BC_TUNE_OUT, bc_tune_page
 
@@ -140,6 +146,7 @@ PAGES: tuple[Page, ...] = (
         "rl_results.py --only headline, test_pool.py",
     ),
     Page("MT50 RL from the joint SFT", ("rl/mt50.md",), _mt50, "rl_results.py --only mt50"),
+    Page("RL from pixels + instruction", ("rl/pixels.md",), _pixels, "rl_results.py --only px"),
     Page("BC-Gaussian re-tuning", ("bc_tune/results.md", "bc_tune/summary.json"), _bc_tune, "rl_results.py"),
     Page("published figures against the test pool", ("test_pool/results.md",), _test_pool, "test_pool.py"),
     *(
