@@ -259,9 +259,10 @@ def page(cells: list[dict[str, Any]], demos: int, episodes: int, benchmark: str 
 
 #: (setting, against) pairs of joint models compared on the same episodes: the pixel models against each other and
 #: against the state model of the same demos (issue 45's "within 0.10")
+VARIANTS = ("noshift", "kp", "effnet", "effnet-ft", "wordllama")  #: pixels-instr-table-<v>, against the table setting
 COMPARED = (("pixels-instr-table", "pixels-instr"), ("pixels-instr", DEFAULT_SETTING),
-            ("pixels-instr-table", DEFAULT_SETTING), ("pixels-instr-table-noshift", "pixels-instr-table"),
-            *((f"pixels-instr-table-{e}", "pixels-instr-table") for e in ("kp", "effnet", "effnet-ft")))  # fmt: skip
+            ("pixels-instr-table", DEFAULT_SETTING),
+            *((f"pixels-instr-table-{v}", "pixels-instr-table") for v in VARIANTS))  # fmt: skip
 
 
 def pairs_section(cells: list[dict[str, Any]], benchmark: str = "MT10") -> str:

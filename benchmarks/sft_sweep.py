@@ -57,11 +57,14 @@ ENCODERS = {"kp": "cnn-keypoints", "effnet": "efficientnet-lite0", "effnet-ft": 
 frozen or fine-tuned)."""
 
 
-def pixel_setting(image_encoder: str = "cnn", **overrides: Any) -> dict[str, Any]:
-    """The table-camera pixel defaults (``pixels-instr-table``) with an image encoder and other SFT overrides."""
+def pixel_setting(image_encoder: str = "cnn", words: str = "learned", **overrides: Any) -> dict[str, Any]:
+    """The table-camera pixel defaults (``pixels-instr-table``) with an image encoder, an instruction embedding
+    (``MultimodalTokens(instruction_embedding=...)``) and other SFT overrides."""
     setting = {**PIXELS, "camera": "table", "target_sigma": 2.0, "min_updates": 4000, "image_shift": 4, **overrides}
-    if image_encoder != "cnn":
-        setting["policy_kwargs"] = dict(features_extractor_kwargs=dict(image_encoder=image_encoder))
+    extractor = {"image_encoder": image_encoder} if image_encoder != "cnn" else {}
+    extractor |= {"instruction_embedding": words} if words != "learned" else {}
+    if extractor:
+        setting["policy_kwargs"] = dict(features_extractor_kwargs=extractor)
     return setting
 
 
@@ -163,6 +166,8 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # of the puck does, while the proprio hand position is not shifted
     "pixels-instr-table-noshift": pixel_setting(image_shift=0),
     **{f"pixels-instr-table-{suffix}": pixel_setting(encoder) for suffix, encoder in ENCODERS.items()},
+    # wordllama's frozen static embeddings of the instruction words (held-out paraphrase words have vectors too)
+    "pixels-instr-table-wordllama": pixel_setting(words="wordllama"),
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
 # gradient-step floor: each states both, unless it sets them itself
