@@ -618,3 +618,27 @@ def test_the_headline_reports_each_model_s_test_pool_evaluation(tmp_path):
     (pool / "runs" / "hl-dvla-push-sft10-k2-s0.json").write_text(json.dumps(dict(rows=tested)))
     with pytest.raises(ValueError, match="test-pool figures only"):
         on_test_pool({"hl-dvla-push-sft10-k2": records}, pool)
+
+
+def test_pixel_page_counts_a_lift_only_at_two_standard_errors(tmp_path):
+    from report_pixels import pixels_page
+
+    def row(mode: str, outcomes: str) -> dict:
+        n, k = len(outcomes), outcomes.count("1")
+        return dict(task="MT10/push-v3", env_id="sb3_dvla/MetaWorld-MT10-v3", fixed_task=1, denoising_steps=2,
+                    mode=mode, episodes=n, successes=k, success_rate=k / n, ci_low=0.0, ci_high=1.0,
+                    outcomes=outcomes)  # fmt: skip
+
+    start = "1" * 50 + "0" * 150  # 0.25
+    lifts = {0: "1" * 50 + "1" * 40 + "0" * 110, 1: "1" * 50 + "1" * 3 + "0" * 147}  # +0.20; +0.015 (under 2 s.e.)
+    (tmp_path / "runs").mkdir()
+    for seed, after in lifts.items():
+        record = dict(run=dict(seed=seed), sim_steps=1000, train_wall_seconds=3600.0,
+                      rows=[row(m, after) for m in ("deterministic", "stochastic")],
+                      sft_rows=[row(m, start) for m in ("deterministic", "stochastic")])  # fmt: skip
+        (tmp_path / "runs" / f"hl-px-push-sft50-k2-group-s{seed}.json").write_text(json.dumps(record))
+    page = pixels_page(tmp_path)
+    section = page.split("### `hl-px-push-sft50-k2-group`")[1].split("###")[0]
+    assert "| 0 | 200 | 0.250 | 0.450 | +0.200 ± 0.028 | yes |" in section
+    assert "| 1 | 200 | 0.250 | 0.265 | +0.015 ± 0.009 | no |" in section  # 2 x 0.0086 > 0.015
+    assert "Not yet recorded: seeds 2." in section
