@@ -11,9 +11,10 @@ variations, so differences pair episode by episode), with the instruction shown 
 A policy that reads the words keeps its success under paraphrases and loses it under the control. Rows are stored
 as they finish (``--out``), so a run resumes.
 
-    MUJOCO_GL=egl python benchmarks/pixel_language.py [--model ...zip] [--episodes 50]
+    MUJOCO_GL=egl python benchmarks/pixel_language.py [--model ...zip --name pixel_language_...] [--episodes 50]
 
-Writes ``benchmarks/results/pixel_language.{json,md}``.
+Writes ``benchmarks/results/<name>.{json,md}`` (``pixel_language`` by default: the RL runs' start, learned word
+embeddings; ``pixel_language_wordllama``: ``--settings pixels-instr-table-wordllama``'s 50-demo zip).
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ def shown(variant: str, task: int, tasks: tuple[str, ...]) -> dict[str, Any]:
 
 
 def evaluate(model_path: Path, episodes: int, store: Path) -> list[dict[str, Any]]:
-    """Every (variant, task) row, the stored ones reused."""
+    """Every (variant, task) row, the stored ones reused (a store of another model or episode count is refused)."""
     import torch as th
     from stable_baselines3 import PPO
 
@@ -53,6 +54,8 @@ def evaluate(model_path: Path, episodes: int, store: Path) -> list[dict[str, Any
     th.set_num_threads(1)
     tasks = BENCHMARKS["MT10"]
     done: list[dict[str, Any]] = json.loads(store.read_text()) if store.exists() else []
+    if any(r.get("model", str(MODEL)) != str(model_path.resolve()) or r["episodes"] != episodes for r in done):
+        raise SystemExit(f"{store} holds rows of another model or episode count: pass --name or --out")
     model = PPO.load(model_path, device="cpu")
     for variant in VARIANTS:
         for t in range(len(tasks)):
@@ -60,7 +63,7 @@ def evaluate(model_path: Path, episodes: int, store: Path) -> list[dict[str, Any
                 continue
             row = evaluate_model(model, [TaskUnit(ENV, t)], [2], episodes, modes=["deterministic"], n_envs=10,
                                  seed=0, env_kwargs=shown(variant, t, tasks))[0]  # fmt: skip
-            done.append(dict(asdict(row), variant=variant, shown=shown(variant, t, tasks)))
+            done.append(dict(asdict(row), variant=variant, shown=shown(variant, t, tasks), model=str(model_path.resolve())))
             print(variant, row.task, row.success_rate, flush=True)
             store.parent.mkdir(parents=True, exist_ok=True)
             store.write_text(json.dumps(done, indent=1))
@@ -109,19 +112,15 @@ def markdown(record: dict[str, Any]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", type=Path, default=MODEL)
+    parser.add_argument("--name", default="pixel_language", help="the record: results/<name>.{json,md}")
     parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=ROOT / "logs" / "pixel_language_rows.json",
-        help="rows store, to resume (not committed)",
-    )
+    parser.add_argument("--out", type=Path, help="rows store, to resume (not committed; default logs/<name>_rows.json)")
     args = parser.parse_args()
-    rows = evaluate(args.model, args.episodes, args.out)
+    rows = evaluate(args.model, args.episodes, args.out or ROOT / "logs" / f"{args.name}_rows.json")
     path = args.model.resolve()
     model = str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(args.model)
     record = dict(model=model, env=ENV, episodes=args.episodes, rows=rows, machine=machine())
-    publish("pixel_language", record, markdown)
+    publish(args.name, record, markdown)
 
 
 if __name__ == "__main__":
