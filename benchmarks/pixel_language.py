@@ -63,7 +63,8 @@ def evaluate(model_path: Path, episodes: int, store: Path) -> list[dict[str, Any
                 continue
             row = evaluate_model(model, [TaskUnit(ENV, t)], [2], episodes, modes=["deterministic"], n_envs=10,
                                  seed=0, env_kwargs=shown(variant, t, tasks))[0]  # fmt: skip
-            done.append(dict(asdict(row), variant=variant, shown=shown(variant, t, tasks), model=str(model_path.resolve())))
+            shows = shown(variant, t, tasks)
+            done.append(dict(asdict(row), variant=variant, shown=shows, model=str(model_path.resolve())))
             print(variant, row.task, row.success_rate, flush=True)
             store.parent.mkdir(parents=True, exist_ok=True)
             store.write_text(json.dumps(done, indent=1))
