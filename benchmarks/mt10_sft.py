@@ -259,10 +259,10 @@ def page(cells: list[dict[str, Any]], demos: int, episodes: int, benchmark: str 
 
 #: (setting, against) pairs of joint models compared on the same episodes: the pixel models against each other and
 #: against the state model of the same demos (issue 45's "within 0.10")
-VARIANTS = ("noshift", "kp", "effnet", "effnet-ft", "wordllama")  #: pixels-instr-table-<v>, against the table setting
-COMPARED = (("pixels-instr-table", "pixels-instr"), ("pixels-instr", DEFAULT_SETTING),
-            ("pixels-instr-table", DEFAULT_SETTING),
-            *((f"pixels-instr-table-{v}", "pixels-instr-table") for v in VARIANTS))  # fmt: skip
+TABLE = "pixels-instr-table"
+COMPARED = ((TABLE, "pixels-instr"), ("pixels-instr", DEFAULT_SETTING), (TABLE, DEFAULT_SETTING),
+            *((f"{TABLE}-{v}", TABLE) for v in ("noshift", "wordllama")),
+            *((f"{TABLE}-{v}", f"{TABLE}-noshift") for v in ("kp", "effnet", "effnet-ft")))  # fmt: skip
 
 
 def pairs_section(cells: list[dict[str, Any]], benchmark: str = "MT10") -> str:

@@ -165,7 +165,9 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     # the table camera without random shifts: a shift of up to 4 pixels moves a small target as far as a 2 cm move
     # of the puck does, while the proprio hand position is not shifted
     "pixels-instr-table-noshift": pixel_setting(image_shift=0),
-    **{f"pixels-instr-table-{suffix}": pixel_setting(encoder) for suffix, encoder in ENCODERS.items()},
+    # the encoders without shifts, against -noshift: a frozen backbone then computes each demo frame once
+    # (sb3_dvla.encoders.pretrained.frozen_feature_memo), where a shifted frame is new every epoch
+    **{f"pixels-instr-table-{suffix}": pixel_setting(encoder, image_shift=0) for suffix, encoder in ENCODERS.items()},
     # wordllama's frozen static embeddings of the instruction words (held-out paraphrase words have vectors too)
     "pixels-instr-table-wordllama": pixel_setting(words="wordllama"),
 }

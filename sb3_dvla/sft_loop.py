@@ -33,6 +33,7 @@ from stable_baselines3.common.preprocessing import is_image_space
 
 from sb3_dvla.data.samples import ChunkSamples, batch_obs
 from sb3_dvla.diffusion.schedule import reveal_counts
+from sb3_dvla.encoders.pretrained import FeatureMemo, frozen_feature_memo
 from sb3_dvla.policy import DVLAPolicy
 
 
@@ -136,6 +137,7 @@ class SFTEpochs:
         self.valid = np.repeat(samples.valid, policy.tokenizer.action_dim, axis=1)  # (N, H) -> (N, L)
         self.params = policy.actor_parameters()
         self.optimizer = th.optim.AdamW(self.params, lr=learning_rate, betas=betas, weight_decay=weight_decay)
+        self.memo: dict[int, FeatureMemo] = {}  #: frozen image encoders' features of the demo frames
 
     def epoch(self, epoch: int, train_idx: np.ndarray, val_idx: np.ndarray) -> dict[str, float]:
         """Train on a fresh permutation of ``train_idx``, then score ``val_idx``: the epoch's logged row."""
@@ -183,7 +185,15 @@ class SFTEpochs:
         )
 
     def run(self, index: np.ndarray, train: bool) -> tuple[float, float]:
-        """Minibatches of ``index`` in order; ``train`` steps the optimizer. Returns the mean loss and accuracy."""
+        """Minibatches of ``index`` in order; ``train`` steps the optimizer. Returns the mean loss and accuracy.
+        Without image shifts a frozen pretrained image encoder computes each frame's features once
+        (:func:`~sb3_dvla.encoders.pretrained.frozen_feature_memo`)."""
+        if self.image_shift:
+            return self._run(index, train)
+        with frozen_feature_memo(self.policy, self.memo):
+            return self._run(index, train)
+
+    def _run(self, index: np.ndarray, train: bool) -> tuple[float, float]:
         self.policy.set_training_mode(train)
         losses, accs, weights = [], [], []
         for start in range(0, len(index), self.batch_size):

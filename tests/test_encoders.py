@@ -153,3 +153,25 @@ def test_spatial_soft_argmax_finds_a_peak_and_keypoint_tokens_replay_exactly():
     collect(model)
     log_probs = model.rollout_buffer.log_probs
     assert max_replay_error(model) < 1e-6 * np.abs(log_probs).max() + 1e-5
+
+
+def test_a_frozen_backbone_computes_each_frame_once_inside_the_memo_and_gives_the_same_tokens():
+    pytest.importorskip("efficientnet_lite_pytorch", reason="pip install -e '.[pixels]'")
+    from sb3_dvla.encoders.pretrained import EfficientNetLite0Tokens, frozen_feature_memo
+
+    encoder, store = EfficientNetLite0Tokens(3, 16, frozen=True), {}
+    calls = []
+    encoder.backbone["stem"].register_forward_hook(lambda _m, inputs, _o: calls.append(len(inputs[0])))
+    frames = th.randint(0, 256, (6, 3, 64, 64)).float() / 255.0  # as SB3 scales uint8 images
+    plain = encoder(frames)
+    with frozen_feature_memo(encoder, store):
+        first = encoder(frames[:4])
+        again = encoder(frames[[5, 0, 2, 4]])  # two seen, two new
+    assert calls == [6, 4, 2]  # the memo computed only the unseen frames
+    assert th.allclose(first, plain[:4], atol=1e-5) and th.allclose(again, plain[[5, 0, 2, 4]], atol=1e-5)
+    assert encoder.memo is None and len(store[0]) == 6  # outside: nothing kept on the module; the store keeps all
+    encoder(frames[:1])
+    assert calls[-1] == 1  # outside the memo the backbone runs
+    tuned = EfficientNetLite0Tokens(3, 16, frozen=False)
+    with frozen_feature_memo(tuned, {}):
+        assert tuned.memo is None  # a fine-tuned backbone is never memoised

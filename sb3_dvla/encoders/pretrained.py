@@ -13,10 +13,15 @@ statistics fixed (it stays in eval mode whatever the policy's mode); only the pr
 
 from __future__ import annotations
 
+import hashlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import cast
 
 import torch as th
 from torch import nn
+
+FeatureMemo = dict[bytes, th.Tensor]  #: an image's digest -> the frozen backbone's ``(C, h/16, w/16)`` features
 
 
 class EfficientNetLite0Tokens(nn.Module):
@@ -51,6 +56,7 @@ class EfficientNetLite0Tokens(nn.Module):
             width = self._features(th.zeros(1, 3, 32, 32)).shape[1]
         self.proj = nn.Conv2d(width, token_dim, 1)
         self.frozen = bool(frozen)
+        self.memo: FeatureMemo | None = None  #: set by :func:`frozen_feature_memo` only
         if self.frozen:
             self.backbone.requires_grad_(False)
             self.backbone.eval()
@@ -69,4 +75,36 @@ class EfficientNetLite0Tokens(nn.Module):
         return self
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        return self.proj(self._features(2.0 * x - 1.0))
+        if self.memo is None:
+            return self.proj(self._features(2.0 * x - 1.0))
+        return self.proj(self._memoised(x))
+
+    def _memoised(self, x: th.Tensor) -> th.Tensor:
+        """The frozen backbone's features of ``(B, 3, h, w)`` images, each computed once: rows are keyed by a digest
+        of their 8-bit pixels (SB3 scaled uint8 images to ``k / 255``), the unseen ones computed as one batch."""
+        assert self.memo is not None
+        pixels = (x.detach() * 255.0).round().to(th.uint8).cpu().numpy()
+        keys = [hashlib.blake2b(row.tobytes(), digest_size=16).digest() for row in pixels]
+        missing = [i for i, key in enumerate(keys) if key not in self.memo]
+        if missing:
+            with th.no_grad():
+                features = self._features(2.0 * x[missing] - 1.0)
+            self.memo.update(zip((keys[i] for i in missing), features, strict=True))
+        return th.stack([self.memo[key] for key in keys])
+
+
+@contextmanager
+def frozen_feature_memo(module: nn.Module, store: dict[int, FeatureMemo]) -> Iterator[None]:
+    """Inside, each frozen :class:`EfficientNetLite0Tokens` of ``module`` computes its backbone's features of an
+    image once and reuses them (``store`` keeps them between uses, one memo per encoder): SFT without image shifts
+    sees each demo frame once per epoch, and the frozen backbone is most of a step's time. Only the projection and
+    what follows learn, so the loss and its gradients are those of the plain forward pass up to float round-off of
+    the batch composition. Outside (RL: every frame new) nothing is kept."""
+    found = [m for m in module.modules() if isinstance(m, EfficientNetLite0Tokens) and m.frozen]
+    for i, encoder in enumerate(found):
+        encoder.memo = store.setdefault(i, {})
+    try:
+        yield
+    finally:
+        for encoder in found:
+            encoder.memo = None
