@@ -166,6 +166,7 @@ PAGES: tuple[Page, ...] = (
             ("ray_throughput", "ray_throughput"),
             ("render_cost", "render_cost"),
             ("pixel_cost", "pixel_cost"),
+            ("pixel_language", "pixel_language"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/

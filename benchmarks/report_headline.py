@@ -729,8 +729,9 @@ def headline_page(out: Path, update: bool = False, test_pool: Path | None = None
     )
     untested = [g for g in on_page if g in trained_groups and g not in groups]
     sections += (
-        ["", f"Recorded groups without a test-pool evaluation ({len(untested)}; their models were not committed, "
-         "so their figures stay on the validation page): " + ", ".join(untested) + "."] if untested else []
+        ["", f"Recorded groups without a test-pool evaluation ({len(untested)}: not evaluated there yet, or their "
+         "models were not committed; their figures stay on the validation page): " + ", ".join(untested) + "."]
+        if untested else []
     )  # fmt: skip
     title = "# Headline results (benchmarks/rl_results.py --only headline; report: benchmarks/report_headline.py)"
     intro = [__doc__.split("\n\n")[1].replace("\n", " "), "", POOL_NOTE[test_pool is not None], "", WALL_NOTE, "",
