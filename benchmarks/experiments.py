@@ -367,13 +367,11 @@ def pixel_group(name: str, task: dict[str, str], recipe: str = "group") -> Group
     ``--only px``, at K = 2: ``recipe="group"`` the paper-group recipe (16 envs x 1024 decisions, RLOO groups of 8)
     for :data:`PIXEL_UPDATES` updates; ``"yaml"`` the YAML entry's (8 envs x 64 decisions, one gradient step per
     update) for 80k decisions, seed 0 only (reach-v3 lost success with it, as push-v3's state runs had)."""
-    if recipe == "yaml":
-        group = headline(f"px-{name}-sft50-k2", MT10, MT1_DECISIONS, sft=PIXEL_SFT, policy_kwargs=K2,
-                         env_kwargs={**task, **zip_env_kwargs(PIXEL_SFT)}, max_seed=1)  # fmt: skip
-    else:
-        group = headline(f"px-{name}-sft50-k2-group", MT10, PIXEL_UPDATES * 16 * 1024, sft=PIXEL_SFT,
-                         policy_kwargs=K2, env_kwargs={**task, **zip_env_kwargs(PIXEL_SFT)},
-                         hyperparams=GROUP)  # fmt: skip
+    yaml = recipe == "yaml"
+    extra: dict[str, Any] = dict(max_seed=1) if yaml else dict(hyperparams=GROUP)
+    group = headline(f"px-{name}-sft50-k2" + ("" if yaml else "-group"), MT10,
+                     MT1_DECISIONS if yaml else PIXEL_UPDATES * 16 * 1024, sft=PIXEL_SFT, policy_kwargs=K2,
+                     env_kwargs={**task, **zip_env_kwargs(PIXEL_SFT)}, **extra)  # fmt: skip
     return replace(group, only="px")
 
 

@@ -61,9 +61,9 @@ def evaluate(model_path: Path, episodes: int, store: Path) -> list[dict[str, Any
         for t in range(len(tasks)):
             if any(r["variant"] == variant and r["fixed_task"] == t for r in done):
                 continue
-            row = evaluate_model(model, [TaskUnit(ENV, t)], [2], episodes, modes=["deterministic"], n_envs=10,
-                                 seed=0, env_kwargs=shown(variant, t, tasks))[0]  # fmt: skip
             shows = shown(variant, t, tasks)
+            row = evaluate_model(model, [TaskUnit(ENV, t)], [2], episodes, modes=["deterministic"], n_envs=10,
+                                 seed=0, env_kwargs=shows)[0]  # fmt: skip
             done.append(dict(asdict(row), variant=variant, shown=shows, model=str(model_path.resolve())))
             print(variant, row.task, row.success_rate, flush=True)
             store.parent.mkdir(parents=True, exist_ok=True)

@@ -34,9 +34,9 @@ GOAL = 0.90  #: issue 50's goal for the average after RL
 DIFFER = "box-close, dial-turn, disassemble, door-lock, door-unlock, hammer, shelf-place, window-close"
 
 
-def records(folder: Path = RL_RESULTS) -> list[dict[str, Any]]:
-    """The recorded seeds' run records, by seed."""
-    found = [folder / "runs" / f"{GROUP}-s{seed}.json" for seed in SEEDS]
+def records(folder: Path = RL_RESULTS, group: str = GROUP) -> list[dict[str, Any]]:
+    """The group's recorded run records among :data:`SEEDS`, by seed."""
+    found = [folder / "runs" / f"{group}-s{seed}.json" for seed in SEEDS]
     return [json.loads(p.read_text()) for p in found if p.exists()]
 
 

@@ -11,16 +11,17 @@ Seeds not yet recorded are named, not left out.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from common import RL_RESULTS  # benchmarks/common.py
 from experiments import GROUPS, PIXEL_SFT, PIXEL_UPDATES, ROOT  # benchmarks/experiments.py
-from report_headline import joined, rows, vs_sft  # benchmarks/report_headline.py
+from report_headline import joined, rows  # benchmarks/report_headline.py
+from report_mt50 import SEEDS, records  # benchmarks/report_mt50.py
 
-SEEDS = (0, 1, 2)  #: the seeds the issue asks for
+from sb3_dvla.evaluation import paired_difference
+
 #: the issue's bar per group: reach-v3 and push-v3 a lift of >= 2 s.e. at each seed; MT10 >= +0.05 on average
 GOALS = {"reach": "a paired lift >= 2 s.e. at each of 3 seeds", "push": "a paired lift >= 2 s.e. at each of 3 seeds",
          "mt10": "a paired lift >= +0.05 on average"}  # fmt: skip
@@ -29,12 +30,6 @@ GOALS = {"reach": "a paired lift >= 2 s.e. at each of 3 seeds", "push": "a paire
 def pixel_groups() -> list[Any]:
     """The ``--only px`` groups of :data:`experiments.GROUPS`, in their order."""
     return [g for g in GROUPS if g.only == "px"]
-
-
-def records(group: str, folder: Path = RL_RESULTS) -> list[dict[str, Any]]:
-    """The group's recorded seeds' run records."""
-    found = [folder / "runs" / f"{group}-s{seed}.json" for seed in SEEDS]
-    return [json.loads(p.read_text()) for p in found if p.exists()]
 
 
 def task_of(group: str) -> str:
@@ -51,17 +46,17 @@ def group_lines(group: Any, found: list[dict[str, Any]]) -> list[str]:
         return [*lines, "No seed recorded yet.", ""]
     lines += ["| seed | episodes | SFT greedy | RL greedy | Δ greedy (± s.e.) | ≥ 2 s.e. | SFT sampled | RL sampled "
               "| Δ sampled (± s.e.) | simulator steps | training (h) |", "|---" * 11 + "|"]  # fmt: skip
+    greedy = []
     for record in found:
         cells = []
         for mode in ("deterministic", "stochastic"):
-            (d, se), rl = vs_sft([record], mode)[0], joined(rows(record, mode))
-            sft = joined(rows(record, mode, "sft_rows"))
-            cells.append((sft.success_rate, rl.success_rate, d, se, rl.episodes))
+            sft, rl = joined(rows(record, mode, "sft_rows")), joined(rows(record, mode))
+            cells.append((sft.success_rate, rl.success_rate, *paired_difference(sft, rl), rl.episodes))
         (g_sft, g_rl, g_d, g_se, n), (s_sft, s_rl, s_d, s_se, _) = cells
+        greedy.append(g_d)
         lines.append(f"| {record['run']['seed']} | {n:,} | {g_sft:.3f} | {g_rl:.3f} | {g_d:+.3f} ± {g_se:.3f} | "
                      f"{'yes' if g_d >= 2 * g_se else 'no'} | {s_sft:.3f} | {s_rl:.3f} | {s_d:+.3f} ± {s_se:.3f} | "
                      f"{record['sim_steps']:,} | {record['train_wall_seconds'] / 3600:.2f} |")  # fmt: skip
-    greedy = [d for d, _ in vs_sft(found, "deterministic")]
     lines += ["", f"Mean greedy Δ over {len(found)} seed(s): {np.mean(greedy):+.3f}. The issue asks for "
               f"{GOALS[task_of(group.name)]}." + (f" Not yet recorded: seeds {', '.join(map(str, missing))}."
                                                  if missing else ""), ""]  # fmt: skip
@@ -83,5 +78,5 @@ def pixels_page(folder: Path = RL_RESULTS) -> str:
         "",
     ]
     for group in pixel_groups():
-        lines += group_lines(group, records(group.name, folder))
+        lines += group_lines(group, records(folder, group.name))
     return "\n".join(lines)
