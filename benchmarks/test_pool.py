@@ -21,6 +21,9 @@ whatever the total.
     python benchmarks/test_pool.py [--names hl-mt10-sft10-k2-s0,...] [--prefix hl-] [--sft]
     python benchmarks/test_pool.py --root benchmarks/results/reruns --names RUN   # -> results/test_pool/reruns/
 
+``--sft --k 2``: only at those K (a pixel start at K = 1, 2, 4 is three times the rendering; the ledger then
+refuses the other K for good).
+
 ``--root``: the runs of another ``rl_results.py --out`` root (records ``<root>/runs``, models ``<root>/models``),
 recorded under ``results/test_pool/<root name>/``.
 """
@@ -92,9 +95,11 @@ def sft_protocol(records: list[dict[str, Any]]) -> dict[str, tuple[list[Any], in
     return found
 
 
-def evaluate_sft(path: str, units: list[Any], episodes: int, ledger: Any) -> dict[str, Any]:
-    """A start once on the test pool, both modes: an SFT zip at K = 1, 2, 4; a BC anchor on chunks of its length
-    (K 0; deterministic, so its sampled row is its greedy one)."""
+def evaluate_sft(
+    path: str, units: list[Any], episodes: int, ledger: Any, ks: tuple[int, ...] = (1, 2, 4)
+) -> dict[str, Any]:
+    """A start once on the test pool, both modes: an SFT zip at each K of ``ks``; a BC anchor on chunks of its
+    length (K 0; deterministic, so its sampled row is its greedy one)."""
     from stable_baselines3 import PPO
 
     from sb3_dvla.evaluation import evaluate_model, evaluate_units
@@ -108,7 +113,7 @@ def evaluate_sft(path: str, units: list[Any], episodes: int, ledger: Any) -> dic
             rows = evaluate_units(lambda _k: agent, units, [0], episodes, chunk_size=agent.chunk_size, **kwargs)
     else:
         model = PPO.load(ROOT / path, device="cpu")
-        rows = evaluate_model(model, units, [1, 2, 4], episodes, ledger=ledger, name=path, **kwargs)
+        rows = evaluate_model(model, units, list(ks), episodes, ledger=ledger, name=path, **kwargs)
     return dict(sft=path, machine=machine(), rows=[asdict(r) for r in rows])
 
 
@@ -127,6 +132,8 @@ def main() -> None:
     parser.add_argument("--prefix", default="hl-", help="with no --names: runs whose name starts so")
     parser.add_argument("--sft", action="store_true", help="evaluate the runs' starts instead (each once)")
     parser.add_argument("--root", type=Path, default=RL_RESULTS, help="an rl_results.py --out root")
+    parser.add_argument("--k", default="1,2,4", help="with --sft: the K values of a zip (comma list; the ledger "
+                        "allows one evaluation of a zip: a K left out is never measured on the test pool)")  # fmt: skip
     args = parser.parse_args()
     th.set_num_threads(1)
     ledger = TestLedger(OUT / "ledger.json")
@@ -139,7 +146,7 @@ def main() -> None:
         for sft, (units, episodes) in sft_protocol(records).items():
             out = start_file(sft)
             if not out.exists():
-                write(out, evaluate_sft(sft, units, episodes, ledger))
+                write(out, evaluate_sft(sft, units, episodes, ledger, tuple(int(k) for k in args.k.split(","))))
                 print(f"{sft} -> {out.relative_to(ROOT)}", flush=True)
         return
     evaluate_runs(names, root, ledger)
