@@ -177,3 +177,19 @@ def test_the_sweeps_best_trial_becomes_a_run_with_its_settings(benchmarks_on_pat
     assert ast.literal_eval(hp["callback"])[0] == {"sb3_dvla.CriticWarmup": {"n_updates": 5}}
     page = markdown(dict(protocol="p", sft="s.zip", trials=trials, best=best, comparison=[]))
     assert "Best trial: 2, validation success 0.800" in page and "Not run yet" in page
+
+
+def test_a_start_on_the_test_pool_is_evaluated_at_the_chosen_k_only(benchmarks_on_path, tmp_path):
+    import test_pool
+
+    from sb3_dvla.evaluation import TaskUnit
+    from sb3_dvla.protocol import TestLedger
+
+    ledger = TestLedger(tmp_path / "ledger.json")
+    zip_path = "benchmarks/results/sft/defaults/MetaWorld-push-v3-10demos.zip"
+    record = test_pool.evaluate_sft(zip_path, [TaskUnit("sb3_dvla/MetaWorld-push-v3", None)], 1, ledger, ks=(2,))
+    rows = record["rows"]
+    assert {(r["denoising_steps"], r["mode"]) for r in rows} == {(2, m) for m in test_pool.MODES}
+    assert all(r["pool"] == "test" and r["episodes"] == 1 for r in rows)
+    with pytest.raises(ValueError, match="evaluated on the test pool already"):  # the other K stay unmeasured
+        test_pool.evaluate_sft(zip_path, [TaskUnit("sb3_dvla/MetaWorld-push-v3", None)], 1, ledger, ks=(1,))
