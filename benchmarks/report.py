@@ -170,6 +170,7 @@ PAGES: tuple[Page, ...] = (
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/
+            ("goal_ambiguity", "goal_ambiguity"),  # probes/
         )
     ),
 )

@@ -193,3 +193,16 @@ def test_a_start_on_the_test_pool_is_evaluated_at_the_chosen_k_only(benchmarks_o
     assert all(r["pool"] == "test" and r["episodes"] == 1 for r in rows)
     with pytest.raises(ValueError, match="evaluated on the test pool already"):  # the other K stay unmeasured
         test_pool.evaluate_sft(zip_path, [TaskUnit("sb3_dvla/MetaWorld-push-v3", None)], 1, ledger, ks=(1,))
+
+
+def test_goal_ambiguity_measures_the_ray_inside_the_goal_box(benchmarks_on_path):
+    import numpy as np
+    from goal_ambiguity import best_point_success, ray_segment
+
+    low, high = np.zeros(3), np.ones(3)
+    camera = np.array([0.5, 0.5, 3.0])  # above the unit box: a vertical ray crosses it from z = 1 down to z = 0
+    segment = ray_segment(camera, np.array([[0.5, 0.5, 0.5]]), low, high)
+    np.testing.assert_allclose(segment, [[2.0, 3.0]])
+    assert best_point_success(np.array([[2.0, 2.05]]), 0.05)[0] == 1.0  # shorter than the window: always met
+    p = best_point_success(segment, 0.05)[0]  # a 0.1 window of a unit segment, density t^2: the far end is best
+    np.testing.assert_allclose(p, (3.0**3 - 2.9**3) / (3.0**3 - 2.0**3), rtol=1e-6)
