@@ -167,6 +167,7 @@ PAGES: tuple[Page, ...] = (
             ("render_cost", "render_cost"),
             ("pixel_cost", "pixel_cost"),
             ("pixel_language", "pixel_language"),
+            ("pixel_language", "pixel_language_wordllama"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/
