@@ -142,11 +142,12 @@ def main() -> None:
         p.stem for p in (root / "models").glob(f"{args.prefix}*.zip") if (root / "runs" / f"{p.stem}.json").exists()
     )  # fmt: skip
     if args.sft:
+        ks = tuple(int(k) for k in args.k.split(","))
         records = [json.loads((root / "runs" / f"{name}.json").read_text()) for name in names]
         for sft, (units, episodes) in sft_protocol(records).items():
             out = start_file(sft)
             if not out.exists():
-                write(out, evaluate_sft(sft, units, episodes, ledger, tuple(int(k) for k in args.k.split(","))))
+                write(out, evaluate_sft(sft, units, episodes, ledger, ks))
                 print(f"{sft} -> {out.relative_to(ROOT)}", flush=True)
         return
     evaluate_runs(names, root, ledger)

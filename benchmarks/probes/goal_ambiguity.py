@@ -44,14 +44,13 @@ def camera_position(task: str, camera: str) -> np.ndarray:
 
     from sb3_dvla.envs.rendering import FastRenderer
 
-    env = gym.make("sb3_dvla/MetaWorld-MT10-v3", fixed_task=task_index(task))
+    index = task_index(task)
+    env = gym.make("sb3_dvla/MetaWorld-MT10-v3", fixed_task=index)
     env.reset(seed=0)
     base: Any = env.unwrapped
-    sim = base._env(task_index(task)).sim()
+    sim = base._env(index).sim()
     renderer = FastRenderer(sim.model, IMAGE, IMAGE, camera)
-    renderer.renderer.update_scene(sim.data, camera=renderer._camera)
-    eyes = renderer.renderer.scene.camera
-    position = (np.array(eyes[0].pos) + np.array(eyes[1].pos)) / 2
+    position = renderer.viewpoint(sim.data)[0]
     renderer.close()
     env.close()
     return position

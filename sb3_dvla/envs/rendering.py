@@ -133,6 +133,13 @@ class FastRenderer:
         self.renderer.update_scene(data, camera=self._camera)
         return self.renderer.render()
 
+    def viewpoint(self, data: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(3,)`` each: where :meth:`render` draws ``data`` from (the midpoint of MuJoCo's two eyes, ``ipd`` apart),
+        its forward and its up direction, in world coordinates."""
+        self.renderer.update_scene(data, camera=self._camera)
+        gl, other = self.renderer.scene.camera
+        return (np.array(gl.pos) + np.array(other.pos)) / 2, np.array(gl.forward), np.array(gl.up)
+
     def project(self, points: Any, data: Any) -> np.ndarray:
         """``(N, 2)`` pixel ``(column, row)`` of world points ``(N, 3)`` in this renderer's frame of ``data``.
 
@@ -142,9 +149,8 @@ class FastRenderer:
         at ``d = p - c`` lands at ``x = n (d.r) / (d.f)``, ``y = n (d.u) / (d.f)``, column
         ``W (x - x0 + w) / 2w`` and row ``H (t - y) / (t - b)``.
         """
-        self.renderer.update_scene(data, camera=self._camera)
-        gl, other = self.renderer.scene.camera  # the two eyes, ipd apart: the frame is drawn from between them
-        pos, forward, up = (np.array(gl.pos) + np.array(other.pos)) / 2, np.array(gl.forward), np.array(gl.up)
+        pos, forward, up = self.viewpoint(data)
+        gl = self.renderer.scene.camera[0]
         right = np.cross(forward, up)
         d = np.asarray(points, dtype=np.float64).reshape(-1, 3) - pos
         depth = d @ forward
