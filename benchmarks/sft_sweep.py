@@ -170,6 +170,15 @@ SETTINGS: dict[str, dict[str, Any]] = {  # SFTConfig overrides; policy_kwargs fo
     **{f"pixels-instr-table-{suffix}": pixel_setting(encoder, image_shift=0) for suffix, encoder in ENCODERS.items()},
     # wordllama's frozen static embeddings of the instruction words (held-out paraphrase words have vectors too)
     "pixels-instr-table-wordllama": pixel_setting(words="wordllama"),
+    # instruction augmentation (SFTConfig.instruction_phrasings): each training sample shows its instruction or one
+    # of three training phrasings (sb3_dvla.envs.instructions.PHRASINGS, never a held-out paraphrase); trained on
+    # one phrasing per task, the 50-demo models fall 0.43-0.53 under the held-out paraphrases (pixel_language*.md)
+    **{
+        f"pixels-instr-table-noshift{suffix}-phrasings": pixel_setting(
+            words=words, image_shift=0, instruction_phrasings=True
+        )
+        for suffix, words in (("", "learned"), ("-wordllama", "wordllama"))
+    },
 }
 # the settings before ordinal soft targets and min_updates became the defaults (2026-12-17) ran one-hot, without a
 # gradient-step floor: each states both, unless it sets them itself

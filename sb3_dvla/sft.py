@@ -101,6 +101,11 @@ class SFTConfig:
     obs_mode: str = "state"
     #: the task's instruction tokens instead of the one-hot task id (:mod:`sb3_dvla.envs.instructions`)
     instruction: bool = False
+    #: augmentation of instructions (needs ``instruction``): each training minibatch shows every sample one of its
+    #: task's training texts, the instruction or one of its three ``PHRASINGS``, drawn uniformly
+    #: (:class:`sb3_dvla.encoders.rephrase.Rephrase`); never a held-out paraphrase. A fresh policy's embedding
+    #: then holds the phrasings' words (``MultimodalTokens(instruction_phrasings=True)``)
+    instruction_phrasings: bool = False
     camera: str | None = None  #: the camera of image modes (None: the suite's default)
     image_size: int = 64  #: the side of image observations in pixels
     seed: int = 0
@@ -164,6 +169,11 @@ def sft_policy_kwargs(config: SFTConfig) -> dict[str, Any]:
     """``DVLAPolicy`` kwargs of a fresh SFT model: ``config.policy_kwargs`` over the standardisation defaults
     (``normalize_observations``, ``min_std``), which a ``features_extractor_class`` of the user's turns off."""
     kwargs = dict(config.policy_kwargs)
+    if config.instruction_phrasings:
+        if not config.instruction:
+            raise ValueError("instruction_phrasings augments instructions: it needs instruction=True")
+        extractor = {**kwargs.get("features_extractor_kwargs", {}), "instruction_phrasings": True}
+        kwargs["features_extractor_kwargs"] = extractor
     if not config.view.is_stored:  # Dict observations: the policy's MultimodalTokens tokens (or the user's)
         return kwargs
     if not config.normalize_observations or "features_extractor_class" in kwargs:
@@ -344,6 +354,7 @@ def train_sft(
         obs_noise=config.obs_noise,
         image_shift=config.image_shift,
         target_sigma=config.target_sigma,
+        rephrase=config.instruction_phrasings,
     )
     logger = configure(str(tensorboard_log), ["tensorboard", "csv"]) if tensorboard_log else None
     history: list[dict[str, float]] = []

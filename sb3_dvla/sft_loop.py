@@ -106,6 +106,27 @@ def shift_images(obs: Any, space: spaces.Space, pad: int) -> Any:
     return {k: random_shift(v, pad) if is_image_space(space[k], check_channels=False) else v for k, v in obs.items()}
 
 
+def instruction_rephrase(policy: DVLAPolicy) -> Any:
+    """The :class:`~sb3_dvla.encoders.rephrase.Rephrase` of a policy whose instruction embedding holds the
+    training phrasings' words.
+
+    :raises ValueError: for a policy without instructions, or one whose embedding lacks those words (a zip
+        trained without ``instruction_phrasings``), saying what to change.
+    """
+    from sb3_dvla.encoders.rephrase import Rephrase
+    from sb3_dvla.encoders.words import WordTokens
+
+    encoders = getattr(policy.features_extractor, "encoders", {})
+    words = encoders["instruction"] if "instruction" in encoders else None  # noqa: SIM401 (an nn.ModuleDict)
+    if not isinstance(words, WordTokens):
+        raise ValueError("instruction_phrasings augments instructions: the policy reads none (use --instruction)")
+    if not words.phrasings:
+        raise ValueError("instruction_phrasings needs an instruction embedding that holds the phrasings' words: "
+                         "this policy (an --init zip trained without them?) has none; SFT a fresh model, or pass "
+                         "policy_kwargs=dict(features_extractor_kwargs=dict(instruction_phrasings=True))")  # fmt: skip
+    return Rephrase()
+
+
 class SFTEpochs:
     """One pass of masked-token SFT over a set of sample indices (AdamW on the actor, gradients clipped at 1).
 
@@ -127,8 +148,11 @@ class SFTEpochs:
         obs_noise: float = 0.0,
         target_sigma: float = 0.0,
         image_shift: int = 0,
+        rephrase: bool = False,
     ) -> None:
         self.policy, self.samples, self.rng = policy, samples, rng
+        #: instruction augmentation on training minibatches only (:class:`~sb3_dvla.encoders.rephrase.Rephrase`)
+        self.rephrase = instruction_rephrase(policy) if rephrase else None
         self.obs_noise = obs_noise  #: augmentation noise on training minibatches only
         self.image_shift = int(image_shift)  #: random image shift in pixels on training minibatches only
         self.target_sigma = target_sigma  #: ordinal soft targets' σ in bins, training minibatches only
@@ -174,6 +198,8 @@ class SFTEpochs:
         obs = batch_obs(self.samples.observations, batch, policy.device)
         if train and self.image_shift:
             obs = shift_images(obs, policy.observation_space, self.image_shift)
+        if train and self.rephrase is not None:
+            obs = {**obs, "instruction": self.rephrase(obs["instruction"], self.rng)}
         return masked_token_loss(
             policy,
             obs,

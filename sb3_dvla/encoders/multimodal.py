@@ -116,6 +116,8 @@ class MultimodalTokens(BaseFeaturesExtractor):
         ``"efficientnet-lite0"`` (pretrained, frozen: :class:`~sb3_dvla.encoders.pretrained.EfficientNetLite0Tokens`),
         ``"efficientnet-lite0-finetune"`` (pretrained, trained), or a function ``(channels, D) -> nn.Module``.
     :param instruction_embedding: ``"learned"`` or ``"wordllama"`` (:class:`~sb3_dvla.encoders.words.WordTokens`).
+    :param instruction_phrasings: the embedding also holds the training phrasings' words (SFT's instruction
+        augmentation, ``SFTConfig.instruction_phrasings``).
     :raises ValueError: for a non-``Dict`` space or a key this extractor cannot read.
     """
 
@@ -125,6 +127,7 @@ class MultimodalTokens(BaseFeaturesExtractor):
         token_dim: int = 64,
         image_encoder: str | Callable[[int, int], nn.Module] = "cnn",
         instruction_embedding: str = "learned",
+        instruction_phrasings: bool = False,
     ) -> None:
         if not isinstance(observation_space, spaces.Dict):
             raise ValueError(f"MultimodalTokens reads Dict observations, got {type(observation_space).__name__}")
@@ -145,7 +148,8 @@ class MultimodalTokens(BaseFeaturesExtractor):
                                      f"{token_dim}")  # fmt: skip
                 modules[key], counts[key] = encoder, grid[2] * grid[3]
             elif key == "instruction":
-                modules[key], counts[key] = WordTokens(token_dim, instruction_embedding), int(space.shape[0])
+                modules[key] = WordTokens(token_dim, instruction_embedding, instruction_phrasings)
+                counts[key] = int(space.shape[0])
             else:
                 modules[key], counts[key] = nn.Linear(int(th.tensor(space.shape).prod()), token_dim), 1
         super().__init__(observation_space, features_dim=sum(counts.values()) * token_dim)

@@ -21,14 +21,15 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from sb3_dvla.envs.instructions import VOCABULARY
+from sb3_dvla.envs.instructions import N_WORDS, N_WORDS_PHRASINGS, PHRASING_WORDS, VOCABULARY
 
 WORDLLAMA_DIM = 256
 
 
 @cache
-def wordllama_table() -> np.ndarray:
-    """``(V + 2, 256)`` float32: each vocabulary word's wordllama vector (rows ``PAD``, ``UNK``: zero).
+def wordllama_table(phrasings: bool = False) -> np.ndarray:
+    """``(V + 2, 256)`` float32: each vocabulary word's wordllama vector (rows ``PAD``, ``UNK``: zero); with
+    ``phrasings``, the rows of :data:`~sb3_dvla.envs.instructions.PHRASING_WORDS` follow.
 
     :raises ImportError: without wordllama, saying how to install it.
     """
@@ -42,8 +43,8 @@ def wordllama_table() -> np.ndarray:
     tokenizer = Tokenizer.from_file(str(root / "tokenizers" / "l2_supercat_tokenizer_config.json"))
     encoder: Any = tokenizer.compile() if hasattr(tokenizer, "compile") else tokenizer  # tokenizers >= 1.0 compiles
     weights = load_file(str(root / "weights" / "l2_supercat_256.safetensors"))["embedding.weight"].astype(np.float32)
-    table = np.zeros((len(VOCABULARY) + 2, WORDLLAMA_DIM), dtype=np.float32)
-    for word, index in VOCABULARY.items():
+    table = np.zeros((N_WORDS_PHRASINGS if phrasings else N_WORDS, WORDLLAMA_DIM), dtype=np.float32)
+    for word, index in (VOCABULARY | PHRASING_WORDS if phrasings else VOCABULARY).items():
         ids = encoder.encode(word, add_special_tokens=False).ids
         table[index] = weights[ids].mean(axis=0)
     return table
@@ -51,22 +52,23 @@ def wordllama_table() -> np.ndarray:
 
 class WordTokens(nn.Module):
     """``(B, L)`` word ids -> ``(B, L, D)`` tokens: ``"learned"`` (an embedding trained with the policy) or
-    ``"wordllama"`` (:func:`wordllama_table`, frozen, then a learned ``Linear(256 -> D)``).
+    ``"wordllama"`` (:func:`wordllama_table`, frozen, then a learned ``Linear(256 -> D)``). With ``phrasings``
+    the table also holds the training phrasings' own words (``SFTConfig.instruction_phrasings``).
 
     :raises ValueError: for another embedding name.
     """
 
-    def __init__(self, token_dim: int, embedding: str = "learned") -> None:
+    def __init__(self, token_dim: int, embedding: str = "learned", phrasings: bool = False) -> None:
         super().__init__()
         if embedding == "learned":
-            self.table = nn.Embedding(len(VOCABULARY) + 2, token_dim)
+            self.table = nn.Embedding(N_WORDS_PHRASINGS if phrasings else N_WORDS, token_dim)
             self.proj: nn.Module = nn.Identity()
         elif embedding == "wordllama":
-            self.table = nn.Embedding.from_pretrained(th.from_numpy(wordllama_table()), freeze=True)
+            self.table = nn.Embedding.from_pretrained(th.from_numpy(wordllama_table(phrasings)), freeze=True)
             self.proj = nn.Linear(WORDLLAMA_DIM, token_dim)
         else:
             raise ValueError(f"instruction_embedding must be 'learned' or 'wordllama', got {embedding!r}")
-        self.embedding = embedding
+        self.embedding, self.phrasings = embedding, bool(phrasings)
 
     def forward(self, ids: th.Tensor) -> th.Tensor:
         return self.proj(self.table(ids.long()))
