@@ -164,6 +164,7 @@ PAGES: tuple[Page, ...] = (
             ("envpool_throughput", "envpool_throughput"),
             ("envpool_verify", "envpool_verify"),
             ("ray_throughput", "ray_throughput"),
+            ("sweep", "sweep"),
             ("render_cost", "render_cost"),
             ("pixel_cost", "pixel_cost"),
             ("pixel_language", "pixel_language"),
