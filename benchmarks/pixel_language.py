@@ -14,7 +14,9 @@ as they finish (``--out``), so a run resumes.
     MUJOCO_GL=egl python benchmarks/pixel_language.py [--model ...zip --name pixel_language_...] [--episodes 50]
 
 Writes ``benchmarks/results/<name>.{json,md}`` (``pixel_language`` by default: the RL runs' start, learned word
-embeddings; ``pixel_language_wordllama``: ``--settings pixels-instr-table-wordllama``'s 50-demo zip).
+embeddings; ``pixel_language_wordllama``: ``--settings pixels-instr-table-wordllama``'s 50-demo zip;
+``pixel_language_10demos_wordllama_phrasings``: the 10-demo zip of ``pixels-instr-table-noshift-wordllama-phrasings``,
+trained with the instruction phrasings).
 """
 
 from __future__ import annotations

@@ -169,6 +169,7 @@ PAGES: tuple[Page, ...] = (
             ("pixel_cost", "pixel_cost"),
             ("pixel_language", "pixel_language"),
             ("pixel_language", "pixel_language_wordllama"),
+            ("pixel_language", "pixel_language_10demos_wordllama_phrasings"),
             ("sampler_bias", "sampler_bias"),  # probes/
             ("exploration_spread", "exploration_spread"),  # probes/
             ("gradient_agreement", "gradient_agreement"),  # probes/
