@@ -114,22 +114,41 @@ def best_trial(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
 
 
 def comparison() -> list[dict[str, Any]]:
-    """Per seed with both test-pool records: best - recipe, greedy and sampled, paired on the same episodes."""
+    """Per seed with both test-pool records: best - recipe, greedy and sampled, paired on the same episodes; then,
+    once every seed has both, the seeds pooled (``seed="all"``: the seeds' episodes joined, one paired difference)."""
     from sb3_dvla.evaluation import EvalRow, paired_difference
 
-    rows = []
+    rows, joined = [], {}
     for seed in SEEDS:
         paths = [TEST_RUNS / f"{group}-s{seed}.json" for group in GROUPS]
         if not all(p.exists() for p in paths):
             continue
         best, recipe = (json.loads(p.read_text())["rows"] for p in paths)
         for mode in ("deterministic", "stochastic"):
-            a = next(r for r in best if r["mode"] == mode)
-            b = next(r for r in recipe if r["mode"] == mode)
-            diff, se = paired_difference(EvalRow(**b), EvalRow(**a))
-            rows.append(dict(seed=seed, mode=mode, best=a["success_rate"], recipe=b["success_rate"],
-                             diff=round(diff, 4), se=round(se, 4), episodes=len(a["outcomes"])))  # fmt: skip
+            a = EvalRow(**next(r for r in best if r["mode"] == mode))
+            b = EvalRow(**next(r for r in recipe if r["mode"] == mode))
+            rows.append(pair_row(seed, mode, a, b, paired_difference))
+            old = joined.get(mode)
+            joined[mode] = (a, b) if old is None else (join(old[0], a), join(old[1], b))
+    if len(rows) == 2 * len(SEEDS):
+        rows += [pair_row("all", mode, a, b, paired_difference) for mode, (a, b) in joined.items()]
     return rows
+
+
+def join(x: Any, y: Any) -> Any:
+    """Two evaluation rows' episodes as one row (outcomes concatenated)."""
+    from dataclasses import replace
+
+    outcomes = x.outcomes + y.outcomes
+    k = outcomes.count("1")
+    return replace(x, episodes=len(outcomes), successes=k, success_rate=k / len(outcomes), outcomes=outcomes)
+
+
+def pair_row(seed: Any, mode: str, a: Any, b: Any, paired_difference: Any) -> dict[str, Any]:
+    """``a`` (best) - ``b`` (recipe) on the same episodes."""
+    diff, se = paired_difference(b, a)
+    return dict(seed=seed, mode=mode, best=round(a.success_rate, 4), recipe=round(b.success_rate, 4),
+                diff=round(diff, 4), se=round(se, 4), episodes=len(a.outcomes))  # fmt: skip
 
 
 def report() -> None:

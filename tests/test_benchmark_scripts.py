@@ -179,6 +179,36 @@ def test_the_sweeps_best_trial_becomes_a_run_with_its_settings(benchmarks_on_pat
     assert "Best trial: 2, validation success 0.800" in page and "Not run yet" in page
 
 
+def test_the_sweep_comparison_pairs_each_seed_then_pools_the_seeds(benchmarks_on_path, tmp_path, monkeypatch):
+    from dataclasses import asdict
+
+    import sweep
+
+    from sb3_dvla.evaluation import EvalRow
+
+    monkeypatch.setattr(sweep, "TEST_RUNS", tmp_path)
+
+    def write(group: str, seed: int, o: str) -> None:  # a test-pool record of 4 episodes, both modes alike
+        rows = [asdict(EvalRow("push", "e", None, 2, m, 4, o.count("1"), o.count("1") / 4, 0, 0, o))
+                for m in ("deterministic", "stochastic")]  # fmt: skip
+        (tmp_path / f"{group}-s{seed}.json").write_text(json.dumps(dict(rows=rows)))
+
+    best, recipe = sweep.GROUPS
+    for seed, (a, b) in enumerate((("1100", "1000"), ("0000", "0011"))):
+        write(best, seed, a)
+        write(recipe, seed, b)
+    write(recipe, 2, "1010")  # best-s2 missing: seeds 0 and 1 only, no pooled row
+    rows = sweep.comparison()
+    assert [(r["seed"], r["diff"]) for r in rows if r["mode"] == "deterministic"] == [(0, 0.25), (1, -0.5)]
+    write(best, 2, "1010")
+    pooled = [r for r in sweep.comparison() if r["seed"] == "all"]
+    assert [(r["mode"], r["episodes"], r["best"], r["recipe"]) for r in pooled] == [
+        ("deterministic", 12, round(4 / 12, 4), round(5 / 12, 4)),
+        ("stochastic", 12, round(4 / 12, 4), round(5 / 12, 4)),
+    ]
+    assert pooled[0]["diff"] == round(-1 / 12, 4) and pooled[0]["se"] > 0  # (+0.25 - 0.5 + 0) / 3 seeds
+
+
 def test_a_start_on_the_test_pool_is_evaluated_at_the_chosen_k_only(benchmarks_on_path, tmp_path):
     import test_pool
 
