@@ -118,7 +118,8 @@ def comparison() -> list[dict[str, Any]]:
     once every seed has both, the seeds pooled (``seed="all"``: the seeds' episodes joined, one paired difference)."""
     from sb3_dvla.evaluation import EvalRow, paired_difference
 
-    rows, joined = [], {}
+    rows: list[dict[str, Any]] = []
+    joined: dict[str, tuple[Any, Any]] = {}
     for seed in SEEDS:
         paths = [TEST_RUNS / f"{group}-s{seed}.json" for group in GROUPS]
         if not all(p.exists() for p in paths):
