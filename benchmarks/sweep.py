@@ -116,10 +116,12 @@ def best_trial(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
 def comparison() -> list[dict[str, Any]]:
     """Per seed with both test-pool records: best - recipe, greedy and sampled, paired on the same episodes; then,
     once every seed has both, the seeds pooled (``seed="all"``: the seeds' episodes joined, one paired difference)."""
-    from sb3_dvla.evaluation import EvalRow, paired_difference
+    from report_headline import joined  # benchmarks/report_headline.py
+
+    from sb3_dvla.evaluation import EvalRow
 
     rows: list[dict[str, Any]] = []
-    joined: dict[str, tuple[Any, Any]] = {}
+    parts: dict[str, tuple[list[Any], list[Any]]] = {}  #: mode -> (best's rows, recipe's rows), seed by seed
     for seed in SEEDS:
         paths = [TEST_RUNS / f"{group}-s{seed}.json" for group in GROUPS]
         if not all(p.exists() for p in paths):
@@ -128,25 +130,19 @@ def comparison() -> list[dict[str, Any]]:
         for mode in ("deterministic", "stochastic"):
             a = EvalRow(**next(r for r in best if r["mode"] == mode))
             b = EvalRow(**next(r for r in recipe if r["mode"] == mode))
-            rows.append(pair_row(seed, mode, a, b, paired_difference))
-            old = joined.get(mode)
-            joined[mode] = (a, b) if old is None else (join(old[0], a), join(old[1], b))
+            rows.append(pair_row(seed, mode, a, b))
+            mine = parts.setdefault(mode, ([], []))
+            mine[0].append(a)
+            mine[1].append(b)
     if len(rows) == 2 * len(SEEDS):
-        rows += [pair_row("all", mode, a, b, paired_difference) for mode, (a, b) in joined.items()]
+        rows += [pair_row("all", mode, joined(a), joined(b)) for mode, (a, b) in parts.items()]
     return rows
 
 
-def join(x: Any, y: Any) -> Any:
-    """Two evaluation rows' episodes as one row (outcomes concatenated)."""
-    from dataclasses import replace
-
-    outcomes = x.outcomes + y.outcomes
-    k = outcomes.count("1")
-    return replace(x, episodes=len(outcomes), successes=k, success_rate=k / len(outcomes), outcomes=outcomes)
-
-
-def pair_row(seed: Any, mode: str, a: Any, b: Any, paired_difference: Any) -> dict[str, Any]:
+def pair_row(seed: Any, mode: str, a: Any, b: Any) -> dict[str, Any]:
     """``a`` (best) - ``b`` (recipe) on the same episodes."""
+    from sb3_dvla.evaluation import paired_difference
+
     diff, se = paired_difference(b, a)
     return dict(seed=seed, mode=mode, best=round(a.success_rate, 4), recipe=round(b.success_rate, 4),
                 diff=round(diff, 4), se=round(se, 4), episodes=len(a.outcomes))  # fmt: skip

@@ -21,7 +21,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from sb3_dvla.envs.instructions import N_WORDS, N_WORDS_PHRASINGS, PHRASING_WORDS, VOCABULARY
+from sb3_dvla.envs.instructions import N_WORDS, N_WORDS_PHRASINGS, PHRASING_VOCABULARY, VOCABULARY
 
 WORDLLAMA_DIM = 256
 
@@ -44,7 +44,7 @@ def wordllama_table(phrasings: bool = False) -> np.ndarray:
     encoder: Any = tokenizer.compile() if hasattr(tokenizer, "compile") else tokenizer  # tokenizers >= 1.0 compiles
     weights = load_file(str(root / "weights" / "l2_supercat_256.safetensors"))["embedding.weight"].astype(np.float32)
     table = np.zeros((N_WORDS_PHRASINGS if phrasings else N_WORDS, WORDLLAMA_DIM), dtype=np.float32)
-    for word, index in (VOCABULARY | PHRASING_WORDS if phrasings else VOCABULARY).items():
+    for word, index in (PHRASING_VOCABULARY if phrasings else VOCABULARY).items():
         ids = encoder.encode(word, add_special_tokens=False).ids
         table[index] = weights[ids].mean(axis=0)
     return table

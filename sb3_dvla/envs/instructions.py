@@ -6,7 +6,7 @@ Shape legend: ``L`` instruction length in tokens (:data:`MAX_TOKENS`).
 - :data:`INSTRUCTIONS`: task name (``"reach-v3"``, ``"FetchPush"``) -> ``(instruction, paraphrases)``. Training
   (demos, SFT, RL) sees only ``instruction``; ``paraphrases`` are for the held-out language test.
 - :data:`PHRASINGS`: task name -> three more training phrasings, which SFT may show in place of the instruction
-  (``SFTConfig.instruction_phrasings``, :class:`sb3_dvla.encoders.augment.Rephrase`); never a paraphrase.
+  (``SFTConfig.instruction_phrasings``, :class:`sb3_dvla.encoders.rephrase.Rephrase`); never a paraphrase.
 - :func:`tokenize`: lower-case words (letters only) -> ``(L,)`` int64 ids from :data:`VOCABULARY`, padded with
   ``PAD = 0``; a word outside the vocabulary is ``UNK = 1``.
 - :data:`VOCABULARY` holds every word of the instructions *and* of the paraphrases, so a held-out paraphrase
@@ -319,7 +319,7 @@ INSTRUCTIONS: dict[str, tuple[str, tuple[str, str, str]]] = {
 }
 
 # Three more *training* phrasings per task, for SFT's instruction augmentation (``SFTConfig.instruction_phrasings``):
-# each is at least two words (edit distance) from every held-out paraphrase of its task (tests/test_instructions.py).
+# each is at least two words (edit distance) from every held-out paraphrase of its task (tests/test_phrasings.py).
 # Tasks that share an instruction share their phrasings (reach-v3, FetchReach).
 _MW_PHRASINGS: dict[str, tuple[str, str, str]] = {
     "assembly": (
@@ -502,7 +502,7 @@ _MW_PHRASINGS: dict[str, tuple[str, str, str]] = {
     "window-close": ("close the window by sliding it", "slide the window shut", "push on the window until it closes"),
 }
 _FETCH_PHRASINGS: dict[str, tuple[str, str, str]] = {
-    "FetchReach": ("reach for the goal", "move your hand to the goal position", "reach to the goal"),
+    "FetchReach": _MW_PHRASINGS["reach"],  # reach-v3's instruction, so its phrasings
     "FetchPush": (
         "push the block to the goal position",
         "push the block all the way to the goal",
@@ -549,6 +549,7 @@ def _phrasing_words() -> dict[str, int]:
 #: the words only :data:`PHRASINGS` use -> ids after :data:`VOCABULARY`'s (an observation never holds them: the
 #: envs show the instruction or a paraphrase, so the observation space and every saved model keep their size)
 PHRASING_WORDS: dict[str, int] = _phrasing_words()
+PHRASING_VOCABULARY: dict[str, int] = VOCABULARY | PHRASING_WORDS  #: every word SFT's augmentation may show
 N_WORDS = len(VOCABULARY) + 2  #: rows of an instruction embedding: the vocabulary, ``PAD`` and ``UNK``
 N_WORDS_PHRASINGS = N_WORDS + len(PHRASING_WORDS)  #: ... and the phrasings' own words
 
@@ -579,7 +580,7 @@ def tokenize(text: str, length: int = MAX_TOKENS, phrasings: bool = False) -> np
 
     :raises ValueError: if the text has more than ``length`` words.
     """
-    vocabulary = VOCABULARY | PHRASING_WORDS if phrasings else VOCABULARY
+    vocabulary = PHRASING_VOCABULARY if phrasings else VOCABULARY
     ids = [vocabulary.get(w, UNK) for w in words(text)]
     if len(ids) > length:
         raise ValueError(f"instruction of {len(ids)} words exceeds {length} tokens: {text!r}")
